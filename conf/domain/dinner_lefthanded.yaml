@@ -1,0 +1,12 @@
+# Domain dinner_lefthanded: the dinner scenario for a left-handed user.
+defaults:
+  - /scenario/dinner@_here_
+  - _self_
+
+name: dinner_lefthanded
+handedness: left
+prompt:
+  functional_layout: left-handed layout
+# Dataset sizes: training examples as in the paper, a validation split, and 30 test examples.
+# `oversample` draws extra prompts so that rejected scenes still leave these sizes.
+sizes: {train: 132, val: 16, test: 30, oversample: 1.25}

@@ -1,0 +1,12 @@
+# Domain office_vanilla: the office scenario for a right-handed user.
+defaults:
+  - /scenario/office@_here_
+  - _self_
+
+name: office_vanilla
+handedness: right
+prompt:
+  functional_layout: right-handed layout
+# Dataset sizes: training examples as in the paper, a validation split, and 30 test examples.
+# `oversample` draws extra prompts so that rejected scenes still leave these sizes.
+sizes: {train: 165, val: 20, test: 30, oversample: 1.25}

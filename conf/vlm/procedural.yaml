@@ -1,0 +1,11 @@
+# The embedded text-to-image stand-in: parses the prompt, draws a top-down photo-like PNG.
+# Its error rates imitate what the paper observes of real VLMs.
+name: procedural
+pixels_per_metre: 400
+errors:
+  missing_object: 0.08      # per scene: one requested object is left out
+  duplicate_object: 0.10    # per scene: one requested object is drawn twice
+  unexpected_object: 0.15   # per scene: an object from the vocabulary nobody asked for
+  ignore_handedness: 0.8    # asked for a left-handed layout, draws a right-handed one
+  sloppy: 0.35              # per scene: positions scattered far from the tidy prior
+  jitter: 0.02              # std of position noise of every object (m)

@@ -1,0 +1,727 @@
+# Generated from conf/ by `lvd params --write`; edit conf/, not this file.
+domains:
+  dinner_vanilla:
+    scenario: dinner
+    workspace:
+      width: 0.9
+      height: 0.6
+    vocabulary:
+      plate:
+        width:
+        - 0.24
+        - 0.28
+        height:
+        - 0.24
+        - 0.28
+        container: true
+      bowl:
+        width:
+        - 0.14
+        - 0.18
+        height:
+        - 0.14
+        - 0.18
+        container: true
+      fork:
+        width:
+        - 0.025
+        - 0.032
+        height:
+        - 0.17
+        - 0.2
+      knife:
+        width:
+        - 0.018
+        - 0.024
+        height:
+        - 0.2
+        - 0.23
+      spoon:
+        width:
+        - 0.035
+        - 0.042
+        height:
+        - 0.15
+        - 0.18
+      cup:
+        width:
+        - 0.1
+        - 0.12
+        height:
+        - 0.075
+        - 0.09
+      glass:
+        width:
+        - 0.07
+        - 0.085
+        height:
+        - 0.07
+        - 0.085
+      napkin:
+        width:
+        - 0.12
+        - 0.16
+        height:
+        - 0.15
+        - 0.19
+      saucer:
+        width:
+        - 0.13
+        - 0.15
+        height:
+        - 0.13
+        - 0.15
+        container: true
+    required:
+      plate: 1
+      fork: 1
+      knife: 1
+    optional:
+      spoon:
+        p: 0.7
+        max_count: 1
+      glass:
+        p: 0.6
+        max_count: 1
+      napkin:
+        p: 0.35
+        max_count: 1
+      bowl:
+        p: 0.2
+        max_count: 1
+      cup:
+        p: 0.3
+        max_count: 1
+    companions:
+      cup: saucer
+    stacking:
+      cup: saucer
+    max_objects: 8
+    prompt:
+      adjectives:
+      - a neatly set
+      - an elegant
+      - a tidy
+      - a well-arranged
+      - a cosy
+      setting: dinner table place setting
+      view: top-down
+      functional_layout: right-handed layout
+    rules:
+    - kind: side
+      object: fork
+      anchor: plate
+      side: non_dominant
+    - kind: side
+      object: knife
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: spoon
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: spoon
+      anchor: knife
+      side: dominant
+    - kind: behind
+      object: glass
+      anchor: knife
+    - kind: side
+      object: glass
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: napkin
+      anchor: plate
+      side: non_dominant
+    - kind: side
+      object: napkin
+      anchor: fork
+      side: non_dominant
+    - kind: behind
+      object: bowl
+      anchor: plate
+    - kind: side
+      object: saucer
+      anchor: plate
+      side: dominant
+    - kind: stacked
+      object: cup
+      anchor: saucer
+    kl_pairs:
+    - - plate
+      - fork
+    - - plate
+      - knife
+    - - plate
+      - spoon
+    name: dinner_vanilla
+    handedness: right
+    sizes:
+      train: 969
+      val: 60
+      test: 30
+      oversample: 1.25
+  dinner_lefthanded:
+    scenario: dinner
+    workspace:
+      width: 0.9
+      height: 0.6
+    vocabulary:
+      plate:
+        width:
+        - 0.24
+        - 0.28
+        height:
+        - 0.24
+        - 0.28
+        container: true
+      bowl:
+        width:
+        - 0.14
+        - 0.18
+        height:
+        - 0.14
+        - 0.18
+        container: true
+      fork:
+        width:
+        - 0.025
+        - 0.032
+        height:
+        - 0.17
+        - 0.2
+      knife:
+        width:
+        - 0.018
+        - 0.024
+        height:
+        - 0.2
+        - 0.23
+      spoon:
+        width:
+        - 0.035
+        - 0.042
+        height:
+        - 0.15
+        - 0.18
+      cup:
+        width:
+        - 0.1
+        - 0.12
+        height:
+        - 0.075
+        - 0.09
+      glass:
+        width:
+        - 0.07
+        - 0.085
+        height:
+        - 0.07
+        - 0.085
+      napkin:
+        width:
+        - 0.12
+        - 0.16
+        height:
+        - 0.15
+        - 0.19
+      saucer:
+        width:
+        - 0.13
+        - 0.15
+        height:
+        - 0.13
+        - 0.15
+        container: true
+    required:
+      plate: 1
+      fork: 1
+      knife: 1
+    optional:
+      spoon:
+        p: 0.7
+        max_count: 1
+      glass:
+        p: 0.6
+        max_count: 1
+      napkin:
+        p: 0.35
+        max_count: 1
+      bowl:
+        p: 0.2
+        max_count: 1
+      cup:
+        p: 0.3
+        max_count: 1
+    companions:
+      cup: saucer
+    stacking:
+      cup: saucer
+    max_objects: 8
+    prompt:
+      adjectives:
+      - a neatly set
+      - an elegant
+      - a tidy
+      - a well-arranged
+      - a cosy
+      setting: dinner table place setting
+      view: top-down
+      functional_layout: left-handed layout
+    rules:
+    - kind: side
+      object: fork
+      anchor: plate
+      side: non_dominant
+    - kind: side
+      object: knife
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: spoon
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: spoon
+      anchor: knife
+      side: dominant
+    - kind: behind
+      object: glass
+      anchor: knife
+    - kind: side
+      object: glass
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: napkin
+      anchor: plate
+      side: non_dominant
+    - kind: side
+      object: napkin
+      anchor: fork
+      side: non_dominant
+    - kind: behind
+      object: bowl
+      anchor: plate
+    - kind: side
+      object: saucer
+      anchor: plate
+      side: dominant
+    - kind: stacked
+      object: cup
+      anchor: saucer
+    kl_pairs:
+    - - plate
+      - fork
+    - - plate
+      - knife
+    - - plate
+      - spoon
+    name: dinner_lefthanded
+    handedness: left
+    sizes:
+      train: 132
+      val: 16
+      test: 30
+      oversample: 1.25
+  office_vanilla:
+    scenario: office
+    workspace:
+      width: 1.4
+      height: 0.8
+    vocabulary:
+      monitor:
+        width:
+        - 0.5
+        - 0.6
+        height:
+        - 0.18
+        - 0.24
+      keyboard:
+        width:
+        - 0.4
+        - 0.45
+        height:
+        - 0.13
+        - 0.16
+      mouse:
+        width:
+        - 0.06
+        - 0.07
+        height:
+        - 0.1
+        - 0.12
+      laptop:
+        width:
+        - 0.3
+        - 0.35
+        height:
+        - 0.21
+        - 0.24
+      mug:
+        width:
+        - 0.1
+        - 0.12
+        height:
+        - 0.08
+        - 0.095
+      notebook:
+        width:
+        - 0.15
+        - 0.21
+        height:
+        - 0.21
+        - 0.28
+      pen:
+        width:
+        - 0.012
+        - 0.016
+        height:
+        - 0.13
+        - 0.15
+      phone:
+        width:
+        - 0.07
+        - 0.08
+        height:
+        - 0.14
+        - 0.16
+      lamp:
+        width:
+        - 0.15
+        - 0.19
+        height:
+        - 0.15
+        - 0.19
+      book:
+        width:
+        - 0.15
+        - 0.19
+        height:
+        - 0.22
+        - 0.26
+    required:
+      monitor: 1
+      keyboard: 1
+      mouse: 1
+    optional:
+      mug:
+        p: 0.6
+        max_count: 1
+      notebook:
+        p: 0.45
+        max_count: 1
+      pen:
+        p: 0.4
+        max_count: 2
+      phone:
+        p: 0.4
+        max_count: 1
+      lamp:
+        p: 0.3
+        max_count: 1
+      book:
+        p: 0.3
+        max_count: 2
+      laptop:
+        p: 0.15
+        max_count: 1
+    companions: {}
+    stacking: {}
+    max_objects: 9
+    prompt:
+      adjectives:
+      - a tidy
+      - an organised
+      - a minimalist
+      - a well-arranged
+      - a clean
+      setting: office desk
+      view: top-down
+      functional_layout: right-handed layout
+    rules:
+    - kind: behind
+      object: monitor
+      anchor: keyboard
+    - kind: side
+      object: mouse
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: mug
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: pen
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: notebook
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: phone
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: lamp
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: book
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: laptop
+      anchor: keyboard
+      side: non_dominant
+    kl_pairs:
+    - - keyboard
+      - mouse
+    - - keyboard
+      - mug
+    - - monitor
+      - keyboard
+    name: office_vanilla
+    handedness: right
+    sizes:
+      train: 165
+      val: 20
+      test: 30
+      oversample: 1.25
+  office_lefthanded:
+    scenario: office
+    workspace:
+      width: 1.4
+      height: 0.8
+    vocabulary:
+      monitor:
+        width:
+        - 0.5
+        - 0.6
+        height:
+        - 0.18
+        - 0.24
+      keyboard:
+        width:
+        - 0.4
+        - 0.45
+        height:
+        - 0.13
+        - 0.16
+      mouse:
+        width:
+        - 0.06
+        - 0.07
+        height:
+        - 0.1
+        - 0.12
+      laptop:
+        width:
+        - 0.3
+        - 0.35
+        height:
+        - 0.21
+        - 0.24
+      mug:
+        width:
+        - 0.1
+        - 0.12
+        height:
+        - 0.08
+        - 0.095
+      notebook:
+        width:
+        - 0.15
+        - 0.21
+        height:
+        - 0.21
+        - 0.28
+      pen:
+        width:
+        - 0.012
+        - 0.016
+        height:
+        - 0.13
+        - 0.15
+      phone:
+        width:
+        - 0.07
+        - 0.08
+        height:
+        - 0.14
+        - 0.16
+      lamp:
+        width:
+        - 0.15
+        - 0.19
+        height:
+        - 0.15
+        - 0.19
+      book:
+        width:
+        - 0.15
+        - 0.19
+        height:
+        - 0.22
+        - 0.26
+    required:
+      monitor: 1
+      keyboard: 1
+      mouse: 1
+    optional:
+      mug:
+        p: 0.6
+        max_count: 1
+      notebook:
+        p: 0.45
+        max_count: 1
+      pen:
+        p: 0.4
+        max_count: 2
+      phone:
+        p: 0.4
+        max_count: 1
+      lamp:
+        p: 0.3
+        max_count: 1
+      book:
+        p: 0.3
+        max_count: 2
+      laptop:
+        p: 0.15
+        max_count: 1
+    companions: {}
+    stacking: {}
+    max_objects: 9
+    prompt:
+      adjectives:
+      - a tidy
+      - an organised
+      - a minimalist
+      - a well-arranged
+      - a clean
+      setting: office desk
+      view: top-down
+      functional_layout: left-handed layout
+    rules:
+    - kind: behind
+      object: monitor
+      anchor: keyboard
+    - kind: side
+      object: mouse
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: mug
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: pen
+      anchor: keyboard
+      side: dominant
+    - kind: side
+      object: notebook
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: phone
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: lamp
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: book
+      anchor: keyboard
+      side: non_dominant
+    - kind: side
+      object: laptop
+      anchor: keyboard
+      side: non_dominant
+    kl_pairs:
+    - - keyboard
+      - mouse
+    - - keyboard
+      - mug
+    - - monitor
+      - keyboard
+    name: office_lefthanded
+    handedness: left
+    sizes:
+      train: 161
+      val: 20
+      test: 30
+      oversample: 1.25
+vlm:
+  name: procedural
+  pixels_per_metre: 400
+  errors:
+    missing_object: 0.08
+    duplicate_object: 0.1
+    unexpected_object: 0.15
+    ignore_handedness: 0.8
+    sloppy: 0.35
+    jitter: 0.02
+detector:
+  name: pixels
+  min_area_px: 12
+  min_confidence: 0.3
+llm:
+  name: rules
+  max_reasks: 2
+  cache: replay_or_call
+model:
+  name: graph_score
+  hidden: 128
+  category_embedding: 16
+  time_embedding: 64
+  sigma_min: 0.01
+  sigma_max: 50.0
+  eps: 0.001
+train:
+  lr: 0.0002
+  batch_size: 16
+  epochs: 200
+  warmup_steps: 200
+  grad_clip: 1.0
+  ema_decay: 0.999
+  val_every: 1
+  max_minutes: 3.0
+sampler:
+  name: heun
+  steps: 18
+  rho: 7.0
+eval:
+  num_samples: 10
+  kl:
+    grid_size: 64
+    bandwidth: scott
+    floor: 1.0e-06
+  dallebot:
+    max_attempts: 10
+  gallery_scenes: 4
+sim:
+  time_step: 0.004166666666666667
+  solver_iterations: 150
+  table_height: 0.62
+  success_tolerance: 0.02
+  num_scenes: 10
+  max_steps_per_action: 2400
+profile: {}
+domain_names:
+- dinner_vanilla
+- dinner_lefthanded
+- office_vanilla
+- office_lefthanded
+variants:
+- full
+- no_llm
+- no_vlm
+seed: 0
+tracking:
+  uri: mlflow.db
+  artifacts: mlartifacts

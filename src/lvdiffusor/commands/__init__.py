@@ -1,0 +1,1 @@
+"""Sub-commands of `lvd`, one module each (see lvdiffusor.cli)."""

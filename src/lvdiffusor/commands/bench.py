@@ -1,0 +1,30 @@
+"""`lvd bench TARGET [options]`: prints speed figures measured on this machine, in one run.
+
+Targets: images (imagine + detect images/s), diffusion (training scenes/s, solver layouts/s,
+NFE, fraction of matmul peak), sim (episodes per minute). Each target is a module with
+main(argv) -> exit code, imported only when chosen; `lvd bench TARGET --help` lists its options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+NAME = "bench"
+HELP = "benchmarks: images, diffusion, sim"
+
+TARGETS = {
+    "images": ("lvdiffusor.detect.bench", "imagine + detect throughput (images/s)"),
+    "diffusion": ("lvdiffusor.diffusion.bench", "training, solver and forward-pass throughput"),
+    "sim": ("lvdiffusor.sim.bench", "pybullet rearrangement episodes per minute"),
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
+    p.add_argument("options", nargs=argparse.REMAINDER, help="passed to the target")
+
+
+def run(args: argparse.Namespace) -> int:
+    module = importlib.import_module(TARGETS[args.target][0])
+    return int(module.main(list(args.options)) or 0)

@@ -1,0 +1,75 @@
+"""Reading `params.yaml` (what stages see) and composing `conf/` into it (what Hydra sees)."""
+
+from __future__ import annotations
+
+from lvdiffusor.errors import LvdError
+
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+
+class ConfigError(LvdError, ValueError):
+    """params.yaml is missing, unreadable or holds an invalid value."""
+
+
+def repo_root(start: Path | None = None) -> Path:
+    """Returns the project root: $LVD_ROOT, else the nearest folder above holding dvc.yaml."""
+    env = os.environ.get("LVD_ROOT")
+    if env:
+        return Path(env).resolve()
+    here = (start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        if (folder / "dvc.yaml").exists() or (folder / "conf" / "config.yaml").exists():
+            return folder
+    return here
+
+
+def load_params(path: str | Path | None = None) -> DictConfig:
+    """Returns params.yaml as a DictConfig, with one clear error when it is unusable."""
+    path = Path(path) if path else repo_root() / "params.yaml"
+    if not path.exists():
+        raise ConfigError(f"{path}: not found; compose it with `lvd params --write`")
+    try:
+        cfg = OmegaConf.load(path)
+    except Exception as err:  # yaml errors come in many classes
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(cfg, DictConfig):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return cfg
+
+
+def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None) -> DictConfig:
+    """Returns conf/config.yaml composed by Hydra with the given overrides."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    config_dir = Path(config_dir) if config_dir else repo_root() / "conf"
+    with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base=None):
+        return hydra_compose(config_name="config", overrides=list(overrides))
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    header = "# Generated from conf/ by `lvd params --write`; edit conf/, not this file.\n"
+    return header + OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def to_dict(cfg: Any) -> Any:
+    """Returns plain Python containers for a DictConfig (or passes other values through)."""
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    """Returns {'a.b.c': value} for nested mappings (for MLflow params)."""
+    d = to_dict(d)
+    out: dict[str, Any] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+    else:
+        out[prefix[:-1]] = d
+    return out

@@ -1,0 +1,186 @@
+"""The parquet data contract (DESIGN.md section 4): long format, one row per object.
+
+Every table is written with an explicit pyarrow schema, atomically, and read back with a check
+that names the file and the column when the schema does not match. Nothing is coerced.
+"""
+
+from __future__ import annotations
+
+from lvdiffusor.errors import LvdError
+
+import math
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from lvdiffusor.io import atomic_path
+from lvdiffusor.scene import Scene, SceneObject
+
+# The columns every layout table has, in this order.
+LAYOUT_SCHEMA: dict[str, pa.DataType] = {
+    "scene_id": pa.string(),
+    "domain": pa.string(),
+    "split": pa.string(),
+    "object_index": pa.int16(),
+    "category": pa.string(),
+    "width": pa.float32(),
+    "height": pa.float32(),
+    "x": pa.float32(),
+    "y": pa.float32(),
+}
+
+# One row per prompt: the scene it seeds and the objects it asks for.
+PROMPTS_SCHEMA: dict[str, pa.DataType] = {
+    "scene_id": pa.string(),
+    "domain": pa.string(),
+    "split": pa.string(),
+    "seed": pa.int64(),
+    "prompt": pa.string(),
+    "requested": pa.string(),  # JSON object {category: count}, in prompt order
+}
+
+SPLITS = ("train", "val", "test")
+
+
+class SchemaError(LvdError, ValueError):
+    """A table does not match the schema it must have."""
+
+
+def layout_schema(extra: Mapping[str, pa.DataType] | None = None) -> dict[str, pa.DataType]:
+    """Returns LAYOUT_SCHEMA followed by the table's provenance columns."""
+    schema = dict(LAYOUT_SCHEMA)
+    for name, typ in (extra or {}).items():
+        if name in schema:
+            raise ValueError(f"column {name!r} is already part of the layout schema")
+        schema[name] = typ
+    return schema
+
+
+def write_table(df: pd.DataFrame, path: str | Path, schema: Mapping[str, pa.DataType]) -> None:
+    """Writes `df` to parquet at `path` with exactly `schema`, atomically."""
+    missing = [c for c in schema if c not in df.columns]
+    if missing:
+        raise SchemaError(f"{path}: missing column {missing[0]!r}")
+    arrays = []
+    for name, typ in schema.items():
+        try:
+            arrays.append(pa.array(df[name].tolist(), type=typ))
+        except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError, ValueError) as err:
+            raise SchemaError(f"{path}: column {name!r} cannot be written as {typ}: {err}") from None
+    table = pa.Table.from_arrays(arrays, schema=pa.schema(list(schema.items())))
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+
+
+def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFrame:
+    """Returns the parquet table at `path` after checking it holds `schema` exactly.
+
+    Extra columns are kept; a missing column or one of another type raises SchemaError naming
+    the file and the column.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise SchemaError(f"{path}: not found")
+    try:
+        actual = pq.read_schema(path)
+    except (pa.ArrowInvalid, OSError) as err:
+        raise SchemaError(f"{path}: not a readable parquet file: {err}") from None
+    for name, typ in schema.items():
+        idx = actual.get_field_index(name)
+        if idx < 0:
+            raise SchemaError(f"{path}: missing column {name!r}")
+        if not _same_type(actual.field(idx).type, typ):
+            raise SchemaError(
+                f"{path}: column {name!r} has type {actual.field(idx).type}, expected {typ}"
+            )
+    return pq.read_table(path).to_pandas()
+
+
+def _same_type(actual: pa.DataType, expected: pa.DataType) -> bool:
+    # string and large_string are one logical type (pandas 3 writes the latter by default).
+    if pa.types.is_string(expected) or pa.types.is_large_string(expected):
+        return pa.types.is_string(actual) or pa.types.is_large_string(actual)
+    return actual.equals(expected)
+
+
+def scenes_to_frame(
+    scenes: Iterable[Scene],
+    domain: str,
+    split: str | Mapping[str, str],
+    columns: Sequence[str] = (),
+) -> pd.DataFrame:
+    """Returns the long-format frame of `scenes`.
+
+    `split` is one split for all, or {scene_id: split}. Each name in `columns` is taken from
+    the scene's `meta` and repeated on every row of that scene.
+    """
+    rows = []
+    for scene in scenes:
+        s = split if isinstance(split, str) else split[scene.id]
+        for i, o in enumerate(scene.objects):
+            row = {
+                "scene_id": scene.id,
+                "domain": domain,
+                "split": s,
+                "object_index": i,
+                "category": o.category,
+                "width": o.width,
+                "height": o.height,
+                "x": o.x,
+                "y": o.y,
+            }
+            for c in columns:
+                if c == "confidence":
+                    row[c] = o.confidence
+                else:
+                    row[c] = scene.meta.get(c)
+            rows.append(row)
+    cols = list(LAYOUT_SCHEMA) + list(columns)
+    return pd.DataFrame(rows, columns=cols)
+
+
+def frame_to_scenes(df: pd.DataFrame, meta_columns: Sequence[str] = ()) -> list[Scene]:
+    """Returns the scenes of a long-format frame, in first-appearance order of scene_id."""
+    scenes = []
+    if df.empty:
+        return scenes
+    order = pd.unique(df["scene_id"])
+    has_conf = "confidence" in df.columns
+    for scene_id, group in df.groupby("scene_id", sort=False):
+        group = group.sort_values("object_index", kind="stable")
+        objs = [
+            SceneObject(
+                category=str(r.category),
+                width=float(r.width),
+                height=float(r.height),
+                x=float(r.x),
+                y=float(r.y),
+                confidence=float(r.confidence) if has_conf else 1.0,
+            )
+            for r in group.itertuples(index=False)
+        ]
+        first = group.iloc[0]
+        meta = {"split": first["split"], "domain": first["domain"]}
+        for c in meta_columns:
+            meta[c] = first[c]
+        scenes.append(Scene(str(scene_id), objs, meta))
+    index = {sid: i for i, sid in enumerate(order)}
+    scenes.sort(key=lambda s: index[s.id])
+    return scenes
+
+
+def check_finite(df: pd.DataFrame, path: str | Path, columns: Sequence[str] = ("width", "height", "x", "y")) -> None:
+    """Raises SchemaError naming the scene and column of the first NaN or infinite value."""
+    for c in columns:
+        bad = ~np.isfinite(df[c].to_numpy(dtype=np.float64))
+        if bad.any():
+            row = df[bad].iloc[0]
+            raise SchemaError(f"{path}: scene {row['scene_id']}: column {c!r} is not finite")
+
+
+def is_nan(v: float) -> bool:
+    return isinstance(v, float) and math.isnan(v)

@@ -1,0 +1,166 @@
+"""Domains: a scenario (dinner table, office desk) set up for a user's handedness.
+
+A domain is read from its block of `params.yaml` (`domains.<name>`, composed from
+`conf/domain/<name>.yaml`) and validated here, so a bad value is named once, at the edge.
+"""
+
+from __future__ import annotations
+
+from lvdiffusor.errors import LvdError
+
+from typing import Literal, Mapping
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from lvdiffusor.scene import Workspace
+
+DOMAIN_NAMES = ("dinner_vanilla", "dinner_lefthanded", "office_vanilla", "office_lefthanded")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CategorySpec(_Strict):
+    width: tuple[float, float]
+    height: tuple[float, float]
+    container: bool = False
+
+    @model_validator(mode="after")
+    def _ranges(self) -> "CategorySpec":
+        for name in ("width", "height"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi:
+                raise ValueError(f"{name} range must satisfy 0 < min <= max, got {lo}, {hi}")
+        return self
+
+
+class OptionalSpec(_Strict):
+    p: float = Field(ge=0.0, le=1.0)
+    max_count: int = Field(default=1, ge=1)
+
+
+class PromptWords(_Strict):
+    adjectives: list[str]
+    setting: str
+    view: str
+    functional_layout: str
+
+
+class Rule(_Strict):
+    """A functional relation of `object` to `anchor`.
+
+    side: the object lies to the `side` of the anchor (dominant = the user's writing hand);
+    behind: +y of the anchor (far side); in_front: -y; stacked: its centre inside the anchor's box.
+    """
+
+    kind: Literal["side", "behind", "in_front", "stacked"]
+    object: str
+    anchor: str
+    side: Literal["dominant", "non_dominant"] | None = None
+
+    @model_validator(mode="after")
+    def _side(self) -> "Rule":
+        if (self.kind == "side") != (self.side is not None):
+            raise ValueError("`side` is required for kind=side and only for it")
+        return self
+
+    def label(self) -> str:
+        what = f"{self.side}_of" if self.kind == "side" else self.kind
+        return f"{self.object}_{what}_{self.anchor}"
+
+
+class Sizes(_Strict):
+    train: int = Field(ge=1)
+    val: int = Field(ge=1)
+    test: int = Field(ge=1)
+    oversample: float = Field(default=1.25, ge=1.0)
+
+
+class WorkspaceSpec(_Strict):
+    width: float = Field(gt=0)
+    height: float = Field(gt=0)
+
+
+class Domain(_Strict):
+    name: str
+    scenario: Literal["dinner", "office"]
+    handedness: Literal["right", "left"]
+    workspace: WorkspaceSpec
+    vocabulary: dict[str, CategorySpec]
+    required: dict[str, int]
+    optional: dict[str, OptionalSpec]
+    companions: dict[str, str] = {}
+    stacking: dict[str, str] = {}
+    max_objects: int = Field(ge=1)
+    prompt: PromptWords
+    rules: list[Rule]
+    kl_pairs: list[tuple[str, str]]
+    sizes: Sizes
+
+    @model_validator(mode="after")
+    def _names_in_vocabulary(self) -> "Domain":
+        vocab = set(self.vocabulary)
+        used = {
+            "required": list(self.required),
+            "optional": list(self.optional),
+            "companions": list(self.companions) + list(self.companions.values()),
+            "stacking": list(self.stacking) + list(self.stacking.values()),
+            "rules": [c for r in self.rules for c in (r.object, r.anchor)],
+            "kl_pairs": [c for p in self.kl_pairs for c in p],
+        }
+        for field_name, cats in used.items():
+            unknown = sorted(set(cats) - vocab)
+            if unknown:
+                raise ValueError(f"{field_name} names categories outside the vocabulary: {unknown}")
+        return self
+
+    # The index of a category is its position in the vocabulary: the model's embedding row.
+    @property
+    def categories(self) -> list[str]:
+        return list(self.vocabulary)
+
+    def category_index(self, category: str) -> int:
+        try:
+            return self.categories.index(category)
+        except ValueError:
+            raise KeyError(f"category {category!r} is not in the vocabulary of {self.name}") from None
+
+    @property
+    def ws(self) -> Workspace:
+        return Workspace(self.workspace.width, self.workspace.height)
+
+    @property
+    def containers(self) -> list[str]:
+        return [c for c, spec in self.vocabulary.items() if spec.container]
+
+    @property
+    def dominant(self) -> Literal["left", "right"]:
+        return self.handedness
+
+    def resolve_side(self, side: str) -> Literal["left", "right"]:
+        """Returns the table side ('left'/'right') of 'dominant'/'non_dominant' for this user."""
+        other = "left" if self.handedness == "right" else "right"
+        return self.handedness if side == "dominant" else other  # type: ignore[return-value]
+
+
+class DomainError(LvdError, ValueError):
+    """A domain block of params.yaml is missing or invalid."""
+
+
+def load_domain(params: Mapping, name: str) -> Domain:
+    """Returns the validated Domain `name` from composed params (a dict or DictConfig)."""
+    domains = params.get("domains") or {}
+    if name not in domains:
+        raise DomainError(f"unknown domain {name!r}; params.yaml has: {sorted(domains)}")
+    block = domains[name]
+    if hasattr(block, "_metadata"):  # an OmegaConf node
+        from omegaconf import OmegaConf
+
+        block = OmegaConf.to_container(block, resolve=True)
+    try:
+        return Domain.model_validate(block)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise DomainError(f"params.yaml domains.{name}.{loc}: {first['msg']}") from None

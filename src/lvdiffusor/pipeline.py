@@ -1,0 +1,121 @@
+"""What every stage entry point shares: its command line, params and one-line errors.
+
+A stage script is `def <stage>(...)` doing the work through the library, and a `main()` that
+calls `stage_main`. Paths are fixed by dvc.yaml and derived here, in one place.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from omegaconf import DictConfig
+
+from lvdiffusor.config import load_params, repo_root
+from lvdiffusor.domains import Domain, load_domain
+from lvdiffusor.errors import LvdError
+
+
+@dataclass(frozen=True)
+class Paths:
+    """The files of one domain, as dvc.yaml names them."""
+
+    root: Path
+    domain: str
+
+    @property
+    def data(self) -> Path:
+        return self.root / "data" / self.domain
+
+    @property
+    def prompts(self) -> Path:
+        return self.data / "prompts.parquet"
+
+    @property
+    def images(self) -> Path:
+        return self.data / "images"
+
+    @property
+    def vlm_truth(self) -> Path:
+        return self.data / "vlm_truth.parquet"
+
+    @property
+    def detections(self) -> Path:
+        return self.data / "detections.parquet"
+
+    @property
+    def refined(self) -> Path:
+        return self.data / "refined.parquet"
+
+    @property
+    def rejections(self) -> Path:
+        return self.data / "rejections.parquet"
+
+    @property
+    def transcripts(self) -> Path:
+        return self.data / "transcripts.jsonl"
+
+    @property
+    def text_only(self) -> Path:
+        return self.data / "text_only.parquet"
+
+    @property
+    def text_only_transcripts(self) -> Path:
+        return self.data / "transcripts_text_only.jsonl"
+
+    @property
+    def llm_cache(self) -> Path:
+        return self.root / "llm_cache" / self.domain
+
+    @property
+    def dataset_dir(self) -> Path:
+        return self.data / "dataset"
+
+    def dataset(self, variant: str) -> Path:
+        return self.dataset_dir / f"{variant}.parquet"
+
+    def model(self, variant: str = "full") -> Path:
+        return self.root / "models" / self.domain / f"{variant}.pt"
+
+    @property
+    def reports(self) -> Path:
+        return self.root / "reports" / self.domain
+
+
+@dataclass(frozen=True)
+class StageContext:
+    params: DictConfig
+    domain: Domain | None
+    paths: Paths | None
+    args: argparse.Namespace
+
+
+def stage_main(
+    name: str,
+    body: Callable[[StageContext], None],
+    per_domain: bool = True,
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> None:
+    """Parses `--domain` (and extra arguments), loads params.yaml and runs `body`.
+
+    An LvdError ends the stage with one line on stderr and exit code 2.
+    """
+    parser = argparse.ArgumentParser(prog=f"stages/{name}.py")
+    if per_domain:
+        parser.add_argument("--domain", required=True)
+    parser.add_argument("--params", default=None, help="params file (default: params.yaml)")
+    if add_arguments:
+        add_arguments(parser)
+    args = parser.parse_args()
+    try:
+        params = load_params(args.params)
+        root = repo_root()
+        domain = load_domain(params, args.domain) if per_domain else None
+        paths = Paths(root, args.domain) if per_domain else None
+        body(StageContext(params, domain, paths, args))
+    except LvdError as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        sys.exit(2)

@@ -1,0 +1,55 @@
+"""Shared fixtures: the composed params (default and smoke) and the project root."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("DVC_NO_ANALYTICS", "1")
+# Library tests do not write to the MLflow store; the pipeline tests switch it on.
+os.environ.setdefault("LVD_TRACKING", "0")
+
+
+@pytest.fixture(scope="session")
+def root() -> Path:
+    return ROOT
+
+
+@pytest.fixture(scope="session")
+def params():
+    from lvdiffusor.config import load_params
+
+    return load_params(ROOT / "params.yaml")
+
+
+@pytest.fixture(scope="session")
+def smoke_params():
+    from lvdiffusor.config import compose
+
+    return compose(["profile=smoke"], config_dir=ROOT / "conf")
+
+
+@pytest.fixture(scope="session")
+def domains(params):
+    from lvdiffusor.domains import load_domain
+
+    return {name: load_domain(params, name) for name in params.domain_names}
+
+
+@pytest.fixture(scope="session")
+def dinner(domains):
+    return domains["dinner_vanilla"]
+
+
+@pytest.fixture(scope="session")
+def dinner_left(domains):
+    return domains["dinner_lefthanded"]
+
+
+@pytest.fixture(scope="session")
+def office(domains):
+    return domains["office_vanilla"]

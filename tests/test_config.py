@@ -1,0 +1,61 @@
+"""params.yaml is conf/ composed; domains validate; the smoke profile shrinks every size."""
+
+from __future__ import annotations
+
+import pytest
+
+from lvdiffusor.config import compose, load_params, to_dict
+from lvdiffusor.domains import DOMAIN_NAMES, DomainError, load_domain
+
+
+def test_params_yaml_is_not_stale(root):
+    committed = to_dict(load_params(root / "params.yaml"))
+    composed = to_dict(compose(config_dir=root / "conf"))
+    assert committed == composed, "params.yaml is stale: run `lvd params --write`"
+
+
+def test_four_domains_with_paper_sizes(params, domains):
+    assert tuple(params.domain_names) == DOMAIN_NAMES
+    sizes = {n: d.sizes.train for n, d in domains.items()}
+    assert sizes == {
+        "dinner_vanilla": 969,
+        "dinner_lefthanded": 132,
+        "office_vanilla": 165,
+        "office_lefthanded": 161,
+    }
+    assert all(d.sizes.test == 30 for d in domains.values())
+
+
+def test_workspaces_and_vocabularies(domains):
+    dinner = {"plate", "bowl", "fork", "knife", "spoon", "cup", "glass", "napkin", "saucer"}
+    office = {"monitor", "keyboard", "mouse", "laptop", "mug", "notebook", "pen", "phone", "lamp", "book"}
+    for name, d in domains.items():
+        if d.scenario == "dinner":
+            assert (d.workspace.width, d.workspace.height) == (0.9, 0.6)
+            assert dinner <= set(d.categories)
+        else:
+            assert (d.workspace.width, d.workspace.height) == (1.4, 0.8)
+            assert office <= set(d.categories)
+        assert d.handedness == ("left" if "lefthanded" in name else "right")
+
+
+def test_smoke_profile_shrinks_sizes(smoke_params, params):
+    for name in params.domain_names:
+        small = smoke_params.domains[name].sizes
+        full = params.domains[name].sizes
+        assert small.train < full.train and small.test < full.test
+    assert smoke_params.train.epochs < params.train.epochs
+
+
+def test_invalid_domain_value_is_named(params):
+    bad = to_dict(params)
+    bad["domains"]["office_vanilla"]["vocabulary"]["mouse"]["width"] = [0.1, 0.05]
+    with pytest.raises(DomainError, match=r"domains\.office_vanilla\.vocabulary\.mouse"):
+        load_domain(bad, "office_vanilla")
+
+
+def test_rule_outside_vocabulary_is_rejected(params):
+    bad = to_dict(params)
+    bad["domains"]["dinner_vanilla"]["rules"].append({"kind": "behind", "object": "teapot", "anchor": "plate"})
+    with pytest.raises(DomainError, match="teapot"):
+        load_domain(bad, "dinner_vanilla")
