@@ -1,0 +1,60 @@
+"""A temporary copy of the project as its own git + DVC repository, for pipeline tests."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def env_for(repo: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(
+        PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}",
+        LVD_ROOT=str(repo),
+        LVD_TRACKING="1",
+        MLFLOW_DISABLE_TELEMETRY="true",
+        DVC_NO_ANALYTICS="1",
+        GIT_AUTHOR_NAME="lvd-test",
+        GIT_AUTHOR_EMAIL="lvd-test@localhost",
+        GIT_COMMITTER_NAME="lvd-test",
+        GIT_COMMITTER_EMAIL="lvd-test@localhost",
+    )
+    env.pop("MLFLOW_TRACKING_URI", None)
+    env.pop("DVC_EXP_NAME", None)
+    return env
+
+
+def run(cmd: list[str] | str, repo: Path, timeout: float = 900, check: bool = True) -> subprocess.CompletedProcess:
+    """Runs a command in `repo`; on failure raises with its output."""
+    proc = subprocess.run(
+        cmd, cwd=repo, env=env_for(repo), capture_output=True, text=True, timeout=timeout, shell=isinstance(cmd, str)
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{cmd} failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return proc
+
+
+def make_repo(dest: Path, overrides: list[str] = ["profile=smoke"]) -> Path:
+    """Copies the project's tracked and unignored files into `dest`, composes params with
+    `overrides`, and commits it all as a fresh git repository."""
+    files = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    for rel in files:
+        src = ROOT / rel
+        if not src.is_file():
+            continue
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, target)
+    run(["git", "init", "-q"], dest)
+    run([str(BIN / "lvd"), "params", "--write", *overrides], dest)
+    run(["git", "add", "-A"], dest)
+    run(["git", "commit", "-qm", "smoke copy"], dest)
+    return dest

@@ -1,0 +1,74 @@
+"""MLflow tracking: an absolute SQLite store, one experiment per domain, tags, no secrets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lvdiffusor import tracking
+
+
+def test_uri_is_absolute_and_resolves_queued_experiments(tmp_path):
+    uri = tracking.tracking_uri({"tracking": {"uri": "mlflow.db"}}, root=tmp_path)
+    assert uri == f"sqlite:///{(tmp_path / 'mlflow.db').resolve()}"
+    queued = tmp_path / ".dvc" / "tmp" / "exps" / "run" / "abc123"
+    queued.mkdir(parents=True)
+    assert tracking.tracking_uri({}, root=queued) == uri
+
+
+def test_secrets_are_not_logged():
+    flat = tracking._public_params({"llm": {"api_key": "sk-123", "api_key_env": "OPENAI_API_KEY", "model": "m"}})
+    assert "llm.api_key" not in flat
+    assert flat["llm.api_key_env"] == "OPENAI_API_KEY"
+    assert flat["llm.model"] == "m"
+
+
+def test_retry_gives_up_on_other_errors():
+    calls = []
+
+    def fails():
+        calls.append(1)
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        tracking._retry(fails)
+    assert len(calls) == 1
+
+
+def test_retry_survives_locked_database():
+    calls = []
+
+    def flaky():
+        calls.append(1)
+        if len(calls) < 3:
+            raise RuntimeError("sqlite3.OperationalError: database is locked")
+        return "ok"
+
+    assert tracking._retry(flaky) == "ok"
+    assert len(calls) == 3
+
+
+def test_stage_run_logs_to_sqlite(tmp_path, monkeypatch):
+    mlflow = pytest.importorskip("mlflow")
+    monkeypatch.setenv("LVD_TRACKING", "1")
+    monkeypatch.setenv("LVD_ROOT", str(tmp_path))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.setenv("DVC_EXP_NAME", "exp-1")
+    params = {"tracking": {"uri": "mlflow.db", "artifacts": "mlartifacts"}, "train": {"lr": 2e-4}}
+    art = tmp_path / "fig.txt"
+    art.write_text("x")
+    with tracking.stage_run("train", "dinner_vanilla", params) as run:
+        run.log_metrics({"loss": 0.5, "nested": {"acc": 1}}, step=0)
+        run.log_artifact(art)
+    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("lvdiffusor-dinner_vanilla")
+    runs = client.search_runs([exp.experiment_id])
+    assert len(runs) == 1
+    r = runs[0]
+    assert r.info.run_name == "train-exp-1"
+    assert r.data.tags["stage"] == "train" and r.data.tags["dvc_exp_name"] == "exp-1"
+    assert r.data.params["train.lr"] == "0.0002"
+    assert r.data.metrics == {"loss": 0.5, "nested.acc": 1.0}
+    assert [a.path for a in client.list_artifacts(r.info.run_id)] == ["fig.txt"]
+    assert Path(tmp_path / "mlflow.db").exists()
