@@ -45,10 +45,16 @@ def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None)
     """Returns conf/config.yaml composed by Hydra with the given overrides."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
     config_dir = Path(config_dir) if config_dir else repo_root() / "conf"
-    with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base=None):
-        return hydra_compose(config_name="config", overrides=list(overrides))
+    try:
+        with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base=None):
+            return hydra_compose(config_name="config", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ConfigError(f"{config_dir}: cannot compose with {list(overrides)}: {first}") from None
 
 
 def to_yaml(cfg: DictConfig) -> str:
