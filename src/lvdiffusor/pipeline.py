@@ -101,21 +101,49 @@ def stage_main(
 ) -> None:
     """Parses `--domain` (and extra arguments), loads params.yaml and runs `body`.
 
-    An LvdError ends the stage with one line on stderr and exit code 2.
+    Anything else on the command line is handed to Hydra, which composes conf/ with those
+    overrides instead of reading params.yaml: `python stages/train.py --domain D -m train.lr=1e-4,2e-4`
+    runs one job per value (Hydra multirun), each its own MLflow run. An LvdError ends the stage
+    with one line on stderr and exit code 2.
     """
-    parser = argparse.ArgumentParser(prog=f"stages/{name}.py")
+    parser = argparse.ArgumentParser(
+        prog=f"stages/{name}.py", epilog="Other arguments are Hydra overrides (e.g. -m train.lr=1e-4,2e-4)."
+    )
     if per_domain:
         parser.add_argument("--domain", required=True)
     parser.add_argument("--params", default=None, help="params file (default: params.yaml)")
     if add_arguments:
         add_arguments(parser)
-    args = parser.parse_args()
-    try:
-        params = load_params(args.params)
-        root = repo_root()
+    args, overrides = parser.parse_known_args()
+    root = repo_root()
+
+    def run_with(params: DictConfig) -> None:
         domain = load_domain(params, args.domain) if per_domain else None
         paths = Paths(root, args.domain) if per_domain else None
         body(StageContext(params, domain, paths, args))
+
+    try:
+        if overrides:
+            _run_hydra(name, root, overrides, run_with)
+        else:
+            run_with(load_params(args.params))
     except LvdError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
         sys.exit(2)
+
+
+def _run_hydra(name: str, root: Path, overrides: list[str], run_with: Callable[[DictConfig], None]) -> None:
+    """Runs `run_with` under Hydra's own entry point (single run or -m multirun)."""
+    import os
+
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    @hydra.main(config_path=str(root / "conf"), config_name="config", version_base=None)
+    def _job(cfg: DictConfig) -> None:
+        job = HydraConfig.get().job
+        os.environ["LVD_HYDRA_JOB"] = f"{job.num}:{job.override_dirname or 'default'}"
+        run_with(cfg)
+
+    sys.argv = [f"stages/{name}.py", *overrides]
+    _job()

@@ -170,7 +170,10 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
 
     exp_id = _retry(_experiment)
     dvc_exp = os.environ.get("DVC_EXP_NAME", "")
+    hydra_job = os.environ.get("LVD_HYDRA_JOB", "")
     run_name = f"{stage}-{dvc_exp}" if dvc_exp else stage
+    if hydra_job:
+        run_name += f"-job{hydra_job.split(':', 1)[0]}"
     active = _retry(lambda: mlflow.start_run(experiment_id=exp_id, run_name=run_name))
     run = Run(mlflow)
     status = "FAILED"
@@ -181,6 +184,7 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
                 "domain": domain or "",
                 "git_commit": git_commit(),
                 "dvc_exp_name": dvc_exp,
+                "hydra_job": hydra_job,
             }
         )
         run.log_params(logged if logged is not None else params)
