@@ -1,0 +1,109 @@
+"""Detection quality against what the renderer drew: precision and recall at an IoU
+threshold, and category accuracy over the matched pairs, overall and on the truth objects that
+overlap no other truth object (the detector's target is stated on those).
+
+Matching is category-agnostic and one-to-one: the assignment that maximises the summed IoU
+(scipy.optimize.linear_sum_assignment) over the pairs whose IoU reaches the threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from lvdiffusor.detect.nms import iou_matrix
+from lvdiffusor.scene import SceneObject, pairwise_overlap
+
+
+def boxes_of(objects: Sequence[SceneObject]) -> np.ndarray:
+    """Returns the (N, 4) array of (x0, y0, x1, y1) boxes in metres."""
+    return np.array([o.bounds() for o in objects], dtype=np.float64).reshape(-1, 4)
+
+
+def match(
+    truth: Sequence[SceneObject], detected: Sequence[SceneObject], iou_threshold: float = 0.5
+) -> list[tuple[int, int, float]]:
+    """Returns the matched (truth index, detection index, IoU) pairs, in truth order."""
+    if not truth or not detected:
+        return []
+    iou = iou_matrix(boxes_of(truth), boxes_of(detected))
+    eligible = np.where(iou >= iou_threshold, iou, 0.0)
+    rows, cols = linear_sum_assignment(eligible, maximize=True)
+    pairs = [(int(r), int(c), float(iou[r, c])) for r, c in zip(rows, cols) if iou[r, c] >= iou_threshold]
+    return sorted(pairs)
+
+
+def isolated(truth: Sequence[SceneObject], min_area: float = 1e-6) -> np.ndarray:
+    """Returns a boolean mask of the truth objects whose box overlaps no other truth box."""
+    if not truth:
+        return np.zeros(0, dtype=bool)
+    xy = np.array([[o.x, o.y] for o in truth], dtype=np.float64)
+    wh = np.array([[o.width, o.height] for o in truth], dtype=np.float64)
+    return ~(pairwise_overlap(xy, wh) > min_area).any(axis=1)
+
+
+@dataclass
+class DetectionCounts:
+    """Counts summed over scenes, from which every rate is derived."""
+
+    truth: int = 0
+    detected: int = 0
+    matched: int = 0
+    correct: int = 0
+    truth_isolated: int = 0
+    matched_isolated: int = 0
+    correct_isolated: int = 0
+
+    def add(self, other: "DetectionCounts") -> "DetectionCounts":
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+        return self
+
+    def summary(self) -> dict[str, float | int]:
+        """Returns the rates (NaN-free: a rate with no denominator is 0) and the counts."""
+
+        def rate(n: int, d: int) -> float:
+            return n / d if d else 0.0
+
+        return {
+            "precision": rate(self.matched, self.detected),
+            "recall": rate(self.matched, self.truth),
+            "category_accuracy": rate(self.correct, self.matched),
+            "recall_isolated": rate(self.matched_isolated, self.truth_isolated),
+            "category_accuracy_isolated": rate(self.correct_isolated, self.matched_isolated),
+            **{f.name: getattr(self, f.name) for f in fields(self)},
+        }
+
+
+def score_scene(
+    truth: Sequence[SceneObject], detected: Sequence[SceneObject], iou_threshold: float = 0.5
+) -> DetectionCounts:
+    """Returns the counts of one scene."""
+    alone = isolated(truth)
+    pairs = match(truth, detected, iou_threshold)
+    counts = DetectionCounts(truth=len(truth), detected=len(detected), truth_isolated=int(alone.sum()))
+    for t, d, _ in pairs:
+        right = truth[t].category == detected[d].category
+        counts.matched += 1
+        counts.correct += int(right)
+        if alone[t]:
+            counts.matched_isolated += 1
+            counts.correct_isolated += int(right)
+    return counts
+
+
+def score_scenes(
+    truths: Sequence[Sequence[SceneObject]],
+    detections: Sequence[Sequence[SceneObject]],
+    iou_threshold: float = 0.5,
+) -> DetectionCounts:
+    """Returns the counts summed over scenes given as parallel lists."""
+    if len(truths) != len(detections):
+        raise ValueError(f"{len(truths)} truth scenes but {len(detections)} detected scenes")
+    total = DetectionCounts()
+    for t, d in zip(truths, detections):
+        total.add(score_scene(t, d, iou_threshold))
+    return total

@@ -1,0 +1,28 @@
+"""How well a box's size fits each category's size range in the domain vocabulary."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lvdiffusor.domains import Domain
+
+
+def size_ranges(domain: Domain) -> np.ndarray:
+    """Returns the (C, 2, 2) array [category, (width, height), (min, max)] in metres."""
+    return np.array(
+        [[spec.width, spec.height] for spec in domain.vocabulary.values()], dtype=np.float64
+    )
+
+
+def size_misfit(sizes: np.ndarray, domain: Domain) -> np.ndarray:
+    """Returns the (N, C) misfit of N (width, height) boxes against each category's range.
+
+    The misfit is the log-ratio by which the width and the height fall outside the range
+    (0 inside it), summed over the two axes: a box twice too wide scores log 2.
+    """
+    sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 1, 2)
+    ranges = size_ranges(domain)[None]  # (1, C, 2, 2)
+    lo, hi = np.log(ranges[..., 0]), np.log(ranges[..., 1])
+    log_size = np.log(np.clip(sizes, 1e-6, None))
+    outside = np.clip(lo - log_size, 0, None) + np.clip(log_size - hi, 0, None)
+    return outside.sum(axis=-1)
