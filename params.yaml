@@ -698,11 +698,15 @@ sampler:
 eval:
   num_samples: 10
   kl:
-    grid_size: 64
+    grid_size: 128
     bandwidth: scott
+    min_std: 0.005
     floor: 1.0e-06
   dallebot:
     max_attempts: 10
+  rand_no_coll:
+    max_tries: 200
+    max_restarts: 100
   gallery_scenes: 4
 sim:
   time_step: 0.004166666666666667

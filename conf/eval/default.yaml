@@ -1,8 +1,17 @@
-num_samples: 10          # K goals per test configuration
+# Evaluation (issue 5): the paper's Experiments section on the test split of every domain.
+num_samples: 10          # K goals per test configuration (coverage score is the min over K)
 kl:
-  grid_size: 64          # evaluation grid per axis over the relative-position range
-  bandwidth: scott       # scipy gaussian_kde bw_method
-  floor: 1.0e-6          # added to both densities before normalising
+  # Marginal KL(test || generated) of the relative position of a category pair (paper, App. A).
+  # Both densities are scipy gaussian_kde fits evaluated on one grid of relative offsets that
+  # spans [-W, W] x [-H, H] for a W x H workspace (every possible offset; the same grid for
+  # every method), normalised to probabilities over the grid cells.
+  grid_size: 128         # grid points per axis
+  bandwidth: scott       # gaussian_kde bw_method: scott, silverman, or a number (the factor)
+  min_std: 0.005         # metres added in quadrature to each kernel std: keeps near-constant offsets a proper density
+  floor: 1.0e-06         # probability added to every grid cell of both distributions, then renormalised
 dallebot:
-  max_attempts: 10
-gallery_scenes: 4
+  max_attempts: 10       # images per goal before the attempt counts as failed (then a Rand-No-Coll goal is scored)
+rand_no_coll:
+  max_tries: 200         # draws per object before the layout restarts
+  max_restarts: 100      # layouts restarted before the scene is reported as unplaceable
+gallery_scenes: 4        # test scenes drawn per method in reports/D/figures/gallery.png

@@ -1,0 +1,202 @@
+"""The paper's arrangement metrics (Experiments, Appendix A) and the checks we add to them.
+
+- Coverage score: the minimal matching distance between a ground-truth layout and the K goals
+  generated for its configuration, min_k sum_objects ||p_gt - p_gen||^2 (metres squared).
+  Objects of one category may swap, so they are matched within the category by the Hungarian
+  algorithm before the distance is taken.
+- Marginal KL: a 2D Gaussian KDE of the relative position of one category to another (e.g.
+  Plate2Fork), KL(test || generated) evaluated on a grid of relative offsets.
+- Functional accuracy, collision rate, out-of-workspace rate: fractions of generated layouts,
+  through lvdiffusor.functional so that "functional" means one thing in the whole project.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.stats import gaussian_kde
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
+from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
+from lvdiffusor.scene import Scene
+
+
+class MetricError(LvdError, ValueError):
+    """Generated goals do not fit the test configuration they were generated for."""
+
+
+def matching_distance(gt: Scene, xy: np.ndarray) -> float:
+    """Returns sum ||p_gt - p_gen||^2 over objects, same-category objects matched optimally.
+
+    `xy` (N x 2) holds the generated centres in the order of `gt.objects`; within a category
+    the assignment that minimises the summed squared distance is used.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    if xy.shape != (len(gt), 2):
+        raise MetricError(f"scene {gt.id}: goals have shape {xy.shape}, expected ({len(gt)}, 2)")
+    truth = gt.positions()
+    total = 0.0
+    for category in dict.fromkeys(gt.categories):
+        idx = gt.of_category(category)
+        diff = truth[idx][:, None, :] - xy[idx][None, :, :]
+        cost = np.sum(diff**2, axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        total += float(cost[rows, cols].sum())
+    return total
+
+
+def coverage_score(gt: Scene, samples: np.ndarray) -> float:
+    """Returns CS_i = min over the K samples (K x N x 2) of the matching distance to `gt`."""
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.ndim != 3 or samples.shape[0] == 0:
+        raise MetricError(f"scene {gt.id}: expected K x {len(gt)} x 2 goals, got {samples.shape}")
+    return min(matching_distance(gt, s) for s in samples)
+
+
+def goal_scenes(gt: Scene, samples: np.ndarray) -> list[Scene]:
+    """Returns the K generated layouts of `samples` as scenes with the test objects' sizes."""
+    return [gt.with_positions(s) for s in np.asarray(samples, dtype=np.float64)]
+
+
+def functional_accuracy(layouts: Sequence[Scene], domain: Domain) -> float:
+    """Returns the fraction of layouts that keep every applicable functional rule."""
+    return _fraction(layouts, lambda s: is_functional(s, domain))
+
+
+def collision_rate(layouts: Sequence[Scene], domain: Domain) -> float:
+    """Returns the fraction of layouts with two overlapping boxes (stacking pairs allowed)."""
+    return _fraction(layouts, lambda s: has_collision(s, domain))
+
+
+def out_of_workspace_rate(layouts: Sequence[Scene], domain: Domain) -> float:
+    """Returns the fraction of layouts with a box that leaves the workspace."""
+    return _fraction(layouts, lambda s: out_of_workspace(s, domain))
+
+
+def _fraction(layouts: Sequence[Scene], test) -> float:
+    if not layouts:
+        raise MetricError("no layouts to score")
+    return sum(bool(test(s)) for s in layouts) / len(layouts)
+
+
+def pair_name(anchor: str, other: str) -> str:
+    """Returns the paper's name of a category pair, e.g. Plate2Fork."""
+    return f"{anchor.capitalize()}2{other.capitalize()}"
+
+
+def relative_positions(layouts: Iterable[Scene], anchor: str, other: str) -> np.ndarray:
+    """Returns the M x 2 offsets p_other - p_anchor over every layout holding both categories.
+
+    Every instance of `other` is taken relative to the first instance of `anchor`, the same
+    convention as lvdiffusor.functional.check_rules.
+    """
+    rows = []
+    for scene in layouts:
+        anchors = scene.of_category(anchor)
+        if not anchors:
+            continue
+        a = scene.objects[anchors[0]]
+        for i in scene.of_category(other):
+            if i != anchors[0]:
+                o = scene.objects[i]
+                rows.append((o.x - a.x, o.y - a.y))
+    return np.array(rows, dtype=np.float64).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class KLConfig:
+    """How the marginal KL is computed (params `eval.kl`, documented in conf/eval/default.yaml).
+
+    grid_size: points per axis of the grid of relative offsets, which spans
+    [-W, W] x [-H, H] for a W x H workspace (every possible offset), the same for every method.
+    bandwidth: scipy gaussian_kde bw_method ('scott', 'silverman' or a factor).
+    min_std: metres added in quadrature to each kernel's std, so that a set of offsets that is
+    (nearly) constant, as a rule-based layout can be, still has a proper density.
+    floor: probability added to every grid cell of both distributions before renormalising,
+    so that KL stays finite where the generated density vanishes.
+    """
+
+    grid_size: int = 128
+    bandwidth: str | float = "scott"
+    min_std: float = 0.005
+    floor: float = 1e-6
+
+    @classmethod
+    def from_params(cls, kl: dict) -> "KLConfig":
+        return cls(
+            grid_size=int(kl["grid_size"]),
+            bandwidth=kl["bandwidth"],
+            min_std=float(kl["min_std"]),
+            floor=float(kl["floor"]),
+        )
+
+
+class _RegularisedKDE(gaussian_kde):
+    """scipy's gaussian_kde whose kernel covariance gets min_std^2 * I added.
+
+    scipy factors the data covariance, which fails for offsets that lie on a line or a point;
+    with the added term the kernel is always a proper 2D Gaussian.
+    """
+
+    def __init__(self, dataset: np.ndarray, bw_method, min_std: float):
+        self._min_var = float(min_std) ** 2
+        super().__init__(dataset, bw_method=bw_method)
+
+    def _compute_covariance(self) -> None:
+        self.factor = self.covariance_factor()
+        data_cov = np.atleast_2d(np.cov(self.dataset, rowvar=True, bias=False, aweights=self.weights))
+        self.covariance = data_cov * self.factor**2 + self._min_var * np.eye(self.d)
+        self.cho_cov = np.linalg.cholesky(self.covariance).astype(np.float64)
+        self.log_det = 2 * np.log(np.diag(self.cho_cov * np.sqrt(2 * np.pi))).sum()
+
+
+def relative_grid(domain: Domain, grid_size: int) -> np.ndarray:
+    """Returns the 2 x G^2 grid of relative offsets spanning [-W, W] x [-H, H]."""
+    ws = domain.ws
+    gx = np.linspace(-ws.width, ws.width, grid_size)
+    gy = np.linspace(-ws.height, ws.height, grid_size)
+    xx, yy = np.meshgrid(gx, gy, indexing="xy")
+    return np.vstack([xx.ravel(), yy.ravel()])
+
+
+def kde_on_grid(offsets: np.ndarray, grid: np.ndarray, cfg: KLConfig) -> np.ndarray:
+    """Returns the KDE of `offsets` (M x 2) as probabilities over the grid cells (sums to 1)."""
+    if len(offsets) < 3:
+        raise MetricError(f"a 2D KDE needs at least 3 offsets, got {len(offsets)}")
+    kde = _RegularisedKDE(np.asarray(offsets, dtype=np.float64).T, cfg.bandwidth, cfg.min_std)
+    density = kde(grid)
+    p = density / density.sum()
+    p = p + cfg.floor
+    return p / p.sum()
+
+
+def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
+    """Returns sum_i p_i log(p_i / q_i) of two distributions over the same cells."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    mask = p > 0
+    return float(np.sum(p[mask] * np.log(p[mask] / q[mask])))
+
+
+def marginal_kl(test_offsets: np.ndarray, gen_offsets: np.ndarray, domain: Domain, cfg: KLConfig) -> float | None:
+    """Returns KL(test || generated) of two sets of relative offsets, or None when undefined.
+
+    None means one set has fewer than 3 offsets (the category pair is too rare to estimate a
+    2D density); the tables show it as n/a rather than a made-up number.
+    """
+    if len(test_offsets) < 3 or len(gen_offsets) < 3:
+        return None
+    grid = relative_grid(domain, cfg.grid_size)
+    return kl_divergence(kde_on_grid(test_offsets, grid, cfg), kde_on_grid(gen_offsets, grid, cfg))
+
+
+def summarise(values: Sequence[float]) -> dict[str, float]:
+    """Returns {'mean', 'std'} of a list (population std, as the paper's error bars)."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size == 0:
+        raise MetricError("no values to summarise")
+    return {"mean": float(arr.mean()), "std": float(arr.std())}

@@ -1,0 +1,194 @@
+"""The evaluation metrics on hand-made layouts whose answers are known exactly."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lvdiffusor.evaluation.metrics import (
+    KLConfig,
+    MetricError,
+    collision_rate,
+    coverage_score,
+    functional_accuracy,
+    kde_on_grid,
+    kl_divergence,
+    marginal_kl,
+    matching_distance,
+    out_of_workspace_rate,
+    pair_name,
+    relative_grid,
+    relative_positions,
+    summarise,
+)
+from lvdiffusor.scene import Scene, SceneObject
+
+PLATE = (0.26, 0.26)
+FORK = (0.03, 0.18)
+KNIFE = (0.02, 0.21)
+
+
+def obj(category, size, x, y):
+    return SceneObject(category, size[0], size[1], x, y)
+
+
+def setting(plate=(0.0, 0.0), fork=(-0.2, 0.0), knife=(0.2, 0.0), extra=()):
+    objs = [obj("plate", PLATE, *plate), obj("fork", FORK, *fork), obj("knife", KNIFE, *knife)]
+    return Scene("s", objs + list(extra))
+
+
+def two_forks():
+    return Scene("two-forks", [
+        obj("plate", PLATE, 0.0, 0.0),
+        obj("fork", FORK, -0.2, 0.0),
+        obj("fork", FORK, -0.3, 0.0),
+        obj("knife", KNIFE, 0.2, 0.0),
+    ])
+
+
+# ---------------------------------------------------------------- coverage score
+
+
+def test_same_category_swap_costs_nothing():
+    gt = two_forks()
+    swapped = gt.positions()[[0, 2, 1, 3]]
+    assert matching_distance(gt, swapped) == 0.0
+
+
+def test_different_categories_never_swap():
+    gt = setting()
+    # Fork and knife exchanged: 0.4 m each way, squared and summed.
+    xy = gt.positions()[[0, 2, 1]]
+    assert matching_distance(gt, xy) == pytest.approx(2 * 0.4**2, abs=1e-15)
+
+
+def test_coverage_is_the_minimum_over_samples():
+    gt = two_forks()
+    truth = gt.positions()
+    shifted = truth + np.array([0.05, 0.0])  # every object 5 cm right: 4 * 0.0025
+    knife_off = truth.copy()
+    knife_off[3] += (0.03, 0.04)  # a 3-4-5 triangle: 0.05^2
+    swapped_and_off = knife_off[[0, 2, 1, 3]]  # the swap must not add to the cost
+    samples = np.stack([shifted, swapped_and_off])
+    assert coverage_score(gt, samples) == pytest.approx(0.0025, abs=1e-15)
+    assert coverage_score(gt, shifted[None]) == pytest.approx(0.01, abs=1e-15)
+
+
+def test_coverage_rejects_goals_of_the_wrong_shape():
+    gt = setting()
+    with pytest.raises(MetricError, match="scene s"):
+        coverage_score(gt, np.zeros((2, 4, 2)))
+    with pytest.raises(MetricError, match="scene s"):
+        coverage_score(gt, np.zeros((0, 3, 2)))
+
+
+def test_summarise_gives_population_mean_and_std():
+    assert summarise([1.0, 3.0]) == {"mean": 2.0, "std": 1.0}
+
+
+# ---------------------------------------------------------------- marginal KL
+
+CFG = KLConfig(grid_size=96, bandwidth="scott", min_std=0.005, floor=1e-6)
+
+
+def cloud(centre=(-0.2, 0.0), spread=0.02):
+    """A 5 x 5 grid of offsets around `centre`: a deterministic, non-degenerate set."""
+    g = np.linspace(-spread, spread, 5)
+    xx, yy = np.meshgrid(g, g)
+    return np.column_stack([xx.ravel(), yy.ravel()]) + np.asarray(centre)
+
+
+def test_kl_of_discrete_distributions_is_exact():
+    p = np.array([0.5, 0.5])
+    q = np.array([0.25, 0.75])
+    assert kl_divergence(p, q) == pytest.approx(0.5 * math.log(2) + 0.5 * math.log(2 / 3), abs=1e-15)
+    assert kl_divergence(p, p) == 0.0
+
+
+def test_kl_of_identical_sets_is_zero(dinner):
+    offsets = cloud()
+    assert marginal_kl(offsets, offsets.copy(), dinner, CFG) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_kl_grows_with_the_shift(dinner):
+    test = cloud()
+    kls = [marginal_kl(test, test + (dx, 0.0), dinner, CFG) for dx in (0.005, 0.02, 0.05, 0.2)]
+    assert kls[0] > 0
+    assert kls == sorted(kls) and len(set(kls)) == 4
+    # About the origin the grid is symmetric, so a shift left and one right by as much are
+    # mirror images and equally far from the test set.
+    centred = cloud(centre=(0.0, 0.0))
+    left = marginal_kl(centred, centred - (0.05, 0.0), dinner, CFG)
+    right = marginal_kl(centred, centred + (0.05, 0.0), dinner, CFG)
+    assert left == pytest.approx(right, rel=1e-9)
+
+
+def test_kl_is_not_symmetric_in_spread(dinner):
+    # KL(test || wide) stays finite and smaller than KL(test || a tight set elsewhere).
+    test = cloud()
+    wide = cloud(spread=0.2)
+    far = cloud(centre=(0.2, 0.0))
+    assert 0 < marginal_kl(test, wide, dinner, CFG) < marginal_kl(test, far, dinner, CFG)
+
+
+def test_constant_offsets_still_have_a_density(dinner):
+    # A rule-based layout can put the fork exactly 0.2 m left of the plate every time.
+    constant = np.tile([-0.2, 0.0], (30, 1))
+    assert marginal_kl(constant, constant, dinner, CFG) == pytest.approx(0.0, abs=1e-12)
+    assert math.isfinite(marginal_kl(constant, cloud(), dinner, CFG))
+
+
+def test_kl_is_undefined_with_fewer_than_three_offsets(dinner):
+    assert marginal_kl(cloud(), cloud()[:2], dinner, CFG) is None
+    with pytest.raises(MetricError):
+        kde_on_grid(cloud()[:2], relative_grid(dinner, 8), CFG)
+
+
+def test_grid_spans_every_offset_and_probabilities_sum_to_one(dinner):
+    grid = relative_grid(dinner, 5)
+    assert grid.shape == (2, 25)
+    assert grid[0].min() == -0.9 and grid[0].max() == 0.9
+    assert grid[1].min() == -0.6 and grid[1].max() == 0.6
+    p = kde_on_grid(cloud(), relative_grid(dinner, 32), CFG)
+    assert p.sum() == pytest.approx(1.0, abs=1e-12)
+    assert p.min() > 0  # the floor
+
+
+def test_relative_positions_take_every_instance_against_the_first_anchor():
+    offsets = relative_positions([two_forks(), setting(plate=(0.1, 0.05))], "plate", "fork")
+    expected = [[-0.2, 0.0], [-0.3, 0.0], [-0.3, -0.05]]
+    np.testing.assert_allclose(offsets, expected, atol=1e-12)
+    assert relative_positions([setting()], "plate", "spoon").shape == (0, 2)
+    assert pair_name("plate", "fork") == "Plate2Fork"
+
+
+# ---------------------------------------------------------------- layout checks
+
+
+def test_functional_accuracy_follows_handedness(dinner, dinner_left):
+    right = setting()
+    mirrored = setting(fork=(0.2, 0.0), knife=(-0.2, 0.0))
+    layouts = [right, right, right, mirrored]
+    assert functional_accuracy(layouts, dinner) == 0.75
+    assert functional_accuracy(layouts, dinner_left) == 0.25
+
+
+def test_collision_rate_allows_stacking(dinner):
+    saucer = obj("saucer", (0.14, 0.14), 0.3, 0.2)
+    cup_on_saucer = obj("cup", (0.11, 0.08), 0.3, 0.2)
+    stacked = setting(extra=[saucer, cup_on_saucer])
+    knife_on_plate = setting(knife=(0.1, 0.0))  # plate spans x < 0.13, knife from 0.09
+    assert collision_rate([stacked, setting()], dinner) == 0.0
+    assert collision_rate([stacked, knife_on_plate, setting(), setting()], dinner) == 0.25
+
+
+def test_out_of_workspace_rate_counts_boxes_over_the_edge(dinner):
+    inside = setting(knife=(0.44, 0.0))  # right edge exactly at 0.45
+    outside = setting(knife=(0.445, 0.0))
+    below = setting(fork=(-0.2, -0.21))  # bottom edge exactly at -0.30: inside
+    off_far = setting(fork=(-0.2, 0.22))  # top edge at 0.31 > 0.30
+    assert out_of_workspace_rate([inside, outside, below, off_far], dinner) == 0.5
+    with pytest.raises(MetricError):
+        out_of_workspace_rate([], dinner)
