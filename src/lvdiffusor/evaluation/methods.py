@@ -1,0 +1,179 @@
+"""The methods the paper compares, behind one interface: K goal layouts per test configuration.
+
+Ours, Ours w/o LLM and Ours w/o VLM are the diffusion models trained on the full, no_llm and
+no_vlm datasets; Rand-No-Coll and DALL-E-Bot-style are the baselines. A method is given the
+test configuration only (categories and sizes, poses removed), so no method can see the ground
+truth it is scored against.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.evaluation.baselines import DalleBot, RandNoColl
+from lvdiffusor.scene import Scene
+
+# Keys as they appear in metrics.json, and the paper's names for the figures and tables.
+LABELS = {
+    "ours": "Ours",
+    "ours_no_llm": "Ours w/o LLM",
+    "ours_no_vlm": "Ours w/o VLM",
+    "dallebot": "DALL-E-Bot-style",
+    "rand_no_coll": "Rand-No-Coll",
+}
+DIFFUSION_VARIANTS = {"ours": "full", "ours_no_llm": "no_llm", "ours_no_vlm": "no_vlm"}
+
+
+@dataclass
+class MethodResult:
+    """The goals one method gave for every test scene, and what it cost."""
+
+    goals: list[np.ndarray]  # per scene, K x N_i x 2 centres in metres
+    seconds: float  # wall time spent generating all goals
+    extras: dict[str, float] = field(default_factory=dict)  # method-specific counters
+
+    @property
+    def num_goals(self) -> int:
+        return sum(len(g) for g in self.goals)
+
+
+class GoalMethod(Protocol):
+    key: str
+
+    def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult: ...
+
+
+def configuration(scene: Scene) -> Scene:
+    """Returns the scene with every pose removed: what a method is conditioned on."""
+    return Scene(scene.id, [replace(o, x=math.nan, y=math.nan) for o in scene.objects], dict(scene.meta))
+
+
+def scene_rng(seed: int, index: int) -> np.random.Generator:
+    """Returns the generator of test scene `index`: independent of the order scenes run in."""
+    return np.random.default_rng([int(seed), int(index)])
+
+
+class DiffusionMethod:
+    """Ours (or an ablation): goals sampled from a trained score model."""
+
+    def __init__(self, key: str, model: Any, solver: str, solver_cfg: Mapping | None, sample_goals: Callable):
+        self.key = key
+        self.model = model
+        self.solver = solver
+        self.solver_cfg = dict(solver_cfg or {})
+        self._sample_goals = sample_goals
+
+    def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult:
+        start = time.perf_counter()
+        goals = self._sample_goals(
+            self.model, [configuration(s) for s in scenes], num_samples,
+            solver=self.solver, solver_cfg=self.solver_cfg, seed=seed,
+        )
+        return MethodResult([np.asarray(g, dtype=np.float64) for g in goals], time.perf_counter() - start)
+
+
+class RandNoCollMethod:
+    """Rand-No-Coll: K independent random collision-free layouts per scene."""
+
+    key = "rand_no_coll"
+
+    def __init__(self, placer: RandNoColl):
+        self.placer = placer
+
+    def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult:
+        start = time.perf_counter()
+        goals = [
+            self.placer.goals(configuration(s), num_samples, scene_rng(seed, i))
+            for i, s in enumerate(tqdm(scenes, desc="rand_no_coll", disable=None, leave=False))
+        ]
+        return MethodResult(goals, time.perf_counter() - start)
+
+
+class DalleBotMethod:
+    """DALL-E-Bot-style: K goals per scene, each from at most max_attempts VLM images."""
+
+    key = "dallebot"
+
+    def __init__(self, bot: DalleBot):
+        self.bot = bot
+
+    def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult:
+        start = time.perf_counter()
+        goals, records = [], []
+        bar = tqdm(total=len(scenes) * num_samples, desc="dallebot", disable=None, leave=False)
+        for i, scene in enumerate(scenes):
+            config = configuration(scene)
+            per_scene = []
+            for k in range(num_samples):
+                goal_seed = int(np.random.SeedSequence([int(seed), i, k]).generate_state(1)[0])
+                xy, record = self.bot.goal(config, goal_seed)
+                per_scene.append(xy)
+                records.append(record)
+                bar.update()
+            goals.append(np.stack(per_scene))
+        bar.close()
+        reasons = Counter(r.split(" ")[0] for rec in records for r in rec.reasons)
+        extras = {
+            "attempts_mean": float(np.mean([r.attempts for r in records])),
+            "attempts_total": float(sum(r.attempts for r in records)),
+            "failures": float(sum(not r.success for r in records)),
+            "failure_rate": float(np.mean([not r.success for r in records])),
+            **{f"rejected_{k}": float(v) for k, v in sorted(reasons.items())},
+        }
+        return MethodResult(goals, time.perf_counter() - start, extras)
+
+
+def dallebot_prompt(domain: Domain) -> Callable[[Scene], str]:
+    """Returns the prompt builder of the baseline: the paper's template for the test objects.
+
+    The adjective is drawn from a generator seeded by the scene id, so a scene's prompt is the
+    same in every run and for every attempt (only the image seed changes between attempts).
+    """
+    import zlib
+
+    from lvdiffusor.prompting import build_prompt
+
+    def prompt_for(scene: Scene) -> str:
+        counts = dict(Counter(scene.categories))
+        return build_prompt(counts, domain, np.random.default_rng(zlib.crc32(scene.id.encode())))
+
+    return prompt_for
+
+
+def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], Any]) -> list[GoalMethod]:
+    """Returns the five methods of the paper's comparison, built from params.yaml.
+
+    `model_path(variant)` gives the checkpoint of a dataset variant (lvdiffusor.pipeline.Paths.model).
+    The sampler is params `sampler` (its name and the rest as the solver's settings).
+    """
+    from lvdiffusor.config import to_dict
+    from lvdiffusor.detect import make_detector
+    from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.vlm import make_vlm
+
+    sampler = dict(to_dict(params["sampler"]))
+    solver = sampler.pop("name")
+    ev = to_dict(params["eval"])
+    methods: list[GoalMethod] = [
+        DiffusionMethod(key, load_model(model_path(variant)), solver, sampler, sample_goals)
+        for key, variant in DIFFUSION_VARIANTS.items()
+    ]
+    placer = RandNoColl(domain, **ev["rand_no_coll"])
+    bot = DalleBot(
+        make_vlm(params["vlm"], domain),
+        make_detector(params["detector"], domain),
+        domain,
+        dallebot_prompt(domain),
+        fallback=placer,
+        max_attempts=int(ev["dallebot"]["max_attempts"]),
+    )
+    methods += [DalleBotMethod(bot), RandNoCollMethod(placer)]
+    return methods
