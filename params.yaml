@@ -659,6 +659,7 @@ domains:
 vlm:
   name: procedural
   pixels_per_metre: 400
+  noise_sigma: 3.0
   errors:
     missing_object: 0.08
     duplicate_object: 0.1
@@ -666,6 +667,7 @@ vlm:
     ignore_handedness: 0.8
     sloppy: 0.35
     jitter: 0.02
+    sloppy_scatter: 0.08
 detector:
   name: pixels
   min_area_px: 12

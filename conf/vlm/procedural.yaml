@@ -1,7 +1,8 @@
 # The embedded text-to-image stand-in: parses the prompt, draws a top-down photo-like PNG.
 # Its error rates imitate what the paper observes of real VLMs.
 name: procedural
-pixels_per_metre: 400
+pixels_per_metre: 400     # dinner 360x240 px, office 560x320 px
+noise_sigma: 3.0          # sensor noise, std in 8-bit levels
 errors:
   missing_object: 0.08      # per scene: one requested object is left out
   duplicate_object: 0.10    # per scene: one requested object is drawn twice
@@ -9,3 +10,4 @@ errors:
   ignore_handedness: 0.8    # asked for a left-handed layout, draws a right-handed one
   sloppy: 0.35              # per scene: positions scattered far from the tidy prior
   jitter: 0.02              # std of position noise of every object (m)
+  sloppy_scatter: 0.08      # std of the extra scatter of a sloppy scene (m)

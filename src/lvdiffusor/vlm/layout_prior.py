@@ -1,0 +1,261 @@
+"""A rough prior of "tidy" scenes: where the procedural VLM puts each object it draws.
+
+Layouts are built right-handed (the canonical place setting and desk), then mirrored for a
+left-handed one, with random offsets, spacing and sizes so that scenes are diverse. The sides
+of the office objects come from the scenario's functional rules (dominant hand = right in the
+canonical frame), so the prior and `lvdiffusor.functional.check_rules` agree on what tidy
+means. This is a stand-in for what a text-to-image model has learnt from photos, not a solver:
+it never looks at the rules of the domain being generated for, only at the words it was given.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.scene import Workspace, pairwise_overlap
+
+# Objects that the rest of a scene is arranged around; the overlap relaxation barely moves them.
+ANCHORS = {"plate": 0.05, "keyboard": 0.05, "monitor": 0.15}
+
+
+def sample_sizes(categories: Sequence[str], domain: Domain, rng: np.random.Generator) -> np.ndarray:
+    """Returns N x 2 (width, height) sizes drawn uniformly inside the vocabulary ranges.
+
+    Round objects (equal width and height ranges) stay round.
+    """
+    sizes = np.empty((len(categories), 2))
+    for i, c in enumerate(categories):
+        spec = domain.vocabulary[c]
+        u = rng.random(2)
+        if tuple(spec.width) == tuple(spec.height):
+            u[1] = u[0]
+        sizes[i, 0] = spec.width[0] + u[0] * (spec.width[1] - spec.width[0])
+        sizes[i, 1] = spec.height[0] + u[1] * (spec.height[1] - spec.height[0])
+    return sizes
+
+
+def tidy_layout(
+    categories: Sequence[str],
+    sizes: np.ndarray,
+    domain: Domain,
+    handedness: str,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Returns N x 2 centres of a tidy arrangement of the objects, for the given hand.
+
+    Objects the prior has no place for (a second plate, say) go to the freest spot found.
+    """
+    sizes = np.asarray(sizes, dtype=np.float64)
+    place = _dinner if domain.scenario == "dinner" else _office
+    xy, placed = place(list(categories), sizes, domain, rng)
+    for i in np.flatnonzero(~placed):
+        xy[i] = free_spot(sizes[i], xy[placed], sizes[placed], domain.ws, rng)
+        placed[i] = True
+    if handedness == "left":
+        xy[:, 0] = -xy[:, 0]
+    return xy
+
+
+def _first(categories: list[str], name: str) -> int | None:
+    return categories.index(name) if name in categories else None
+
+
+def _dinner(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.random.Generator):
+    """The right-handed place setting: the plate in front, fork and napkin left, knife and
+    spoon right, the glass above the knife, the bowl behind the plate, the cup on its saucer
+    at the upper right."""
+    n = len(categories)
+    xy = np.zeros((n, 2))
+    placed = np.zeros(n, dtype=bool)
+    ws = domain.ws
+    p = _first(categories, "plate")
+    plate_xy = np.array([rng.normal(0.0, 0.03), -0.06 + rng.normal(0.0, 0.025)])
+    plate_wh = sizes[p] if p is not None else np.array([0.26, 0.26])
+    if p is not None:
+        xy[p], placed[p] = plate_xy, True
+    top = plate_xy[1] + plate_wh[1] / 2
+
+    def column(names: Sequence[str], direction: float) -> float:
+        # Each object hugs the previous one, outward from the plate's edge.
+        edge = plate_xy[0] + direction * plate_wh[0] / 2
+        for name in names:
+            for i in (k for k, c in enumerate(categories) if c == name and not placed[k]):
+                gap = rng.uniform(0.008, 0.03)
+                xy[i, 0] = edge + direction * (gap + sizes[i, 0] / 2)
+                xy[i, 1] = plate_xy[1] + rng.normal(0.0, 0.012)
+                edge = xy[i, 0] + direction * sizes[i, 0] / 2
+                placed[i] = True
+        return edge
+
+    column(["fork", "napkin"], -1.0)
+    right_edge = column(["knife", "spoon"], +1.0)
+
+    knife = _first(categories, "knife")
+    above_x = xy[knife, 0] if knife is not None else plate_xy[0] + plate_wh[0] / 2 + 0.03
+    above_y = (xy[knife, 1] + sizes[knife, 1] / 2) if knife is not None else top
+    for i in (k for k, c in enumerate(categories) if c == "glass"):
+        gap = rng.uniform(0.01, 0.035)
+        xy[i] = [above_x + rng.normal(0.01, 0.01), above_y + gap + sizes[i, 1] / 2]
+        above_x += sizes[i, 0] + rng.uniform(0.01, 0.03)  # a second glass stands beside it
+        placed[i] = True
+
+    bowls = [k for k, c in enumerate(categories) if c == "bowl"]
+    for i in bowls[:1]:  # a second bowl has no place in a setting: it goes to a free spot
+        xy[i] = [plate_xy[0] + rng.normal(0.0, 0.015), top + rng.uniform(0.01, 0.03) + sizes[i, 1] / 2]
+        placed[i] = True
+
+    # The saucer takes the upper right corner beyond the glass; the cup stands on it.
+    s = next((k for k, c in enumerate(categories) if c == "saucer"), None)
+    c = next((k for k, c in enumerate(categories) if c == "cup"), None)
+    holder = s if s is not None else c
+    if holder is not None:
+        w, h = sizes[holder]
+        x = max(right_edge, above_x) + rng.uniform(0.0, 0.03) + w / 2
+        x = min(x, ws.width / 2 - w / 2 - rng.uniform(0.0, 0.02))
+        y = plate_xy[1] + plate_wh[1] * rng.uniform(0.25, 0.45)
+        xy[holder], placed[holder] = [x, y], True
+        if s is not None and c is not None:
+            xy[c], placed[c] = xy[s] + rng.normal(0.0, 0.004, 2), True
+    return xy, placed
+
+
+def _office(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.random.Generator):
+    """The right-handed desk: the keyboard in front, the monitor behind it at the back
+    centre, the mouse right of the keyboard; the rest packed in rows on the side the
+    scenario's rules give it (the dominant side for a mug or pen, the other for books)."""
+    n = len(categories)
+    xy = np.zeros((n, 2))
+    placed = np.zeros(n, dtype=bool)
+    ws = domain.ws
+    hx, hy = ws.width / 2, ws.height / 2
+    k = _first(categories, "keyboard")
+    kb_wh = sizes[k] if k is not None else np.array([0.42, 0.14])
+    kb_xy = np.array([rng.normal(0.0, 0.04), -hy + rng.uniform(0.08, 0.16) + kb_wh[1] / 2])
+    if k is not None:
+        xy[k], placed[k] = kb_xy, True
+    fixed = [(kb_xy, kb_wh)]
+    m = _first(categories, "monitor")
+    if m is not None:
+        y = kb_xy[1] + kb_wh[1] / 2 + rng.uniform(0.05, 0.12) + sizes[m, 1] / 2
+        y = min(y, hy - sizes[m, 1] / 2 - rng.uniform(0.0, 0.03))
+        xy[m], placed[m] = [kb_xy[0] + rng.normal(0.0, 0.02), y], True
+        fixed.append((xy[m].copy(), sizes[m]))
+    mouse = _first(categories, "mouse")
+    if mouse is not None:
+        xy[mouse] = [kb_xy[0] + kb_wh[0] / 2 + rng.uniform(0.03, 0.08) + sizes[mouse, 0] / 2,
+                     kb_xy[1] + rng.normal(0.0, 0.015)]
+        placed[mouse] = True
+        fixed.append((xy[mouse].copy(), sizes[mouse]))
+
+    right, left = [], []
+    for i, c in enumerate(categories):
+        if not placed[i]:
+            side = _canonical_side(c, "keyboard", domain)
+            if side == "right":
+                right.append(i)
+            elif side == "left":
+                left.append(i)
+    for side, items in (("right", right), ("left", left)):
+        items.sort(key=lambda i: _DESK_DEPTH.get(categories[i], 1))
+        _pack_rows(items, +1.0 if side == "right" else -1.0, kb_xy[0], xy, placed, sizes, fixed, ws, rng)
+    return xy, placed
+
+
+# Front-row things first (at hand), the lamp and the books towards the back.
+_DESK_DEPTH = {"notebook": 0, "phone": 0, "pen": 0, "mug": 1, "laptop": 1, "book": 2, "lamp": 3}
+
+
+def _canonical_side(category: str, anchor: str, domain: Domain) -> str | None:
+    """Returns the side of `anchor` the rules give `category` for a right-handed user."""
+    for rule in domain.rules:
+        if rule.kind == "side" and rule.object == category and rule.anchor == anchor:
+            return "right" if rule.side == "dominant" else "left"
+    return None
+
+
+def _pack_rows(items, direction, anchor_x, xy, placed, sizes, fixed, ws: Workspace, rng) -> None:
+    """Places `items` in rows outward from the fixed objects, front row first (a shelf packer).
+
+    Works in the outward coordinate s = direction * x, so one code serves both sides.
+    """
+    hx, hy = ws.width / 2, ws.height / 2
+    row_y0 = -hy + rng.uniform(0.03, 0.08)
+    row_h = 0.0
+    cursor = None
+    for i in items:
+        w, h = sizes[i]
+        for _ in range(2):  # at most one new row per object
+            band = (row_y0, row_y0 + h)
+            inner = max(
+                [direction * (f_xy[0] + direction * f_wh[0] / 2) for f_xy, f_wh in fixed
+                 if f_xy[1] - f_wh[1] / 2 < band[1] and f_xy[1] + f_wh[1] / 2 > band[0]]
+                + [direction * anchor_x]  # never on the wrong side of the keyboard's centre
+            )
+            start = max(cursor if cursor is not None else -hx, inner) + rng.uniform(0.02, 0.05)
+            if start + w <= hx or cursor is None:
+                break
+            row_y0, row_h, cursor = row_y0 + row_h + rng.uniform(0.02, 0.05), 0.0, None
+        x = direction * (start + w / 2)
+        y = row_y0 + h / 2 + rng.uniform(0.0, 0.02)
+        xy[i], placed[i] = [x, y], True
+        cursor = start + w
+        row_h = max(row_h, h)
+
+
+def free_spot(size: np.ndarray, xy: np.ndarray, sizes: np.ndarray, ws: Workspace, rng: np.random.Generator, tries: int = 24) -> np.ndarray:
+    """Returns the centre, among random candidates inside the workspace, overlapping the least."""
+    limit = np.maximum(ws.half_extent - size / 2, 0.0)
+    cand = rng.uniform(-limit, limit, size=(tries, 2))
+    if len(xy) == 0:
+        return cand[0]
+    lo = np.maximum(cand[:, None, :] - size / 2, xy[None] - sizes[None] / 2)
+    hi = np.minimum(cand[:, None, :] + size / 2, xy[None] + sizes[None] / 2)
+    area = np.clip(hi - lo, 0, None).prod(axis=2).sum(axis=1)
+    return cand[int(np.argmin(area))]
+
+
+def relax_overlaps(
+    xy: np.ndarray,
+    sizes: np.ndarray,
+    categories: Sequence[str],
+    ws: Workspace,
+    stacking: dict[str, str],
+    iterations: int = 30,
+    margin: float = 0.004,
+) -> np.ndarray:
+    """Returns centres pushed apart until no two boxes overlap (stacked pairs excepted).
+
+    Each overlapping pair moves apart along its axis of least penetration, anchors (plate,
+    keyboard) hardly at all; centres stay inside the workspace. Gives up after `iterations`.
+    """
+    xy = ws.clip_centres(np.array(xy, dtype=np.float64), sizes)
+    n = len(xy)
+    if n < 2:
+        return xy
+    cats = list(categories)
+    allowed = np.array(
+        [[stacking.get(a) == b or stacking.get(b) == a for b in cats] for a in cats], dtype=bool
+    )
+    weight = np.array([ANCHORS.get(c, 1.0) for c in cats])
+    for _ in range(iterations):
+        area = pairwise_overlap(xy, sizes)
+        area[allowed] = 0.0
+        if not (area > 1e-7).any():
+            break
+        d = xy[None, :, :] - xy[:, None, :]  # from i to j
+        reach = (sizes[:, None, :] + sizes[None, :, :]) / 2 + margin
+        pen = reach - np.abs(d)  # > 0 on both axes where boxes overlap
+        axis = np.argmin(pen, axis=2)
+        push = np.zeros_like(xy)
+        ii, jj = np.nonzero(np.triu(area > 1e-7))
+        for i, j in zip(ii, jj):
+            a = axis[i, j]
+            sign = np.sign(d[i, j, a]) or 1.0
+            share = weight[j] / (weight[i] + weight[j])
+            push[i, a] -= sign * pen[i, j, a] * share
+            push[j, a] += sign * pen[i, j, a] * (1 - share)
+        xy = ws.clip_centres(xy + push, sizes)
+    return xy

@@ -1,0 +1,117 @@
+"""The procedural text-to-image model: the embedded, honest stand-in for SDXL.
+
+It is told what a text-to-image model is told, the prompt text and a seed, and nothing else:
+`parse_prompt` reads the counts, the objects and the functional words; the layout comes from
+a rough prior of tidy scenes (`layout_prior`); the picture is drawn by `draw.render`. It
+makes the mistakes the paper observes of real VLMs, at the rates of conf/vlm/procedural.yaml:
+an object missing or duplicated, an object nobody asked for, sloppy placement with overlaps,
+and above all a right-handed layout when a left-handed one was asked for. It is not a
+generative model of photos; it exists so that the whole pipeline, and the detector and the
+LLM refinement after it, can be run and measured without weights or a GPU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.prompting import ParsedPrompt, parse_prompt
+from lvdiffusor.scene import PixelFrame, SceneObject
+from lvdiffusor.vlm import draw, layout_prior
+from lvdiffusor.vlm.base import GeneratedImage, VlmError
+
+MISTAKES = ("missing_object", "duplicate_object", "unexpected_object", "ignore_handedness", "sloppy")
+
+
+@dataclass(frozen=True)
+class ErrorRates:
+    """Per-scene probabilities of each mistake, and the position noise of every object (m)."""
+
+    missing_object: float = 0.08
+    duplicate_object: float = 0.10
+    unexpected_object: float = 0.15
+    ignore_handedness: float = 0.8
+    sloppy: float = 0.35
+    jitter: float = 0.02
+    sloppy_scatter: float = 0.08
+
+    @classmethod
+    def from_cfg(cls, cfg: Mapping) -> "ErrorRates":
+        unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise VlmError(f"vlm.errors: unknown key {unknown[0]!r}; known: {sorted(cls.__dataclass_fields__)}")
+        rates = cls(**{k: float(v) for k, v in cfg.items()})
+        for name in MISTAKES:
+            if not 0.0 <= getattr(rates, name) <= 1.0:
+                raise VlmError(f"vlm.errors.{name} must be a probability in [0, 1], got {getattr(rates, name)}")
+        if rates.jitter < 0 or rates.sloppy_scatter < 0:
+            raise VlmError("vlm.errors.jitter and sloppy_scatter must be >= 0")
+        return rates
+
+
+def imagine_layout(parsed: ParsedPrompt, domain: Domain, rates: ErrorRates, rng: np.random.Generator) -> tuple[list[SceneObject], tuple[str, ...]]:
+    """Returns the objects the VLM draws for a parsed prompt, and the mistakes it made."""
+    categories = [c for c, n in parsed.counts.items() for _ in range(n)]
+    mistakes: list[str] = []
+    # Every draw happens whether or not the mistake is made, so one rate does not shift the rest.
+    u = rng.random(5)
+    pick = rng.random(3)
+    if u[0] < rates.missing_object and len(categories) > 1:
+        categories.pop(int(pick[0] * len(categories)))
+        mistakes.append("missing_object")
+    if u[1] < rates.duplicate_object and categories:
+        categories.append(categories[int(pick[1] * len(categories))])
+        mistakes.append("duplicate_object")
+    others = [c for c in domain.categories if c not in parsed.counts]
+    if u[2] < rates.unexpected_object and others:
+        categories.append(others[int(pick[2] * len(others))])
+        mistakes.append("unexpected_object")
+    hand = parsed.handedness or "right"
+    if hand == "left" and u[3] < rates.ignore_handedness:
+        hand = "right"
+        mistakes.append("ignore_handedness")
+
+    sizes = layout_prior.sample_sizes(categories, domain, rng)
+    xy = layout_prior.tidy_layout(categories, sizes, domain, hand, rng)
+    ws = domain.ws
+    if u[4] < rates.sloppy:
+        # Sloppy: scattered far from the prior, overlaps left as they fall.
+        xy = ws.clip_centres(xy + rng.normal(0.0, rates.sloppy_scatter, xy.shape), sizes)
+        mistakes.append("sloppy")
+    else:
+        xy = xy + rng.normal(0.0, rates.jitter, xy.shape)
+        xy = layout_prior.relax_overlaps(xy, sizes, categories, ws, domain.stacking)
+    objects = [SceneObject(c, float(s[0]), float(s[1]), float(p[0]), float(p[1])) for c, s, p in zip(categories, sizes, xy)]
+    return objects, tuple(mistakes)
+
+
+class ProceduralVlm:
+    """Parses each prompt, lays out a tidy scene with a VLM's mistakes and renders it."""
+
+    name = "procedural"
+
+    def __init__(self, cfg: Mapping, domain: Domain):
+        self.domain = domain
+        self.rates = ErrorRates.from_cfg(dict(cfg.get("errors") or {}))
+        ppm = float(cfg.get("pixels_per_metre") or 400)
+        if ppm <= 0:
+            raise VlmError(f"vlm.pixels_per_metre must be > 0, got {ppm}")
+        self.frame = PixelFrame(domain.ws, ppm)
+        self.noise_sigma = float(cfg.get("noise_sigma", 3.0))
+
+    def generate(self, prompts: Sequence[str], seeds: Sequence[int]) -> list[GeneratedImage]:
+        """Returns one image per prompt; the same prompt and seed give the same pixels."""
+        if len(prompts) != len(seeds):
+            raise VlmError(f"{len(prompts)} prompts but {len(seeds)} seeds")
+        return [self.generate_one(p, s) for p, s in zip(prompts, seeds)]
+
+    def generate_one(self, prompt: str, seed: int) -> GeneratedImage:
+        """Returns the image of one prompt, with what was drawn and the mistakes made."""
+        parsed = parse_prompt(prompt, self.domain)
+        layout_rng, paint_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(2))
+        objects, mistakes = imagine_layout(parsed, self.domain, self.rates, layout_rng)
+        image = draw.render(objects, self.frame, self.domain.scenario, paint_rng, self.noise_sigma)
+        return GeneratedImage(image, objects, mistakes)
