@@ -9,9 +9,10 @@ from __future__ import annotations
 from typing import Mapping
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.vlm.base import GeneratedImage, Vlm, VlmError
+from lvdiffusor.vlm.base import GeneratedImage, Vlm, VlmError, VlmSetupError
+from lvdiffusor.vlm.runner import ImagineRun, imagine_prompts
 
-__all__ = ["GeneratedImage", "Vlm", "VlmError", "make_vlm", "BACKENDS"]
+__all__ = ["BACKENDS", "GeneratedImage", "ImagineRun", "Vlm", "VlmError", "VlmSetupError", "imagine_prompts", "make_vlm"]
 
 BACKENDS = ("procedural", "sdxl")
 
@@ -31,4 +32,4 @@ def make_vlm(cfg: Mapping, domain: Domain) -> Vlm:
         from lvdiffusor.vlm.sdxl import SdxlVlm
 
         return SdxlVlm(cfg, domain)
-    raise VlmError(f"vlm.name: unknown backend {name!r}; choose one of {list(BACKENDS)}")
+    raise VlmSetupError(f"vlm.name: unknown backend {name!r}; choose one of {list(BACKENDS)}")

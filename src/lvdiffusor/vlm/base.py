@@ -15,6 +15,10 @@ class VlmError(LvdError, RuntimeError):
     """A VLM backend cannot run (a missing library, weights or device) or a prompt failed."""
 
 
+class VlmSetupError(VlmError):
+    """The backend cannot start at all (no library, weights or GPU): the run stops."""
+
+
 @dataclass
 class GeneratedImage:
     """One generated image covering exactly the workspace (PixelFrame.for_image works on it).

@@ -17,7 +17,8 @@ import numpy as np
 from lvdiffusor.domains import Domain
 from lvdiffusor.scene import Workspace, pairwise_overlap
 
-# Objects that the rest of a scene is arranged around; the overlap relaxation barely moves them.
+# Mobility of the objects that the rest of a scene is arranged around (others: 1): the overlap
+# relaxation barely moves them.
 ANCHORS = {"plate": 0.05, "keyboard": 0.05, "monitor": 0.15}
 
 
@@ -254,7 +255,7 @@ def relax_overlaps(
         for i, j in zip(ii, jj):
             a = axis[i, j]
             sign = np.sign(d[i, j, a]) or 1.0
-            share = weight[j] / (weight[i] + weight[j])
+            share = weight[i] / (weight[i] + weight[j])  # the lighter object moves more
             push[i, a] -= sign * pen[i, j, a] * share
             push[j, a] += sign * pen[i, j, a] * (1 - share)
         xy = ws.clip_centres(xy + push, sizes)

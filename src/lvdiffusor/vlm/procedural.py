@@ -21,7 +21,7 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.prompting import ParsedPrompt, parse_prompt
 from lvdiffusor.scene import PixelFrame, SceneObject
 from lvdiffusor.vlm import draw, layout_prior
-from lvdiffusor.vlm.base import GeneratedImage, VlmError
+from lvdiffusor.vlm.base import GeneratedImage, VlmError, VlmSetupError
 
 MISTAKES = ("missing_object", "duplicate_object", "unexpected_object", "ignore_handedness", "sloppy")
 
@@ -42,13 +42,13 @@ class ErrorRates:
     def from_cfg(cls, cfg: Mapping) -> "ErrorRates":
         unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
         if unknown:
-            raise VlmError(f"vlm.errors: unknown key {unknown[0]!r}; known: {sorted(cls.__dataclass_fields__)}")
+            raise VlmSetupError(f"vlm.errors: unknown key {unknown[0]!r}; known: {sorted(cls.__dataclass_fields__)}")
         rates = cls(**{k: float(v) for k, v in cfg.items()})
         for name in MISTAKES:
             if not 0.0 <= getattr(rates, name) <= 1.0:
-                raise VlmError(f"vlm.errors.{name} must be a probability in [0, 1], got {getattr(rates, name)}")
+                raise VlmSetupError(f"vlm.errors.{name} must be a probability in [0, 1], got {getattr(rates, name)}")
         if rates.jitter < 0 or rates.sloppy_scatter < 0:
-            raise VlmError("vlm.errors.jitter and sloppy_scatter must be >= 0")
+            raise VlmSetupError("vlm.errors.jitter and sloppy_scatter must be >= 0")
         return rates
 
 
@@ -82,10 +82,25 @@ def imagine_layout(parsed: ParsedPrompt, domain: Domain, rates: ErrorRates, rng:
         xy = ws.clip_centres(xy + rng.normal(0.0, rates.sloppy_scatter, xy.shape), sizes)
         mistakes.append("sloppy")
     else:
-        xy = xy + rng.normal(0.0, rates.jitter, xy.shape)
+        # Thin things (cutlery, pens) shift less sideways, so a tidy row keeps its order.
+        std = np.stack([np.minimum(rates.jitter, 0.3 * sizes[:, 0]), np.full(len(xy), rates.jitter)], axis=1)
+        noise = rng.normal(0.0, 1.0, xy.shape) * std
+        for i, base in _stacked_on(categories, xy, domain.stacking):
+            noise[i] = noise[base]  # a cup moves with its saucer
+        xy = xy + noise
         xy = layout_prior.relax_overlaps(xy, sizes, categories, ws, domain.stacking)
     objects = [SceneObject(c, float(s[0]), float(s[1]), float(p[0]), float(p[1])) for c, s, p in zip(categories, sizes, xy)]
     return objects, tuple(mistakes)
+
+
+def _stacked_on(categories: Sequence[str], xy: np.ndarray, stacking: Mapping[str, str]) -> list[tuple[int, int]]:
+    """Returns (object, the nearest instance of what it stands on) pairs, e.g. cup -> saucer."""
+    pairs = []
+    for i, c in enumerate(categories):
+        bases = [j for j, b in enumerate(categories) if b == stacking.get(c)]
+        if bases:
+            pairs.append((i, min(bases, key=lambda j: float(np.sum((xy[j] - xy[i]) ** 2)))))
+    return pairs
 
 
 class ProceduralVlm:
@@ -98,7 +113,7 @@ class ProceduralVlm:
         self.rates = ErrorRates.from_cfg(dict(cfg.get("errors") or {}))
         ppm = float(cfg.get("pixels_per_metre") or 400)
         if ppm <= 0:
-            raise VlmError(f"vlm.pixels_per_metre must be > 0, got {ppm}")
+            raise VlmSetupError(f"vlm.pixels_per_metre must be > 0, got {ppm}")
         self.frame = PixelFrame(domain.ws, ppm)
         self.noise_sigma = float(cfg.get("noise_sigma", 3.0))
 

@@ -1,0 +1,102 @@
+"""Running a VLM over a table of prompts: images to a folder, what was drawn, what failed."""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from lvdiffusor.errors import LvdError
+from lvdiffusor.scene import Scene
+from lvdiffusor.vlm.base import GeneratedImage, Vlm, VlmSetupError
+
+
+@dataclass
+class ImagineRun:
+    """The outcome of drawing a table of prompts."""
+
+    truth: list[Scene] = field(default_factory=list)  # what the renderer drew, when it says
+    images: int = 0
+    failures: dict[str, str] = field(default_factory=dict)  # scene_id -> reason
+    mistakes: collections.Counter = field(default_factory=collections.Counter)
+    seconds: float = 0.0
+
+    @property
+    def images_per_s(self) -> float:
+        return self.images / self.seconds if self.seconds > 0 else 0.0
+
+    def metrics(self) -> dict:
+        """Returns the numbers of reports/D/imagine.json."""
+        return {
+            "images": self.images,
+            "failures": len(self.failures),
+            "seconds": round(self.seconds, 3),
+            "images_per_s": round(self.images_per_s, 2),
+            "mistakes": {k: int(v) for k, v in sorted(self.mistakes.items())},
+        }
+
+
+def imagine_prompts(vlm: Vlm, prompts: pd.DataFrame, folder: Path, batch_size: int = 16, desc: str = "imagine") -> ImagineRun:
+    """Returns the run after drawing every prompt row to folder/<scene_id>.png.
+
+    A scene whose image cannot be generated or saved is reported on stderr by its id, skipped
+    and counted; a backend that cannot start at all (VlmSetupError) stops the run.
+    """
+    run = ImagineRun()
+    rows = list(prompts[["scene_id", "prompt", "seed"]].itertuples(index=False))
+    start = time.perf_counter()
+    with tqdm(total=len(rows), desc=desc, unit="img", disable=None) as bar:
+        for k in range(0, len(rows), batch_size):
+            batch = rows[k : k + batch_size]
+            for row, result in zip(batch, _generate(vlm, batch)):
+                if isinstance(result, GeneratedImage):
+                    result = _save(result, folder / f"{row.scene_id}.png")
+                if isinstance(result, str):
+                    run.failures[row.scene_id] = result
+                    tqdm.write(f"imagine: scene {row.scene_id}: skipped: {result}", file=sys.stderr)
+                else:
+                    run.images += 1
+                    run.mistakes.update(result.mistakes)
+                    if result.truth is not None:
+                        run.truth.append(Scene(row.scene_id, list(result.truth)))
+                bar.update(1)
+    run.seconds = time.perf_counter() - start
+    return run
+
+
+def _generate(vlm: Vlm, batch) -> list[GeneratedImage | str]:
+    """Returns the images of a batch; when the batch fails, each scene is tried on its own."""
+    if len(batch) == 1:
+        return [_one(vlm, batch[0])]
+    try:
+        out = vlm.generate([r.prompt for r in batch], [int(r.seed) for r in batch])
+    except VlmSetupError:
+        raise
+    except (LvdError, ValueError, RuntimeError, OSError):
+        out = None
+    if out is not None and len(out) == len(batch):
+        return list(out)
+    return [_one(vlm, r) for r in batch]
+
+
+def _one(vlm: Vlm, row) -> GeneratedImage | str:
+    try:
+        return vlm.generate([row.prompt], [int(row.seed)])[0]
+    except VlmSetupError:
+        raise
+    except (LvdError, ValueError, RuntimeError, OSError) as err:
+        return f"{type(err).__name__}: {err}"
+
+
+def _save(image: GeneratedImage, path: Path) -> GeneratedImage | str:
+    try:
+        # Fast deflate: the noise of a photo hardly compresses, and level 1 is 5x faster than 6.
+        image.image.save(path, format="PNG", compress_level=1)
+        return image
+    except (OSError, ValueError) as err:
+        return f"cannot save {path.name}: {err}"
