@@ -84,6 +84,11 @@ class Paths:
     def reports(self) -> Path:
         return self.root / "reports" / self.domain
 
+    @property
+    def reports_root(self) -> Path:
+        """The folder of the cross-domain report (reports/README.md, reports/coverage.png)."""
+        return self.root / "reports"
+
 
 @dataclass(frozen=True)
 class StageContext:
