@@ -4,8 +4,8 @@ The visual language (kept stable: the pixel detector is tuned against it). Every
 its axis-aligned box: its silhouette touches all four sides, so the box of its pixels is
 its footprint (a cup's box includes its handle). Long objects (cutlery, pens) lie along y.
 
-- table: wood with grain and plank seams (warm browns for dinner, lighter oak/grey-beige
-  for office), lit by a gradient and a vignette; soft shadows fall down-right of objects.
+- table: wood with grain and plank seams (warm browns for dinner, oak to walnut for
+  office; never as light as the silver, white or grey objects), lit by a gradient and a vignette; soft shadows fall down-right of objects.
 - plate: ellipse in a light ceramic colour with a shaded rim and an inner well ring.
 - saucer: a smaller plate with a second small ring at its centre (where the cup stands).
 - bowl: saturated ceramic ellipse, dark inner wall, lighter bottom.
@@ -45,7 +45,7 @@ RGB = tuple[int, int, int]
 # Palettes: varied colours per category, chosen apart from the wood of the table.
 TABLE_WOOD = {
     "dinner": [(150, 100, 62), (122, 78, 48), (170, 120, 75), (104, 66, 42), (140, 92, 58)],
-    "office": [(196, 160, 118), (180, 146, 108), (200, 190, 172), (168, 140, 112), (186, 170, 150)],
+    "office": [(172, 130, 88), (142, 102, 68), (120, 86, 60), (180, 142, 100), (100, 74, 54)],
 }
 CERAMIC_LIGHT = [(246, 244, 238), (238, 234, 222), (228, 232, 236), (214, 228, 240), (222, 236, 222), (240, 240, 242)]
 CERAMIC_STRONG = [(40, 90, 160), (170, 40, 45), (50, 130, 90), (220, 170, 40), (240, 238, 232), (30, 120, 140)]
@@ -58,7 +58,7 @@ KEYBOARD = [(30, 30, 34), (235, 235, 232), (190, 192, 196), (55, 58, 64)]
 PASTEL = [(150, 200, 230), (240, 170, 170), (170, 220, 170), (245, 225, 140), (200, 180, 230), (250, 250, 245)]
 BOOK = [(120, 30, 40), (30, 50, 100), (30, 90, 60), (190, 130, 30), (80, 40, 90), (20, 20, 24)]
 PEN = [(30, 60, 170), (20, 20, 22), (190, 30, 30), (30, 130, 60)]
-LAMP = [(30, 30, 32), (236, 236, 232), (190, 160, 70), (40, 110, 80)]
+LAMP = [(30, 30, 32), (236, 236, 232), (40, 110, 80), (170, 40, 40)]
 WALLPAPER = [(60, 120, 220), (220, 90, 140), (70, 190, 170), (240, 150, 60)]
 
 
@@ -111,7 +111,7 @@ def table_texture(size: tuple[int, int], scenario: str, variant: int, pixels_per
     seam = ((rows + int(rng.integers(plank))) % plank == 0)[:, None] * -0.25
     tone = 1.0 + 0.10 * (rings - 0.4) + 0.04 * fibres + plank_tone + seam
     table = np.clip(base[None, None, :] * tone[:, :, None], 0, 255).astype(np.uint8)
-    shadow = (table.astype(np.float32) * 0.55).astype(np.uint8)
+    shadow = (table.astype(np.float32) * 0.62).astype(np.uint8)
     return Image.fromarray(table), Image.fromarray(shadow)
 
 
@@ -392,15 +392,18 @@ SHADOW = {"glass": 50, "napkin": 70, "notebook": 80, "book": 90, "pen": 110}
 def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng: np.random.Generator, noise_sigma: float = 3.0) -> Image.Image:
     """Returns the top-down RGB photo of `objects`, covering exactly the frame's workspace."""
     size = frame.size_px
+    # The photo's conditions are drawn before any object, so that the table, light and noise
+    # of a seed do not depend on what stands on the table.
     table, dark = table_texture(size, scenario, int(rng.integers(6)), float(frame.pixels_per_metre))
+    shadow_offset = rng.uniform(2.0, 4.0, 2)
+    light = _Light.draw(rng)
     boxes = [_pixel_box(frame, o) for o in objects]
 
     # Soft shadows: the footprints shifted down-right, blurred, darkening the table.
     mask = Image.new("L", size, 0)
     md = ImageDraw.Draw(mask)
-    off = rng.uniform(2.0, 4.0, 2)
     for o, (x0, y0, x1, y1) in zip(objects, boxes):
-        b = (x0 + off[0], y0 + off[1], x1 + off[0], y1 + off[1])
+        b = (x0 + shadow_offset[0], y0 + shadow_offset[1], x1 + shadow_offset[0], y1 + shadow_offset[1])
         _shadow(md, o.category, b, SHADOW.get(o.category, 130))
     mask = mask.filter(ImageFilter.BoxBlur(2)).filter(ImageFilter.BoxBlur(2))
     image = Image.composite(dark, table, mask)
@@ -410,7 +413,36 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
         DRAWERS[objects[k].category](painter, boxes[k])
 
     image = image.filter(ImageFilter.GaussianBlur(0.6))
-    return _light_and_noise(image, size, rng, noise_sigma)
+    return light.apply(image, size, noise_sigma)
+
+
+class _Light:
+    """The light of one photo: a gradient, a vignette, a white balance, and its noise crop."""
+
+    def __init__(self, theta, strength, vignette, white, noise_offset):
+        self.theta, self.strength, self.vignette = theta, strength, vignette
+        self.white, self.noise_offset = white, noise_offset
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator) -> "_Light":
+        return cls(
+            rng.uniform(0, 2 * np.pi),
+            rng.uniform(0.06, 0.16),
+            rng.uniform(0.05, 0.12),
+            (1.0 + rng.normal(0, 0.02, 3)).astype(np.float32),
+            tuple(int(v) for v in rng.integers(0, 64, 2)),
+        )
+
+    def apply(self, image: Image.Image, size, sigma: float) -> Image.Image:
+        """Returns the image under this light, plus sensor noise."""
+        w, h = size
+        gx, gy = _grids(size)
+        gain = 1.0 + self.strength * (np.cos(self.theta) * gx + np.sin(self.theta) * gy) - self.vignette * (gx * gx + gy * gy)
+        arr = np.asarray(image, dtype=np.float32) * gain.astype(np.float32)[:, :, None] * self.white
+        if sigma > 0:
+            dx, dy = self.noise_offset
+            arr += _noise_field(size, sigma)[dy : dy + h, dx : dx + w]
+        return Image.fromarray(np.clip(arr, 0, 255).astype(np.uint8))
 
 
 def _shadow(md: ImageDraw.ImageDraw, category: str, b, alpha: int) -> None:
@@ -433,18 +465,3 @@ def _pixel_box(frame: PixelFrame, o: SceneObject) -> tuple[float, float, float, 
     # Inclusive pixel corners: the drawn silhouette covers pixels u0..u1 of the exclusive box.
     u0, v0, u1, v1 = frame.object_to_box(o)
     return (round(u0), round(v0), max(round(u1) - 1, round(u0)), max(round(v1) - 1, round(v0)))
-
-
-def _light_and_noise(image: Image.Image, size, rng: np.random.Generator, sigma: float) -> Image.Image:
-    """Returns the image under a light gradient and vignette, plus sensor noise."""
-    w, h = size
-    gx, gy = _grids(size)
-    theta = rng.uniform(0, 2 * np.pi)
-    strength = rng.uniform(0.06, 0.16)
-    gain = 1.0 + strength * (np.cos(theta) * gx + np.sin(theta) * gy) - rng.uniform(0.05, 0.12) * (gx * gx + gy * gy)
-    white = (1.0 + rng.normal(0, 0.02, 3)).astype(np.float32)  # white balance
-    field = _noise_field(size, sigma)
-    dx, dy = (int(v) for v in rng.integers(0, 64, 2))
-    arr = np.asarray(image, dtype=np.float32)
-    arr = arr * gain.astype(np.float32)[:, :, None] * white + field[dy : dy + h, dx : dx + w]
-    return Image.fromarray(np.clip(arr, 0, 255).astype(np.uint8))
