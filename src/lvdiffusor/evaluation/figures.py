@@ -12,6 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import PowerNorm
 from matplotlib.figure import Figure
 
 from lvdiffusor.domains import Domain
@@ -142,7 +143,8 @@ def kde_heatmaps(
             ax.set_yticks([])
             if len(offsets) >= 3:
                 p = kde_on_grid(offsets, grid, cfg).reshape(cfg.grid_size, cfg.grid_size)
-                ax.imshow(p, origin="lower", extent=extent, cmap="magma", aspect="equal")
+                # A power norm keeps a broad density visible beside a sharply peaked one.
+                ax.imshow(p, origin="lower", extent=extent, cmap="magma", aspect="equal", norm=PowerNorm(0.5))
             else:
                 ax.text(0.5, 0.5, f"{len(offsets)} offsets", ha="center", va="center", transform=ax.transAxes)
             ax.plot([0], [0], marker="+", color="white", markersize=6)

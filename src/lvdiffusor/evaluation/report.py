@@ -219,6 +219,18 @@ def _coverage_table(evaluated: Sequence[DomainResults]) -> str:
     return markdown_table(["Method"] + [DOMAIN_TITLES.get(r.name, r.name) for r in evaluated], rows)
 
 
+def _time_table(evaluated: Sequence[DomainResults]) -> str:
+    keys = method_order(sorted({k for r in evaluated for k in r.metrics["methods"]}))
+    rows = []
+    for key in keys:
+        row = [label(key)]
+        for r in evaluated:
+            m = r.metrics["methods"].get(key)
+            row.append("n/a" if m is None else f"{m['time_per_goal_s']:.3g}")
+        rows.append(row)
+    return markdown_table(["Method"] + [DOMAIN_TITLES.get(r.name, r.name) for r in evaluated], rows)
+
+
 def _layout_table(r: DomainResults) -> str:
     rows = []
     for key in method_order(list(r.metrics["methods"])):
@@ -306,12 +318,16 @@ def render_report(results: Sequence[DomainResults], params: Mapping) -> str:
     out += ["## Coverage score (the paper's coverage figure)", "", "![coverage](coverage.png)", ""]
     out += [_coverage_table(evaluated) if evaluated else "No domain has been evaluated.", ""]
 
+    if evaluated:
+        out += ["Time per goal (seconds; the diffusion models sample all test scenes in one batch, DALL-E-Bot-style "
+                "counts every image it tries):", "", _time_table(evaluated)]
+
     claims = check_claims(results) if evaluated else []
     out += ["## The paper's claims against our measurements", ""]
     for c in claims:
-        out.append(f"- {c.text} — {_verdict(c)}. {c.evidence}.")
+        out.append(f"- {c.text} {_verdict(c).capitalize() if c.holds is not False else _verdict(c)}: {c.evidence}.")
     failing = [c for c in claims if c.holds is False]
-    out += ["", ("Where ours differ from the paper: " + "; ".join(c.text for c in failing)
+    out += ["", ("Where ours differ from the paper: " + "; ".join(c.text.rstrip(".") for c in failing)
                  + ". The tables below (functional accuracy, DALL-E-Bot-style failures, dataset rule satisfaction "
                  "and diversity) are the first places to look for why; the test set was not changed to fit.")
             if failing else "Every checkable claim holds on these measurements.", ""]
