@@ -224,7 +224,7 @@ def test_dataset_statistics_show_the_contrast(tmp_path, small):
     json.dumps(stats, allow_nan=False)
 
 
-def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small):
+def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small, capsys, monkeypatch):
     """Runs stages/dataset.py as DVC would, in a scratch root holding params.yaml and data/D."""
     data = tmp_path / "data" / DOMAIN
     data.mkdir(parents=True)
@@ -245,9 +245,18 @@ def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small):
     metrics = json.loads((tmp_path / "reports" / DOMAIN / "dataset.json").read_text())
     assert metrics["variants"]["no_llm"]["source_scenes"] == 9
     assert metrics["dropped"]["no_llm"]["outside_workspace"] == 1
+    # `lvd data stats` prints them as the README's Markdown table.
+    from lvdiffusor.cli import main
+
+    monkeypatch.setenv("LVD_ROOT", str(tmp_path))
+    assert main(["data", "stats"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].startswith("| domain | variant |") and len(table) == 5
+    assert table[3].startswith(f"| {DOMAIN} | no_llm | 3/2/2 | 3.0 (3-3) | 0% | 0% | 100% | 2 of 9 |")
     # A bad input table ends the stage with one line naming the file.
     (data / "refined.parquet").write_bytes(b"not parquet")
     out = subprocess.run([sys.executable, str(root / "stages" / "dataset.py"), "--domain", DOMAIN],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "refined.parquet: not a readable parquet file" in out.stderr
+

@@ -347,8 +347,29 @@ def summary_line(stats: dict, domain: Domain) -> str:
     return f"dataset {domain.name}: " + "; ".join(parts)
 
 
+def statistics_table(stats_by_domain: Mapping[str, dict]) -> str:
+    """Returns a Markdown table of the per-variant figures of each domain's dataset.json."""
+    def pct(v: float | None) -> str:
+        return "n/a" if v is None else f"{100 * v:.0f}%"
+
+    lines = ["| domain | variant | train/val/test | objects/scene | handedness | all rules | no overlap | "
+             "dropped (source) | diversity (m) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name, stats in stats_by_domain.items():
+        for variant, s in stats["variants"].items():
+            sp, ops = s["split_scenes"], s["objects_per_scene"]
+            dropped = sum(stats["dropped"][variant].values())
+            div = "n/a" if s["diversity_m"] is None else f"{s['diversity_m']:.3f}"
+            mean = "n/a" if ops["mean"] is None else f"{ops['mean']:.1f} ({ops['min']}-{ops['max']})"
+            lines.append(f"| {name} | {variant} | {sp['train']}/{sp['val']}/{sp['test']} | {mean} | "
+                         f"{pct(s['handedness_rate'])} | {pct(s['rule_satisfaction'])} | {pct(s['no_overlap_rate'])} | "
+                         f"{dropped} of {s['source_scenes']} | {div} |")
+    return "\n".join(lines)
+
+
 __all__ = [
     "VARIANTS", "DATASET_SCHEMA", "SOURCE_SCHEMAS", "DROP_REASONS", "MIN_OBJECTS", "DatasetError", "SchemaError",
     "Assembly", "Sources", "assemble", "read_sources", "write_dataset", "read_variant", "unusable_reason",
     "layout_distance", "diversity", "layout_statistics", "dataset_statistics", "summary_line", "scene_order",
+    "statistics_table",
 ]

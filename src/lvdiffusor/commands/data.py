@@ -1,16 +1,24 @@
-"""`lvd data diff A B`: what changed between two dataset versions (paths or git revisions)."""
+"""`lvd data diff A B`: what changed between two dataset versions (paths or git revisions);
+`lvd data stats`: the per-variant dataset statistics of every domain as a Markdown table."""
 
 from __future__ import annotations
 
 import argparse
+import json
 
 from lvdiffusor.config import repo_root
 from lvdiffusor.datadiff import diff_versions, format_diff, load_version, to_json
-from lvdiffusor.datasets import VARIANTS
+from lvdiffusor.datasets import VARIANTS, statistics_table
 from lvdiffusor.domains import DOMAIN_NAMES
+from lvdiffusor.errors import LvdError
+from lvdiffusor.pipeline import Paths
 
 NAME = "data"
-HELP = "dataset tools: diff two versions"
+HELP = "dataset tools: diff two versions, print the statistics table"
+
+
+class StatsError(LvdError, ValueError):
+    """The dataset statistics are missing or unreadable."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,12 +31,36 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     diff.add_argument("--domain", choices=DOMAIN_NAMES, default=None, help="only this domain")
     diff.add_argument("--variant", choices=VARIANTS, default=None, help="only this variant")
     diff.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    diff.set_defaults(_data_run=_diff)
+    stats = sub.add_parser("stats", help="per-variant statistics of reports/D/dataset.json as Markdown")
+    stats.add_argument("--domain", choices=DOMAIN_NAMES, nargs="+", default=None, help="these domains only")
+    stats.set_defaults(_data_run=_stats)
 
 
-def run(args: argparse.Namespace) -> int:
+def _diff(args: argparse.Namespace) -> int:
     repo = repo_root()
     a = load_version(args.a, repo, args.domain, args.variant)
     b = load_version(args.b, repo, args.domain, args.variant)
     diff = diff_versions(a, b)
     print(to_json(diff) if args.json else format_diff(diff))
     return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    root = repo_root()
+    found = {}
+    for name in args.domain or DOMAIN_NAMES:
+        path = Paths(root, name).reports / "dataset.json"
+        if path.exists():
+            try:
+                found[name] = json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as err:
+                raise StatsError(f"{path}: not valid JSON: {err}") from None
+    if not found:
+        raise StatsError(f"no reports/<domain>/dataset.json under {root}: run the dataset stage (dvc repro)")
+    print(statistics_table(found))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(args._data_run(args))
