@@ -676,11 +676,14 @@ llm:
   name: rules
   max_reasks: 2
   cache: replay_or_call
+  examples: conf/llm/examples
 model:
   name: graph_score
   hidden: 128
   category_embedding: 16
   time_embedding: 64
+  fourier_scale: 16.0
+  sigma_data: 0.5
   sigma_min: 0.01
   sigma_max: 50.0
   eps: 0.001
@@ -692,7 +695,10 @@ train:
   grad_clip: 1.0
   ema_decay: 0.999
   val_every: 1
+  val_repeats: 4
   max_minutes: 3.0
+  checkpoint_every: 25
+  num_threads: 0
 sampler:
   name: heun
   steps: 18
@@ -714,9 +720,233 @@ sim:
   time_step: 0.004166666666666667
   solver_iterations: 150
   table_height: 0.62
+  table_margin: 0.05
   success_tolerance: 0.02
+  knocked_over_tilt_deg: 30.0
+  max_speed: 10.0
   num_scenes: 10
   max_steps_per_action: 2400
+  arm:
+    scale: 1.2
+    base_offset: 0.3
+    base_height: 0.45
+    joint_speed: 2.5
+    joint_force: 3000.0
+    position_gain: 0.3
+    settle_tolerance: 0.003
+  ik:
+    refinements: 8
+    tolerance: 0.001
+  suction:
+    tip_length: 0.3
+    tip_radius: 0.012
+    approach_clearance: 0.03
+    lowering_speed: 0.15
+    lowering_depth: 0.03
+    lift_clearance: 0.04
+  planner:
+    goal_clearance: 0.002
+    free_place_step: 0.02
+    free_place_margin: 0.01
+  arrangement:
+    region: 0.6
+    gap: 0.005
+    attempts: 400
+  render:
+    width: 320
+    gif_width: 240
+    gif_frame_steps: 48
+  categories:
+    plate:
+      shape: cylinder
+      height: 0.02
+      mass: 0.45
+      friction: 0.6
+      rgba:
+      - 0.95
+      - 0.95
+      - 0.92
+      - 1
+    bowl:
+      shape: cylinder
+      height: 0.06
+      mass: 0.35
+      friction: 0.6
+      rgba:
+      - 0.85
+      - 0.9
+      - 1.0
+      - 1
+    fork:
+      shape: box
+      height: 0.012
+      mass: 0.05
+      friction: 0.5
+      rgba:
+      - 0.6
+      - 0.6
+      - 0.65
+      - 1
+    knife:
+      shape: box
+      height: 0.012
+      mass: 0.06
+      friction: 0.5
+      rgba:
+      - 0.45
+      - 0.45
+      - 0.5
+      - 1
+    spoon:
+      shape: box
+      height: 0.012
+      mass: 0.04
+      friction: 0.5
+      rgba:
+      - 0.75
+      - 0.75
+      - 0.8
+      - 1
+    cup:
+      shape: cylinder
+      height: 0.08
+      mass: 0.25
+      friction: 0.6
+      rgba:
+      - 0.9
+      - 0.5
+      - 0.3
+      - 1
+    glass:
+      shape: cylinder
+      height: 0.11
+      mass: 0.2
+      friction: 0.6
+      rgba:
+      - 0.5
+      - 0.85
+      - 0.95
+      - 1
+    napkin:
+      shape: box
+      height: 0.008
+      mass: 0.02
+      friction: 0.8
+      rgba:
+      - 0.9
+      - 0.3
+      - 0.35
+      - 1
+    saucer:
+      shape: cylinder
+      height: 0.015
+      mass: 0.2
+      friction: 0.6
+      rgba:
+      - 0.95
+      - 0.85
+      - 0.6
+      - 1
+    monitor:
+      shape: box
+      height: 0.25
+      mass: 3.0
+      friction: 0.6
+      rgba:
+      - 0.15
+      - 0.15
+      - 0.18
+      - 1
+    keyboard:
+      shape: box
+      height: 0.03
+      mass: 0.7
+      friction: 0.6
+      rgba:
+      - 0.3
+      - 0.3
+      - 0.35
+      - 1
+    mouse:
+      shape: box
+      height: 0.035
+      mass: 0.1
+      friction: 0.6
+      rgba:
+      - 0.55
+      - 0.55
+      - 0.6
+      - 1
+    laptop:
+      shape: box
+      height: 0.02
+      mass: 1.5
+      friction: 0.6
+      rgba:
+      - 0.7
+      - 0.72
+      - 0.75
+      - 1
+    mug:
+      shape: cylinder
+      height: 0.095
+      mass: 0.3
+      friction: 0.6
+      rgba:
+      - 0.85
+      - 0.25
+      - 0.2
+      - 1
+    notebook:
+      shape: box
+      height: 0.015
+      mass: 0.3
+      friction: 0.7
+      rgba:
+      - 0.2
+      - 0.45
+      - 0.8
+      - 1
+    pen:
+      shape: box
+      height: 0.012
+      mass: 0.015
+      friction: 0.6
+      rgba:
+      - 0.1
+      - 0.2
+      - 0.7
+      - 1
+    phone:
+      shape: box
+      height: 0.009
+      mass: 0.18
+      friction: 0.6
+      rgba:
+      - 0.1
+      - 0.1
+      - 0.1
+      - 1
+    lamp:
+      shape: cylinder
+      height: 0.25
+      mass: 1.2
+      friction: 0.7
+      rgba:
+      - 0.95
+      - 0.8
+      - 0.3
+      - 1
+    book:
+      shape: box
+      height: 0.03
+      mass: 0.6
+      friction: 0.7
+      rgba:
+      - 0.45
+      - 0.3
+      - 0.6
+      - 1
 profile: {}
 domain_names:
 - dinner_vanilla

@@ -1,0 +1,263 @@
+"""A UR10 arm built from its published kinematics, with IK and bounded position-control motion.
+
+pybullet_data has no UR robot, so the arm is assembled here with `createMultiBody` from the
+UR10's joint offsets (Universal Robots' published kinematic parameters, in the URDF convention
+of ROS ur_description) and capsule links for collision. The last, fixed link is the suction
+tip: its frame origin is the tip's point and its +z axis points out of the tool.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+# (parent-frame position, parent-frame rpy, axis in the child frame, mass kg) per revolute joint.
+_UR10_JOINTS = (
+    ((0.0, 0.0, 0.1273), (0.0, 0.0, 0.0), (0, 0, 1), 7.778),  # shoulder pan
+    ((0.0, 0.220941, 0.0), (0.0, math.pi / 2, 0.0), (0, 1, 0), 12.93),  # shoulder lift
+    ((0.0, -0.1719, 0.612), (0.0, 0.0, 0.0), (0, 1, 0), 3.87),  # elbow
+    ((0.0, 0.0, 0.5723), (0.0, math.pi / 2, 0.0), (0, 1, 0), 1.96),  # wrist 1
+    ((0.0, 0.1149, 0.0), (0.0, 0.0, 0.0), (0, 0, 1), 1.96),  # wrist 2
+    ((0.0, 0.0, 0.1157), (0.0, 0.0, 0.0), (0, 1, 0), 0.202),  # wrist 3
+)
+_FLANGE = 0.0922  # wrist 3 to tool flange, along the wrist-3 +y axis
+# Capsule (radius, length, centre offset along the link's z) per link, for collision.
+_LINK_CAPSULES = (
+    (0.075, 0.10, 0.0),
+    (0.065, 0.612, 0.306),
+    (0.055, 0.5723, 0.286),
+    (0.045, 0.09, 0.0),
+    (0.045, 0.09, 0.0),
+    (0.040, 0.06, 0.0),
+)
+# Joint limits (rad). The UR10 allows +-2 pi on every joint; here the shoulder stays above the
+# base's horizontal plane and the elbow up and off its fold, so every solution is one posture
+# family and a joint-space move between two of them does not sweep the arm through the table.
+UR10_LOWER = np.array([-2 * math.pi, -math.pi, 0.0, -2 * math.pi, -2 * math.pi, -2 * math.pi])
+UR10_UPPER = np.array([2 * math.pi, 0.0, 0.95 * math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi])
+# Tool pointing down, the elbow up, reaching along +y (over the table): IK's default seed.
+UR10_REST = np.array([math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
+# The same, turned to face away from the table, so that top-down images do not see the arm.
+UR10_HOME = np.array([-math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
+TIP_DOWN = p.getQuaternionFromEuler([math.pi, 0.0, 0.0])
+
+
+@dataclass
+class ArmBody:
+    """The arm in one client: its body id, revolute joint indices and the tip link."""
+
+    client: int
+    body: int
+    joints: list[int]
+    tip_link: int
+
+
+def build_arm(client: int, base_position, tip_length: float, tip_radius: float, scale: float = 1.0,
+              rgba=(0.55, 0.6, 0.7, 1)) -> ArmBody:
+    """Returns the UR10 (its lengths times `scale`) with its suction tip, fixed at `base_position`."""
+    shapes, visuals, masses, positions, orientations, axes = [], [], [], [], [], []
+    for (pos, rpy, axis, mass), (radius, length, offset) in zip(_UR10_JOINTS, _LINK_CAPSULES):
+        radius, length, offset = radius * scale, length * scale, offset * scale
+        shapes.append(p.createCollisionShape(p.GEOM_CAPSULE, radius=radius, height=length,
+                                             collisionFramePosition=[0, 0, offset], physicsClientId=client))
+        visuals.append(p.createVisualShape(p.GEOM_CAPSULE, radius=radius, length=length, rgbaColor=rgba,
+                                           visualFramePosition=[0, 0, offset], physicsClientId=client))
+        masses.append(mass)
+        positions.append(tuple(scale * v for v in pos))
+        orientations.append(p.getQuaternionFromEuler(rpy))
+        axes.append(axis)
+    # The tip: a thin cylinder from the flange to the suction point, its frame at the point.
+    shapes.append(p.createCollisionShape(p.GEOM_CYLINDER, radius=tip_radius, height=tip_length,
+                                         collisionFramePosition=[0, 0, -tip_length / 2], physicsClientId=client))
+    visuals.append(p.createVisualShape(p.GEOM_CYLINDER, radius=tip_radius, length=tip_length,
+                                       rgbaColor=(0.2, 0.2, 0.2, 1), visualFramePosition=[0, 0, -tip_length / 2],
+                                       physicsClientId=client))
+    masses.append(0.1)
+    positions.append((0.0, _FLANGE * scale + tip_length, 0.0))
+    orientations.append(p.getQuaternionFromEuler([-math.pi / 2, 0.0, 0.0]))  # tip +z along flange +y
+    axes.append((0, 0, 1))
+    n = len(masses)
+    base_shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.08, height=0.04,
+                                        collisionFramePosition=[0, 0, 0.02], physicsClientId=client)
+    body = p.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=base_shape,
+        basePosition=list(base_position),
+        linkMasses=masses,
+        linkCollisionShapeIndices=shapes,
+        linkVisualShapeIndices=visuals,
+        linkPositions=positions,
+        linkOrientations=orientations,
+        linkInertialFramePositions=[(0, 0, 0)] * n,
+        linkInertialFrameOrientations=[(0, 0, 0, 1)] * n,
+        linkParentIndices=list(range(n)),
+        linkJointTypes=[p.JOINT_REVOLUTE] * (n - 1) + [p.JOINT_FIXED],
+        linkJointAxis=axes,
+        physicsClientId=client,
+    )
+    joints = list(range(n - 1))
+    for j, q in zip(joints, UR10_HOME):
+        p.resetJointState(body, j, q, physicsClientId=client)
+    # The tip is the link that touches objects; the arm's own links never collide with each other.
+    return ArmBody(client, body, joints, tip_link=n - 1)
+
+
+class IKError(RuntimeError):
+    """No joint configuration within the limits puts the tip at the target."""
+
+
+class MotionBlocked(RuntimeError):
+    """The arm did not reach its joint target within the step bound (something is in the way)."""
+
+
+class Kinematics:
+    """Iteratively refined IK on a kinematic twin of the arm in its own DIRECT client.
+
+    The twin is reset freely to evaluate forward kinematics, so the simulated arm is never
+    disturbed. Each refinement starts from the previous answer, clipped into the joint limits.
+    """
+
+    def __init__(self, base_position, tip_length: float, tip_radius: float, scale: float = 1.0,
+                 refinements: int = 8, tolerance: float = 1e-3, orientation_tolerance: float = 1e-3):
+        self.client = p.connect(p.DIRECT)
+        self.twin = build_arm(self.client, base_position, tip_length, tip_radius, scale)
+        self.refinements = refinements
+        self.tolerance = tolerance
+        self.orientation_tolerance = orientation_tolerance
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+
+    def forward(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Returns the tip's (position, quaternion) at joint angles q."""
+        for j, qj in zip(self.twin.joints, q):
+            p.resetJointState(self.twin.body, j, float(qj), physicsClientId=self.client)
+        state = p.getLinkState(self.twin.body, self.twin.tip_link, computeForwardKinematics=True,
+                               physicsClientId=self.client)
+        return np.array(state[4]), np.array(state[5])
+
+    def solve(self, target, seed, orientation=TIP_DOWN) -> np.ndarray:
+        """Returns joint angles within the limits that put the tip at `target`, pointing down.
+
+        Raises IKError with the remaining error when the refinements do not converge.
+        """
+        target = [float(v) for v in target]
+        q = np.clip(np.asarray(seed, dtype=float), UR10_LOWER, UR10_UPPER)
+        err = ang = math.inf
+        for _ in range(self.refinements):
+            self.forward(q)
+            sol = p.calculateInverseKinematics(
+                self.twin.body, self.twin.tip_link, target, orientation,
+                maxNumIterations=100, residualThreshold=1e-6, physicsClientId=self.client,
+            )
+            q = np.clip(np.array(sol[: len(self.twin.joints)]), UR10_LOWER, UR10_UPPER)
+            pos, quat = self.forward(q)
+            err = float(np.linalg.norm(pos - target))
+            ang = 1.0 - abs(float(np.dot(quat, orientation)))
+            if err < self.tolerance and ang < self.orientation_tolerance:
+                return q
+        raise IKError(f"IK did not reach {np.round(target, 3).tolist()}: {err * 1000:.1f} mm off")
+
+
+def aimed_seeds(base, target) -> list[np.ndarray]:
+    """Returns IK seeds facing `target` from the base: elbow-up postures, stretched to folded."""
+    aim = math.atan2(target[1] - base[1], target[0] - base[0])
+    seeds = []
+    for lift, elbow in ((-1.9, 1.9), (-1.2, 2.4), (-0.7, 2.7), (-2.4, 1.2)):
+        seeds.append(np.array([aim, lift, elbow, -(lift + elbow) - math.pi / 2, -math.pi / 2, 0.0]))
+    return seeds
+
+
+class ArmController:
+    """Moves the simulated arm by position control, in bounded numbers of simulation steps.
+
+    Every move interpolates in joint space at sim.arm.joint_speed for the fastest joint, then
+    waits for the joints to settle; no loop runs longer than sim.max_steps_per_action steps.
+    """
+
+    def __init__(self, world, kinematics: Kinematics, base):
+        self.world = world
+        self.kin = kinematics
+        self.base = base
+        self.cfg = world.cfg
+        self.arm: ArmBody = world.arm
+
+    def q(self) -> np.ndarray:
+        states = p.getJointStates(self.arm.body, self.arm.joints, physicsClientId=self.arm.client)
+        return np.array([s[0] for s in states])
+
+    def tip(self) -> tuple[np.ndarray, np.ndarray]:
+        """Returns the simulated tip's (position, quaternion)."""
+        state = p.getLinkState(self.arm.body, self.arm.tip_link, computeForwardKinematics=True,
+                               physicsClientId=self.arm.client)
+        return np.array(state[4]), np.array(state[5])
+
+    def solve(self, target) -> np.ndarray:
+        """Returns joint angles putting the tip at `target` (pointing down), near the current ones.
+
+        Raises IKError when no seed converges within the joint limits.
+        """
+        last = None
+        for seed in [self.q(), *aimed_seeds(self.base, target)]:
+            try:
+                return self.kin.solve(target, seed)
+            except IKError as err:
+                last = err
+        raise last  # type: ignore[misc]
+
+    def _command(self, q, qd=None) -> None:
+        n = len(self.arm.joints)
+        p.setJointMotorControlArray(
+            self.arm.body, self.arm.joints, p.POSITION_CONTROL,
+            targetPositions=[float(v) for v in q],
+            targetVelocities=[float(v) for v in (qd if qd is not None else np.zeros(n))],
+            forces=[self.cfg.arm.joint_force] * n,
+            positionGains=[self.cfg.arm.position_gain] * n,
+            physicsClientId=self.arm.client,
+        )
+
+    def move_to(self, q_target, speed: float | None = None, until=None) -> bool:
+        """Moves to joint angles q_target; returns True early when `until()` holds.
+
+        Raises MotionBlocked when the joints do not settle within the step bound.
+        """
+        q0 = self.q()
+        q_target = np.asarray(q_target, dtype=float)
+        dt = self.cfg.time_step
+        span = float(np.max(np.abs(q_target - q0)))
+        n = max(1, int(math.ceil(span / ((speed or self.cfg.arm.joint_speed) * dt))))
+        n = min(n, self.cfg.max_steps_per_action)
+        qd = (q_target - q0) / (n * dt)
+        for k in range(1, n + 1):
+            self._command(q0 + (q_target - q0) * (k / n), qd)
+            self.world.step()
+            if until is not None and until():
+                self._command(self.q())
+                return True
+        self._command(q_target)
+        for _ in range(self.cfg.max_steps_per_action):
+            if until is not None and until():
+                self._command(self.q())
+                return True
+            if float(np.max(np.abs(self.q() - q_target))) < self.cfg.arm.settle_tolerance:
+                return until is None
+            self.world.step()
+        raise MotionBlocked(f"the arm did not settle within {self.cfg.max_steps_per_action} steps")
+
+    def move_tip(self, target) -> None:
+        """Moves the tip to `target` (pointing down); raises IKError or MotionBlocked."""
+        self.move_to(self.solve(target))
+
+    def lower_until(self, bottom, until) -> bool:
+        """Lowers the tip towards `bottom` at the lowering speed; returns whether `until()` held."""
+        start, _ = self.tip()
+        q_bottom = self.solve(bottom)
+        span = float(np.max(np.abs(q_bottom - self.q())))
+        duration = max(float(np.linalg.norm(np.asarray(bottom) - start)) / self.cfg.suction.lowering_speed,
+                       self.cfg.time_step)
+        return self.move_to(q_bottom, speed=max(span / duration, 1e-3), until=until)

@@ -1,0 +1,146 @@
+"""One episode: build the world, run Algorithm 1 towards the goals, measure, disconnect."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
+from lvdiffusor.scene import Scene, overlapping_pairs
+from lvdiffusor.sim.arm import UR10_HOME, ArmController, IKError, Kinematics, MotionBlocked
+from lvdiffusor.sim.config import SimConfig
+from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, failure_reason
+from lvdiffusor.sim.planner import Rearranger, reorder_containers_first
+from lvdiffusor.sim.render import draw_goals, oblique, top_down
+from lvdiffusor.sim.suction import SuctionGripper
+from lvdiffusor.sim.world import PhysicsExplosion, World, arm_base, build_world
+
+
+class GoalError(LvdError, ValueError):
+    """A goal layout cannot be executed: outside the workspace, not finite, or misshapen."""
+
+
+class InitialPoseError(LvdError, ValueError):
+    """An initial arrangement cannot be built: missing poses, outside the table, or overlapping."""
+
+
+def check_goals(domain: Domain, scene: Scene, goal_xy) -> np.ndarray:
+    """Returns the goals as an (N, 2) array; raises GoalError naming the scene and object."""
+    goal = np.asarray(goal_xy, dtype=float)
+    if goal.shape != (len(scene), 2):
+        raise GoalError(f"scene {scene.id}: goal has shape {goal.shape}, expected ({len(scene)}, 2)")
+    ws = domain.ws
+    for k, (o, g) in enumerate(zip(scene.objects, goal)):
+        if not np.all(np.isfinite(g)):
+            raise GoalError(f"scene {scene.id}: object {k} ({o.category}): goal is not finite")
+        if not ws.contains(o.moved(*g), tol=1e-3):
+            raise GoalError(
+                f"scene {scene.id}: object {k} ({o.category}): goal ({g[0]:.3f}, {g[1]:.3f}) puts it "
+                f"outside the {ws.width} x {ws.height} m workspace of {domain.name}; rejected before execution"
+            )
+    return goal
+
+
+def check_initial(domain: Domain, scene: Scene) -> None:
+    """Raises InitialPoseError when the initial poses cannot be simulated as given."""
+    for k, o in enumerate(scene.objects):
+        if not o.has_pose:
+            raise InitialPoseError(f"scene {scene.id}: object {k} ({o.category}) has no initial pose")
+        if not domain.ws.contains(o, tol=1e-3):
+            raise InitialPoseError(f"scene {scene.id}: object {k} ({o.category}) starts outside the workspace")
+    pairs = overlapping_pairs(scene.objects)
+    if pairs:
+        a, b = pairs[0]
+        raise InitialPoseError(
+            f"scene {scene.id}: objects {a} ({scene.objects[a].category}) and {b} "
+            f"({scene.objects[b].category}) overlap in the initial arrangement"
+        )
+
+
+def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, seed: int = 0, *,
+                order: Sequence[int] | None = None, images: bool = False, gif: bool = False,
+                gui: bool = False) -> EpisodeResult:
+    """Returns the measured result of rearranging `initial` into `goal_xy` with the arm.
+
+    The simulation is deterministic: `seed` only labels the episode here (the initial
+    arrangement is drawn by the caller, see lvdiffusor.sim.arrange). Raises GoalError or
+    InitialPoseError before anything is simulated.
+    """
+    del seed  # every choice below is deterministic; kept so callers state what they ran
+    goals = check_goals(domain, initial, goal_xy)
+    check_initial(domain, initial)
+    exec_order = reorder_containers_first(initial.categories, domain, order)
+    start = time.perf_counter()
+    world = build_world(domain, initial, sim_cfg, gui=gui)
+    base = arm_base(domain, sim_cfg)
+    kin = Kinematics(base, sim_cfg.suction.tip_length, sim_cfg.suction.tip_radius, sim_cfg.arm.scale,
+                     sim_cfg.ik.refinements, sim_cfg.ik.tolerance)
+    frames: list = []
+    exploded = False
+    try:
+        ctrl = ArmController(world, kin, base)
+        gripper = SuctionGripper(world, ctrl)
+        rearranger = Rearranger(world, ctrl, gripper, goals)
+        before = None
+        if images:
+            img, frame = top_down(world, sim_cfg.render.width)
+            boxes = [_box(o, g) for o, g in zip(initial.objects, goals)]
+            before = draw_goals(img, frame, boxes, arrows_from=initial.positions(), goals=goals)
+        if gif:
+            world.on_step.append(lambda: _grab(world, frames, sim_cfg))
+        try:
+            world.step(24)  # let the objects settle on the table
+            rearranger.run(exec_order)
+            ctrl.move_to(UR10_HOME)
+            world.step(48)
+        except PhysicsExplosion:
+            exploded = True
+        except (IKError, MotionBlocked):
+            pass  # going home failed; the objects are measured where they are
+        outcomes = _measure(world, initial, goals, rearranger, exploded)
+        after = None
+        if images:
+            img, frame = top_down(world, sim_cfg.render.width)
+            boxes = [_box(o, g) for o, g in zip(initial.objects, goals)]
+            after = draw_goals(img, frame, boxes, ok=[o.success for o in outcomes])
+        return EpisodeResult(initial.id, outcomes, exec_order, world.steps, world.sim_time,
+                             time.perf_counter() - start, exploded, frames, before, after)
+    finally:
+        kin.close()
+        world.close()
+
+
+def _box(o, g) -> tuple[float, float, float, float]:
+    return (g[0] - o.width / 2, g[1] - o.height / 2, g[0] + o.width / 2, g[1] + o.height / 2)
+
+
+def _grab(world: World, frames: list, cfg: SimConfig) -> None:
+    if world.steps % cfg.render.gif_frame_steps == 0:
+        frames.append(oblique(world, cfg.render.gif_width))
+
+
+def _measure(world: World, initial: Scene, goals: np.ndarray, rearranger: Rearranger, exploded: bool) -> list[ObjectOutcome]:
+    cfg = world.cfg
+    ws = world.domain.ws
+    out = []
+    for k, o in enumerate(initial.objects):
+        pos, _ = world.pose(k)
+        rec = rearranger.records[k]
+        finite = bool(np.all(np.isfinite(pos)))
+        err = float(np.linalg.norm(pos[:2] - goals[k])) if finite else math.inf
+        tilt = world.tilt(k) if finite else math.pi
+        left = (not finite or pos[2] < world.table_top - 0.02
+                or abs(pos[0]) > ws.width / 2 + cfg.table_margin or abs(pos[1]) > ws.height / 2 + cfg.table_margin)
+        knocked = tilt > cfg.knocked_over_tilt
+        success = (not exploded) and err <= cfg.success_tolerance and not knocked and not left
+        reason = "physics_explosion" if exploded else failure_reason(rec.reason, success, knocked, left)
+        out.append(ObjectOutcome(
+            o.category, float(goals[k][0]), float(goals[k][1]),
+            float(pos[0]) if finite else math.nan, float(pos[1]) if finite else math.nan,
+            err, math.degrees(tilt), success, knocked, left, rec.collisions, rec.moved_away, reason,
+        ))
+    return out
