@@ -1,8 +1,11 @@
-# The score network: a graph network over the objects of a scene (paper, appendix).
+# The score network: a graph network over the objects of a scene (paper, appendix), and its SDE.
 name: graph_score
 hidden: 128
 category_embedding: 16
 time_embedding: 64
+fourier_scale: 16.0     # std of the Gaussian-Fourier frequencies of t
+sigma_data: 0.5         # spread of the normalised layouts; input scaling c_in = 1/sqrt(sigma^2 + sigma_data^2)
+# VE SDE sigma(t) = sigma_min (sigma_max / sigma_min)^t, positions in half-extent units ([-1, 1]).
 sigma_min: 0.01
 sigma_max: 50.0
-eps: 1.0e-3
+eps: 1.0e-3             # t ~ U(eps, 1) in the loss; the ODE is solved from t = 1 to eps

@@ -1,0 +1,77 @@
+"""Goal layouts from a trained model: K samples per scene, batched over scenes and samples."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+import torch
+
+from lvdiffusor.diffusion.batching import PaddedScenes
+from lvdiffusor.diffusion.model import GoalModel
+from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
+from lvdiffusor.scene import Scene
+
+# Scenes per network call: keeps the O(N^2) messages in cache (forward at ~40% of matmul peak
+# on a CPU at 512, ~20% at 4000; see docs/diffusion.md).
+CHUNK_SCENES = 512
+
+
+@dataclass(frozen=True)
+class GoalSamples:
+    """Per scene an array (K, N_i, 2) of goal centres in metres, and the solver's NFE."""
+
+    positions: list[np.ndarray]
+    nfe: int
+
+
+def score_function(model: GoalModel, batch: PaddedScenes, chunk: int = CHUNK_SCENES) -> ScoreFn:
+    """Returns score_fn(x, t) of the model conditioned on the batch's sizes and categories."""
+    net = model.score_net
+
+    def score_fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        with torch.inference_mode():
+            if x.shape[0] <= chunk:
+                return net(x, t, batch.sizes, batch.categories, batch.mask)
+            return torch.cat([
+                net(x[k:k + chunk], t[k:k + chunk], batch.sizes[k:k + chunk],
+                    batch.categories[k:k + chunk], batch.mask[k:k + chunk])
+                for k in range(0, x.shape[0], chunk)
+            ])
+
+    return score_fn
+
+
+def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str = "heun",
+               solver_cfg: Mapping | None = None, seed: int = 0, disable: bool | None = True) -> GoalSamples:
+    """Returns K goal layouts per scene, clipped into the workspace, and the solver's NFE."""
+    if num_samples < 1:
+        raise ValueError(f"num_samples must be at least 1, got {num_samples}")
+    options = {k: v for k, v in dict(solver_cfg or {}).items() if k != "name"}
+    solve = get_solver(solver)
+    batch = model.encode(scenes).repeat(num_samples)
+    gen = torch.Generator(device=model.device).manual_seed(int(seed))
+    prior = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
+    x = prior * batch.mask[..., None]
+    x0, nfe = solve(score_function(model, batch), x, model.sde, model.eps, disable=disable, **options)
+    xy = (x0.detach().cpu().double().numpy() * np.asarray(model.half_extent))
+    out = []
+    for s, scene in enumerate(scenes):
+        n = len(scene.objects)
+        block = xy[s * num_samples:(s + 1) * num_samples, :n]
+        if not np.isfinite(block).all():
+            raise FloatingPointError(f"scene {scene.id}: the solver {solver!r} produced non-finite positions")
+        sizes = scene.sizes()
+        out.append(np.stack([model.workspace.clip_centres(k, sizes) for k in block]))
+    return GoalSamples(out, int(nfe))
+
+
+def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str = "heun",
+                 solver_cfg: Mapping | None = None, seed: int = 0) -> list[np.ndarray]:
+    """Returns per scene an array (K, N_i, 2) of goal centres in metres, in input object order.
+
+    Every box lies in the workspace. An unknown category, an empty scene or too many objects
+    raise SceneInputError naming the scene and the field.
+    """
+    return draw_goals(model, scenes, num_samples, solver, solver_cfg, seed).positions

@@ -1,0 +1,41 @@
+"""Denoising score matching built from an SDE (Vincent 2011; Song et al. 2021, Eq. 7).
+
+    L(theta) = E_t E_x0 E_xt [ lambda(t) || s_theta(x_t, t) - (x0 - x_t) / sigma(t)^2 ||^2 ],
+    t ~ U(eps, 1), x_t ~ N(x0, sigma(t)^2 I), lambda(t) = sigma(t)^2.
+
+With x_t = x0 + sigma z this is || sigma s_theta(x_t, t) + z ||^2: summed over the objects and
+coordinates of a scene (padded objects excluded), averaged over scenes.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from lvdiffusor.diffusion.batching import PaddedScenes
+from lvdiffusor.diffusion.sde import VESDE
+
+
+class DSMLoss:
+    """Returns the DSM loss of a score network on a batch; the noise comes from a generator."""
+
+    def __init__(self, sde: VESDE, eps: float = 1e-3):
+        self.sde = sde
+        self.eps = float(eps)
+
+    def draw(self, batch: PaddedScenes, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (t, z): t ~ U(eps, 1) per scene, z ~ N(0, I) per object (zero where padded)."""
+        b, n = batch.mask.shape
+        device = batch.x.device
+        t = torch.rand(b, generator=generator, device=device) * (1.0 - self.eps) + self.eps
+        z = torch.randn(b, n, 2, generator=generator, device=device) * batch.mask[..., None]
+        return t, z
+
+    def __call__(self, score_net: torch.nn.Module, batch: PaddedScenes, t: torch.Tensor,
+                 z: torch.Tensor) -> torch.Tensor:
+        mean, std = self.sde.marginal_prob(batch.x, t)
+        std = std[:, None, None]
+        xt = mean + std * z
+        score = score_net(xt, t, batch.sizes, batch.categories, batch.mask)
+        # lambda(t) = sigma^2: sigma^2 || s + z / sigma ||^2 = || sigma s + z ||^2
+        residual = score * std + z
+        return residual.square().sum(dim=(1, 2)).mean()

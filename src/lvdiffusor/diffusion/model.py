@@ -1,0 +1,164 @@
+"""The model file: a self-describing checkpoint of a trained goal model.
+
+One `torch.save`d dict of plain values and tensors, so that `torch.load(weights_only=True)`
+reads it without unpickling code:
+
+    format, version, domain, categories (the vocabulary; index = embedding row),
+    workspace [width, height], max_objects, normalisation {half_extent},
+    model (the model config: network sizes, sigma_min, sigma_max, eps),
+    weights (the EMA weights, used for sampling), metrics, and, while training or for
+    `--resume`, train_state (raw weights, optimizer, EMA, generator, epoch, step, history).
+
+Written atomically (temp file, then rename).
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import torch
+
+from lvdiffusor.diffusion.batching import PaddedScenes, pad_scenes
+from lvdiffusor.diffusion.score_net import GraphScoreNet
+from lvdiffusor.diffusion.sde import VESDE
+from lvdiffusor.errors import LvdError
+from lvdiffusor.io import atomic_path
+from lvdiffusor.scene import Scene, Workspace
+
+FORMAT = "lvdiffusor.goal_model"
+VERSION = 1
+NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data")
+
+
+class ModelFileError(LvdError, ValueError):
+    """A model file is missing, truncated or not a goal model."""
+
+
+def default_device() -> torch.device:
+    """Returns CUDA when there is one, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def build_sde(model_cfg: Mapping[str, Any]) -> VESDE:
+    """Returns the VE SDE of a model config."""
+    return VESDE(float(model_cfg["sigma_min"]), float(model_cfg["sigma_max"]))
+
+
+def build_score_net(model_cfg: Mapping[str, Any], num_categories: int, sde: VESDE) -> GraphScoreNet:
+    """Returns a freshly initialised score network of a model config."""
+    kwargs = {k: model_cfg[k] for k in NET_KEYS if k in model_cfg}
+    return GraphScoreNet(num_categories, sde.sigma, **kwargs)
+
+
+@dataclass
+class GoalModel:
+    """A trained score network with everything needed to sample goals for its domain."""
+
+    score_net: GraphScoreNet
+    sde: VESDE
+    domain: str
+    categories: list[str]
+    workspace: Workspace
+    max_objects: int
+    model_cfg: dict
+    device: torch.device = field(default_factory=default_device)
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def eps(self) -> float:
+        return float(self.model_cfg.get("eps", 1e-3))
+
+    @property
+    def half_extent(self) -> list[float]:
+        return [float(v) for v in self.workspace.half_extent]
+
+    def encode(self, scenes: Sequence[Scene], require_positions: bool = False) -> PaddedScenes:
+        """Returns the scenes checked, normalised and padded, on the model's device."""
+        return pad_scenes(scenes, self.categories, self.half_extent, self.max_objects,
+                          require_positions).to(self.device)
+
+    def record(self, weights: Mapping[str, torch.Tensor] | None = None,
+               train_state: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Returns the dict that the model file holds."""
+        state = weights if weights is not None else self.score_net.state_dict()
+        rec = {
+            "format": FORMAT,
+            "version": VERSION,
+            "domain": self.domain,
+            "categories": list(self.categories),
+            "workspace": [float(self.workspace.width), float(self.workspace.height)],
+            "max_objects": int(self.max_objects),
+            "normalisation": {"half_extent": self.half_extent},
+            "model": dict(self.model_cfg),
+            "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
+            "metrics": dict(self.metrics),
+        }
+        if train_state is not None:
+            rec["train_state"] = train_state
+        return rec
+
+
+def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_objects: int,
+              model_cfg: Mapping[str, Any], device: torch.device | str | None = None) -> GoalModel:
+    """Returns an untrained GoalModel (initialised by the current torch seed)."""
+    cfg = {k: v for k, v in dict(model_cfg).items()}
+    sde = build_sde(cfg)
+    dev = torch.device(device) if device is not None else default_device()
+    net = build_score_net(cfg, len(categories), sde).to(dev)
+    return GoalModel(net, sde, domain, list(categories), workspace, int(max_objects), cfg, dev)
+
+
+def save_model(path: str | Path, model: GoalModel, weights: Mapping[str, torch.Tensor] | None = None,
+               train_state: Mapping[str, Any] | None = None) -> None:
+    """Writes the model file atomically (EMA `weights` if given, else the network's own)."""
+    with atomic_path(path) as tmp:
+        torch.save(model.record(weights, train_state), tmp)
+
+
+def read_model_file(path: str | Path, device: torch.device | str = "cpu") -> dict[str, Any]:
+    """Returns the dict of a model file, checked; ModelFileError names the file and what is wrong."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelFileError(f"{path}: model file not found (train it with `lvd train` or `dvc repro`)")
+    try:
+        rec = torch.load(path, map_location=device, weights_only=True)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError, ValueError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ModelFileError(f"{path}: not a readable model file (truncated or corrupt?): {first}") from None
+    if not isinstance(rec, dict) or rec.get("format") != FORMAT:
+        raise ModelFileError(f"{path}: not an LVDiffusor goal model file")
+    if rec.get("version") != VERSION:
+        raise ModelFileError(f"{path}: model file version {rec.get('version')!r}, this code reads {VERSION}")
+    for key in ("domain", "categories", "workspace", "max_objects", "model", "weights"):
+        if key not in rec:
+            raise ModelFileError(f"{path}: model file lacks {key!r}")
+    return rec
+
+
+def model_from_record(rec: Mapping[str, Any], device: torch.device | str | None = None,
+                      source: str = "model") -> GoalModel:
+    """Returns the GoalModel of a model-file dict, with its EMA weights loaded, in eval mode."""
+    dev = torch.device(device) if device is not None else default_device()
+    w, h = rec["workspace"]
+    model = new_model(rec["domain"], rec["categories"], Workspace(float(w), float(h)),
+                      int(rec["max_objects"]), rec["model"], dev)
+    try:
+        model.score_net.load_state_dict(rec["weights"])
+    except RuntimeError as err:
+        raise ModelFileError(f"{source}: weights do not fit the network its config describes: "
+                             f"{str(err).splitlines()[0]}") from None
+    model.score_net.eval()
+    model.metrics = dict(rec.get("metrics", {}))
+    return model
+
+
+def load_model(path: str | Path, device: torch.device | str | None = None) -> GoalModel:
+    """Returns the trained GoalModel stored at `path` (EMA weights), on `device` (default: CUDA if any)."""
+    rec = read_model_file(path)
+    return model_from_record(rec, device, source=str(path))
+
+

@@ -1,0 +1,147 @@
+"""The score network: a graph network over the objects of a scene (paper, Sec. IV-B, appendix).
+
+Every scene is a fully connected graph (self-loops included); node i holds its position x_i,
+its size and a category embedding. Two EdgeConv layers (Wang et al. 2019) aggregate the messages
+relu(Theta [h_i, h_j - h_i]) over all j by max and by mean. A Gaussian-Fourier embedding of t is
+concatenated into the features after the first EdgeConv, and the output is divided by sigma(t),
+so the network predicts sigma(t) times the score (Song et al. 2021, the `marginal_prob_std` trick).
+
+The network knows sigma(t) only through the callable it is given (VESDE.sigma) and nothing of
+any solver.
+
+Speed. Theta [h_i, h_j - h_i] = (Theta_a - Theta_b) h_i + Theta_b h_j, so each EdgeConv costs two
+per-node matmuls (O(N)) and an O(N^2) broadcast add + relu + max/mean, not an O(N^2) matmul.
+`lin_ij` holds Theta_a - Theta_b and Theta_b stacked, so one matmul makes both: the same
+function class as the textbook EdgeConv (with a redundant bias of d_out values). Padded objects are shut out of the
+aggregation by a large negative bias on their messages (relu then gives exactly 0, which never
+wins the max over the non-negative real messages and adds nothing to the sum).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+_EDGE_BLOCK = 1 << 19  # message elements per block: 2 MiB of fp32, inside L2
+_MASKED = -1.0e9  # finite: -inf would give 0 * inf = nan in the backward of the masked messages
+
+
+class GaussianFourierProjection(nn.Module):
+    """Returns [sin(2 pi W t), cos(2 pi W t)] with fixed random W ~ N(0, scale^2) (Tancik et al.)."""
+
+    def __init__(self, dim: int, scale: float):
+        super().__init__()
+        self.register_buffer("W", torch.randn(dim // 2) * scale)
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        proj = t[:, None] * self.W[None, :] * (2.0 * math.pi)
+        return torch.cat([torch.sin(proj), torch.cos(proj)], dim=-1)
+
+
+class EdgeConv(nn.Module):
+    """Returns node features Theta_post [max_j m_ij, mean_j m_ij], m_ij = relu(Theta [h_i, h_j - h_i] + Phi c).
+
+    `c` is an optional per-scene context (the time embedding) concatenated to every node's input.
+    """
+
+    def __init__(self, d_in: int, d_out: int, d_ctx: int = 0):
+        super().__init__()
+        # One matmul gives both per-node products: rows [:d_out] are Theta_a - Theta_b (for h_i),
+        # rows [d_out:] are Theta_b (for h_j). The second half of the bias is redundant with
+        # the first (both add to every message); it is kept so that one addmm does it all.
+        self.lin_ij = nn.Linear(d_in, 2 * d_out)
+        # The context is the same for h_i and h_j of a scene, so its two weight blocks act as one.
+        self.lin_ctx = nn.Linear(d_ctx, d_out, bias=False) if d_ctx else None
+        self.post = nn.Linear(2 * d_out, d_out)
+
+    def forward(self, h: torch.Tensor, masked: torch.Tensor, inv_count: torch.Tensor,
+                ctx: torch.Tensor | None = None) -> torch.Tensor:
+        a, b = self.lin_ij(h).chunk(2, dim=-1)
+        if self.lin_ctx is not None and ctx is not None:
+            a = a + self.lin_ctx(ctx)[:, None, :]
+        b = b + masked  # (B, N, D); padded j get a large negative bias
+        # relu is monotone, so max_j relu(a_i + b_j) = relu(a_i + max_j b_j): the max is O(N).
+        top = torch.relu(a + b.amax(dim=1, keepdim=True))
+        # post([top, mean]) without materialising the concatenation
+        d = top.shape[-1]
+        w = self.post.weight
+        out = F.linear(top, w[:, :d], self.post.bias) + F.linear(_mean_messages(a, b) * inv_count, w[:, d:])
+        return out.relu_()
+
+    def matmul_flops(self, rows: int, scenes: int) -> int:
+        """Returns the multiply-add FLOPs (x2) of this layer's matmuls for `rows` nodes."""
+        d_in, d_out = self.lin_ij.in_features, self.lin_ij.out_features // 2
+        ctx = self.lin_ctx.in_features if self.lin_ctx is not None else 0
+        return 2 * rows * (2 * d_in * d_out + 2 * d_out * d_out) + 2 * scenes * ctx * d_out
+
+
+def _mean_messages(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Returns sum_j relu(a_i + b_j), (B, N, D), in blocks of scenes that stay in cache."""
+    per_scene = a.shape[1] * b.shape[1] * a.shape[2]
+    block = max(1, _EDGE_BLOCK // max(per_scene, 1))
+    if a.shape[0] <= block:
+        return (a[:, :, None, :] + b[:, None, :, :]).relu_().sum(dim=2)
+    return torch.cat([
+        (a[k:k + block, :, None, :] + b[k:k + block, None, :, :]).relu_().sum(dim=2)
+        for k in range(0, a.shape[0], block)
+    ])
+
+
+class GraphScoreNet(nn.Module):
+    """Returns the score s_theta(x, t | sizes, categories) of padded batches of scenes, (B, N, 2)."""
+
+    def __init__(self, num_categories: int, sigma: Callable[[torch.Tensor], torch.Tensor],
+                 hidden: int = 128, category_embedding: int = 16, time_embedding: int = 64,
+                 fourier_scale: float = 16.0, sigma_data: float = 0.5):
+        super().__init__()
+        self.sigma = sigma
+        self.sigma_data = float(sigma_data)
+        self.embed = nn.Embedding(num_categories, category_embedding)
+        self.encode = nn.Linear(4 + category_embedding, hidden)
+        self.fourier = GaussianFourierProjection(time_embedding, fourier_scale)
+        self.time = nn.Linear(time_embedding, time_embedding)
+        self.conv1 = EdgeConv(hidden, hidden)
+        self.conv2 = EdgeConv(hidden, hidden, d_ctx=time_embedding)
+        self.head_h = nn.Linear(hidden, hidden)
+        self.head_t = nn.Linear(time_embedding, hidden, bias=False)
+        self.out = nn.Linear(hidden, 2)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, sizes: torch.Tensor,
+                categories: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """x, sizes: (B, N, 2) normalised; t: (B,); categories: (B, N) long; mask: (B, N) bool."""
+        sigma = self.sigma(t)
+        # Inputs of unit scale at every noise level (Karras et al. 2022, c_in); the data have
+        # a spread of about sigma_data in normalised units.
+        c_in = torch.rsqrt(sigma * sigma + self.sigma_data ** 2)
+        feats = torch.cat([x * c_in[:, None, None], sizes, self.embed(categories)], dim=-1)
+        h = self.encode(feats).relu_()
+        maskf = mask.to(h.dtype)[..., None]
+        masked = (1.0 - maskf) * _MASKED
+        inv_count = 1.0 / maskf.sum(dim=1, keepdim=True).clamp(min=1.0)
+        temb = torch.relu(self.time(self.fourier(t)))
+        h = self.conv1(h, masked, inv_count)
+        h = self.conv2(h, masked, inv_count, ctx=temb)
+        h = (self.head_h(h) + self.head_t(temb)[:, None, :]).relu_()
+        return self.out(h) * maskf / sigma[:, None, None]
+
+    def matmul_flops(self, rows: int, scenes: int) -> int:
+        """Returns the FLOPs of one forward's matmuls for `rows` real nodes in `scenes` scenes."""
+        hidden = self.encode.out_features
+        temb = self.time.in_features
+        return (
+            2 * rows * self.encode.in_features * hidden
+            + 2 * scenes * temb * temb
+            + self.conv1.matmul_flops(rows, scenes)
+            + self.conv2.matmul_flops(rows, scenes)
+            + 2 * rows * hidden * hidden + 2 * scenes * temb * hidden
+            + 2 * rows * hidden * 2
+        )
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Returns the number of trainable parameters."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
