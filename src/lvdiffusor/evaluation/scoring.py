@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.methods import GoalMethod, MethodResult
@@ -76,7 +77,7 @@ def evaluate_methods(
         raise MetricError(f"domain {domain.name}: no test scenes to evaluate on")
     test_scenes = list(test_scenes)
     per_method, layouts, coverage = {}, {}, {}
-    for method in methods:
+    for method in tqdm(methods, desc=f"evaluate {domain.name}", unit="method", disable=None):
         result = method.generate(test_scenes, num_samples, seed)
         check_goals(method.key, test_scenes, result, num_samples)
         method_layouts = [goal_scenes(s, g) for s, g in zip(test_scenes, result.goals)]
