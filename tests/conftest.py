@@ -53,3 +53,18 @@ def dinner_left(domains):
 @pytest.fixture(scope="session")
 def office(domains):
     return domains["office_vanilla"]
+
+
+@pytest.fixture(scope="session")
+def smoke_repo(tmp_path_factory):
+    """A temporary copy of the project, committed, with the whole smoke chain reproduced.
+
+    Shared by the pipeline and workflow tests (in that order: the workflow tests change it).
+    """
+    from pipeline_repo import make_repo, run
+
+    repo = make_repo(tmp_path_factory.mktemp("smoke"))
+    run(["dvc", "repro"], repo, timeout=1500)
+    run(["git", "add", "-A"], repo)
+    run(["git", "commit", "-qm", "smoke outputs"], repo)
+    return repo

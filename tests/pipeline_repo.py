@@ -16,7 +16,6 @@ def env_for(repo: Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update(
         PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}",
-        LVD_ROOT=str(repo),
         LVD_TRACKING="1",
         MLFLOW_DISABLE_TELEMETRY="true",
         DVC_NO_ANALYTICS="1",
@@ -27,6 +26,7 @@ def env_for(repo: Path) -> dict[str, str]:
     )
     env.pop("MLFLOW_TRACKING_URI", None)
     env.pop("DVC_EXP_NAME", None)
+    env.pop("LVD_ROOT", None)
     return env
 
 

@@ -8,18 +8,11 @@ import sqlite3
 import pandas as pd
 import pytest
 
-from pipeline_repo import make_repo, run
+from pipeline_repo import run
 
 DOMAINS = ["dinner_vanilla", "dinner_lefthanded", "office_vanilla", "office_lefthanded"]
 VARIANTS = ["full", "no_llm", "no_vlm"]
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def smoke_repo(tmp_path_factory):
-    repo = make_repo(tmp_path_factory.mktemp("smoke"))
-    run(["dvc", "repro"], repo, timeout=1500)
-    return repo
 
 
 def test_repro_produces_every_output(smoke_repo):

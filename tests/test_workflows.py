@@ -1,0 +1,77 @@
+"""The researcher's workflows (issue 7), each as the README shows it, on the smoke repository:
+dataset versions and diffs, queued sweeps compared with dvc exp show/diff, Hydra multirun."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+
+import pytest
+
+from pipeline_repo import run
+
+pytestmark = pytest.mark.slow
+
+
+def mlflow_runs(repo, stage: str) -> list[tuple[str, str]]:
+    con = sqlite3.connect(repo / "mlflow.db")
+    rows = con.execute(
+        "select r.name, e.name from runs r join experiments e on r.experiment_id = e.experiment_id "
+        "join tags t on t.run_uuid = r.run_uuid where t.key = 'stage' and t.value = ?",
+        (stage,),
+    ).fetchall()
+    con.close()
+    return rows
+
+
+def test_hydra_multirun_on_a_stage(smoke_repo):
+    before = len(mlflow_runs(smoke_repo, "prompts"))
+    run(["python", "stages/prompts.py", "--domain", "office_vanilla", "-m", "seed=3,4",
+         "profile=smoke"], smoke_repo, timeout=300)
+    names = [n for n, e in mlflow_runs(smoke_repo, "prompts")][before:]
+    assert sorted(names) == ["prompts-job0", "prompts-job1"]
+    run(["git", "checkout", "--", "."], smoke_repo)
+    run(["dvc", "checkout", "-f"], smoke_repo, timeout=300)
+
+
+def test_dataset_versions_diff(smoke_repo):
+    run(["git", "tag", "data-v1"], smoke_repo)
+    run(["lvd", "params", "--write", "profile=smoke", "vlm.errors.ignore_handedness=0.2"], smoke_repo)
+    run(["dvc", "repro"], smoke_repo, timeout=1500)
+    run(["git", "add", "-A"], smoke_repo)
+    run(["git", "commit", "-qm", "VLM follows handedness more often"], smoke_repo)
+
+    diff = json.loads(run(["lvd", "data", "diff", "data-v1", "HEAD", "--json"], smoke_repo, timeout=300).stdout)
+    assert diff, "the diff reports something"
+    text = run(["lvd", "data", "diff", "data-v1", "HEAD"], smoke_repo, timeout=300).stdout
+    assert "dinner_lefthanded" in text
+
+    metrics = run(["dvc", "metrics", "diff", "data-v1", "--json"], smoke_repo).stdout
+    changed = json.loads(metrics)
+    assert any("dataset.json" in path for path in changed), changed
+    run(["dvc", "plots", "diff", "data-v1", "-o", "plots_diff"], smoke_repo, timeout=300)
+    assert (smoke_repo / "plots_diff" / "index.html").exists()
+
+
+def test_queued_sweep_compared(smoke_repo):
+    run(["dvc", "exp", "run", "--queue", "-S", "train.lr=1e-4,5e-4"], smoke_repo, timeout=300)
+    run(["dvc", "queue", "start", "-j", "2"], smoke_repo)
+    deadline = time.time() + 1200
+    while time.time() < deadline:
+        status = run(["dvc", "queue", "status"], smoke_repo).stdout
+        if "Queued" not in status and "Running" not in status:
+            break
+        time.sleep(5)
+    assert "Failed" not in status, run(["dvc", "queue", "logs", status.split()[-1]], smoke_repo, check=False).stdout
+    show = json.loads(run(["dvc", "exp", "show", "--json"], smoke_repo, timeout=300).stdout)
+    text = json.dumps(show)
+    assert "0.0001" in text and "0.0005" in text
+    assert "metrics.json" in text
+    exps = run(["dvc", "exp", "ls", "--name-only"], smoke_repo).stdout.split()
+    assert len(exps) >= 2
+    diff = run(["dvc", "exp", "diff", exps[0], exps[1]], smoke_repo).stdout
+    assert "train.lr" in diff
+    # queued runs executed in .dvc/tmp/exps logged to the main store, named by the experiment
+    names = {n for n, _ in mlflow_runs(smoke_repo, "train")}
+    assert any(n.startswith("train-") and n != "train" for n in names), names
