@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Sequence
@@ -18,6 +19,7 @@ class ObjectOutcome:
     goal_y: float
     final_x: float
     final_y: float
+    final_z: float  # centre height above the table top (m): shows what it stands on
     error: float  # final position error in the table plane (m)
     tilt_deg: float
     success: bool  # within the tolerance, upright and on the table
@@ -64,8 +66,13 @@ class EpisodeResult:
             "sim_time_s": self.sim_time,
             "wall_time_s": self.wall_time,
             "exploded": self.exploded,
-            "objects": [asdict(o) for o in self.objects],
+            "objects": [_finite(asdict(o)) for o in self.objects],
         }
+
+
+def _finite(d: dict) -> dict:
+    """Returns d with non-finite floats as None (JSON has no NaN; an exploded episode has them)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
 
 
 def failure_reason(outcome_reason: str | None, success: bool, knocked: bool, left: bool) -> str | None:
@@ -91,7 +98,7 @@ def summarize(results: Sequence[EpisodeResult], rejected: dict[str, str] | None 
         "objects": len(objs),
         "success_rate": float(np.mean([o.success for o in objs])) if objs else 0.0,
         "scene_success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
-        "mean_error_m": float(np.mean([o.error for o in objs])) if objs else 0.0,
+        "median_error_m": float(np.median([o.error for o in objs])) if objs else 0.0,
         "knocked_over": int(sum(o.knocked_over for o in objs)),
         "left_table": int(sum(o.left_table for o in objs)),
         "collisions": int(sum(o.collisions for o in objs)),

@@ -14,6 +14,7 @@ import numpy as np
 import pybullet as p
 
 from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene
 from lvdiffusor.sim.arm import ArmBody, build_arm
 from lvdiffusor.sim.config import SimConfig
@@ -117,7 +118,12 @@ def _object_body(client: int, cfg: SimConfig, index: int, category: str, width: 
 
 def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = False) -> World:
     """Returns a fresh world holding the scene's objects at their initial poses, upright."""
-    client = p.connect(p.GUI if gui else p.DIRECT)
+    try:
+        client = p.connect(p.GUI if gui else p.DIRECT)
+    except p.error as err:
+        raise LvdError(f"pybullet could not open {'its GUI' if gui else 'a DIRECT client'}: {err}") from None
+    if client < 0:
+        raise LvdError(f"pybullet could not open {'its GUI (is a display there?)' if gui else 'a DIRECT client'}")
     try:
         p.resetSimulation(physicsClientId=client)
         p.setPhysicsEngineParameter(

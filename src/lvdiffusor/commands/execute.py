@@ -1,0 +1,123 @@
+"""`lvd execute`: carries out goal layouts of the trained model with the simulated arm.
+
+Input is DESIGN.md section 5's scene file; x, y are the initial poses (when absent, a seeded
+cluttered arrangement). Goals come from the domain's `full` model. Prints one line per scene
+and writes the measured result (--output) as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+
+from lvdiffusor.config import load_params, repo_root, to_dict
+from lvdiffusor.domains import Domain, load_domain
+from lvdiffusor.errors import LvdError
+from lvdiffusor.io import write_json
+from lvdiffusor.pipeline import Paths
+from lvdiffusor.scene import Scene, SceneObject
+
+NAME = "execute"
+HELP = "execute the model's goal layouts for your scenes in pybullet (Algorithm 1)"
+
+
+class SceneFileError(LvdError, ValueError):
+    """A scene file is unreadable or one of its scenes is malformed."""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--domain", required=True, help="e.g. dinner_vanilla")
+    p.add_argument("--input", required=True, type=Path, help="scenes.json (DESIGN.md section 5)")
+    p.add_argument("--output", type=Path, default=None, help="result JSON (default: print only)")
+    p.add_argument("--model", type=Path, default=None, help="model file (default: models/D/full.pt)")
+    p.add_argument("--gui", action="store_true", help="show pybullet's window (needs a display)")
+    p.add_argument("--seed", type=int, default=None, help="seed of goals and arrangements (default: params seed)")
+    p.add_argument("--params", type=Path, default=None, help="params file (default: params.yaml)")
+
+
+def read_scenes(path: Path, domain: Domain) -> list[Scene]:
+    """Returns the scenes of a scene file; raises SceneFileError naming the scene and field."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SceneFileError(f"{path}: not found") from None
+    except (OSError, json.JSONDecodeError) as err:
+        raise SceneFileError(f"{path}: not valid JSON: {err}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("scenes"), list) or not doc["scenes"]:
+        raise SceneFileError(f"{path}: expected {{\"scenes\": [...]}} with at least one scene")
+    scenes = []
+    for s, raw in enumerate(doc["scenes"]):
+        sid = str(raw.get("id", f"#{s}")) if isinstance(raw, dict) else f"#{s}"
+        where = f"{path}: scene {sid}"
+        objs = raw.get("objects") if isinstance(raw, dict) else None
+        if not isinstance(objs, list) or not objs:
+            raise SceneFileError(f"{where}: 'objects' must be a non-empty list")
+        if len(objs) > domain.max_objects:
+            raise SceneFileError(f"{where}: {len(objs)} objects, at most {domain.max_objects} in {domain.name}")
+        parsed = []
+        for k, o in enumerate(objs):
+            if not isinstance(o, dict):
+                raise SceneFileError(f"{where}: object {k} is not an object")
+            cat = o.get("category")
+            if cat not in domain.vocabulary:
+                raise SceneFileError(f"{where}: object {k}: category {cat!r} is not in the vocabulary of {domain.name}")
+            values = {}
+            for field in ("width", "height", "x", "y"):
+                if field not in o:
+                    if field in ("width", "height"):
+                        raise SceneFileError(f"{where}: object {k} ({cat}): missing field {field!r}")
+                    values[field] = math.nan
+                    continue
+                v = o[field]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise SceneFileError(f"{where}: object {k} ({cat}): field {field!r} must be a finite number")
+                values[field] = float(v)
+            if values["width"] <= 0 or values["height"] <= 0:
+                raise SceneFileError(f"{where}: object {k} ({cat}): width and height must be positive")
+            parsed.append(SceneObject(cat, values["width"], values["height"], values["x"], values["y"]))
+        scenes.append(Scene(sid, parsed))
+    return scenes
+
+
+def _check_display(gui: bool) -> None:
+    if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise LvdError("--gui needs a display, and none is set (DISPLAY is empty); run without --gui")
+
+
+def run(args: argparse.Namespace) -> int:
+    from lvdiffusor.sim import load_sim_config, summarize
+    from lvdiffusor.sim.execution import execute, prepare
+
+    _check_display(args.gui)
+    params = load_params(args.params)
+    domain = load_domain(params, args.domain)
+    cfg = load_sim_config(params["sim"])
+    seed = int(params["seed"]) if args.seed is None else args.seed
+    scenes = read_scenes(args.input, domain)
+    model_path = args.model or Paths(repo_root(), domain.name).model("full")
+    if not Path(model_path).exists():
+        raise LvdError(f"{model_path}: no trained model; run `dvc repro train` or pass --model")
+    from lvdiffusor.diffusion import load_model, sample_goals
+
+    sampler = to_dict(params["sampler"])
+    model = load_model(model_path)
+    goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
+                                        solver_cfg=sampler, seed=seed)]
+    ready, rejected = prepare(scenes, goals, domain, cfg, seed)
+    if rejected:
+        sid, why = next(iter(rejected.items()))
+        raise LvdError(why)
+    results = execute(ready, domain, cfg, seed, gui=args.gui)
+    for r in results:
+        bad = [f"{o.category}: {o.reason}" for o in r.objects if not o.success]
+        print(f"{r.scene_id}: {sum(o.success for o in r.objects)}/{len(r.objects)} objects within "
+              f"{100 * cfg.success_tolerance:.0f} cm" + (f" (failed: {', '.join(bad)})" if bad else ""))
+    if args.output:
+        summary = summarize(results)
+        summary.pop("per_scene")
+        write_json(args.output, {"scenes": [r.to_dict() for r in results], "summary": summary})
+        print(f"wrote {args.output}")
+    return 0

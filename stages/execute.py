@@ -1,0 +1,71 @@
+"""Stage `execute`: the paper's test-time rearrangement (Algorithm 1) of one domain in pybullet.
+
+The first sim.num_scenes test scenes of the `full` dataset start from a seeded, cluttered
+arrangement of their objects; the `full` model gives their goals (params `sampler`). Writes
+reports/D/execution.json (DVC metrics) and reports/D/execution/ (before/after PNGs per scene,
+one GIF), and logs them to MLflow.
+"""
+
+from __future__ import annotations
+
+from lvdiffusor.config import to_dict
+from lvdiffusor.data import frame_to_scenes
+from lvdiffusor.datasets import read_variant
+from lvdiffusor.domains import Domain
+from lvdiffusor.io import atomic_dir, write_json
+from lvdiffusor.pipeline import Paths, StageContext, stage_main
+from lvdiffusor.sim import load_sim_config, summarize
+from lvdiffusor.sim.execution import execute as run_scenes
+from lvdiffusor.sim.execution import prepare, write_images
+from lvdiffusor.tracking import stage_run
+
+
+def execute(params, domain: Domain, paths: Paths) -> dict:
+    """Returns the execution metrics after writing execution.json and the images."""
+    from lvdiffusor.diffusion import load_model, sample_goals
+
+    cfg = load_sim_config(params["sim"])
+    seed = int(params["seed"])
+    df = read_variant(paths.dataset("full"))
+    scenes = frame_to_scenes(df[df["split"] == "test"])[: cfg.num_scenes]
+    objects_only = [s.with_positions(s.positions() * float("nan")) for s in scenes]
+    sampler = to_dict(params["sampler"])
+    model = load_model(paths.model("full"))
+    goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
+                                        solver_cfg=sampler, seed=seed)]
+    ready, rejected = prepare(objects_only, goals, domain, cfg, seed)
+    results = run_scenes(ready, domain, cfg, seed, images=True, gif_scene=0)
+    metrics = summarize(results, rejected)
+    metrics["rejected"] = rejected
+    with atomic_dir(paths.reports / "execution") as tmp:
+        write_images(results, tmp, cfg.render.gif_frame_steps * cfg.time_step)
+    write_json(paths.reports / "execution.json", metrics)
+    return metrics
+
+
+def summary_line(domain: str, m: dict) -> str:
+    return (
+        f"execute {domain}: {m['objects']} objects in {m['scenes']} scenes, "
+        f"{100 * m['success_rate']:.1f}% within tolerance, {m['knocked_over']} knocked over, "
+        f"{m['left_table']} off the table, {m['rejected_scenes']} rejected, "
+        f"{m['episodes_per_minute']:.1f} episodes/min"
+    )
+
+
+def body(ctx: StageContext) -> None:
+    assert ctx.domain is not None and ctx.paths is not None
+    logged = {"seed": ctx.params["seed"], "sim": ctx.params["sim"], "sampler": ctx.params["sampler"]}
+    with stage_run("execute", ctx.domain.name, ctx.params, logged=logged) as run:
+        metrics = execute(ctx.params, ctx.domain, ctx.paths)
+        run.log_metrics({k: v for k, v in metrics.items() if k not in ("per_scene", "rejected")})
+        run.log_artifact(ctx.paths.reports / "execution.json")
+        run.log_artifacts(ctx.paths.reports / "execution", artifact_path="execution")
+    print(summary_line(ctx.domain.name, metrics))
+
+
+def main() -> None:
+    stage_main("execute", body)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,183 @@
+"""pybullet execution (issue 6): ordering, goal collisions, pick-and-place, stacking, failures,
+determinism and memory. Every episode here is small so the file stays fast."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from lvdiffusor.domains import WorkspaceSpec
+from lvdiffusor.scene import Scene, SceneObject
+from lvdiffusor.sim import (
+    GoalError,
+    free_place,
+    goal_blockers,
+    load_sim_config,
+    reorder_containers_first,
+    run_episode,
+)
+from lvdiffusor.sim.planner import OrderError
+from lvdiffusor.sim.world import build_world
+
+
+@pytest.fixture(scope="module")
+def cfg(params):
+    return load_sim_config(params.sim)
+
+
+def _scene(*objs) -> Scene:
+    return Scene("t", [SceneObject(c, w, h, x, y) for c, w, h, x, y in objs])
+
+
+def test_containers_come_first_and_override_wins(dinner):
+    cats = ["fork", "cup", "plate", "saucer", "knife"]
+    assert reorder_containers_first(cats, dinner) == [2, 3, 0, 1, 4]
+    assert reorder_containers_first(cats, dinner, override=[4, 3, 2, 1, 0]) == [4, 3, 2, 1, 0]
+    with pytest.raises(OrderError):
+        reorder_containers_first(cats, dinner, override=[0, 0, 1, 2, 3])
+
+
+def test_goal_collision_check_and_free_place(dinner, cfg):
+    scene = _scene(("plate", 0.26, 0.26, -0.25, 0.0), ("glass", 0.08, 0.08, 0.2, 0.0),
+                   ("fork", 0.03, 0.18, 0.35, 0.0))
+    world = build_world(dinner, scene, cfg)
+    try:
+        before = [world.xy(k).copy() for k in range(3)]
+        # The plate's goal covers the glass (0.2, 0) but not the fork at 0.35.
+        assert goal_blockers(world, 0, (0.15, 0.0), [1, 2], cfg.planner.goal_clearance) == [1]
+        assert goal_blockers(world, 0, (-0.2, 0.1), [1, 2], cfg.planner.goal_clearance) == []
+        goal_box = (0.15 - 0.13, -0.13, 0.15 + 0.13, 0.13)
+        place = free_place(world, 1, [goal_box], cfg.planner.free_place_step, cfg.planner.free_place_margin)
+        assert place is not None
+        # Clear of the goal box and of every object, inside the workspace.
+        assert abs(place[0] - 0.15) >= 0.13 + 0.04 or abs(place[1]) >= 0.13 + 0.04
+        assert np.all(np.abs(place) <= dinner.ws.half_extent - 0.04 + 1e-9)
+        for k in (0, 2):
+            o = world.objects[k]
+            assert (abs(place[0] - world.xy(k)[0]) >= (o.width + 0.08) / 2
+                    or abs(place[1] - world.xy(k)[1]) >= (o.height + 0.08) / 2)
+        # Nothing moved: the check is done with shapes, not bodies.
+        assert all(np.allclose(world.xy(k), before[k]) for k in range(3))
+    finally:
+        world.close()
+
+
+def test_single_pick_and_place_within_tolerance(dinner, cfg):
+    scene = _scene(("knife", 0.02, 0.21, 0.3, -0.1))
+    r = run_episode(dinner, scene, [[-0.2, 0.1]], cfg)
+    o = r.objects[0]
+    assert o.success and o.reason is None
+    assert o.error < cfg.success_tolerance / 4
+    assert not o.knocked_over and not o.left_table
+    assert r.steps < 3 * cfg.max_steps_per_action
+
+
+def test_blocking_object_is_moved_away_first(dinner, cfg):
+    # The plate's goal is where the napkin lies; the napkin is moved later, so it is in the way.
+    scene = _scene(("plate", 0.26, 0.26, -0.25, 0.0), ("napkin", 0.14, 0.17, 0.2, 0.0))
+    goal = [[0.2, 0.0], [-0.3, 0.05]]
+    r = run_episode(dinner, scene, goal, cfg)
+    assert r.objects[1].moved_away == 1
+    assert r.objects[0].moved_away == 0
+    assert all(o.success for o in r.objects), [o.reason for o in r.objects]
+
+
+def test_cup_is_stacked_on_its_saucer_placed_first(dinner, cfg):
+    scene = _scene(("cup", 0.11, 0.08, -0.25, 0.1), ("saucer", 0.14, 0.14, 0.25, -0.1))
+    goal = [[0.1, 0.05], [0.1, 0.05]]
+    r = run_episode(dinner, scene, goal, cfg)
+    assert r.order == [1, 0]
+    cup, saucer = r.objects
+    assert cup.success and saucer.success, (cup, saucer)
+    saucer_h = cfg.body("saucer").height
+    cup_h = cfg.body("cup").height
+    assert cup.final_z == pytest.approx(saucer_h + cup_h / 2, abs=0.004)
+
+
+def test_goal_outside_workspace_is_rejected_before_execution(dinner, cfg):
+    scene = _scene(("plate", 0.26, 0.26, 0.0, 0.0))
+    with pytest.raises(GoalError, match=r"scene t: object 0 \(plate\).*outside"):
+        run_episode(dinner, scene, [[0.4, 0.0]], cfg)
+
+
+def test_unreachable_goal_fails_that_object_and_the_episode_goes_on(dinner, cfg):
+    wide = dinner.model_copy(update={"workspace": WorkspaceSpec(width=4.0, height=0.6)})
+    scene = _scene(("glass", 0.08, 0.08, 0.0, 0.1), ("fork", 0.03, 0.18, 0.2, 0.0))
+    r = run_episode(wide, scene, [[1.8, 0.0], [-0.2, 0.0]], cfg)
+    glass, fork = r.objects
+    assert glass.reason == "unreachable_goal" and not glass.success
+    assert fork.success
+
+
+def test_physics_explosion_ends_the_episode_as_a_failure(dinner, cfg):
+    # A speed bound no falling object can keep: the first check ends the episode, never a hang.
+    strict = cfg.with_overrides(max_speed=1e-9)
+    scene = _scene(("bowl", 0.16, 0.16, 0.0, 0.0))
+    r = run_episode(dinner, scene, [[0.2, 0.1]], strict)
+    assert r.exploded
+    assert r.objects[0].reason == "physics_explosion" and not r.objects[0].success
+    assert r.steps <= 24
+
+
+def test_same_seed_gives_the_same_final_poses(dinner, cfg):
+    scene = _scene(("plate", 0.26, 0.26, -0.25, 0.0), ("spoon", 0.04, 0.16, 0.2, 0.05))
+    goal = [[0.05, 0.0], [0.3, -0.1]]
+    a = run_episode(dinner, scene, goal, cfg, seed=3)
+    b = run_episode(dinner, scene, goal, cfg, seed=3)
+    assert np.array_equal(a.final_xy(), b.final_xy())
+    assert a.steps == b.steps
+
+
+def _rss_kb() -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads RSS from /proc")
+def test_memory_is_flat_over_repeated_episodes(dinner, cfg):
+    # Objects already at their goal: each episode builds, settles, measures and disconnects.
+    scene = _scene(("plate", 0.26, 0.26, 0.0, 0.0), ("fork", 0.03, 0.18, -0.25, 0.0))
+    goal = scene.positions()
+    for _ in range(10):
+        run_episode(dinner, scene, goal, cfg)
+    start = _rss_kb()
+    for _ in range(40):
+        run_episode(dinner, scene, goal, cfg)
+    grown_mb = (_rss_kb() - start) / 1024
+    assert grown_mb < 8, f"RSS grew {grown_mb:.1f} MB over 40 episodes"
+    # Every client was disconnected: a new one gets a low id again.
+    c = p.connect(p.DIRECT)
+    try:
+        assert c < 4
+    finally:
+        p.disconnect(c)
+
+
+def test_images_show_the_table_and_goals(dinner, cfg):
+    scene = _scene(("plate", 0.26, 0.26, 0.0, 0.0))
+    r = run_episode(dinner, scene, [[0.0, 0.0]], cfg, images=True)
+    assert r.before.size == (cfg.render.width, round(cfg.render.width * 0.6 / 0.9))
+    after = np.asarray(r.after)
+    # The goal box is outlined in green (reached) over the table.
+    assert (np.all(after == (40, 200, 60), axis=-1)).sum() > 100
+
+
+def test_cli_rejects_bad_input_and_gui_without_display(tmp_path, monkeypatch, capsys):
+    from lvdiffusor.cli import main
+
+    bad = tmp_path / "s.json"
+    bad.write_text(json.dumps({"scenes": [{"id": "s1", "objects": [{"category": "sofa", "width": 1, "height": 1}]}]}))
+    assert main(["execute", "--domain", "dinner_vanilla", "--input", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "scene s1" in err and "sofa" in err and len(err.strip().splitlines()) == 1
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["execute", "--domain", "dinner_vanilla", "--input", str(bad), "--gui"]) == 2
+    assert "--gui needs a display" in capsys.readouterr().err
