@@ -1,4 +1,16 @@
-# The embedded pixel detector: background model, connected components, shape/colour classifier.
+# The embedded pixel detector (src/lvdiffusor/detect/pixels.py): a background model of the table,
+# connected components, and a shape/colour classifier against the vocabulary's size ranges.
+# Thresholds are in log colour (0.1 ~ a 10% change); sizes in metres, so any resolution works.
 name: pixels
-min_area_px: 12
+chroma_threshold: 0.09   # table chroma is one constant: texture, light and shadows scale all channels
+bright_threshold: 0.2    # brighter than the table model by more than its grain explains
+dark_threshold: 0.45     # darker than the deepest soft shadow on a plank seam
+min_area_m2: 0.0006      # smaller blobs are noise (a pen is ~0.0018 m^2)
+column_gap_m: 0.012      # pieces of one object drawn this far apart in a column are merged
+split_misfit: 0.12       # a blob whose size misfits every category by more is split if that fits better
+max_misfit: 0.45         # a blob that still misfits by more is no object of the vocabulary
+size_scale: 0.05         # how strongly the size range outweighs the shape/colour features
 min_confidence: 0.3
+# Fitted per-category feature prototypes; null = the packaged pixel_prototypes.json
+# (refit with `python -m lvdiffusor.detect.fit` when the renderer's look changes).
+prototypes: null

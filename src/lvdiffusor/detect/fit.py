@@ -1,0 +1,102 @@
+"""Fits the pixel detector's prototypes on rendered scenes: `python -m lvdiffusor.detect.fit`.
+
+For each scenario it renders the train prompts of its vanilla domain drawn with FIT_SEED (a
+prompts seed no test and no pipeline run uses; the scene seeds are stored with the result so
+tests can check they are disjoint), segments each image, matches the components to what the
+renderer drew (IoU >= 0.5, objects that overlap no other only), and keeps per category the
+mean and spread of each shape/colour feature, plus the blur's widening of the boxes (edge_px).
+The result is pixel_prototypes.json beside pixels.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from typing import Sequence
+
+import numpy as np
+
+from lvdiffusor.config import load_params
+from lvdiffusor.detect.metrics import isolated, match
+from lvdiffusor.detect.pixels import FEATURES, PROTOTYPES_FILE, PixelDetector
+from lvdiffusor.domains import Domain, load_domain
+from lvdiffusor.io import write_json
+from lvdiffusor.scene import PixelFrame
+
+FIT_SEED = 424242
+# A feature's spread is never taken below this: a category seen in one colour only must not
+# reject the next colour outright.
+STD_FLOOR = 0.05
+
+
+def _blank(domain: Domain) -> dict:
+    zeros = {c: {"mean": [0.0] * len(FEATURES), "std": [1.0] * len(FEATURES)} for c in domain.categories}
+    return {"scenarios": {domain.scenario: zeros}, "edge_px": {}}
+
+
+def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[int]]:
+    """Returns ({category: {mean, std, n}}, edge_px, scene seeds) fitted on `count` renders."""
+    from lvdiffusor.prompting import make_prompts
+    from lvdiffusor.vlm import make_vlm
+
+    prompts = make_prompts(domain, FIT_SEED)
+    prompts = prompts[prompts["split"] == "train"].head(count)
+    seeds = [int(s) for s in prompts["seed"]]
+    images = make_vlm(params.vlm, domain).generate(prompts["prompt"].tolist(), seeds)
+    detector = PixelDetector(params.detector, domain, prototypes=_blank(domain))
+    feats: dict[str, list[np.ndarray]] = defaultdict(list)
+    edges: list[float] = []
+    for gen in images:
+        frame = PixelFrame.for_image(domain.ws, gen.image.width)
+        comps = detector.components(detector.segment(gen.image))
+        boxes = [frame.box_to_object("?", *c.box) for c in comps]
+        truth = gen.truth or []
+        alone = isolated(truth)
+        for t, d, _ in match(truth, boxes):
+            if not alone[t]:
+                continue
+            feats[truth[t].category].append(comps[d].features)
+            edges.append((boxes[d].width - truth[t].width) * frame.pixels_per_metre / 2)
+            edges.append((boxes[d].height - truth[t].height) * frame.pixels_per_metre / 2)
+    table = {}
+    for cat in domain.categories:
+        rows = np.array(feats.get(cat, []))
+        if len(rows) < 3:
+            raise SystemExit(f"fit: only {len(rows)} clean samples of {cat!r}; render more scenes")
+        table[cat] = {
+            "mean": np.round(rows.mean(axis=0), 4).tolist(),
+            "std": np.round(np.maximum(rows.std(axis=0), STD_FLOOR), 4).tolist(),
+            "n": int(len(rows)),
+        }
+    return table, float(np.median(edges)), seeds
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.detect.fit", description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=300, help="scenes rendered per scenario")
+    parser.add_argument("--output", default=str(PROTOTYPES_FILE))
+    args = parser.parse_args(argv)
+    params = load_params()
+    result: dict = {
+        "about": "Pixel-detector prototypes fitted by `python -m lvdiffusor.detect.fit` on procedural "
+        f"renders of the train prompts drawn with prompts seed {FIT_SEED}; features: {', '.join(FEATURES)}.",
+        "features": list(FEATURES),
+        "fit_seed": FIT_SEED,
+        "scenarios": {},
+        "edge_px": {},
+        "scene_seeds": {},
+    }
+    for name in ("dinner_vanilla", "office_vanilla"):
+        domain = load_domain(params, name)
+        table, edge, seeds = fit_scenario(params, domain, args.count)
+        result["scenarios"][domain.scenario] = table
+        result["edge_px"][domain.scenario] = round(edge, 3)
+        result["scene_seeds"][domain.scenario] = seeds
+        print(f"fit {domain.scenario}: {len(seeds)} scenes, edge {edge:.2f} px, "
+              + ", ".join(f"{c} {v['n']}" for c, v in table.items()))
+    write_json(args.output, result)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

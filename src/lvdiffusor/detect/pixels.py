@@ -1,0 +1,330 @@
+"""The embedded pixel detector: background model, connected components, shape/colour classifier.
+
+It sees only the PNG's pixels and the domain config (vocabulary with size ranges, workspace).
+
+1. Background. The table is one material under smooth light: its texture (wood grain, planks,
+   seams), the lighting gradient, the vignette and the soft shadows all scale the three colour
+   channels together. So in log colour, the table's chroma (log RGB minus its mean) is one
+   constant over the image, estimated as the median of the image's own chroma; its brightness
+   varies and is modelled as a quadratic surface (light) plus one offset per pixel row (planks
+   and seams run along the rows), both fitted robustly on the pixels whose chroma is the table's.
+2. Foreground: a pixel whose chroma is far from the table's, or which is brighter or darker
+   than the table model by more than its texture and shadows can explain. The mask is opened
+   (noise, seams), closed along the columns (a fork's head and its handle are drawn apart),
+   its holes filled, and labelled into connected components (scipy.ndimage).
+3. Splitting: a component whose size fits no category is eroded until it falls apart, and
+   its pixels are given to the nearest piece (distance transform), when the pieces fit better.
+4. Classification: the size in metres against the vocabulary's size ranges (a strong cue),
+   plus shape and colour features (fill ratio, fill of the four border bands, brightness,
+   dark fraction, saturation, solidity) scored against per-category prototypes (mean and
+   spread) fitted on rendered scenes whose seeds are disjoint from the tests'
+   (pixel_prototypes.json, written by `python -m lvdiffusor.detect.fit`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from PIL import Image
+from scipy import ndimage
+
+from lvdiffusor.detect.base import DetectorError
+from lvdiffusor.detect.sizes import size_misfit
+from lvdiffusor.domains import Domain
+from lvdiffusor.scene import PixelFrame, SceneObject
+
+PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
+FEATURES = ("fill", "top", "bottom", "left", "right", "gray", "dark", "saturation", "solid")
+
+
+@dataclass(frozen=True)
+class Component:
+    """One segmented blob: its pixel box (u0, v0, u1, v1 exclusive) and its features."""
+
+    box: tuple[int, int, int, int]
+    area: int
+    features: np.ndarray  # in FEATURES order
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The foreground of one image and what the classifier needs from it."""
+
+    labels: np.ndarray  # int32 (H, W), 0 = table
+    count: int
+    rgb: np.ndarray  # float32 (H, W, 3) in [0, 1]
+    solid: np.ndarray  # bool (H, W): foreground before holes were filled
+
+
+def _quadratic_basis(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+
+
+class PixelDetector:
+    """Segments and classifies the objects of a top-down image of the domain's workspace."""
+
+    name = "pixels"
+
+    def __init__(self, cfg: Mapping, domain: Domain, prototypes: Mapping | None = None):
+        self.cfg = dict(cfg)
+        self.domain = domain
+        self.chroma_threshold = float(self.cfg.get("chroma_threshold", 0.09))
+        self.bright_threshold = float(self.cfg.get("bright_threshold", 0.2))
+        self.dark_threshold = float(self.cfg.get("dark_threshold", 0.45))
+        self.min_area_m2 = float(self.cfg.get("min_area_m2", 0.0006))
+        self.min_confidence = float(self.cfg.get("min_confidence", 0.3))
+        self.max_misfit = float(self.cfg.get("max_misfit", 0.45))
+        self.split_misfit = float(self.cfg.get("split_misfit", 0.12))
+        self.size_scale = float(self.cfg.get("size_scale", 0.05))
+        self.gap_m = float(self.cfg.get("column_gap_m", 0.012))
+        protos = prototypes if prototypes is not None else load_prototypes(self.cfg.get("prototypes"))
+        if domain.scenario not in protos.get("scenarios", {}):
+            raise DetectorError(
+                f"pixel prototypes have no scenario {domain.scenario!r}; "
+                "fit them with `python -m lvdiffusor.detect.fit`"
+            )
+        table = protos["scenarios"][domain.scenario]
+        missing = [c for c in domain.categories if c not in table]
+        if missing:
+            raise DetectorError(f"pixel prototypes lack category {missing[0]!r} of {domain.name}")
+        self.edge_px = float(protos.get("edge_px", {}).get(domain.scenario, 0.0))
+        self.mean = np.array([table[c]["mean"] for c in domain.categories], dtype=np.float64)
+        self.std = np.array([table[c]["std"] for c in domain.categories], dtype=np.float64)
+
+    # --- segmentation -----------------------------------------------------------------------
+
+    def segment(self, image: Image.Image) -> Segmentation:
+        """Returns the labelled foreground of an image."""
+        rgb8 = np.asarray(image.convert("RGB"))
+        rgb = rgb8.astype(np.float32) / 255.0
+        # No smoothing: it would bridge the one-pixel gaps between objects laid side by side;
+        # the opening below removes the isolated noisy pixels instead.
+        log = np.log(rgb + 0.02)
+        bright = log.mean(axis=2)
+        chroma = log - bright[..., None]
+        table_chroma = np.median(chroma[::3, ::3].reshape(-1, 3), axis=0)
+        chroma_dist = np.sqrt(((chroma - table_chroma) ** 2).sum(axis=2))
+        table = chroma_dist < self.chroma_threshold
+        rel = bright - self._table_brightness(bright, table)
+        fg = (~table) | (rel > self.bright_threshold) | (rel < -self.dark_threshold)
+        # A 3 x 3 opening (min then max filter: separable, fast on uint8).
+        fg = ndimage.maximum_filter(ndimage.minimum_filter(fg.view(np.uint8), size=3), size=3).astype(bool)
+        # Holes: the parts of the table not connected to the image border.
+        back, _ = ndimage.label(~fg)
+        border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
+        filled = fg | ~np.isin(back, border)
+        labels, count = ndimage.label(filled)
+        return Segmentation(labels.astype(np.int32), int(count), rgb, fg)
+
+    def _table_brightness(self, bright: np.ndarray, table: np.ndarray) -> np.ndarray:
+        """Returns the table's log brightness at every pixel: light surface plus row offsets."""
+        h, w = bright.shape
+        v, u = np.mgrid[0:h:4, 0:w:4]
+        basis = _quadratic_basis((u / w - 0.5).ravel(), (v / h - 0.5).ravel())
+        samples = bright[::4, ::4].ravel()
+        keep = table[::4, ::4].ravel()
+        coef = np.zeros(6)
+        for _ in range(3):  # trimmed least squares: drop what the light model cannot explain
+            if keep.sum() < 12:
+                break
+            a = basis[keep]
+            coef = np.linalg.solve(a.T @ a + 1e-9 * np.eye(6), a.T @ samples[keep])
+            resid = samples - basis @ coef
+            scale = 1.4826 * np.median(np.abs(resid[keep])) + 1e-3
+            keep = keep & (np.abs(resid) < 3.0 * scale)
+        gu = np.arange(w) / w - 0.5
+        gv = np.arange(h) / h - 0.5
+        light = (coef[0] + coef[1] * gu + coef[3] * gu * gu)[None, :] + (coef[2] * gv + coef[5] * gv * gv)[:, None]
+        light = light + coef[4] * np.outer(gv, gu)
+        # Planks and seams run along the rows: one offset per row, from its table pixels
+        # (clipped, so grain and noise cannot drag it; rows hidden by objects keep 0).
+        resid = np.clip(bright - light, -0.3, 0.3)
+        n = table.sum(axis=1)
+        rows = np.where(n >= 8, (resid * table).sum(axis=1) / np.maximum(n, 1), 0.0)
+        return light + rows[:, None]
+
+    # --- components -------------------------------------------------------------------------
+
+    def components(self, seg: Segmentation) -> list[Component]:
+        """Returns the objects' components: fragments merged, blobs split where that fits better."""
+        ppm = seg.labels.shape[1] / self.domain.ws.width
+        min_area = self.min_area_m2 * ppm * ppm
+        gray = seg.rgb.mean(axis=2)
+        labels = self._merge_fragments(seg.labels, ppm)
+        out: list[Component] = []
+        for k, sl in enumerate(ndimage.find_objects(labels), start=1):
+            if sl is None:
+                continue
+            mask = labels[sl] == k
+            if mask.sum() < min_area:
+                continue
+            comp = self._component(mask, sl, seg, gray)
+            misfit = self.misfit(comp, ppm).min()
+            if misfit > self.split_misfit:
+                parts = self._split(mask, sl, seg, gray, min_area, ppm)
+                if parts and max(self.misfit(p, ppm).min() for p in parts) < misfit:
+                    out.extend(parts)
+                    continue
+            out.append(comp)
+        return out
+
+    def _merge_fragments(self, labels: np.ndarray, ppm: float) -> np.ndarray:
+        """Returns labels where pieces of one object drawn apart (a fork's head above its
+        handle) share a label: stacked in a column, a few pixels apart, and together of a
+        size that fits the vocabulary better than either alone."""
+        slices = ndimage.find_objects(labels)
+        boxes = np.array([(s[1].start, s[0].start, s[1].stop, s[0].stop) for s in slices if s is not None], float)
+        if len(boxes) < 2:
+            return labels
+        ids = np.array([k + 1 for k, s in enumerate(slices) if s is not None])
+        gap = self.gap_m * ppm
+        mis = size_misfit((boxes[:, 2:] - boxes[:, :2]) / ppm, self.domain).min(axis=1)
+        parent = {int(i): int(i) for i in ids}
+        for a in range(len(boxes)):
+            for b in range(len(boxes)):
+                ua, va, ua1, va1 = boxes[a]
+                ub, vb, ub1, vb1 = boxes[b]
+                if a == b or not (va1 <= vb and vb - va1 <= gap):
+                    continue  # b must start just below a
+                overlap = min(ua1, ub1) - max(ua, ub)
+                if overlap < 0.6 * min(ua1 - ua, ub1 - ub):
+                    continue
+                union = np.array([[max(ua1, ub1) - min(ua, ub), vb1 - va]]) / ppm
+                if size_misfit(union, self.domain).min() < min(mis[a], mis[b]):
+                    parent[int(ids[b])] = parent[int(ids[a])]
+        if all(k == v for k, v in parent.items()):
+            return labels
+        lut = np.arange(labels.max() + 1)
+        for k in parent:
+            root = k
+            while parent[root] != root:
+                root = parent[root]
+            lut[k] = root
+        return lut[labels]
+
+    def _component(self, mask: np.ndarray, sl: tuple[slice, slice], seg: Segmentation, gray: np.ndarray) -> Component:
+        rows = np.flatnonzero(mask.any(axis=1))
+        cols = np.flatnonzero(mask.any(axis=0))
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        m = mask[r0:r1, c0:c1]
+        h, w = m.shape
+        qh, qw = max(h // 4, 1), max(w // 4, 1)
+        v0, u0 = sl[0].start + r0, sl[1].start + c0
+        g = gray[v0 : v0 + h, u0 : u0 + w][m]
+        rgb = seg.rgb[v0 : v0 + h, u0 : u0 + w][m]
+        k90 = int(0.9 * (len(g) - 1))
+        p90 = float(np.partition(g, k90)[k90]) + 1e-3
+        mx = rgb.max(axis=1)
+        sat = (mx - rgb.min(axis=1)) / (mx + 1e-3)
+        feats = np.array(
+            [
+                m.mean(),
+                m[:qh].mean(),
+                m[-qh:].mean(),
+                m[:, :qw].mean(),
+                m[:, -qw:].mean(),
+                float(g.mean()),
+                float((g < 0.75 * p90).mean()),
+                float(sat.mean()),
+                float(seg.solid[v0 : v0 + h, u0 : u0 + w][m].mean()),
+            ]
+        )
+        return Component((int(u0), int(v0), int(u0 + w), int(v0 + h)), int(m.sum()), feats)
+
+    def _split(self, mask, sl, seg, gray, min_area, ppm) -> list[Component]:
+        """Returns the pieces of a blob of touching objects that fit best, or [] when none do.
+
+        Two ways to cut: erosion until the blob falls apart, each pixel going to the nearest
+        piece (two round things touching); and opening with a disk, which keeps a big object
+        and leaves what is thin beside it (a knife against a plate) as the residue.
+        """
+        best, best_fit = [], np.inf
+        for pieces in self._cuts(mask):
+            parts = [self._component(p, sl, seg, gray) for p in pieces if p.sum() >= min_area]
+            if len(parts) < 2:
+                continue
+            fit = max(self.misfit(p, ppm).min() for p in parts)
+            if fit < best_fit:
+                best, best_fit = parts, fit
+        return best
+
+    def _cuts(self, mask: np.ndarray):
+        """Yields candidate partitions of a blob, as lists of boolean masks."""
+        # One distance transform gives every erosion (and, with a second, every opening).
+        depth = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
+        for r in (2.5, 4.5, 7.5):
+            seeds, n = ndimage.label(depth > r)
+            if n >= 2:
+                _, (iv, iu) = ndimage.distance_transform_edt(seeds == 0, return_indices=True)
+                owner = np.where(mask, seeds[iv, iu], 0)
+                yield [owner == j for j in range(1, n + 1)]
+                break
+        for r in (4.5, 8.5):
+            core = depth > r
+            if not core.any():
+                break
+            body = mask & (ndimage.distance_transform_edt(~core) <= r)
+            rest = ndimage.minimum_filter(mask & ~body, size=3)
+            rest = ndimage.maximum_filter(rest, size=3) & mask & ~body
+            lab_b, nb = ndimage.label(body)
+            lab_r, nr = ndimage.label(rest)
+            if nb + nr >= 2:
+                yield [lab_b == j for j in range(1, nb + 1)] + [lab_r == j for j in range(1, nr + 1)]
+
+    # --- classification ---------------------------------------------------------------------
+
+    def measured_size(self, comp: Component, ppm: float) -> np.ndarray:
+        """Returns (width, height) in metres, corrected for the blur that widens silhouettes."""
+        u0, v0, u1, v1 = comp.box
+        return np.maximum(np.array([u1 - u0, v1 - v0], float) - 2 * self.edge_px, 1.0) / ppm
+
+    def misfit(self, comp: Component, ppm: float) -> np.ndarray:
+        """Returns the (C,) size misfit of a component against each category's range."""
+        return size_misfit(self.measured_size(comp, ppm), self.domain)[0]
+
+    def scores(self, comp: Component, ppm: float) -> np.ndarray:
+        """Returns the (C,) log-score of each category: size fit plus feature likelihood."""
+        z = (comp.features[None, :] - self.mean) / self.std
+        shape = -0.5 * (z**2).sum(axis=1) - np.log(self.std).sum(axis=1)
+        size = -((self.misfit(comp, ppm) / self.size_scale) ** 2)
+        return size + shape
+
+    def classify(self, comp: Component, ppm: float) -> tuple[str, float] | None:
+        """Returns (category, confidence) of a component, or None when it is no object."""
+        misfit = self.misfit(comp, ppm)
+        s = self.scores(comp, ppm)
+        best = int(np.argmax(s))
+        if misfit[best] > self.max_misfit:
+            return None
+        p = np.exp(s - s.max())
+        confidence = float(p[best] / p.sum()) * float(np.exp(-misfit[best] / 0.2))
+        return self.domain.categories[best], confidence
+
+    def detect(self, image: Image.Image) -> list[SceneObject]:
+        """Returns the objects found in the image (metres, table frame), best confidence first."""
+        frame = PixelFrame.for_image(self.domain.ws, image.width)
+        ppm = frame.pixels_per_metre
+        out = []
+        for comp in self.components(self.segment(image)):
+            found = self.classify(comp, ppm)
+            if found is None or found[1] < self.min_confidence:
+                continue
+            u0, v0, u1, v1 = comp.box
+            e = self.edge_px
+            out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
+        return sorted(out, key=lambda o: -o.confidence)
+
+
+def load_prototypes(path: str | Path | None = None) -> dict:
+    """Returns the fitted prototypes (default: the packaged pixel_prototypes.json)."""
+    path = Path(path) if path else PROTOTYPES_FILE
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DetectorError(f"{path}: pixel prototypes not found; fit them with `python -m lvdiffusor.detect.fit`") from None
+    except json.JSONDecodeError as err:
+        raise DetectorError(f"{path}: not valid JSON: {err}") from None

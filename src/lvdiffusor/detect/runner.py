@@ -1,0 +1,64 @@
+"""Running a detector over the image files of a domain: unreadable files are reported by name,
+skipped and counted; images with no detections are counted too."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from PIL import Image, UnidentifiedImageError
+from tqdm import tqdm
+
+from lvdiffusor.detect.base import Detector, DetectorError
+from lvdiffusor.scene import SceneObject
+
+
+def load_image(path: str | Path) -> Image.Image:
+    """Returns the image at `path` fully decoded as RGB; DetectorError names a bad file."""
+    try:
+        with Image.open(path) as im:
+            im.load()  # decode now: a truncated PNG fails here, not later
+            return im.convert("RGB")
+    except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as err:
+        raise DetectorError(f"{path}: unreadable image: {err}") from None
+
+
+@dataclass
+class DetectionRun:
+    """What one pass over the files produced."""
+
+    detections: dict[str, list[SceneObject]] = field(default_factory=dict)  # file stem -> objects
+    unreadable: list[str] = field(default_factory=list)  # file names
+    empty: list[str] = field(default_factory=list)  # stems of readable images with no objects
+    seconds: float = 0.0
+
+    @property
+    def images(self) -> int:
+        return len(self.detections)
+
+    @property
+    def images_per_s(self) -> float:
+        return self.images / self.seconds if self.seconds > 0 else 0.0
+
+
+def detect_files(files: Sequence[Path], detector: Detector, desc: str = "detect") -> DetectionRun:
+    """Returns the detections of each readable file, keyed by file stem, in file order."""
+    run = DetectionRun()
+    start = time.perf_counter()
+    for path in tqdm(files, desc=desc, unit="img", disable=None):
+        try:
+            image = load_image(path)
+        except DetectorError as err:
+            tqdm.write(f"{desc}: skipped {err}", file=sys.stderr)
+            run.unreadable.append(Path(path).name)
+            continue
+        found = detector.detect(image)
+        run.detections[Path(path).stem] = found
+        if not found:
+            tqdm.write(f"{desc}: no objects detected in {Path(path).name}", file=sys.stderr)
+            run.empty.append(Path(path).stem)
+    run.seconds = time.perf_counter() - start
+    return run
