@@ -1,0 +1,74 @@
+"""The LLM step: chain-of-thought refinement of detected scenes, and layouts from object lists.
+
+Public faces:
+- `make_llm(cfg, domain, cache_root=None, examples_dir=None)` -> `Refiner` (chosen by cfg["name"]:
+  `rules`, the embedded reasoner, or `openai`, any OpenAI-compatible endpoint), with
+  `refine(scene)` and `layout_from_objects(scene_id, objects)`, each returning an `Outcome`;
+- `make_backend(cfg, domains)`, the backend alone (what `lvd llm serve` and the tests use);
+- the protocol: `build_messages`, `validate_answer`, `LayoutAnswer`, `AnswerError`;
+- `RulesReasoner`, `AnswerCache`, `serve`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from lvdiffusor.config import to_dict
+from lvdiffusor.domains import Domain
+from lvdiffusor.llm.backend import BackendError, ChatBackend, LlmConfigError
+from lvdiffusor.llm.cache import AnswerCache, CacheError, request_key
+from lvdiffusor.llm.examples import Example, ExampleError, load_example
+from lvdiffusor.llm.protocol import AnswerError, LayoutAnswer, build_messages, validate_answer
+from lvdiffusor.llm.refine import Outcome, Refiner, dump_transcript
+from lvdiffusor.llm.rules import RulesBackend, RulesReasoner
+
+BACKENDS = ("rules", "openai")
+
+
+def make_backend(cfg: Mapping[str, Any], domains: Sequence[Domain]) -> ChatBackend:
+    """Returns the backend that cfg["name"] names (`rules` answers for `domains`)."""
+    cfg = to_dict(cfg)
+    name = cfg.get("name")
+    if name == "rules":
+        return RulesBackend(domains)
+    if name == "openai":
+        from lvdiffusor.llm.client import OpenAIBackend
+
+        return OpenAIBackend(cfg)
+    raise LlmConfigError(f"llm.name must be one of {BACKENDS}, got {name!r}")
+
+
+def make_llm(
+    cfg: Mapping[str, Any],
+    domain: Domain,
+    cache_root: Path | None = None,
+    examples_dir: Path | None = None,
+    backend: ChatBackend | None = None,
+) -> Refiner:
+    """Returns the Refiner for `domain` over the configured backend (or the one given)."""
+    cfg = to_dict(cfg)
+    example = load_example(Path(examples_dir), domain) if examples_dir is not None else None
+    return Refiner(
+        backend if backend is not None else make_backend(cfg, [domain]),
+        domain,
+        example=example,
+        cache_root=cache_root,
+        cache_mode=str(cfg.get("cache", "replay_or_call")),
+        max_reasks=int(cfg.get("max_reasks", 2)),
+    )
+
+
+def serve(*args: Any, **kwargs: Any):
+    """Returns a started server of the rules reasoner (see lvdiffusor.llm.server.serve)."""
+    from lvdiffusor.llm.server import serve as _serve
+
+    return _serve(*args, **kwargs)
+
+
+__all__ = [
+    "AnswerCache", "AnswerError", "BackendError", "CacheError", "ChatBackend", "Example", "ExampleError",
+    "LayoutAnswer", "LlmConfigError", "Outcome", "Refiner", "RulesBackend", "RulesReasoner",
+    "build_messages", "dump_transcript", "load_example", "make_backend", "make_llm", "request_key",
+    "serve", "validate_answer",
+]

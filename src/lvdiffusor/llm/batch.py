@@ -1,0 +1,171 @@
+"""The LLM stages' work over many scenes: the tables they write, and their figures.
+
+`refine_scenes` refines every detected scene; `layout_prompts` asks for a layout of every
+prompt's object list (the w/o-VLM ablation). Both return a `Batch`: the accepted scenes, the
+rejections with their reasons, the transcript records and the metrics of reports/D/*.json.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+from tqdm import tqdm
+
+from lvdiffusor.data import SchemaError, layout_schema, scenes_to_frame
+from lvdiffusor.domains import Domain
+from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
+from lvdiffusor.llm.refine import Outcome, Refiner
+from lvdiffusor.scene import Scene, SceneObject
+
+DETECTIONS_SCHEMA = layout_schema(
+    {"confidence": pa.float32(), "prompt": pa.string(), "seed": pa.int64(),
+     "image_path": pa.string(), "vlm": pa.string(), "detector": pa.string()}
+)
+REFINED_SCHEMA = layout_schema(
+    {"prompt": pa.string(), "seed": pa.int64(), "image_path": pa.string(), "vlm": pa.string(),
+     "detector": pa.string(), "llm": pa.string(), "removed": pa.string(), "moved": pa.string()}
+)
+TEXT_ONLY_SCHEMA = layout_schema({"prompt": pa.string(), "seed": pa.int64(), "llm": pa.string()})
+REJECTIONS_SCHEMA = {"scene_id": pa.string(), "domain": pa.string(), "stage": pa.string(), "reason": pa.string()}
+DETECTION_META = ["prompt", "seed", "image_path", "vlm", "detector"]
+
+
+def _extra(schema: dict) -> list[str]:
+    return list(schema)[len(layout_schema()):]
+
+
+@dataclass
+class Batch:
+    """The outcomes of one stage run, in input order."""
+
+    stage: str
+    domain: str
+    outcomes: list[Outcome] = field(default_factory=list)
+    inputs: list[Scene] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def scenes(self) -> list[Scene]:
+        return [o.scene for o in self.outcomes if o.scene is not None]
+
+    def frame(self, schema: dict) -> pd.DataFrame:
+        """Returns the accepted scenes in long format with the schema's provenance columns."""
+        split = {s.id: str(s.meta["split"]) for s in self.scenes}
+        return scenes_to_frame(self.scenes, self.domain, split, _extra(schema))
+
+    def rejections(self) -> pd.DataFrame:
+        """Returns one row per rejected scene: scene_id, domain, stage, reason."""
+        rows = [
+            {"scene_id": o.scene_id, "domain": self.domain, "stage": self.stage, "reason": o.reason}
+            for o in self.outcomes
+            if o.scene is None
+        ]
+        return pd.DataFrame(rows, columns=list(REJECTIONS_SCHEMA))
+
+    def transcript(self) -> list[dict[str, Any]]:
+        return [r for o in self.outcomes for r in o.transcript]
+
+    def metrics(self, domain: Domain) -> dict[str, Any]:
+        """Returns the stage's figures: counts, rejections by reason, re-asks, cache, quality."""
+        accepted = self.scenes
+        n = len(self.outcomes)
+        reasons = Counter(_reason_kind(o.reason) for o in self.outcomes if o.scene is None)
+        moved = [d for o in self.outcomes if o.scene is not None for d in o.displacement()]
+        m: dict[str, Any] = {
+            "scenes_in": n,
+            "accepted": len(accepted),
+            "rejected": n - len(accepted),
+            "rejected_by_reason": dict(sorted(reasons.items())),
+            "reasks": int(sum(o.reasks for o in self.outcomes)),
+            "scenes_reasked": int(sum(o.reasks > 0 for o in self.outcomes)),
+            "cache_hits": int(sum(o.cache_hit for o in self.outcomes)),
+            "cache_misses": int(sum(not o.cache_hit for o in self.outcomes)),
+            "functional_rate": _rate(accepted, lambda s: is_functional(s, domain)),
+            "collision_rate": _rate(accepted, lambda s: has_collision(s, domain)),
+            "out_of_workspace_rate": _rate(accepted, lambda s: out_of_workspace(s, domain)),
+            "mean_objects": _mean([len(s) for s in accepted]),
+            "seconds_per_scene": round(self.seconds / n, 5) if n else None,
+        }
+        if self.stage == "refine":
+            m["refined"] = m["accepted"]
+            m["mean_objects_removed"] = _mean([len(o.removed) for o in self.outcomes if o.scene is not None])
+            m["mean_displacement_m"] = _mean(moved)
+            m["detected_functional_rate"] = _rate(self.inputs, lambda s: is_functional(s, domain))
+            m["detected_collision_rate"] = _rate(self.inputs, lambda s: has_collision(s, domain))
+        return m
+
+
+def _reason_kind(reason: str | None) -> str:
+    # "missing required object: fork" -> counted per object; long validation errors by their head.
+    text = reason or "unknown"
+    if text.startswith("invalid answer"):
+        return "invalid answer"
+    return text
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return round(float(np.mean(values)), 5) if len(values) else None
+
+
+def _rate(scenes: Sequence[Scene], test) -> float | None:
+    return round(sum(bool(test(s)) for s in scenes) / len(scenes), 5) if scenes else None
+
+
+def refine_scenes(refiner: Refiner, scenes: Sequence[Scene], desc: str = "refine") -> Batch:
+    """Returns the Batch of refining each detected scene (one fresh exchange per scene)."""
+    batch = Batch("refine", refiner.domain.name, inputs=list(scenes))
+    t0 = time.perf_counter()
+    for scene in tqdm(scenes, desc=desc, disable=None, unit="scene"):
+        batch.outcomes.append(refiner.refine(scene))
+    batch.seconds = time.perf_counter() - t0
+    return batch
+
+
+def text_only_objects(requested: dict[str, int], domain: Domain, seed: int) -> list[SceneObject]:
+    """Returns the objects a prompt requests, without positions, sizes drawn inside the
+    vocabulary ranges: a generator seeded with the prompt's seed draws width then height,
+    uniformly, per object, in the order of `requested` (the prompt's order)."""
+    rng = np.random.default_rng(seed)
+    objects = []
+    for category, count in requested.items():
+        spec = domain.vocabulary[category]
+        for _ in range(int(count)):
+            objects.append(SceneObject(category, float(rng.uniform(*spec.width)), float(rng.uniform(*spec.height))))
+    return objects
+
+
+def requested_of(row: Any, domain: Domain, where: str) -> dict[str, int]:
+    """Returns the {category: count} of a prompts row, or raises SchemaError naming the scene."""
+    try:
+        requested = json.loads(row.requested)
+        ok = isinstance(requested, dict) and all(isinstance(v, int) and v > 0 for v in requested.values())
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise SchemaError(f"{where}: scene {row.scene_id}: column 'requested' is not a JSON object of positive counts")
+    unknown = [c for c in requested if c not in domain.vocabulary]
+    if unknown:
+        raise SchemaError(f"{where}: scene {row.scene_id}: requested {unknown[0]!r} is not in the vocabulary of {domain.name}")
+    return requested
+
+
+def layout_prompts(refiner: Refiner, prompts: pd.DataFrame, where: str = "prompts.parquet", desc: str = "text-only") -> Batch:
+    """Returns the Batch of asking for a layout of each prompt's objects, with no image."""
+    domain = refiner.domain
+    batch = Batch("imagine_text_only", domain.name)
+    t0 = time.perf_counter()
+    rows: Iterable = prompts.itertuples(index=False)
+    for row in tqdm(rows, total=len(prompts), desc=desc, disable=None, unit="scene"):
+        objects = text_only_objects(requested_of(row, domain, where), domain, int(row.seed))
+        meta = {"prompt": row.prompt, "seed": int(row.seed), "split": row.split, "domain": domain.name}
+        batch.outcomes.append(refiner.layout_from_objects(str(row.scene_id), objects, meta))
+    batch.seconds = time.perf_counter() - t0
+    return batch
+

@@ -1,0 +1,326 @@
+"""The two-phase chain-of-thought protocol (paper, "Collaboratively Collecting Data through LLM
+and VLM"): the messages of one exchange per scene, the answer schema, and its validation.
+
+One request carries both phases: the task introduction and the answer format (system), one
+hand-written in-context example for the scenario and handedness (a user/assistant pair), then
+the user information, every item as JSON with its box and category, the phase 1 question (the
+detailed functional requirements) and the phase 2 question (the types and quantities needed,
+the redundant items deleted, the rest repositioned at coordinate level). The answer is one
+compact JSON object, fixed by `LayoutAnswer`. Every answer is parsed as data (fences stripped,
+`json.loads`, pydantic) and checked against the items it answers; nothing is ever evaluated.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, Literal, Mapping, Sequence
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
+from lvdiffusor.scene import SceneObject
+
+Task = Literal["refine", "layout"]
+
+# Coordinates and sizes travel with 0.1 mm resolution: finer digits are noise to a model.
+DIGITS = 4
+# A size may differ from the item's by rounding only.
+SIZE_TOLERANCE = 1e-3
+# A box may poke out of the workspace by rounding only.
+WORKSPACE_TOLERANCE = 1e-4
+
+SCENARIO_WORDS = {"dinner": "dinner table place setting", "office": "office desk"}
+_FENCE = re.compile(r"^\s*```[A-Za-z0-9_-]*\s*\n(.*?)\n?\s*```\s*$", re.DOTALL)
+_ITEMS_BLOCK = re.compile(r"```json\s*\n(.*?)\n```", re.DOTALL)
+
+
+class AnswerError(ValueError):
+    """An answer that breaks the schema or the layout checks; the message is re-asked as is."""
+
+
+class ProtocolError(LvdError, ValueError):
+    """A request that the protocol cannot read (no items block, unknown scenario)."""
+
+
+class _Answer(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class KeptItem(_Answer):
+    id: int = Field(ge=0)
+    category: str
+    width: float
+    height: float
+    x: float
+    y: float
+
+
+class RemovedItem(_Answer):
+    id: int = Field(ge=0)
+    reason: str
+
+
+class LayoutAnswer(_Answer):
+    """The answer to both phases: requirements (phase 1), kept and removed items (phase 2)."""
+
+    requirements: str
+    objects: list[KeptItem]
+    removed: list[RemovedItem]
+    # Not None when no functional layout can be made from these items (the reason why).
+    rejection: str | None
+
+
+def answer_schema() -> dict[str, Any]:
+    """Returns the JSON schema of LayoutAnswer, in the strict form structured outputs accept."""
+    return LayoutAnswer.model_json_schema()
+
+
+@dataclass(frozen=True)
+class Request:
+    """What a request's items block says: the task, who it is for, and the items."""
+
+    task: Task
+    scenario: str
+    handedness: Literal["left", "right"]
+    workspace: tuple[float, float]
+    vocabulary: list[str]
+    items: list[dict[str, Any]]
+
+    def item_objects(self) -> list[SceneObject]:
+        """Returns the items as SceneObjects (x, y NaN when the task gives no positions)."""
+        return [
+            SceneObject(
+                str(it["category"]),
+                float(it["width"]),
+                float(it["height"]),
+                float(it.get("x", math.nan)),
+                float(it.get("y", math.nan)),
+                float(it.get("confidence", 1.0)),
+            )
+            for it in self.items
+        ]
+
+
+def _r(v: float) -> float:
+    return round(float(v), DIGITS)
+
+
+def items_block(task: Task, domain: Domain, objects: Sequence[SceneObject]) -> dict[str, Any]:
+    """Returns the JSON the user message carries: the task, the user, the workspace, the items."""
+    items = []
+    for i, o in enumerate(objects):
+        item: dict[str, Any] = {"id": i, "category": o.category, "width": _r(o.width), "height": _r(o.height)}
+        if task == "refine":
+            item.update(x=_r(o.x), y=_r(o.y), confidence=round(float(o.confidence), 3))
+        items.append(item)
+    return {
+        "task": task,
+        "scenario": domain.scenario,
+        "user": {"handedness": domain.handedness},
+        "workspace": {"width": domain.workspace.width, "height": domain.workspace.height},
+        "vocabulary": domain.categories,
+        "items": items,
+    }
+
+
+def system_message(domain: Domain) -> str:
+    """Returns the task introduction and the answer format."""
+    w, h = domain.workspace.width, domain.workspace.height
+    return (
+        f"You arrange objects on a {SCENARIO_WORDS[domain.scenario]} for a robot that will set it up. "
+        f"The workspace is a {w} m x {h} m rectangle seen from above. Coordinates are metres in the "
+        "table frame: origin at the centre of the workspace, +x to the user's right, +y away from "
+        "the user (the far side). An object's pose (x, y) is the centre of its axis-aligned box; "
+        "its width is along x and its height along y. "
+        "Reason in two phases. Phase 1: state the detailed functional requirements of the expected "
+        "arrangement for this user. Phase 2: infer the types and quantities of objects the "
+        "functional scene needs, delete the redundant items and reposition the remaining ones "
+        "into a coordinate-level layout that keeps the phase 1 requirements. "
+        "Answer with one compact JSON object and nothing else, with exactly these fields: "
+        '"requirements" (string, phase 1), '
+        '"objects" (the kept items: id, category, width, height, x, y; ids, categories and sizes '
+        "exactly as given), "
+        '"removed" (id and reason of every deleted item), '
+        '"rejection" (null, or the reason when no functional layout can be made from the items). '
+        "Every item appears exactly once, in objects or in removed. No two boxes overlap, except an "
+        "object standing on its support; every box lies wholly inside the workspace."
+    )
+
+
+def user_message(block: Mapping[str, Any]) -> str:
+    """Returns the user information, the items as JSON, and the two phase questions."""
+    hand = block["user"]["handedness"]
+    ws = block["workspace"]
+    scenario = SCENARIO_WORDS.get(block["scenario"], block["scenario"])
+    if block["task"] == "refine":
+        intro = (
+            f"User information: the {scenario} is for a {hand}-handed user (dominant hand: {hand}).\n"
+            "These items were detected in a generated top-down image of the scene, each with its "
+            "box (centre x, y and width, height in metres) and category:\n"
+        )
+        phase2 = (
+            "Phase 2: infer the types and quantities of objects this functional scene needs, "
+            "delete the redundant and unexpected items, and reposition the remaining ones so that "
+            "they keep the requirements, staying as close to their detected positions as the "
+            "requirements allow. Sizes stay as detected."
+        )
+    else:
+        intro = (
+            f"User information: the {scenario} is for a {hand}-handed user (dominant hand: {hand}).\n"
+            "These objects are to be placed, each with its size (width, height in metres) and "
+            "category; no positions are given:\n"
+        )
+        phase2 = (
+            "Phase 2: keep every listed object and give each a position, so that the layout keeps "
+            "the requirements. Sizes stay as given; removed is empty."
+        )
+    return (
+        intro
+        + "```json\n"
+        + json.dumps(block, separators=(",", ":"))
+        + "\n```\n"
+        + f"Phase 1: what are the detailed functional requirements of the expected arrangement for "
+        f"this user, on the {ws['width']} m x {ws['height']} m workspace?\n"
+        + phase2
+        + "\nAnswer with the JSON object only."
+    )
+
+
+def reask_message(error: str) -> str:
+    """Returns the follow-up that feeds a validation error back to the model."""
+    return (
+        f"Your answer was rejected: {error}\n"
+        "Reply again with the complete, corrected JSON object only."
+    )
+
+
+def build_messages(
+    task: Task,
+    domain: Domain,
+    objects: Sequence[SceneObject],
+    example: tuple[str, str] | None = None,
+) -> list[dict[str, str]]:
+    """Returns the messages of one fresh exchange: system, the example pair, the request."""
+    messages = [{"role": "system", "content": system_message(domain)}]
+    if example is not None:
+        messages += [
+            {"role": "user", "content": example[0]},
+            {"role": "assistant", "content": example[1]},
+        ]
+    messages.append({"role": "user", "content": user_message(items_block(task, domain, objects))})
+    return messages
+
+
+def read_request(messages: Sequence[Mapping[str, Any]]) -> Request:
+    """Returns the request of the last user message that carries an items block."""
+    for message in reversed(messages):
+        if message.get("role") != "user":
+            continue
+        found = _ITEMS_BLOCK.findall(str(message.get("content", "")))
+        if not found:
+            continue
+        try:
+            block = json.loads(found[-1])
+            return Request(
+                task=block["task"],
+                scenario=str(block["scenario"]),
+                handedness=block["user"]["handedness"],
+                workspace=(float(block["workspace"]["width"]), float(block["workspace"]["height"])),
+                vocabulary=[str(c) for c in block["vocabulary"]],
+                items=list(block["items"]),
+            )
+        except (ValueError, KeyError, TypeError) as err:
+            raise ProtocolError(f"the items block of the request is malformed: {err!r}") from None
+    raise ProtocolError("no user message carries a ```json items block")
+
+
+def strip_fences(text: str) -> str:
+    """Returns the text inside one surrounding Markdown code fence, or the text stripped."""
+    m = _FENCE.match(text)
+    return (m.group(1) if m else text).strip()
+
+
+def _first_errors(err: ValidationError, limit: int = 3) -> str:
+    parts = []
+    for e in err.errors()[:limit]:
+        loc = ".".join(str(p) for p in e["loc"]) or "answer"
+        parts.append(f"{loc}: {e['msg']}")
+    more = len(err.errors()) - limit
+    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+
+
+def parse_answer(text: str) -> LayoutAnswer:
+    """Returns the schema-valid answer in `text`, or raises AnswerError saying what is wrong."""
+    body = strip_fences(text or "")
+    try:
+        data = json.loads(body)
+    except json.JSONDecodeError as err:
+        raise AnswerError(f"the answer is not valid JSON ({err.msg} at line {err.lineno} column {err.colno})") from None
+    if not isinstance(data, dict):
+        raise AnswerError(f"the answer must be a JSON object, got {type(data).__name__}")
+    try:
+        return LayoutAnswer.model_validate(data)
+    except ValidationError as err:
+        raise AnswerError(f"the answer does not match the schema: {_first_errors(err)}") from None
+
+
+def check_layout(answer: LayoutAnswer, request: Request, domain: Domain) -> None:
+    """Raises AnswerError when the layout breaks a check: ids, vocabulary, sizes, workspace."""
+    if answer.rejection is not None:
+        return
+    n = len(request.items)
+    seen: dict[int, str] = {}
+    for where, ids in (("objects", [o.id for o in answer.objects]), ("removed", [r.id for r in answer.removed])):
+        for i in ids:
+            if i >= n:
+                raise AnswerError(f"{where}: id {i} is not one of the items (ids 0..{n - 1})")
+            if i in seen:
+                raise AnswerError(f"item {i} appears twice (in {seen[i]} and {where})")
+            seen[i] = where
+    missing = sorted(set(range(n)) - set(seen))
+    if missing:
+        raise AnswerError(f"items {missing} are neither kept nor removed")
+    if request.task == "layout" and answer.removed:
+        raise AnswerError("every listed object must be kept; removed must be empty")
+    if not answer.objects:
+        raise AnswerError("objects is empty: a layout needs at least one object (or give a rejection)")
+    vocab = set(domain.categories)
+    hx, hy = domain.workspace.width / 2.0, domain.workspace.height / 2.0
+    for k, o in enumerate(answer.objects):
+        item = request.items[o.id]
+        if o.category not in vocab:
+            raise AnswerError(f"objects.{k}: category {o.category!r} is not in the vocabulary {sorted(vocab)}")
+        if o.category != item["category"]:
+            raise AnswerError(f"objects.{k}: item {o.id} is a {item['category']}, not a {o.category}")
+        if abs(o.width - item["width"]) > SIZE_TOLERANCE or abs(o.height - item["height"]) > SIZE_TOLERANCE:
+            raise AnswerError(
+                f"objects.{k}: item {o.id} changed size from {item['width']} x {item['height']} "
+                f"to {o.width} x {o.height}; sizes stay as given"
+            )
+        w, h = float(item["width"]), float(item["height"])
+        if (
+            o.x - w / 2 < -hx - WORKSPACE_TOLERANCE
+            or o.x + w / 2 > hx + WORKSPACE_TOLERANCE
+            or o.y - h / 2 < -hy - WORKSPACE_TOLERANCE
+            or o.y + h / 2 > hy + WORKSPACE_TOLERANCE
+        ):
+            raise AnswerError(
+                f"objects.{k}: the {o.category} at ({o.x}, {o.y}) leaves the workspace "
+                f"x in [{-hx}, {hx}], y in [{-hy}, {hy}]"
+            )
+
+
+def validate_answer(text: str, request: Request, domain: Domain) -> LayoutAnswer:
+    """Returns the answer in `text` after the schema and every layout check (or AnswerError)."""
+    answer = parse_answer(text)
+    check_layout(answer, request, domain)
+    return answer
+
+
+def dump_answer(answer: LayoutAnswer) -> str:
+    """Returns the compact JSON text of an answer."""
+    return json.dumps(answer.model_dump(mode="json"), separators=(",", ":"), allow_nan=False)

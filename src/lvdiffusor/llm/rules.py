@@ -1,0 +1,208 @@
+"""The embedded rule-based reasoner: answers the two-phase protocol in the same JSON an LLM
+would, reading only the request's messages (the items block of the last user message).
+
+Phase 1 renders the domain's functional rules as sentences for the user's handedness.
+Phase 2 keeps the required objects at their counts and the optional ones up to their most
+copies (highest confidence first, then the most central), a companion only beside the object
+it comes with, drops the rest with a reason, and repositions the kept objects by optimisation
+(`lvdiffusor.llm.placement`), as close to their detected positions as the rules allow.
+
+A scene that lacks a required object (no fork among the detections) is answered with a
+rejection, "missing required object: fork": inventing an object would put a size and a
+position into the dataset that no image showed.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.llm import placement
+from lvdiffusor.llm.protocol import (
+    DIGITS,
+    SCENARIO_WORDS,
+    KeptItem,
+    LayoutAnswer,
+    ProtocolError,
+    RemovedItem,
+    Request,
+    dump_answer,
+    read_request,
+)
+from lvdiffusor.prompting import count_phrase
+
+# Bumped when the reasoner's answers change, so cached answers of an older reasoner miss.
+VERSION = "1"
+
+
+def requirements_text(domain: Domain, present: Sequence[str] | None = None) -> str:
+    """Returns the phase 1 requirements: the domain's rules as sentences for its user.
+
+    `present` limits the relation sentences to the rules whose two objects are kept.
+    """
+    keep = set(present) if present is not None else set(domain.categories)
+    hand = domain.handedness
+    parts = [
+        f"The {SCENARIO_WORDS[domain.scenario]} is for a {hand}-handed user.",
+        "It needs " + ", ".join(count_phrase(n, c) for c, n in domain.required.items()) + "; it may add "
+        + ", ".join(f"up to {count_phrase(s.max_count, c)}" for c, s in domain.optional.items())
+        + f", at most {domain.max_objects} objects in all.",
+    ]
+    for c, partner in domain.companions.items():
+        parts.append(f"A {c} comes with a {partner}.")
+    for rule in domain.rules:
+        if rule.object not in keep or rule.anchor not in keep:
+            continue
+        if rule.kind == "side":
+            side = domain.resolve_side(rule.side or "dominant")
+            hand_word = "dominant" if rule.side == "dominant" else "non-dominant"
+            parts.append(f"The {rule.object} lies to the {side} of the {rule.anchor} (the {hand_word} hand).")
+        elif rule.kind == "behind":
+            parts.append(f"The {rule.object} lies behind the {rule.anchor}, on the far side.")
+        elif rule.kind == "in_front":
+            parts.append(f"The {rule.object} lies in front of the {rule.anchor}, nearer the user.")
+        else:
+            parts.append(f"The {rule.object} stands on the {rule.anchor}.")
+    stack = [f"a {c} on its {s}" for c, s in domain.stacking.items()]
+    parts.append(
+        "No two objects overlap" + (f" except {', '.join(stack)}" if stack else "")
+        + f"; every object lies wholly inside the {domain.workspace.width} m x {domain.workspace.height} m workspace; "
+        "sizes stay as they are."
+    )
+    return " ".join(parts)
+
+
+def _priority(item: Mapping[str, Any]) -> tuple[float, float]:
+    # Highest confidence first, then the most central: the VLM's clearest, best-framed object.
+    x, y = float(item.get("x", 0.0)), float(item.get("y", 0.0))
+    return (-float(item.get("confidence", 1.0)), x * x + y * y)
+
+
+def select_items(domain: Domain, items: Sequence[Mapping[str, Any]]) -> tuple[list[int], list[RemovedItem], str | None]:
+    """Returns (kept ids, removed items with reasons, rejection or None) for phase 2."""
+    scenario = SCENARIO_WORDS[domain.scenario]
+    by_cat: dict[str, list[int]] = {}
+    removed: list[RemovedItem] = []
+    for k, it in enumerate(items):
+        cat = str(it["category"])
+        if cat not in domain.vocabulary:
+            removed.append(RemovedItem(id=k, reason=f"a {cat} is not part of a {scenario}"))
+        else:
+            by_cat.setdefault(cat, []).append(k)
+    for ids in by_cat.values():
+        ids.sort(key=lambda k: _priority(items[k]))
+    quota = dict(domain.required)
+    quota.update({c: s.max_count for c, s in domain.optional.items()})
+    missing = [c for c, n in domain.required.items() if len(by_cat.get(c, [])) < n]
+    if missing:
+        return [], removed, f"missing required object: {missing[0]}"
+    kept: list[int] = []
+    for cat, ids in by_cat.items():
+        n = quota.get(cat, 0)
+        if n == 0 and cat in domain.companions.values():
+            # A companion (the saucer) is kept only as often as what it comes with (the cup).
+            sources = [c for c, p in domain.companions.items() if p == cat]
+            n = sum(min(len(by_cat.get(c, [])), quota.get(c, 0)) for c in sources)
+            why_none = f"a {cat} without a {' or '.join(sources)} is not needed"
+        else:
+            why_none = f"a {cat} is not needed on a functional {scenario}"
+        kept += ids[:n]
+        for k in ids[n:]:
+            reason = f"redundant {cat}: {n} needed, kept the more confident one" if n else why_none
+            removed.append(RemovedItem(id=k, reason=reason))
+    if len(kept) > domain.max_objects:
+        # Keep required ones first, then by priority; the rest exceed the object limit.
+        kept.sort(key=lambda k: (str(items[k]["category"]) not in domain.required, _priority(items[k])))
+        for k in kept[domain.max_objects :]:
+            removed.append(RemovedItem(id=k, reason=f"over the limit of {domain.max_objects} objects"))
+        kept = kept[: domain.max_objects]
+    kept.sort()
+    removed.sort(key=lambda r: r.id)
+    return kept, removed, None
+
+
+class RulesReasoner:
+    """Answers protocol requests for the domains it knows, matched by scenario and handedness."""
+
+    def __init__(self, domains: Sequence[Domain]):
+        self._domains = {(d.scenario, d.handedness): d for d in domains}
+        if not self._domains:
+            raise ValueError("the rules reasoner needs at least one domain")
+
+    def domain_for(self, request: Request) -> Domain:
+        """Returns the domain of the request's scenario and user handedness."""
+        key = (request.scenario, request.handedness)
+        if key not in self._domains:
+            raise ProtocolError(f"the rules reasoner knows no domain for {key}; it has {sorted(self._domains)}")
+        return self._domains[key]
+
+    def answer(self, messages: Sequence[Mapping[str, Any]]) -> LayoutAnswer:
+        """Returns the answer to the request that the messages carry."""
+        request = read_request(messages)
+        domain = self.domain_for(request)
+        items = request.items
+        if request.task == "layout":
+            kept, removed, rejection = list(range(len(items))), [], None
+            unknown = [str(it["category"]) for it in items if str(it["category"]) not in domain.vocabulary]
+            if unknown:
+                rejection = f"unknown object: {unknown[0]}"
+        else:
+            kept, removed, rejection = select_items(domain, items)
+        cats = [str(items[k]["category"]) for k in kept]
+        requirements = requirements_text(domain, cats if rejection is None else None)
+        if rejection is not None:
+            return LayoutAnswer(requirements=requirements, objects=[], removed=removed, rejection=rejection)
+        sizes = np.array([[float(items[k]["width"]), float(items[k]["height"])] for k in kept])
+        detected = None
+        if request.task == "refine":
+            detected = np.array([[float(items[k]["x"]), float(items[k]["y"])] for k in kept])
+        xy, how = placement.place(domain, cats, sizes, detected)
+        if xy is None:
+            return LayoutAnswer(requirements=requirements, objects=[], removed=removed, rejection=how)
+        objects = [
+            KeptItem(
+                id=k,
+                category=cats[n],
+                width=float(items[k]["width"]),
+                height=float(items[k]["height"]),
+                x=round(float(xy[n, 0]), DIGITS),
+                y=round(float(xy[n, 1]), DIGITS),
+            )
+            for n, k in enumerate(kept)
+        ]
+        return LayoutAnswer(requirements=requirements, objects=objects, removed=removed, rejection=None)
+
+    def reply(self, messages: Sequence[Mapping[str, Any]]) -> str:
+        """Returns the answer as the compact JSON text a chat model would send."""
+        return dump_answer(self.answer(messages))
+
+
+
+def source_digest() -> str:
+    """Returns a short SHA-256 of the reasoner's code, so a changed reasoner misses the cache."""
+    import hashlib
+    from pathlib import Path
+
+    h = hashlib.sha256()
+    for path in (Path(__file__), Path(placement.__file__)):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+class RulesBackend:
+    """The embedded backend: the rules reasoner behind the same face as a chat model."""
+
+    base_url = "embedded://rules"
+    temperature = 0.0
+    seed = 0
+
+    def __init__(self, domains: Sequence[Domain]):
+        self._reasoner = RulesReasoner(domains)
+        self.model = f"lvd-rules-{VERSION}-{source_digest()}"
+        self.label = "rules"
+
+    def complete(self, messages: Sequence[Mapping[str, Any]], schema: Mapping[str, Any] | None) -> str:
+        """Returns the reasoner's JSON answer (the schema is the one it always keeps)."""
+        return self._reasoner.reply(messages)
