@@ -677,6 +677,7 @@ llm:
   max_reasks: 2
   cache: replay_or_call
   examples: conf/llm/examples
+  examples: conf/llm/examples
 model:
   name: graph_score
   hidden: 128
