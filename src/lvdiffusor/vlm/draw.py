@@ -27,7 +27,7 @@ its footprint (a cup's box includes its handle). Long objects (cutlery, pens) li
 - lamp: a round metal shade (filling the box) with a bright bulb at its centre.
 - book: a dark saturated cover, a darker spine band at the left, a cream page edge at the
   right and a light title block.
-Then the whole picture gets a slight blur (the lens) and Gaussian sensor noise.
+Then the whole picture gets a slight blur (the lens) and Gaussian luminance sensor noise.
 """
 
 from __future__ import annotations
@@ -125,10 +125,14 @@ def _grids(size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=8)
 def _noise_field(size: tuple[int, int], sigma: float) -> np.ndarray:
-    """Returns a Gaussian noise field larger than the image; each scene crops its own piece."""
+    """Returns a luminance noise field larger than the image; each scene crops its own piece.
+
+    One value per pixel for all three channels (as after a camera's demosaicing): it also
+    halves the PNG's size and encoding time against independent channel noise.
+    """
     w, h = size
     rng = np.random.default_rng([w, h, 7])
-    return (rng.standard_normal((h + 64, w + 64, 3)) * sigma).astype(np.float32)
+    return (rng.standard_normal((h + 64, w + 64, 1)) * sigma).astype(np.float32)
 
 
 # --- the objects --------------------------------------------------------------------------
@@ -412,7 +416,7 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
     for k in sorted(range(len(objects)), key=lambda k: LAYER.get(objects[k].category, 3)):
         DRAWERS[objects[k].category](painter, boxes[k])
 
-    image = image.filter(ImageFilter.GaussianBlur(0.6))
+    image = image.filter(ImageFilter.BoxBlur(0.5))  # the lens: softens the drawn edges
     return light.apply(image, size, noise_sigma)
 
 
@@ -438,11 +442,13 @@ class _Light:
         w, h = size
         gx, gy = _grids(size)
         gain = 1.0 + self.strength * (np.cos(self.theta) * gx + np.sin(self.theta) * gy) - self.vignette * (gx * gx + gy * gy)
-        arr = np.asarray(image, dtype=np.float32) * gain.astype(np.float32)[:, :, None] * self.white
+        arr = np.asarray(image, dtype=np.float32)
+        arr *= gain[:, :, None] * self.white
         if sigma > 0:
             dx, dy = self.noise_offset
             arr += _noise_field(size, sigma)[dy : dy + h, dx : dx + w]
-        return Image.fromarray(np.clip(arr, 0, 255).astype(np.uint8))
+        np.clip(arr, 0, 255, out=arr)
+        return Image.fromarray(arr.astype(np.uint8))
 
 
 def _shadow(md: ImageDraw.ImageDraw, category: str, b, alpha: int) -> None:

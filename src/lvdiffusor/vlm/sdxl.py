@@ -87,8 +87,8 @@ class SdxlVlm:
         self.domain = domain
         self.batch_size = int(self.cfg.get("batch_size") or 1)
         self.resolution = int(self.cfg.get("resolution") or 1024)
-        if self.batch_size < 1 or self.resolution < 64 or self.resolution % 8:
-            raise VlmSetupError(f"vlm.batch_size must be >= 1 and vlm.resolution a multiple of 8 >= 64, got {self.batch_size}, {self.resolution}")
+        if self.batch_size < 1 or self.resolution < 8 or self.resolution % 8:
+            raise VlmSetupError(f"vlm.batch_size must be >= 1 and vlm.resolution a positive multiple of 8, got {self.batch_size}, {self.resolution}")
         ws = domain.ws
         ppm = self.cfg.get("pixels_per_metre")
         # Keep the model's full resolution across the longer side unless a scale is asked for.

@@ -1,0 +1,425 @@
+"""The VLM: the procedural renderer (determinism, what it draws, its mistakes), the runner and
+the imagine stage, and the SDXL backend with stand-in and tiny pipelines."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from lvdiffusor.config import to_dict
+from lvdiffusor.data import LAYOUT_SCHEMA, read_table
+from lvdiffusor.functional import check_rules, has_collision
+from lvdiffusor.prompting import make_prompts, parse_prompt
+from lvdiffusor.scene import PixelFrame, Scene, SceneObject
+from lvdiffusor.vlm import GeneratedImage, VlmError, VlmSetupError, imagine_prompts, make_vlm
+from lvdiffusor.vlm import draw
+from lvdiffusor.vlm.procedural import MISTAKES, ErrorRates, ProceduralVlm, imagine_layout
+from lvdiffusor.vlm.sdxl import SdxlVlm, crop_to_aspect, load_pipeline, pick_device
+
+DINNER_PROMPT = (
+    "Realistic photo of a tidy dinner table place setting with one plate, one fork, one knife, "
+    "one spoon, one glass, one cup, one saucer, left-handed layout, top-down."
+)
+
+
+def png_bytes(image: Image.Image) -> bytes:
+    buf = io.BytesIO()
+    image.save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def vlm_cfg(params):
+    return to_dict(params.vlm)
+
+
+def no_mistakes(**kw) -> ErrorRates:
+    return ErrorRates(**{**dict.fromkeys(MISTAKES, 0.0), **kw})
+
+
+def sample(domain, n, seed=0):
+    """Returns n prompt rows of the domain (from several params seeds if one set is short)."""
+    import pandas as pd
+
+    tables, have = [], 0
+    while have < n:
+        tables.append(make_prompts(domain, seed + len(tables)))
+        have += len(tables[-1])
+    return pd.concat(tables, ignore_index=True).head(n)
+
+
+# --- the procedural renderer ------------------------------------------------------------------
+
+
+def test_same_prompt_and_seed_give_the_same_png(vlm_cfg, dinner_left):
+    a = make_vlm(vlm_cfg, dinner_left).generate([DINNER_PROMPT], [123])[0]
+    draw.table_texture.cache_clear()
+    draw._noise_field.cache_clear()
+    b = make_vlm(vlm_cfg, dinner_left).generate([DINNER_PROMPT], [123])[0]
+    assert png_bytes(a.image) == png_bytes(b.image)
+    assert a.truth == b.truth
+    c = make_vlm(vlm_cfg, dinner_left).generate([DINNER_PROMPT], [124])[0]
+    assert png_bytes(c.image) != png_bytes(a.image)
+    diff = np.abs(np.asarray(a.image, dtype=int) - np.asarray(c.image, dtype=int)).mean()
+    assert diff > 5  # not just other noise: another table, light and layout
+
+
+def test_image_covers_exactly_the_workspace(vlm_cfg, domains):
+    expected = {"dinner": (360, 240), "office": (560, 320)}
+    for domain in domains.values():
+        g = make_vlm(vlm_cfg, domain).generate(list(sample(domain, 1)["prompt"]), [1])[0]
+        assert g.image.size == expected[domain.scenario] == PixelFrame(domain.ws, 400).size_px
+        assert g.image.mode == "RGB"
+        assert PixelFrame.for_image(domain.ws, g.image.size[0]).pixels_per_metre == pytest.approx(400)
+
+
+def test_truth_lies_inside_the_workspace_with_sizes_in_range(vlm_cfg, domains):
+    for domain in domains.values():
+        rates = ErrorRates.from_cfg(vlm_cfg["errors"])
+        ws = domain.ws
+        for row in sample(domain, 150).itertuples():
+            objects, _ = imagine_layout(parse_prompt(row.prompt, domain), domain, rates, np.random.default_rng(row.seed))
+            for o in objects:
+                assert ws.contains(o), (row.scene_id, o)
+                spec = domain.vocabulary[o.category]
+                assert spec.width[0] <= o.width <= spec.width[1] and spec.height[0] <= o.height <= spec.height[1]
+
+
+def test_counts_follow_the_prompt_and_the_mistakes(vlm_cfg, domains):
+    rates = ErrorRates.from_cfg(vlm_cfg["errors"])
+    for domain in domains.values():
+        for row in sample(domain, 100).itertuples():
+            parsed = parse_prompt(row.prompt, domain)
+            objects, mistakes = imagine_layout(parsed, domain, rates, np.random.default_rng(row.seed))
+            expected = (
+                sum(parsed.counts.values())
+                - ("missing_object" in mistakes)
+                + ("duplicate_object" in mistakes)
+                + ("unexpected_object" in mistakes)
+            )
+            assert len(objects) == expected
+            extra = [o.category for o in objects if o.category not in parsed.counts]
+            assert len(extra) == ("unexpected_object" in mistakes)
+
+
+def test_error_rates_are_roughly_honoured(vlm_cfg, dinner_left, office):
+    rates = ErrorRates.from_cfg(vlm_cfg["errors"])
+    n = 300
+    for domain in (dinner_left, office):
+        seen = {m: 0 for m in MISTAKES}
+        for row in sample(domain, n, seed=11).itertuples():
+            _, mistakes = imagine_layout(parse_prompt(row.prompt, domain), domain, rates, np.random.default_rng(row.seed))
+            for m in mistakes:
+                seen[m] += 1
+        for m in MISTAKES:
+            p = getattr(rates, m) if (m != "ignore_handedness" or domain.handedness == "left") else 0.0
+            tol = 4.5 * math.sqrt(max(p * (1 - p), 0.01) / n)  # loose: a fair run fails ~1 in 10^5
+            assert abs(seen[m] / n - p) <= tol, (domain.name, m, seen[m] / n, p)
+
+
+def test_left_handed_prompts_draw_right_handed_layouts_mostly(vlm_cfg, domains):
+    """The paper's observation: asked for left-handed, the VLM draws right-handed anyway."""
+    rates = no_mistakes(ignore_handedness=ErrorRates.from_cfg(vlm_cfg["errors"]).ignore_handedness)
+    for scenario, handed_rule in (("dinner", "fork_non_dominant_of_plate"), ("office", "mouse_dominant_of_keyboard")):
+        left, right = domains[f"{scenario}_lefthanded"], domains[f"{scenario}_vanilla"]
+        n, right_handed, consistent = 300, 0, 0
+        for row in sample(left, n, seed=5).itertuples():
+            objects, _ = imagine_layout(parse_prompt(row.prompt, left), left, rates, np.random.default_rng(row.seed))
+            scene = Scene(row.scene_id, objects)
+            as_right, as_left = check_rules(scene, right), check_rules(scene, left)
+            right_handed += as_right[handed_rule]
+            # Without sloppiness a layout keeps one hand's rules, all of them, nearly always.
+            consistent += all(as_right.values()) or all(as_left.values())
+        p = rates.ignore_handedness
+        assert abs(right_handed / n - p) <= 4.5 * math.sqrt(p * (1 - p) / n), (scenario, right_handed / n)
+        assert consistent / n >= 0.97, (scenario, consistent / n)
+
+
+def test_tidy_prior_agrees_with_the_functional_rules(domains):
+    rates = no_mistakes()
+    for domain in domains.values():
+        rows = sample(domain, 150, seed=2)
+        functional = collisions = 0
+        for row in rows.itertuples():
+            objects, mistakes = imagine_layout(parse_prompt(row.prompt, domain), domain, rates, np.random.default_rng(row.seed))
+            assert mistakes == ()
+            scene = Scene(row.scene_id, objects)
+            functional += all(check_rules(scene, domain).values())
+            collisions += has_collision(scene, domain)
+        assert functional / len(rows) >= 0.97, domain.name
+        assert collisions / len(rows) <= 0.03, domain.name
+
+
+def test_sloppy_scenes_break_rules_or_overlap_more_often(dinner):
+    tidy, sloppy = no_mistakes(), no_mistakes(sloppy=1.0)
+    broken = {"tidy": 0, "sloppy": 0}
+    for row in sample(dinner, 120, seed=4).itertuples():
+        parsed = parse_prompt(row.prompt, dinner)
+        for name, rates in (("tidy", tidy), ("sloppy", sloppy)):
+            objects, _ = imagine_layout(parsed, dinner, rates, np.random.default_rng(row.seed))
+            scene = Scene("s", objects)
+            broken[name] += has_collision(scene, dinner) or not all(check_rules(scene, dinner).values())
+    assert broken["sloppy"] >= 40 and broken["tidy"] <= 4, broken
+
+
+@pytest.mark.parametrize("scenario", ["dinner", "office"])
+def test_every_silhouette_fills_its_box(domains, scenario):
+    """The box of an object's pixels is its footprint (what the detector relies on)."""
+    domain = domains[f"{scenario}_vanilla"]
+    frame = PixelFrame(domain.ws, 400)
+    for category, spec in domain.vocabulary.items():
+        for seed in range(4):
+            obj = SceneObject(category, float(np.mean(spec.width)), float(np.mean(spec.height)), 0.031, -0.017)
+            with_obj = np.asarray(draw.render([obj], frame, scenario, np.random.default_rng(seed), 0.0), dtype=int)
+            empty = np.asarray(draw.render([], frame, scenario, np.random.default_rng(seed), 0.0), dtype=int)
+            vs, us = np.nonzero(np.abs(with_obj - empty).max(axis=2) > 36)
+            drawn = np.array([us.min(), vs.min(), us.max() + 1, vs.max() + 1])
+            assert np.abs(drawn - np.array(frame.object_to_box(obj))).max() <= 1.5, (category, seed, drawn)
+
+
+def test_bad_error_rates_are_named(vlm_cfg, dinner):
+    with pytest.raises(VlmSetupError, match="errors.sloppy"):
+        ProceduralVlm({**vlm_cfg, "errors": {**vlm_cfg["errors"], "sloppy": 1.5}}, dinner)
+    with pytest.raises(VlmSetupError, match="typo"):
+        ProceduralVlm({**vlm_cfg, "errors": {"typo": 0.1}}, dinner)
+    with pytest.raises(VlmSetupError, match="unknown backend 'dalle'"):
+        make_vlm({"name": "dalle"}, dinner)
+
+
+def test_prompts_and_seeds_must_pair(vlm_cfg, dinner):
+    with pytest.raises(VlmError, match="2 prompts but 1 seeds"):
+        make_vlm(vlm_cfg, dinner).generate([DINNER_PROMPT, DINNER_PROMPT], [1])
+
+
+# --- the runner and the stage ----------------------------------------------------------------
+
+
+class FlakyVlm:
+    """Fails on prompts containing 'teapot' like a backend that chokes on one scene."""
+
+    name = "flaky"
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def generate(self, prompts, seeds):
+        if any("teapot" in p for p in prompts):
+            raise VlmError("cannot draw a teapot")
+        return self.inner.generate(prompts, seeds)
+
+
+def test_runner_skips_and_counts_a_failing_scene(tmp_path, vlm_cfg, dinner, capsys):
+    prompts = sample(dinner, 5).copy()
+    prompts.loc[2, "prompt"] = prompts.loc[2, "prompt"].replace("one plate", "one teapot")
+    run = imagine_prompts(FlakyVlm(make_vlm(vlm_cfg, dinner)), prompts, tmp_path, batch_size=4)
+    bad = prompts.loc[2, "scene_id"]
+    assert run.images == 4 and list(run.failures) == [bad]
+    assert sorted(p.stem for p in tmp_path.glob("*.png")) == sorted(set(prompts["scene_id"]) - {bad})
+    assert bad in capsys.readouterr().err
+    assert [s.id for s in run.truth] == [s for s in prompts["scene_id"] if s != bad]
+    assert run.metrics()["failures"] == 1
+
+
+def test_runner_stops_when_the_backend_cannot_start(tmp_path, dinner):
+    class Broken:
+        name = "broken"
+
+        def generate(self, prompts, seeds):
+            raise VlmSetupError("vlm=sdxl needs diffusers")
+
+    with pytest.raises(VlmSetupError, match="diffusers"):
+        imagine_prompts(Broken(), sample(dinner, 3), tmp_path)
+
+
+def test_imagine_stage_on_the_smoke_profile(tmp_path, smoke_params):
+    from test_prompting import load_stage
+
+    from lvdiffusor.domains import load_domain
+    from lvdiffusor.pipeline import Paths
+
+    domain = load_domain(smoke_params, "office_lefthanded")
+    paths = Paths(tmp_path, domain.name)
+    load_stage("prompts").prompts(0, domain, paths)
+    run = load_stage("imagine").imagine(to_dict(smoke_params.vlm), domain, paths)
+    prompts = read_table(paths.prompts, __import__("lvdiffusor.data", fromlist=["x"]).PROMPTS_SCHEMA)
+    assert run.images == len(prompts) and not run.failures
+    assert sorted(p.stem for p in paths.images.glob("*.png")) == sorted(prompts["scene_id"])
+    truth = read_table(paths.vlm_truth, LAYOUT_SCHEMA)
+    assert set(truth["scene_id"]) == set(prompts["scene_id"])
+    split = dict(zip(prompts["scene_id"], prompts["split"]))
+    assert all(truth["split"] == truth["scene_id"].map(split))
+    report = json.loads((paths.reports / "imagine.json").read_text())
+    assert report["images"] == len(prompts) and report["failures"] == 0
+    assert report["mistakes"]["ignore_handedness"] >= 1 and report["images_per_s"] > 0
+    with Image.open(paths.images / f"{prompts['scene_id'].iloc[0]}.png") as im:
+        assert im.size == (560, 320)
+
+
+# --- SDXL -----------------------------------------------------------------------------------
+
+
+class StandInPipeline:
+    """Answers like a diffusers text-to-image pipeline: a square image per prompt whose colour
+    is drawn from the generator given for it, and records every call."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, prompt, generator, height, width, **kwargs):
+        import torch
+
+        self.calls.append({"prompt": list(prompt), "seeds": [g.initial_seed() for g in generator], **kwargs})
+        images = []
+        for g in generator:
+            colour = tuple(int(v) for v in torch.randint(0, 256, (3,), generator=g))
+            im = Image.new("RGB", (width, height), colour)
+            im.putpixel((0, height // 2), (255, 0, 0))  # marks the left edge, to see the crop
+            images.append(im)
+        return SimpleNamespace(images=images)
+
+
+@pytest.fixture
+def sdxl_cfg(root):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.load(root / "conf" / "vlm" / "sdxl.yaml"))
+
+
+def test_sdxl_batches_with_one_generator_per_image(sdxl_cfg, dinner):
+    pipe = StandInPipeline()
+    vlm = make_vlm(sdxl_cfg, dinner)
+    vlm._pipe = pipe
+    out = vlm.generate([f"prompt {i}" for i in range(6)], [10, 11, 12, 13, 14, 15])
+    assert [c["seeds"] for c in pipe.calls] == [[10, 11, 12, 13], [14, 15]]
+    assert pipe.calls[0]["num_inference_steps"] == sdxl_cfg["num_inference_steps"]
+    assert pipe.calls[0]["output_type"] == "pil"
+    assert all(g.truth is None for g in out)
+    assert all(g.image.size == (768, 512) for g in out)  # 768 square cropped to 0.9 x 0.6
+    # The image of a seed does not depend on the batch it was drawn in.
+    alone = SdxlVlm(sdxl_cfg, dinner, pipeline=StandInPipeline()).generate(["prompt 5"], [15])[0]
+    assert alone.image.tobytes() == out[5].image.tobytes()
+    assert out[0].image.getpixel((5, 5)) != out[1].image.getpixel((5, 5))
+
+
+def test_sdxl_output_maps_onto_the_table(sdxl_cfg, office):
+    cfg = {**sdxl_cfg, "pixels_per_metre": 400, "batch_size": 1}
+    out = SdxlVlm(cfg, office, pipeline=StandInPipeline()).generate(["p"], [1])[0]
+    assert out.image.size == PixelFrame(office.ws, 400).size_px == (560, 320)
+    frame = PixelFrame.for_image(office.ws, out.image.size[0])
+    assert frame.size_px == out.image.size
+
+
+def test_crop_to_aspect():
+    im = Image.new("RGB", (768, 768))
+    assert crop_to_aspect(im, 1.5).size == (768, 512)
+    assert crop_to_aspect(im, 1.75, (560, 320)).size == (560, 320)
+    assert crop_to_aspect(Image.new("RGB", (900, 300)), 1.5).size == (450, 300)
+
+
+def test_sdxl_loads_lazily_with_the_device_picked_at_run_time(sdxl_cfg, dinner):
+    seen = {}
+
+    def factory(cfg, device):
+        seen["device"] = device
+        return StandInPipeline()
+
+    vlm = SdxlVlm({**sdxl_cfg, "device": "cpu"}, dinner, pipeline_factory=factory)
+    assert seen == {}
+    vlm.generate(["p"], [3])
+    assert seen == {"device": "cpu"}
+
+
+def test_sdxl_device_choice(monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(VlmSetupError, match="no GPU"):
+        pick_device("cuda")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert pick_device("auto") == "cpu"
+    assert any("no GPU" in str(w.message) for w in caught)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert pick_device("auto") == "cuda"
+
+
+def test_sdxl_bad_settings_are_named(sdxl_cfg, dinner):
+    with pytest.raises(VlmSetupError, match="resolution"):
+        SdxlVlm({**sdxl_cfg, "resolution": 770}, dinner)
+
+
+def test_sdxl_without_diffusers_says_so(sdxl_cfg):
+    try:
+        import diffusers  # noqa: F401
+    except ImportError:
+        with pytest.raises(VlmSetupError, match="needs diffusers, which is not installed"):
+            load_pipeline(sdxl_cfg, "cpu")
+    else:
+        pytest.skip("diffusers is installed; the missing-library message cannot be shown")
+
+
+def test_sdxl_missing_weights_are_named(sdxl_cfg, tmp_path, monkeypatch):
+    pytest.importorskip("diffusers", reason="diffusers is not installed (optional extra `models`)")
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(VlmSetupError, match="weights .* not found in vlm.local_path"):
+        load_pipeline({**sdxl_cfg, "local_path": str(tmp_path / "nothing")}, "cpu")
+
+
+def _tiny_sdxl_pipeline(tmp_path):
+    """Returns a randomly initialised SDXL pipeline small enough to run in a test, offline."""
+    import torch
+    from diffusers import AutoencoderKL, EulerDiscreteScheduler, StableDiffusionXLPipeline, UNet2DConditionModel
+    from transformers import CLIPTextConfig, CLIPTextModel, CLIPTextModelWithProjection, CLIPTokenizer
+
+    # A byte-level BPE vocabulary with no merges: every byte is a token (GPT-2's byte map).
+    printable = [*range(ord("!"), ord("~") + 1), *range(ord("¡"), ord("¬") + 1), *range(ord("®"), ord("ÿ") + 1)]
+    chars = [chr(b) for b in printable] + [chr(256 + k) for k in range(256 - len(printable))]
+    vocab = {t: i for i, t in enumerate(chars + [c + "</w>" for c in chars] + ["<|startoftext|>", "<|endoftext|>"])}
+    (tmp_path / "vocab.json").write_text(json.dumps(vocab))
+    (tmp_path / "merges.txt").write_text("#version: 0.2\n")
+    tokenizer = CLIPTokenizer(str(tmp_path / "vocab.json"), str(tmp_path / "merges.txt"), model_max_length=16)
+    torch.manual_seed(0)
+    text_cfg = CLIPTextConfig(
+        bos_token_id=vocab["<|startoftext|>"], eos_token_id=vocab["<|endoftext|>"], pad_token_id=vocab["<|endoftext|>"],
+        hidden_size=32, intermediate_size=37, num_attention_heads=4, num_hidden_layers=2,
+        vocab_size=len(vocab), max_position_embeddings=16, projection_dim=32, hidden_act="gelu",
+    )
+    unet = UNet2DConditionModel(
+        block_out_channels=(4, 8), layers_per_block=1, sample_size=8, in_channels=4, out_channels=4,
+        down_block_types=("DownBlock2D", "CrossAttnDownBlock2D"), up_block_types=("CrossAttnUpBlock2D", "UpBlock2D"),
+        attention_head_dim=(2, 4), use_linear_projection=True, addition_embed_type="text_time",
+        addition_time_embed_dim=8, transformer_layers_per_block=(1, 1),
+        projection_class_embeddings_input_dim=80, cross_attention_dim=64, norm_num_groups=1,
+    )
+    vae = AutoencoderKL(
+        block_out_channels=[8, 8], in_channels=3, out_channels=3, latent_channels=4, norm_num_groups=1,
+        down_block_types=["DownEncoderBlock2D", "DownEncoderBlock2D"], up_block_types=["UpDecoderBlock2D", "UpDecoderBlock2D"],
+    )
+    scheduler = EulerDiscreteScheduler(beta_start=0.00085, beta_end=0.012, beta_schedule="scaled_linear", steps_offset=1)
+    pipe = StableDiffusionXLPipeline(
+        vae=vae, text_encoder=CLIPTextModel(text_cfg), text_encoder_2=CLIPTextModelWithProjection(text_cfg),
+        tokenizer=tokenizer, tokenizer_2=tokenizer, unet=unet, scheduler=scheduler,
+    )
+    pipe.set_progress_bar_config(disable=True)
+    return pipe
+
+
+def test_sdxl_with_a_tiny_random_pipeline(sdxl_cfg, dinner, tmp_path):
+    pytest.importorskip("diffusers", reason="diffusers is not installed (optional extra `models`)")
+    pytest.importorskip("transformers", reason="transformers is not installed (optional extra `models`)")
+    pipe = _tiny_sdxl_pipeline(tmp_path)
+    pipe.save_pretrained(tmp_path / "tiny")
+    cfg = {**sdxl_cfg, "local_path": str(tmp_path / "tiny"), "resolution": 32, "batch_size": 2,
+           "num_inference_steps": 2, "device": "cpu"}
+    vlm = make_vlm(cfg, dinner)  # loads from the folder, offline, through AutoPipelineForText2Image
+    out = vlm.generate([DINNER_PROMPT, DINNER_PROMPT, DINNER_PROMPT], [1, 2, 1])
+    assert [g.image.size for g in out] == [(32, 21)] * 3
+    assert out[0].image.tobytes() == out[2].image.tobytes()  # same seed, other batch
+    assert out[0].image.tobytes() != out[1].image.tobytes()
