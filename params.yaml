@@ -670,13 +670,20 @@ vlm:
     sloppy_scatter: 0.08
 detector:
   name: pixels
-  min_area_px: 12
+  chroma_threshold: 0.09
+  bright_threshold: 0.2
+  dark_threshold: 0.45
+  min_area_m2: 0.0006
+  column_gap_m: 0.012
+  split_misfit: 0.12
+  max_misfit: 0.45
+  size_scale: 0.05
   min_confidence: 0.3
+  prototypes: null
 llm:
   name: rules
   max_reasks: 2
   cache: replay_or_call
-  examples: conf/llm/examples
   examples: conf/llm/examples
 model:
   name: graph_score

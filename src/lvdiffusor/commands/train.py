@@ -1,0 +1,43 @@
+"""`lvd train --domain D --variant V [--resume]`: the work of stage `train`, run by hand.
+
+Trains models/D/V.pt from data/D/dataset/V.parquet with params.yaml's `model` and `train`
+blocks, writes reports/D/train_V.json and reports/D/loss_V.csv, and logs to MLflow. `--resume`
+continues from the training state in models/D/V.pt (written every train.checkpoint_every epochs
+and at the end), e.g. after raising train.epochs or train.max_minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "train"
+HELP = "train the diffusion model of a domain and dataset variant (the work of stage train)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from lvdiffusor.diffusion.variant import VARIANTS
+
+    p.add_argument("--domain", required=True)
+    p.add_argument("--variant", default="full", choices=VARIANTS)
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in models/D/V.pt")
+    p.add_argument("--params", type=Path, default=None, help="params file (default: params.yaml)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from lvdiffusor.config import load_params, repo_root
+    from lvdiffusor.diffusion.variant import logged_params, summary_line, train_variant
+    from lvdiffusor.domains import load_domain
+    from lvdiffusor.pipeline import Paths
+    from lvdiffusor.tracking import stage_run
+
+    params = load_params(args.params)
+    domain = load_domain(params, args.domain)
+    paths = Paths(repo_root(), args.domain)
+    v = args.variant
+    with stage_run(f"train_{v}", domain.name, params, logged=logged_params(params, v)) as mlrun:
+        result = train_variant(params, domain, paths.dataset(v), paths.model(v),
+                               paths.reports / f"train_{v}.json", paths.reports / f"loss_{v}.csv",
+                               v, resume=args.resume, run=mlrun)
+    print(summary_line(domain.name, v, result))
+    return 0

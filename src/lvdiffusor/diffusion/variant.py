@@ -1,0 +1,104 @@
+"""One model per domain and dataset variant: read the dataset, train, write the model and reports.
+
+The work of stage `train` and of `lvd train`, which differ only in how they are called. Both
+open the MLflow run (lvdiffusor.tracking.stage_run) and hand it in as `run`: anything with
+log_metrics(metrics, step=None) and log_artifact(path, artifact_path=None).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+from typing import Any, Mapping, Protocol
+
+from lvdiffusor.config import to_dict
+from lvdiffusor.data import LAYOUT_SCHEMA, check_finite, frame_to_scenes, read_table
+from lvdiffusor.diffusion.train import TrainResult, train_model
+from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
+from lvdiffusor.io import write_json, write_text
+from lvdiffusor.scene import Scene
+
+
+VARIANTS = ("full", "no_llm", "no_vlm")
+
+
+class RunLog(Protocol):
+    def log_metrics(self, metrics: Mapping[str, Any], step: int | None = None) -> None: ...
+
+    def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None: ...
+
+
+def logged_params(params: Mapping[str, Any], variant: str) -> dict[str, Any]:
+    """Returns the params a training run logs: seed, variant, model and train blocks."""
+    return {"seed": params["seed"], "variant": variant,
+            "model": to_dict(params["model"]), "train": to_dict(params["train"])}
+
+
+class DatasetSplitError(LvdError, ValueError):
+    """A dataset file has no scenes to train on."""
+
+
+def read_splits(path: str | Path, domain: Domain) -> tuple[list[Scene], list[Scene]]:
+    """Returns (train, val) scenes of a dataset variant file, checked against the schema."""
+    df = read_table(path, LAYOUT_SCHEMA)
+    check_finite(df, path)
+    others = sorted(set(df["domain"]) - {domain.name})
+    if others:
+        raise DatasetSplitError(f"{path}: holds scenes of domain {others[0]!r}, expected {domain.name!r}")
+    scenes = frame_to_scenes(df)
+    train = [s for s in scenes if s.meta["split"] == "train"]
+    val = [s for s in scenes if s.meta["split"] == "val"]
+    if not train:
+        raise DatasetSplitError(f"{path}: no scenes with split == 'train'")
+    return train, val
+
+
+def loss_csv(history: list[Mapping[str, Any]]) -> str:
+    """Returns the loss curve as CSV (epoch, train_loss, val_loss): the stage's DVC plot."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["epoch", "train_loss", "val_loss"])
+    for h in history:
+        val = h.get("val_loss")
+        w.writerow([h["epoch"], f"{h['train_loss']:.6g}", "" if val is None else f"{val:.6g}"])
+    return buf.getvalue()
+
+
+def train_variant(params: Mapping[str, Any], domain: Domain, dataset_path: Path, model_path: Path,
+                  report_path: Path, loss_path: Path, variant: str, resume: bool = False,
+                  run: RunLog | None = None) -> TrainResult:
+    """Returns the result of training the `variant` model of `domain`, after writing the model
+    file, the metrics JSON and the loss CSV (each atomically) and logging them to `run`."""
+    train, val = read_splits(dataset_path, domain)
+
+    def on_epoch(row: Mapping[str, Any]) -> None:
+        if run is not None:
+            losses = {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
+            run.log_metrics(losses, step=int(row["epoch"]))
+
+    result = train_model(
+        train, val,
+        domain=domain.name, categories=domain.categories, workspace=domain.ws,
+        max_objects=domain.max_objects,
+        model_cfg=to_dict(params["model"]), train_cfg=to_dict(params["train"]),
+        seed=int(params.get("seed", 0)), out_path=model_path, resume=resume, on_epoch=on_epoch,
+    )
+    write_json(report_path, {"variant": variant, **result.metrics})
+    write_text(loss_path, loss_csv(result.history))
+    if run is not None:
+        run.log_metrics({f"final_{k}": v for k, v in result.metrics.items()})
+        run.log_artifact(model_path, artifact_path="model")
+        run.log_artifact(report_path)
+        run.log_artifact(loss_path)
+    return result
+
+
+def summary_line(domain: str, variant: str, result: TrainResult) -> str:
+    """Returns the one-line summary printed at the end of a training run."""
+    m = result.metrics
+    val = f"{m['val_loss']:.4f}" if m.get("val_loss") is not None else "n/a"
+    return (f"train {domain}/{variant}: {m['epochs']} epochs, {m['steps']} steps in {m['seconds']:.1f} s "
+            f"({m['scenes_per_s']} scenes/s), train loss {m['train_loss']:.4f}, val loss {val}, "
+            f"{m['parameters']} parameters, stopped by {m['stopped_by']}")

@@ -1,0 +1,271 @@
+"""The diffusion model: SDE, score network (shapes, masking, equivariance), loss, solvers,
+the model file, training (loss falls, toy distribution recovered, resume, NaN guard)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lvdiffusor.diffusion import (
+    SOLVERS, DSMLoss, GraphScoreNet, ModelFileError, SceneInputError, TrainingDiverged, VESDE,
+    draw_goals, load_model, new_model, pad_scenes, sample_goals, save_model, synthetic_scenes, train_model,
+)
+from lvdiffusor.diffusion.samplers import get_sigmas_karras
+from lvdiffusor.functional import is_functional
+from lvdiffusor.scene import Scene, SceneObject
+
+SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "sigma_min": 0.01,
+         "sigma_max": 5.0, "eps": 1e-3}
+
+
+def _toy(n: int, seed: int, prefix: str) -> list[Scene]:
+    """Two objects at a fixed relative offset: the fork 0.2 m left of the plate, same y."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        x, y = rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1)
+        out.append(Scene(f"{prefix}{k}", [SceneObject("plate", 0.26, 0.26, x, y),
+                                          SceneObject("fork", 0.03, 0.18, x - 0.2, y)]))
+    return out
+
+
+
+
+def _batch(b=3, n=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randn(b, n, 2, generator=g), torch.rand(b, generator=g), torch.rand(b, n, 2, generator=g),
+            torch.randint(0, 9, (b, n), generator=g), torch.ones(b, n, dtype=torch.bool))
+
+
+# --- SDE --------------------------------------------------------------------------------------
+
+def test_sigma_is_geometric_and_inverts():
+    sde = VESDE(0.01, 50.0)
+    t = torch.tensor([0.0, 0.5, 1.0])
+    assert torch.allclose(sde.sigma(t), torch.tensor([0.01, math.sqrt(0.01 * 50), 50.0]), rtol=1e-5)
+    assert torch.allclose(sde.t_of_sigma(sde.sigma(t)), t, atol=1e-6)
+    _, g = sde.sde(torch.zeros(3, 1, 2), t)
+    # g(t)^2 = d sigma^2 / dt
+    h = 1e-3
+    num = (sde.sigma(t[1:2] + h) ** 2 - sde.sigma(t[1:2] - h) ** 2) / (2 * h)
+    assert torch.allclose(g[1:2] ** 2, num, rtol=1e-3)
+    prior = sde.prior_sampling((20000, 2), torch.Generator().manual_seed(0))
+    assert abs(float(prior.std()) - 50.0) < 1.0
+
+
+def test_karras_schedule_ends_at_zero():
+    s = get_sigmas_karras(5, 0.01, 50.0)
+    assert s.shape == (6,) and s[0] == pytest.approx(50.0) and s[-2] == pytest.approx(0.01) and s[-1] == 0
+    assert bool((s[:-1] > s[1:]).all())
+
+
+# --- score network ----------------------------------------------------------------------------
+
+def test_default_network_has_about_180k_parameters(params):
+    from lvdiffusor.config import to_dict
+
+    model = new_model("d", list("abcdefghi"), __import__("lvdiffusor.scene").scene.Workspace(0.9, 0.6), 8,
+                      to_dict(params.model), "cpu")
+    n = sum(p.numel() for p in model.score_net.parameters())
+    assert 160_000 <= n <= 200_000
+
+
+def test_shapes_and_output_scaled_by_sigma():
+    torch.manual_seed(0)
+    sde = VESDE(0.01, 50.0)
+    net = GraphScoreNet(9, sde.sigma, hidden=32, category_embedding=8, time_embedding=16)
+    x, t, s, c, m = _batch()
+    out = net(x, t, s, c, m)
+    assert out.shape == (3, 5, 2) and torch.isfinite(out).all()
+    # the raw output is divided by sigma(t): scores at t = 1 are ~1/50 of those at sigma ~ 1
+    hi = net(x, torch.ones(3), s, c, m).abs().mean()
+    lo = net(x, sde.t_of_sigma(torch.ones(3)), s, c, m).abs().mean()
+    assert hi < lo / 5
+
+
+def test_padded_objects_change_nothing():
+    torch.manual_seed(0)
+    net = GraphScoreNet(9, VESDE().sigma, hidden=32, category_embedding=8, time_embedding=16)
+    x, t, s, c, m = _batch()
+    out = net(x, t, s, c, m)
+    pad = lambda a, fill: torch.cat([a, fill], dim=1)  # noqa: E731
+    xp = pad(x, torch.randn(3, 3, 2) * 100)
+    sp = pad(s, torch.rand(3, 3, 2))
+    cp = pad(c, torch.randint(0, 9, (3, 3)))
+    mp = pad(m, torch.zeros(3, 3, dtype=torch.bool))
+    outp = net(xp, t, sp, cp, mp)
+    assert torch.allclose(outp[:, :5], out, atol=1e-5)
+    assert bool((outp[:, 5:] == 0).all())
+    # a scene of 2 real objects in a batch padded to 5 equals the same scene alone
+    alone = net(x[:1, :2], t[:1], s[:1, :2], c[:1, :2], m[:1, :2])
+    m2 = m.clone()
+    m2[0, 2:] = False
+    assert torch.allclose(net(x, t, s, c, m2)[0, :2], alone[0], atol=1e-5)
+
+
+def test_permutation_equivariant():
+    torch.manual_seed(1)
+    net = GraphScoreNet(9, VESDE().sigma, hidden=32, category_embedding=8, time_embedding=16)
+    x, t, s, c, m = _batch(n=6)
+    perm = torch.randperm(6)
+    out = net(x, t, s, c, m)
+    out_p = net(x[:, perm], t, s[:, perm], c[:, perm], m[:, perm])
+    assert torch.allclose(out[:, perm], out_p, atol=1e-5)
+    # and not trivially so: moving one object changes the others' scores
+    x2 = x.clone()
+    x2[:, 0] += 1.0
+    assert not torch.allclose(net(x2, t, s, c, m)[:, 1:], out[:, 1:], atol=1e-4)
+
+
+def test_bad_scenes_are_named(dinner):
+    ok = SceneObject("plate", 0.26, 0.26)
+    cases = {
+        "category 'spork'": Scene("s1", [ok, SceneObject("spork", 0.1, 0.1)]),
+        "empty": Scene("s1", []),
+        "at most": Scene("s1", [ok] * (dinner.max_objects + 1)),
+        "width": Scene("s1", [SceneObject("plate", float("nan"), 0.2)]),
+    }
+    for needle, scene in cases.items():
+        with pytest.raises(SceneInputError, match=needle) as err:
+            pad_scenes([scene], dinner.categories, dinner.ws.half_extent, dinner.max_objects)
+        assert "scene s1" in str(err.value)
+    with pytest.raises(SceneInputError, match="object 0: x is not finite"):
+        pad_scenes([Scene("s1", [ok])], dinner.categories, dinner.ws.half_extent, 8, require_positions=True)
+
+
+def test_padding_normalises_by_half_extent(dinner):
+    scene = Scene("a", [SceneObject("plate", 0.26, 0.26, 0.45, -0.3), SceneObject("fork", 0.03, 0.18, 0.0, 0.15)])
+    b = pad_scenes([scene, Scene("b", [SceneObject("knife", 0.02, 0.2, 0, 0)])], dinner.categories,
+                   dinner.ws.half_extent, dinner.max_objects)
+    assert b.x.shape == (2, 2, 2) and b.mask.tolist() == [[True, True], [True, False]]
+    assert torch.allclose(b.x[0], torch.tensor([[1.0, -1.0], [0.0, 0.5]]))
+    assert b.categories[0].tolist() == [dinner.category_index("plate"), dinner.category_index("fork")]
+
+
+# --- loss, training ---------------------------------------------------------------------------
+
+def test_dsm_loss_is_sigma_weighted_residual():
+    sde = VESDE(0.01, 5.0)
+    loss = DSMLoss(sde, 1e-3)
+
+    class Perfect(torch.nn.Module):
+        """The exact score when the data are a point mass at the origin: -x / sigma^2."""
+
+        def forward(self, x, t, sizes, cats, mask):
+            return -x / sde.sigma(t)[:, None, None] ** 2
+
+    from lvdiffusor.diffusion.batching import PaddedScenes
+
+    b = PaddedScenes(torch.zeros(4, 3, 2), torch.ones(4, 3, 2), torch.zeros(4, 3, dtype=torch.long),
+                     torch.ones(4, 3, dtype=torch.bool), np.full(4, 3))
+    t, z = loss.draw(b, torch.Generator().manual_seed(0))
+    assert float(loss(Perfect(), b, t, z)) == pytest.approx(0.0, abs=1e-8)
+    zero = torch.nn.Module()
+    zero.forward = lambda x, t, s, c, m: torch.zeros_like(x)  # loss = E||z||^2 = 6 per scene
+    assert float(loss(zero, b, t, z)) == pytest.approx(float(z.square().sum() / 4), rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def toy_result(dinner):
+    cfg = dict(SMALL, hidden=64, category_embedding=16, time_embedding=32)
+    return train_model(_toy(256, 0, "t"), _toy(32, 1, "v"), domain=dinner.name, categories=dinner.categories,
+                       workspace=dinner.ws, max_objects=dinner.max_objects, model_cfg=cfg,
+                       train_cfg={"epochs": 300, "batch_size": 64, "lr": 1e-3, "warmup_steps": 50,
+                                  "ema_decay": 0.99, "max_minutes": 2.0, "num_threads": 1},
+                       seed=0, device="cpu")
+
+
+def test_loss_falls_on_toy_set(toy_result):
+    h = toy_result.history
+    assert h[-1]["val_loss"] < 0.5 * h[0]["val_loss"]
+    assert np.mean([r["train_loss"] for r in h[-10:]]) < 0.6 * np.mean([r["train_loss"] for r in h[:3]])
+
+
+@pytest.mark.parametrize("solver", ["heun", "dpm2", "rk45"])
+def test_sampler_recovers_fixed_offset(toy_result, solver):
+    query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
+    goals = draw_goals(toy_result.model, query, 100, solver, {"rtol": 1e-4, "atol": 1e-4} if solver == "rk45" else {},
+                       seed=3)
+    off = goals.positions[0][:, 1] - goals.positions[0][:, 0]
+    assert np.abs(off.mean(0) - [-0.2, 0.0]).max() < 0.02
+    assert np.median(np.linalg.norm(off - [-0.2, 0.0], axis=1)) < 0.03
+    # the plate keeps the spread of its training positions (x ~ U(-0.2, 0.2): std 0.115)
+    assert 0.06 < goals.positions[0][:, 0, 0].std() < 0.18
+
+
+def test_every_solver_gives_finite_goals_inside_the_workspace(dinner):
+    torch.manual_seed(0)
+    model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu")
+    scenes = synthetic_scenes(dinner, 4, seed=5)
+    options = {"rk45": {"rtol": 1e-3, "atol": 1e-3}, "euler": {"steps": 20}, "heun": {"steps": 6}, "dpm2": {"steps": 6}}
+    assert set(SOLVERS) == set(options)
+    for name, opts in options.items():
+        out = sample_goals(model, scenes, 3, name, opts, seed=0)
+        for scene, xy in zip(scenes, out):
+            assert xy.shape == (3, len(scene), 2) and np.isfinite(xy).all()
+            for layout in xy:
+                assert all(dinner.ws.contains(o) for o in scene.with_positions(layout).objects), name
+    a = sample_goals(model, scenes, 2, "heun", {"steps": 4}, seed=1)
+    b = sample_goals(model, scenes, 2, "heun", {"steps": 4}, seed=1)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_synthetic_layouts_keep_the_rules(dinner, office):
+    for domain in (dinner, office):
+        scenes = synthetic_scenes(domain, 50, seed=0)
+        assert np.mean([is_functional(s, domain) for s in scenes]) > 0.8
+
+
+def test_model_file_round_trip_with_weights_only(tmp_path, dinner):
+    torch.manual_seed(0)
+    model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu")
+    path = tmp_path / "m.pt"
+    save_model(path, model)
+    rec = torch.load(path, weights_only=True)
+    assert rec["domain"] == dinner.name and rec["categories"] == dinner.categories
+    assert rec["normalisation"]["half_extent"] == [0.45, 0.3] and rec["model"] == SMALL
+    back = load_model(path, device="cpu")
+    assert back.max_objects == dinner.max_objects and back.workspace == dinner.ws
+    x, t, s, c, m = _batch()
+    with torch.no_grad():
+        assert torch.equal(back.score_net(x, t, s, c, m), model.score_net(x, t, s, c, m))
+    assert not list(tmp_path.glob(".m.pt*"))  # no temp file left behind
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(ModelFileError, match="m.pt"):
+        load_model(path)
+    with pytest.raises(ModelFileError, match="not found"):
+        load_model(tmp_path / "none.pt")
+    torch.save({"weights": {}}, tmp_path / "other.pt")
+    with pytest.raises(ModelFileError, match="not an LVDiffusor goal model"):
+        load_model(tmp_path / "other.pt")
+
+
+def test_resume_equals_straight_training(tmp_path, dinner):
+    scenes, val = synthetic_scenes(dinner, 40, 0), synthetic_scenes(dinner, 8, 1, "v")
+    common = dict(domain=dinner.name, categories=dinner.categories, workspace=dinner.ws,
+                  max_objects=dinner.max_objects, model_cfg=SMALL, seed=3, device="cpu")
+    cfg = {"batch_size": 16, "warmup_steps": 5, "max_minutes": 5.0, "num_threads": 1, "checkpoint_every": 1}
+    straight = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "a.pt", **common)
+    train_model(scenes, val, train_cfg={**cfg, "epochs": 2}, out_path=tmp_path / "b.pt", **common)
+    resumed = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "b.pt",
+                          resume=True, **common)
+    assert resumed.metrics["steps"] == straight.metrics["steps"] == 12
+    for a, b in zip(straight.history, resumed.history):
+        assert a["train_loss"] == pytest.approx(b["train_loss"], rel=1e-5)
+        assert a["val_loss"] == pytest.approx(b["val_loss"], rel=1e-5)
+    for k, v in straight.model.score_net.state_dict().items():
+        assert torch.allclose(v, resumed.model.score_net.state_dict()[k], atol=1e-6), k
+    with pytest.raises(ModelFileError, match="nothing to resume"):
+        train_model(scenes, val, train_cfg=cfg, out_path=tmp_path / "c.pt", resume=True, **common)
+
+
+def test_nan_guard_stops_with_a_clear_message(dinner):
+    scenes = synthetic_scenes(dinner, 16, 0)
+    with pytest.raises(TrainingDiverged, match=r"diverged: the loss is (nan|inf) in epoch \d+ \(step \d+\); lower train.lr"):
+        train_model(scenes, [], domain=dinner.name, categories=dinner.categories, workspace=dinner.ws,
+                    max_objects=dinner.max_objects, model_cfg=SMALL,
+                    train_cfg={"epochs": 3, "lr": 1e38, "warmup_steps": 1, "grad_clip": 1e38, "num_threads": 1},
+                    seed=0, device="cpu")
