@@ -96,6 +96,8 @@ def test_filter_rejects_missing_duplicate_and_overlap(dinner):
     assert filter_detections(scene, objs + [obj("fork", 0.03, 0.18, -0.3, 0.0)], dinner) == "duplicate fork"
     knife_on_plate = objs[:2] + [obj("knife", 0.02, 0.21, 0.1, 0.0)] + objs[3:]
     assert filter_detections(scene, knife_on_plate, dinner) == "overlap plate/knife"
+    flat = objs + [obj("napkin", 0.0, 0.17, -0.35, 0.0)]
+    assert filter_detections(scene, flat, dinner) == "malformed napkin box"
 
 
 def test_hungarian_matches_same_category_by_size():

@@ -97,8 +97,12 @@ def filter_detections(scene: Scene, detections: Sequence[SceneObject], domain: D
 
     Requested categories must be detected exactly as often as requested (present, and no
     duplicate beyond the count); categories nobody asked for are ignored, as they are not part of
-    the goal; the kept boxes must not overlap, except for the domain's stacking pairs.
+    the goal; the kept boxes must not overlap, except for the domain's stacking pairs. A box
+    without a finite centre or a positive size rejects the image (reason "malformed").
     """
+    for d in detections:
+        if not (d.width > 0 and d.height > 0 and d.has_pose):
+            return f"malformed {d.category} box"
     requested = Counter(scene.categories)
     found = Counter(d.category for d in detections)
     for category, count in requested.items():
