@@ -60,6 +60,43 @@ class Segmentation:
     solid: np.ndarray  # bool (H, W): foreground before holes were filled
 
 
+@dataclass(frozen=True)
+class Piece:
+    """A boolean mask whose top-left pixel is (v0, u0) in the image, cropped to its pixels."""
+
+    v0: int
+    u0: int
+    mask: np.ndarray
+    sources: tuple[int, ...] = ()  # ids of the pieces a union was made of
+
+    def __post_init__(self) -> None:
+        if not self.sources:
+            object.__setattr__(self, "sources", (id(self),))
+
+    @property
+    def box(self) -> tuple[int, int, int, int]:
+        h, w = self.mask.shape
+        return (self.u0, self.v0, self.u0 + w, self.v0 + h)
+
+    @classmethod
+    def crop(cls, v0: int, u0: int, mask: np.ndarray) -> "Piece":
+        rows = np.flatnonzero(mask.any(axis=1))
+        cols = np.flatnonzero(mask.any(axis=0))
+        return cls(v0 + int(rows[0]), u0 + int(cols[0]), mask[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1])
+
+    @classmethod
+    def union(cls, pieces: list["Piece"]) -> "Piece":
+        u0 = min(p.u0 for p in pieces)
+        v0 = min(p.v0 for p in pieces)
+        u1 = max(p.box[2] for p in pieces)
+        v1 = max(p.box[3] for p in pieces)
+        mask = np.zeros((v1 - v0, u1 - u0), dtype=bool)
+        for p in pieces:
+            h, w = p.mask.shape
+            mask[p.v0 - v0 : p.v0 - v0 + h, p.u0 - u0 : p.u0 - u0 + w] |= p.mask
+        return cls(v0, u0, mask, tuple(i for p in pieces for i in p.sources))
+
+
 def _quadratic_basis(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
 
@@ -79,6 +116,7 @@ class PixelDetector:
         self.min_confidence = float(self.cfg.get("min_confidence", 0.3))
         self.max_misfit = float(self.cfg.get("max_misfit", 0.45))
         self.split_misfit = float(self.cfg.get("split_misfit", 0.12))
+        self.good_fit = float(self.cfg.get("good_fit", 0.03))
         self.size_scale = float(self.cfg.get("size_scale", 0.05))
         self.gap_m = float(self.cfg.get("column_gap_m", 0.012))
         protos = prototypes if prototypes is not None else load_prototypes(self.cfg.get("prototypes"))
@@ -150,70 +188,73 @@ class PixelDetector:
     # --- components -------------------------------------------------------------------------
 
     def components(self, seg: Segmentation) -> list[Component]:
-        """Returns the objects' components: fragments merged, blobs split where that fits better."""
+        """Returns the objects' components: blobs of touching objects split, and the
+        fragments of one object (a fork's head above its handle) merged."""
         ppm = seg.labels.shape[1] / self.domain.ws.width
         min_area = self.min_area_m2 * ppm * ppm
         gray = seg.rgb.mean(axis=2)
-        labels = self._merge_fragments(seg.labels, ppm)
-        out: list[Component] = []
-        for k, sl in enumerate(ndimage.find_objects(labels), start=1):
-            if sl is None:
+        blobs: list[Piece] = []
+        for k, sl in enumerate(ndimage.find_objects(seg.labels), start=1):
+            if sl is not None and (seg.labels[sl] == k).sum() >= min_area:
+                blobs.append(Piece(sl[0].start, sl[1].start, seg.labels[sl] == k))
+        pieces = list(blobs)
+        for blob in blobs:
+            parts = self._split(blob, seg, gray, min_area)
+            if not parts:
                 continue
-            mask = labels[sl] == k
-            if mask.sum() < min_area:
-                continue
-            comp = self._component(mask, sl, seg, gray)
-            misfit = self.misfit(comp, ppm).min()
-            if misfit > self.split_misfit:
-                parts = self._split(mask, sl, seg, gray, min_area, ppm)
-                if parts and max(self.misfit(p, ppm).min() for p in parts) < misfit:
-                    out.extend(parts)
-                    continue
-            out.append(comp)
-        return out
+            # Judge a cut by how its pieces fit once fragments are merged: the head of a fork
+            # cut off a plate fits nothing alone, but does with the fork's handle below it.
+            i = next(j for j, p in enumerate(pieces) if p is blob)
+            trial = pieces[:i] + parts + pieces[i + 1 :]
+            before = self._worst_fit(self._merge_fragments(pieces, ppm), [blob], ppm)
+            after = self._worst_fit(self._merge_fragments(trial, ppm), parts, ppm)
+            if after < before or (after <= self.good_fit and before <= self.split_misfit):
+                pieces = trial
+        return [self._component(p, seg, gray) for p in self._merge_fragments(pieces, ppm)]
 
-    def _merge_fragments(self, labels: np.ndarray, ppm: float) -> np.ndarray:
-        """Returns labels where pieces of one object drawn apart (a fork's head above its
-        handle) share a label: stacked in a column, a few pixels apart, and together of a
-        size that fits the vocabulary better than either alone."""
-        slices = ndimage.find_objects(labels)
-        boxes = np.array([(s[1].start, s[0].start, s[1].stop, s[0].stop) for s in slices if s is not None], float)
-        if len(boxes) < 2:
-            return labels
-        ids = np.array([k + 1 for k, s in enumerate(slices) if s is not None])
-        gap = self.gap_m * ppm
+    def _worst_fit(self, merged: list["Piece"], members: list["Piece"], ppm: float) -> float:
+        """Returns the worst size misfit among the merged pieces that hold any of `members`."""
+        ids = {id(m) for m in members}
+        worst = 0.0
+        for piece in merged:
+            if ids & set(piece.sources):
+                size = (np.array(piece.box[2:], float) - piece.box[:2] - 2 * self.edge_px) / ppm
+                worst = max(worst, float(size_misfit(size, self.domain).min()))
+        return worst
+
+    def _merge_fragments(self, pieces: list["Piece"], ppm: float) -> list["Piece"]:
+        """Returns the pieces with those of one object drawn apart joined: stacked in a
+        column, a few pixels apart, and together of a size that fits the vocabulary better
+        than either alone."""
+        if len(pieces) < 2:
+            return pieces
+        boxes = np.array([p.box for p in pieces], dtype=float)
         mis = size_misfit((boxes[:, 2:] - boxes[:, :2]) / ppm, self.domain).min(axis=1)
-        parent = {int(i): int(i) for i in ids}
-        for a in range(len(boxes)):
-            for b in range(len(boxes)):
+        gap = self.gap_m * ppm
+        group = list(range(len(pieces)))
+        for a in range(len(pieces)):
+            for b in range(len(pieces)):
                 ua, va, ua1, va1 = boxes[a]
                 ub, vb, ub1, vb1 = boxes[b]
-                if a == b or not (va1 <= vb and vb - va1 <= gap):
+                if a == b or not (va1 <= vb + 1 and vb - va1 <= gap):
                     continue  # b must start just below a
-                overlap = min(ua1, ub1) - max(ua, ub)
-                if overlap < 0.6 * min(ua1 - ua, ub1 - ub):
+                if min(ua1, ub1) - max(ua, ub) < 0.6 * min(ua1 - ua, ub1 - ub):
                     continue
                 union = np.array([[max(ua1, ub1) - min(ua, ub), vb1 - va]]) / ppm
                 if size_misfit(union, self.domain).min() < min(mis[a], mis[b]):
-                    parent[int(ids[b])] = parent[int(ids[a])]
-        if all(k == v for k, v in parent.items()):
-            return labels
-        lut = np.arange(labels.max() + 1)
-        for k in parent:
-            root = k
-            while parent[root] != root:
-                root = parent[root]
-            lut[k] = root
-        return lut[labels]
+                    ga, gb = group[a], group[b]
+                    group = [ga if g == gb else g for g in group]
+        out = []
+        for g in dict.fromkeys(group):
+            members = [pieces[i] for i in range(len(pieces)) if group[i] == g]
+            out.append(members[0] if len(members) == 1 else Piece.union(members))
+        return out
 
-    def _component(self, mask: np.ndarray, sl: tuple[slice, slice], seg: Segmentation, gray: np.ndarray) -> Component:
-        rows = np.flatnonzero(mask.any(axis=1))
-        cols = np.flatnonzero(mask.any(axis=0))
-        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-        m = mask[r0:r1, c0:c1]
+    def _component(self, piece: "Piece", seg: Segmentation, gray: np.ndarray) -> Component:
+        m = piece.mask
         h, w = m.shape
         qh, qw = max(h // 4, 1), max(w // 4, 1)
-        v0, u0 = sl[0].start + r0, sl[1].start + c0
+        v0, u0 = piece.v0, piece.u0
         g = gray[v0 : v0 + h, u0 : u0 + w][m]
         rgb = seg.rgb[v0 : v0 + h, u0 : u0 + w][m]
         k90 = int(0.9 * (len(g) - 1))
@@ -233,21 +274,23 @@ class PixelDetector:
                 float(seg.solid[v0 : v0 + h, u0 : u0 + w][m].mean()),
             ]
         )
-        return Component((int(u0), int(v0), int(u0 + w), int(v0 + h)), int(m.sum()), feats)
+        return Component(piece.box, int(m.sum()), feats)
 
-    def _split(self, mask, sl, seg, gray, min_area, ppm) -> list[Component]:
-        """Returns the pieces of a blob of touching objects that fit best, or [] when none do.
+    def _split(self, blob: "Piece", seg, gray, min_area) -> list["Piece"]:
+        """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
+        size, or [] when no cut gives two pieces.
 
         Two ways to cut: erosion until the blob falls apart, each pixel going to the nearest
         piece (two round things touching); and opening with a disk, which keeps a big object
         and leaves what is thin beside it (a knife against a plate) as the residue.
         """
         best, best_fit = [], np.inf
-        for pieces in self._cuts(mask):
-            parts = [self._component(p, sl, seg, gray) for p in pieces if p.sum() >= min_area]
+        for cut in self._cuts(blob.mask):
+            parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if q.sum() >= min_area]
             if len(parts) < 2:
                 continue
-            fit = max(self.misfit(p, ppm).min() for p in parts)
+            ppm = seg.labels.shape[1] / self.domain.ws.width
+            fit = max(self.misfit(self._component(p, seg, gray), ppm).min() for p in parts)
             if fit < best_fit:
                 best, best_fit = parts, fit
         return best

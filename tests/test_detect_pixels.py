@@ -1,0 +1,120 @@
+"""The pixel detector on rendered scenes of each domain, against what the renderer drew
+(targets: recall and category accuracy >= 0.9 on objects that overlap no other), and the
+detect stage end to end on a temporary tree with a truncated PNG."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from lvdiffusor.detect import make_detector, score_scenes
+from lvdiffusor.detect.pixels import load_prototypes
+from lvdiffusor.detect.runner import load_image
+from lvdiffusor.detect.base import DetectorError
+from lvdiffusor.prompting import make_prompts
+from lvdiffusor.vlm import make_vlm
+
+SCENES = 40  # per domain; the prompts seed 0 is the pipeline's, disjoint from the fit's
+
+
+@pytest.fixture(scope="module")
+def rendered(params, domains):
+    out = {}
+    for name, domain in domains.items():
+        prompts = make_prompts(domain, 0).head(SCENES)
+        out[name] = (prompts, make_vlm(params.vlm, domain).generate(prompts["prompt"].tolist(), prompts["seed"].tolist()))
+    return out
+
+
+def test_test_scenes_are_disjoint_from_the_fitted_ones(rendered, domains):
+    fitted = load_prototypes()["scene_seeds"]
+    for name, (prompts, _) in rendered.items():
+        assert set(prompts["seed"]).isdisjoint(fitted[domains[name].scenario])
+
+
+@pytest.mark.parametrize("name", ["dinner_vanilla", "dinner_lefthanded", "office_vanilla", "office_lefthanded"])
+def test_detector_meets_its_targets_on_rendered_scenes(name, rendered, params, domains):
+    prompts, images = rendered[name]
+    detector = make_detector(params.detector, domains[name])
+    found = [detector.detect(g.image) for g in images]
+    s = score_scenes([g.truth for g in images], found).summary()
+    assert s["truth_isolated"] > 3 * SCENES
+    assert s["recall_isolated"] >= 0.9, s
+    assert s["category_accuracy_isolated"] >= 0.9, s
+    assert s["precision"] >= 0.9, s
+    assert s["recall"] >= 0.6, s  # overlapping objects merge; the target is on the others
+    for objs in found:
+        for o in objs:
+            assert o.category in domains[name].categories
+            assert domains[name].ws.contains(o, tol=0.01)
+            assert 0.0 < o.confidence <= 1.0
+
+
+def test_blank_table_has_no_objects(params, dinner):
+    rng = np.random.default_rng(0)
+    wood = np.clip(np.array([150, 100, 62]) * (1 + 0.05 * rng.standard_normal((240, 1, 1))), 0, 255)
+    image = Image.fromarray(np.broadcast_to(wood, (240, 360, 3)).astype(np.uint8))
+    assert make_detector(params.detector, dinner).detect(image) == []
+
+
+def test_truncated_png_is_a_named_error(tmp_path):
+    path = tmp_path / "bad.png"
+    buf = tmp_path / "good.png"
+    Image.new("RGB", (50, 40), (10, 20, 30)).save(buf)
+    path.write_bytes(buf.read_bytes()[:60])
+    with pytest.raises(DetectorError, match="bad.png"):
+        load_image(path)
+
+
+def test_unknown_backend_is_named(dinner):
+    with pytest.raises(DetectorError, match="nope"):
+        make_detector({"name": "nope"}, dinner)
+
+
+def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered, domains):
+    from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, read_table, scenes_to_frame, write_table
+    from lvdiffusor.scene import Scene
+
+    name = "dinner_vanilla"
+    prompts, images = rendered[name]
+    prompts, images = prompts.head(6), images[:6]
+    data = tmp_path / "data" / name
+    (data / "images").mkdir(parents=True)
+    write_table(prompts, data / "prompts.parquet", PROMPTS_SCHEMA)
+    truth = [Scene(sid, g.truth) for sid, g in zip(prompts["scene_id"], images)]
+    write_table(scenes_to_frame(truth, name, dict(zip(prompts["scene_id"], prompts["split"]))), data / "vlm_truth.parquet", LAYOUT_SCHEMA)
+    for sid, g in zip(prompts["scene_id"], images):
+        g.image.save(data / "images" / f"{sid}.png")
+    bad = data / "images" / f"{prompts['scene_id'].iloc[0]}.png"
+    bad.write_bytes(bad.read_bytes()[:200])
+    (tmp_path / "dvc.yaml").write_text("stages: {}\n")
+    env = {**os.environ, "LVD_ROOT": str(tmp_path), "LVD_TRACKING": "0"}
+    res = subprocess.run(
+        [sys.executable, str(root / "stages" / "detect.py"), "--domain", name, "--params", str(root / "params.yaml")],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    assert bad.name in res.stderr
+    assert res.stdout.strip().startswith(f"detect {name}: 5 images (1 unreadable")
+    metrics = json.loads((tmp_path / "reports" / name / "detect.json").read_text())
+    assert metrics["images"] == 5 and metrics["unreadable_images"] == 1
+    assert metrics["recall_isolated"] >= 0.8
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = pq.read_schema(data / "detections.parquet")
+    assert schema.names == list(LAYOUT_SCHEMA) + ["confidence", "prompt", "seed", "image_path", "vlm", "detector"]
+    assert schema.field("confidence").type == pa.float32() and schema.field("seed").type == pa.int64()
+    table = read_table(data / "detections.parquet", LAYOUT_SCHEMA)
+    assert set(table["scene_id"]) <= set(prompts["scene_id"].iloc[1:])
+    assert set(table["detector"]) == {"pixels"} and set(table["vlm"]) == {"procedural"}
+    assert table["image_path"].iloc[0].startswith(f"data/{name}/images/")
+    overlay = Image.open(tmp_path / "reports" / name / "detections_overlay.png")
+    assert overlay.width > 360 and overlay.height > 240
