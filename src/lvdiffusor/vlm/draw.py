@@ -378,6 +378,14 @@ def _book(p: Painter, box):
     p.rect((x0 + 0.3 * w, y0 + 0.2 * (y1 - y0), x1 - 0.2 * w, y0 + 0.35 * (y1 - y0)), fill=(230, 220, 190))
 
 
+def _generic(p: Painter, box):
+    """A category this renderer has no silhouette for (a vocabulary grown in conf/): a
+    rounded block with a lighter top face, so it still fills its box."""
+    c = _pick(p.rng, CERAMIC_STRONG)
+    p.rect(box, fill=_shade(c, 0.8), radius=3)
+    p.rect(_inset(box, 0.15), fill=c, radius=2)
+
+
 DRAWERS: dict[str, Callable[[Painter, tuple], None]] = {
     "plate": _plate, "bowl": _bowl, "fork": _fork, "knife": _knife, "spoon": _spoon, "cup": _cup,
     "glass": _glass, "napkin": _napkin, "saucer": _saucer, "monitor": _monitor, "keyboard": _keyboard,
@@ -414,7 +422,7 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
 
     painter = Painter(image, rng)
     for k in sorted(range(len(objects)), key=lambda k: LAYER.get(objects[k].category, 3)):
-        DRAWERS[objects[k].category](painter, boxes[k])
+        DRAWERS.get(objects[k].category, _generic)(painter, boxes[k])
 
     image = image.filter(ImageFilter.BoxBlur(0.5))  # the lens: softens the drawn edges
     return light.apply(image, size, noise_sigma)

@@ -177,7 +177,17 @@ def _canonical_side(category: str, anchor: str, domain: Domain) -> str | None:
     return None
 
 
-def _pack_rows(items, direction, anchor_x, xy, placed, sizes, fixed, ws: Workspace, rng) -> None:
+def _pack_rows(
+    items: list[int],
+    direction: float,
+    anchor_x: float,
+    xy: np.ndarray,
+    placed: np.ndarray,
+    sizes: np.ndarray,
+    fixed: list[tuple[np.ndarray, np.ndarray]],
+    ws: Workspace,
+    rng: np.random.Generator,
+) -> None:
     """Places `items` in rows outward from the fixed objects, front row first (a shelf packer).
 
     Works in the outward coordinate s = direction * x, so one code serves both sides.

@@ -34,12 +34,18 @@ def pick_device(requested: str = "auto") -> str:
     return requested
 
 
-def load_pipeline(cfg: Mapping, device: str) -> Any:
-    """Returns the diffusers text-to-image pipeline of cfg (local files only), on `device`."""
+def require_diffusers() -> Any:
+    """Returns the diffusers module, or raises the one-line error naming the missing extra."""
     try:
         import diffusers
     except ImportError:
         raise VlmSetupError(f"vlm=sdxl needs diffusers, which is not installed: {INSTALL_HINT}") from None
+    return diffusers
+
+
+def load_pipeline(cfg: Mapping, device: str) -> Any:
+    """Returns the diffusers text-to-image pipeline of cfg (local files only), on `device`."""
+    diffusers = require_diffusers()
     import torch
 
     source = cfg.get("local_path") or cfg.get("model")
@@ -101,6 +107,8 @@ class SdxlVlm:
     @property
     def pipeline(self) -> Any:
         if self._pipe is None:
+            if self._factory is load_pipeline:
+                require_diffusers()  # the missing library first, before any device warning
             self._device = pick_device(str(self.cfg.get("device") or "auto"))
             self._pipe = self._factory(self.cfg, self._device)
         return self._pipe
