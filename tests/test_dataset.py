@@ -15,7 +15,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from lvdiffusor.config import load_params, to_dict
-from lvdiffusor.data import PROMPTS_SCHEMA, SchemaError, scenes_to_frame, write_table
+from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, scenes_to_frame, write_table
 from lvdiffusor.datasets import (
     DATASET_SCHEMA, SOURCE_SCHEMAS, DatasetError, assemble, dataset_statistics, diversity, layout_distance,
     layout_statistics, read_sources, read_variant, scene_order, unusable_reason, write_dataset,
@@ -197,6 +197,7 @@ def test_layout_distance_known_values():
     assert diversity([a, two]) == (None, 0)
 
 
+
 def test_statistics_known_rates(small):
     scenes = [left_setting("a"), left_setting("b", dx=0.05), right_setting("c"), left_setting("d", dx=0.02)]
     stats = layout_statistics(scenes, small)
@@ -260,3 +261,60 @@ def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small, capsys, 
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "refined.parquet: not a readable parquet file" in out.stderr
 
+
+
+def test_source_schemas_are_the_ones_upstream_writes():
+    from lvdiffusor.llm.batch import DETECTIONS_SCHEMA, REFINED_SCHEMA, TEXT_ONLY_SCHEMA
+
+    assert SOURCE_SCHEMAS == {"detections": DETECTIONS_SCHEMA, "refined": REFINED_SCHEMA, "text_only": TEXT_ONLY_SCHEMA}
+
+
+def test_chain_shows_the_rule_contrast_on_the_smoke_dataset(tmp_path, root, smoke_params):
+    """prompts -> procedural VLM -> pixel detector -> rules reasoner (refine, and text-only from
+    the object lists) -> assembly, in process, for dinner_lefthanded at the smoke sizes."""
+    from lvdiffusor.detect import make_detector
+    from lvdiffusor.llm import make_llm
+    from lvdiffusor.llm.batch import DETECTION_META, layout_prompts, refine_scenes
+    from lvdiffusor.prompting import make_prompts
+    from lvdiffusor.vlm import make_vlm
+
+    # The smoke sizes, with a few more training prompts so that scenes with the same objects
+    # (what the diversity figure compares) occur in every variant.
+    raw = to_dict(smoke_params)
+    raw["domains"][DOMAIN]["sizes"]["train"] = 24
+    domain = load_domain(raw, DOMAIN)
+    prompts = make_prompts(domain, int(smoke_params.seed))
+    split_of = dict(zip(prompts["scene_id"], prompts["split"]))
+    vlm = make_vlm(to_dict(smoke_params.vlm), domain)
+    detector = make_detector(to_dict(smoke_params.detector), domain)
+    images = vlm.generate(list(prompts["prompt"]), [int(s) for s in prompts["seed"]])
+    detected = []
+    for row, image in zip(prompts.itertuples(index=False), images):
+        meta = {"prompt": row.prompt, "seed": int(row.seed), "image_path": f"data/{DOMAIN}/images/{row.scene_id}.png",
+                "vlm": vlm.name, "detector": detector.name}
+        detected.append(Scene(row.scene_id, detector.detect(image.image), meta))
+    paths = {name: tmp_path / f"{name}.parquet" for name in ("prompts", *SOURCE_SCHEMAS)}
+    write_table(prompts, paths["prompts"], PROMPTS_SCHEMA)
+    extra = [c for c in SOURCE_SCHEMAS["detections"] if c not in LAYOUT_SCHEMA]
+    write_table(scenes_to_frame([s for s in detected if len(s)], DOMAIN, split_of, extra),
+                paths["detections"], SOURCE_SCHEMAS["detections"])
+    # As the refine stage does: the scenes read back from detections.parquet.
+    from lvdiffusor.data import frame_to_scenes, read_table
+
+    scenes = frame_to_scenes(read_table(paths["detections"], SOURCE_SCHEMAS["detections"]), DETECTION_META)
+    llm = make_llm(to_dict(smoke_params.llm), domain, examples_dir=root / "conf" / "llm" / "examples")
+    write_table(refine_scenes(llm, scenes).frame(SOURCE_SCHEMAS["refined"]), paths["refined"], SOURCE_SCHEMAS["refined"])
+    write_table(layout_prompts(llm, prompts).frame(SOURCE_SCHEMAS["text_only"]), paths["text_only"],
+                SOURCE_SCHEMAS["text_only"])
+
+    stats = dataset_statistics(assemble(read_sources(paths, domain), domain), domain)["variants"]
+    full, no_llm, no_vlm = stats["full"], stats["no_llm"], stats["no_vlm"]
+    assert full["scenes"] >= 8 and no_llm["scenes"] >= 16 and no_vlm["scenes"] >= 16
+    # The VLM mostly ignores "left-handed"; the reasoner puts the fork right and the knife left.
+    assert full["handedness_rate"] >= 0.9
+    assert no_llm["handedness_rate"] <= 0.6
+    assert full["handedness_rate"] - no_llm["handedness_rate"] >= 0.4
+    assert full["rule_satisfaction"] > no_llm["rule_satisfaction"]
+    # Layouts from the object list alone are far less varied than refined VLM layouts.
+    assert no_vlm["diversity_pairs"] >= 3 and full["diversity_pairs"] >= 3
+    assert no_vlm["diversity_m"] < 0.5 * full["diversity_m"]
