@@ -45,8 +45,10 @@ class AnswerCache:
         self.hits = 0
         self.misses = 0
 
-    def _path(self, key: str) -> Path:
-        assert self.folder is not None
+    def path(self, key: str) -> Path:
+        """Returns the file of `key`."""
+        if self.folder is None:
+            raise CacheError("this cache keeps nothing: it has no folder")
         return self.folder / f"{key}.json"
 
     def get(self, key: str, what: str = "request") -> dict[str, Any] | None:
@@ -57,7 +59,7 @@ class AnswerCache:
         if self.mode == "call" or self.folder is None:
             self.misses += 1
             return None
-        path = self._path(key)
+        path = self.path(key)
         if not path.exists():
             self.misses += 1
             if self.mode == "replay":
@@ -79,4 +81,4 @@ class AnswerCache:
         if self.folder is None:
             return
         entry = {"key": key, "model": model, "base_url": base_url, "answer": dict(answer)}
-        write_text(self._path(key), json.dumps(entry, sort_keys=True, allow_nan=False) + "\n")
+        write_text(self.path(key), json.dumps(entry, sort_keys=True, allow_nan=False) + "\n")

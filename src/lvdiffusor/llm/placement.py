@@ -309,9 +309,10 @@ def place(
 ) -> tuple[np.ndarray | None, str]:
     """Returns (positions, how) keeping the rules, or (None, why) when no try succeeds.
 
-    With detected positions: first from the detections (wrong-side objects mirrored), staying
-    close to them; then from the canonical arrangement, still pulled towards them; then the
-    canonical arrangement itself. Without detections, only the canonical arrangement.
+    Detected positions that already keep the rules are returned as they are. Otherwise: first
+    from the detections (wrong-side objects mirrored), staying close to them; then from the
+    canonical arrangement, still pulled towards them; then the canonical arrangement itself.
+    Without detections, only the canonical arrangement.
     """
     sizes = np.asarray(sizes, dtype=float).reshape(-1, 2)
     with _THREADPOOLS.limit(limits=1, user_api="blas"):
@@ -323,6 +324,8 @@ def _place(domain: Domain, categories: list[str], sizes: np.ndarray, detected: n
     half = np.array([domain.workspace.width, domain.workspace.height]) / 2.0
     canonical = canonical_layout(domain, categories, sizes)
     tries: list[tuple[str, np.ndarray, np.ndarray]] = []
+    if detected is not None and keeps_rules(domain, categories, sizes, np.round(detected, 4)):
+        return np.asarray(detected, dtype=float), "unchanged"  # already fine: nothing to repair
     if detected is not None:
         repaired = repaired_start(c, np.asarray(detected, dtype=float))
         tries += [("detected", repaired, repaired), ("canonical start", canonical, repaired)]

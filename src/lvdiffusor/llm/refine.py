@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.llm.backend import ChatBackend, public_url
-from lvdiffusor.llm.cache import AnswerCache, request_key
+from lvdiffusor.llm.cache import AnswerCache, CacheError, request_key
 from lvdiffusor.llm.examples import Example
 from lvdiffusor.llm.protocol import (
     AnswerError,
@@ -152,7 +152,10 @@ class Refiner:
             outcome.cache_hit = True
             text = json.dumps(cached, separators=(",", ":"))
             # A cached answer passed these checks when stored; check again, trust nothing.
-            answer = validate_answer(text, request, self.domain)
+            try:
+                answer = validate_answer(text, request, self.domain)
+            except AnswerError as err:
+                raise CacheError(f"{cache.path(key)}: the cached answer is invalid ({err}); delete it to ask again") from None
             record(messages, text, None, 0, "cache", 0.0)
             return self._settle(outcome, answer)
 

@@ -125,7 +125,8 @@ def serve(
     """
     server = ReasonerServer((host, port), domains, accept_response_format)
     if background:
-        threading.Thread(target=server.serve_forever, name="lvd-llm-serve", daemon=True).start()
+        # A short poll interval lets shutdown() return promptly (tests start and stop it often).
+        threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, name="lvd-llm-serve", daemon=True).start()
     else:
         server.serve_forever()
     return server
