@@ -142,7 +142,8 @@ def test_shortfall_is_recorded(tmp_path, params):
     assert assembly.shortfall["no_llm"]["train"] == 2  # 6 train prompts, 2 unusable detections
     assert assembly.shortfall["full"]["train"] == 0
     assert all(assembly.shortfall[v]["test"] == 2 for v in assembly.tables)
-    assert any("no_llm: train has 4 usable scenes of 6" in w for w in assembly.warnings)
+    assert assembly.warnings == ["warning: dinner_lefthanded no_llm: train has 4 usable scenes of 6 wanted",
+                                 "warning: dinner_lefthanded test (refined, in every variant): 3 usable scenes of 5 wanted"]
 
 
 def test_training_scene_from_a_test_prompt_is_refused(tmp_path, small):

@@ -204,12 +204,14 @@ def assemble(sources: Sources, domain: Domain) -> Assembly:
         dropped[variant] = {r: counts[r] for r in DROP_REASONS}
         candidates[variant] = sum(1 for s in by_source[source] if s.meta["split"] in ("train", "val"))
         shortfall[variant] = {split: sizes[split] - len(chosen[split]) for split in SPLITS}
-        for split, missing in shortfall[variant].items():
-            if missing > 0:
+        for split in ("train", "val"):
+            if shortfall[variant][split] > 0:
                 warnings.append(f"warning: {domain.name} {variant}: {split} has {len(chosen[split])} usable scenes of {sizes[split]} wanted")
         frames = [_variant_frame(chosen[split], domain, variant, split) for split in SPLITS]
         tables[variant] = pd.concat(frames, ignore_index=True)
     dropped["test"] = {r: test_drops[r] for r in DROP_REASONS}
+    if len(test) < sizes["test"]:  # one test split, shared by every variant: say it once
+        warnings.append(f"warning: {domain.name} test (refined, in every variant): {len(test)} usable scenes of {sizes['test']} wanted")
     return Assembly(tables, dropped, candidates, shortfall, warnings)
 
 
