@@ -117,6 +117,7 @@ class PixelDetector:
         self.max_misfit = float(self.cfg.get("max_misfit", 0.45))
         self.split_misfit = float(self.cfg.get("split_misfit", 0.12))
         self.good_fit = float(self.cfg.get("good_fit", 0.03))
+        self.atypical = float(self.cfg.get("atypical", 2.5))
         self.size_scale = float(self.cfg.get("size_scale", 0.05))
         self.gap_m = float(self.cfg.get("column_gap_m", 0.012))
         protos = prototypes if prototypes is not None else load_prototypes(self.cfg.get("prototypes"))
@@ -199,28 +200,39 @@ class PixelDetector:
                 blobs.append(Piece(sl[0].start, sl[1].start, seg.labels[sl] == k))
         pieces = list(blobs)
         for blob in blobs:
-            parts = self._split(blob, seg, gray, min_area)
-            if not parts:
-                continue
-            # Judge a cut by how its pieces fit once fragments are merged: the head of a fork
-            # cut off a plate fits nothing alone, but does with the fork's handle below it.
+            cuts = [self._split(blob, seg, min_area)]
+            if self._atypical(self._component(blob, seg, gray)):
+                cuts.append(self._colour_split(blob, seg, min_area))
             i = next(j for j, p in enumerate(pieces) if p is blob)
-            trial = pieces[:i] + parts + pieces[i + 1 :]
             before = self._worst_fit(self._merge_fragments(pieces, ppm), [blob], ppm)
-            after = self._worst_fit(self._merge_fragments(trial, ppm), parts, ppm)
-            if after < before or (after <= self.good_fit and before <= self.split_misfit):
-                pieces = trial
+            best, best_after = None, np.inf
+            for parts in cuts:
+                if not parts:
+                    continue
+                # Judge a cut by how its pieces fit once fragments are merged: the head of a
+                # fork cut off a plate fits nothing alone, but does with the handle below it.
+                trial = pieces[:i] + parts + pieces[i + 1 :]
+                merged = self._merge_fragments(trial, ppm)
+                if _nested([p for p in merged if set(p.sources) & {id(q) for q in parts}]):
+                    continue  # a rim around its own centre is one object, not two
+                after = self._worst_fit(merged, parts, ppm)
+                if (after < before or (after <= self.good_fit and before <= self.split_misfit)) and after < best_after:
+                    best, best_after = trial, after
+            if best is not None:
+                pieces = best
         return [self._component(p, seg, gray) for p in self._merge_fragments(pieces, ppm)]
 
     def _worst_fit(self, merged: list["Piece"], members: list["Piece"], ppm: float) -> float:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
         ids = {id(m) for m in members}
-        worst = 0.0
-        for piece in merged:
-            if ids & set(piece.sources):
-                size = (np.array(piece.box[2:], float) - piece.box[:2] - 2 * self.edge_px) / ppm
-                worst = max(worst, float(size_misfit(size, self.domain).min()))
-        return worst
+        width_px = round(ppm * self.domain.ws.width)
+        return max((self._box_misfit(p.box, width_px) for p in merged if ids & set(p.sources)), default=0.0)
+
+    def _box_misfit(self, box: tuple[int, int, int, int], width_px: int) -> float:
+        """Returns the best size misfit over the vocabulary of a pixel box."""
+        ppm = width_px / self.domain.ws.width
+        size = (np.array(box[2:], float) - box[:2] - 2 * self.edge_px) / ppm
+        return float(size_misfit(size, self.domain).min())
 
     def _merge_fragments(self, pieces: list["Piece"], ppm: float) -> list["Piece"]:
         """Returns the pieces with those of one object drawn apart joined: stacked in a
@@ -276,7 +288,7 @@ class PixelDetector:
         )
         return Component(piece.box, int(m.sum()), feats)
 
-    def _split(self, blob: "Piece", seg, gray, min_area) -> list["Piece"]:
+    def _split(self, blob: "Piece", seg: Segmentation, min_area: float) -> list["Piece"]:
         """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
         size, or [] when no cut gives two pieces.
 
@@ -289,11 +301,37 @@ class PixelDetector:
             parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if q.sum() >= min_area]
             if len(parts) < 2:
                 continue
-            ppm = seg.labels.shape[1] / self.domain.ws.width
-            fit = max(self.misfit(self._component(p, seg, gray), ppm).min() for p in parts)
+            fit = max(self._box_misfit(p.box, seg.labels.shape[1]) for p in parts)
             if fit < best_fit:
                 best, best_fit = parts, fit
         return best
+
+    def _atypical(self, comp: Component) -> bool:
+        """Returns whether a blob looks like no category (a likely merge of two objects)."""
+        z2 = (((comp.features[None, :] - self.mean) / self.std) ** 2).mean(axis=1)
+        return bool(z2.min() > self.atypical)
+
+    def _colour_split(self, blob: "Piece", seg: Segmentation, min_area: float) -> list["Piece"]:
+        """Returns the pieces of a blob cut by colour (two clusters of its pixels: a fork on a
+        red napkin), or [] when the clusters do not make separate, non-nested pieces."""
+        from scipy.cluster.vq import kmeans2
+
+        h, w = blob.mask.shape
+        pix = seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w][blob.mask]
+        step = max(len(pix) // 1500, 1)
+        centres, _ = kmeans2(pix[::step].astype(np.float64), 2, minit="++", seed=0)
+        dist = ((seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w, None, :] - centres[None, None]) ** 2).sum(-1)
+        owner = np.where(blob.mask, dist.argmin(axis=-1) + 1, 0)
+        pieces = []
+        for j in (1, 2):
+            part = ndimage.minimum_filter(owner == j, size=3)
+            part = ndimage.maximum_filter(part, size=3) & (owner == j)
+            lab, n = ndimage.label(part)
+            for k in range(1, n + 1):
+                q = lab == k
+                if q.sum() >= min_area:
+                    pieces.append(Piece.crop(blob.v0, blob.u0, q))
+        return pieces if len(pieces) >= 2 else []
 
     def _cuts(self, mask: np.ndarray):
         """Yields candidate partitions of a blob, as lists of boolean masks."""
@@ -360,6 +398,20 @@ class PixelDetector:
             e = self.edge_px
             out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
         return sorted(out, key=lambda o: -o.confidence)
+
+
+def _nested(pieces: list[Piece]) -> bool:
+    """Returns whether one piece's box lies mostly inside another's."""
+    for a in pieces:
+        for b in pieces:
+            if a is b:
+                continue
+            au0, av0, au1, av1 = a.box
+            bu0, bv0, bu1, bv1 = b.box
+            inter = max(min(au1, bu1) - max(au0, bu0), 0) * max(min(av1, bv1) - max(av0, bv0), 0)
+            if inter > 0.6 * (au1 - au0) * (av1 - av0):
+                return True
+    return False
 
 
 def load_prototypes(path: str | Path | None = None) -> dict:
