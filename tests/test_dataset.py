@@ -155,6 +155,16 @@ def test_training_scene_from_a_test_prompt_is_refused(tmp_path, small):
         read_sources(paths, small)
 
 
+def test_test_prompt_reused_for_training_is_refused(tmp_path, small):
+    paths = standard_sources(tmp_path)
+    prompts = pd.read_parquet(paths["prompts"])
+    test_row = prompts.loc[prompts["scene_id"] == "s9"].iloc[0]
+    prompts.loc[prompts["scene_id"] == "s0", ["prompt", "seed"]] = [test_row["prompt"], test_row["seed"]]
+    write_table(prompts, paths["prompts"], PROMPTS_SCHEMA)
+    with pytest.raises(DatasetError, match=r"prompts\.parquet: prompt 'prompt s9' with seed 9 is both a test and a training prompt"):
+        read_sources(paths, small)
+
+
 def test_scene_not_in_prompts_and_wrong_domain(tmp_path, small):
     ids = list(SPLIT_OF)
     paths = write_sources(tmp_path, [right_setting(i) for i in ids], [left_setting(i) for i in ids],

@@ -30,7 +30,7 @@ import pyarrow as pa
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
-from lvdiffusor.data import PROMPTS_SCHEMA, SPLITS, SchemaError, check_finite, frame_to_scenes, layout_schema, read_table, scenes_to_frame, write_table
+from lvdiffusor.data import PROMPTS_SCHEMA, SPLITS, check_finite, frame_to_scenes, layout_schema, read_table, scenes_to_frame, write_table
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.functional import check_rules, has_collision, out_of_workspace
@@ -109,6 +109,12 @@ def read_sources(paths: Mapping[str, str | Path], domain: Domain) -> Sources:
     if prompts["scene_id"].duplicated().any():
         dup = prompts.loc[prompts["scene_id"].duplicated(), "scene_id"].iloc[0]
         raise DatasetError(f"{paths['prompts']}: scene {dup} appears twice")
+    # A train or val prompt that is a test prompt under another id (same text, same seed) would
+    # give the same image and layout: the test scene would leak into training.
+    keys = prompts.assign(held_out=prompts["split"] == "test").groupby(["prompt", "seed"])["held_out"].nunique()
+    if (keys > 1).any():
+        prompt, seed = keys[keys > 1].index[0]
+        raise DatasetError(f"{paths['prompts']}: prompt {prompt!r} with seed {seed} is both a test and a training prompt")
     by_id = prompts.set_index("scene_id")
     tables = {}
     for name, schema in SOURCE_SCHEMAS.items():
@@ -370,7 +376,7 @@ def statistics_table(stats_by_domain: Mapping[str, dict]) -> str:
 
 
 __all__ = [
-    "VARIANTS", "DATASET_SCHEMA", "SOURCE_SCHEMAS", "DROP_REASONS", "MIN_OBJECTS", "DatasetError", "SchemaError",
+    "VARIANTS", "DATASET_SCHEMA", "SOURCE_SCHEMAS", "DROP_REASONS", "MIN_OBJECTS", "DatasetError",
     "Assembly", "Sources", "assemble", "read_sources", "write_dataset", "read_variant", "unusable_reason",
     "layout_distance", "diversity", "layout_statistics", "dataset_statistics", "summary_line", "scene_order",
     "statistics_table",
