@@ -25,6 +25,7 @@ from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import SceneObject
 
 Task = Literal["refine", "layout"]
+TASKS = ("refine", "layout", "order")
 
 # Coordinates and sizes travel with 0.1 mm resolution: finer digits are noise to a model.
 DIGITS = 4
@@ -225,6 +226,8 @@ def read_request(messages: Sequence[Mapping[str, Any]]) -> Request:
             continue
         try:
             block = json.loads(found[-1])
+            if block.get("task") not in TASKS:
+                raise ValueError(f"task must be one of {TASKS}, got {block.get('task')!r}")
             return Request(
                 task=block["task"],
                 scenario=str(block["scenario"]),

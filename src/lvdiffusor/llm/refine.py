@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.llm.backend import ChatBackend, public_url
+from lvdiffusor.llm.backend import ChatBackend, LlmConfigError, public_url
 from lvdiffusor.llm.cache import AnswerCache, CacheError, request_key
 from lvdiffusor.llm.examples import Example
 from lvdiffusor.llm.protocol import (
@@ -71,6 +71,8 @@ class Refiner:
         self.backend = backend
         self.domain = domain
         self.example = example
+        if int(max_reasks) < 0:
+            raise LlmConfigError(f"llm.max_reasks must be 0 or more, got {max_reasks}")
         self.max_reasks = int(max_reasks)
         root = Path(cache_root) if cache_root is not None else None
         self.caches = {

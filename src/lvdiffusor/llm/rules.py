@@ -20,6 +20,7 @@ import numpy as np
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.llm import placement
+from lvdiffusor.llm.ordering import OrderAnswer, containers_first
 from lvdiffusor.llm.protocol import (
     DIGITS,
     SCENARIO_WORDS,
@@ -37,6 +38,11 @@ from lvdiffusor.prompting import count_phrase
 VERSION = "1"
 
 
+def _a(noun: str) -> str:
+    """Returns the noun with its indefinite article ("a plate", "an office desk")."""
+    return f"{'an' if noun[:1].lower() in 'aeiou' else 'a'} {noun}"
+
+
 def requirements_text(domain: Domain, present: Sequence[str] | None = None) -> str:
     """Returns the phase 1 requirements: the domain's rules as sentences for its user.
 
@@ -51,7 +57,7 @@ def requirements_text(domain: Domain, present: Sequence[str] | None = None) -> s
         + f", at most {domain.max_objects} objects in all.",
     ]
     for c, partner in domain.companions.items():
-        parts.append(f"A {c} comes with a {partner}.")
+        parts.append(f"{_a(c).capitalize()} comes with {_a(partner)}.")
     for rule in domain.rules:
         if rule.object not in keep or rule.anchor not in keep:
             continue
@@ -88,7 +94,7 @@ def select_items(domain: Domain, items: Sequence[Mapping[str, Any]]) -> tuple[li
     for k, it in enumerate(items):
         cat = str(it["category"])
         if cat not in domain.vocabulary:
-            removed.append(RemovedItem(id=k, reason=f"a {cat} is not part of a {scenario}"))
+            removed.append(RemovedItem(id=k, reason=f"{_a(cat)} is not part of {_a(scenario)}"))
         else:
             by_cat.setdefault(cat, []).append(k)
     for ids in by_cat.values():
@@ -105,9 +111,9 @@ def select_items(domain: Domain, items: Sequence[Mapping[str, Any]]) -> tuple[li
             # A companion (the saucer) is kept only as often as what it comes with (the cup).
             sources = [c for c, p in domain.companions.items() if p == cat]
             n = sum(min(len(by_cat.get(c, [])), quota.get(c, 0)) for c in sources)
-            why_none = f"a {cat} without a {' or '.join(sources)} is not needed"
+            why_none = f"{_a(cat)} without {' or '.join(_a(c) for c in sources)} is not needed"
         else:
-            why_none = f"a {cat} is not needed on a functional {scenario}"
+            why_none = f"{_a(cat)} is not needed on a functional {scenario}"
         kept += ids[:n]
         for k in ids[n:]:
             reason = f"redundant {cat}: {n} needed, kept the more confident one" if n else why_none
@@ -139,8 +145,10 @@ class RulesReasoner:
         return self._domains[key]
 
     def answer(self, messages: Sequence[Mapping[str, Any]]) -> LayoutAnswer:
-        """Returns the answer to the request that the messages carry."""
+        """Returns the answer to the refine or layout request that the messages carry."""
         request = read_request(messages)
+        if request.task == "order":
+            raise ProtocolError("an ordering question has no layout answer; use reply()")
         domain = self.domain_for(request)
         items = request.items
         if request.task == "layout":
@@ -174,8 +182,19 @@ class RulesReasoner:
         ]
         return LayoutAnswer(requirements=requirements, objects=objects, removed=removed, rejection=None)
 
+    def order(self, request: Request) -> OrderAnswer:
+        """Returns the containers-first order of the request's items, by the domain's rule."""
+        domain = self.domain_for(request)
+        cats = [str(it["category"]) for it in request.items]
+        bases = sorted({c for c in cats if c in domain.containers or c in domain.stacking.values()})
+        reason = f"containers first: {', '.join(bases)}" if bases else "no containers: the given order"
+        return OrderAnswer(order=containers_first(domain, cats), reason=reason)
+
     def reply(self, messages: Sequence[Mapping[str, Any]]) -> str:
         """Returns the answer as the compact JSON text a chat model would send."""
+        request = read_request(messages)
+        if request.task == "order":
+            return self.order(request).model_dump_json()
         return dump_answer(self.answer(messages))
 
 

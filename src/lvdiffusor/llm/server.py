@@ -44,6 +44,9 @@ class ReasonerServer(ThreadingHTTPServer):
 class _Handler(BaseHTTPRequestHandler):
     server: ReasonerServer
     protocol_version = "HTTP/1.1"
+    # Headers and body leave in one segment: otherwise Nagle and delayed ACKs add ~40 ms a request.
+    disable_nagle_algorithm = True
+    wbufsize = -1
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the stdlib's name
         pass  # requests carry no secrets, but one line per scene is noise
