@@ -11,12 +11,13 @@ import argparse
 import importlib
 
 NAME = "bench"
-HELP = "benchmarks: images, diffusion, sim"
+HELP = "benchmarks: images, diffusion, sim, llm"
 
 TARGETS = {
     "images": ("lvdiffusor.detect.bench", "imagine + detect throughput (images/s)"),
     "diffusion": ("lvdiffusor.diffusion.bench", "training, solver and forward-pass throughput"),
     "sim": ("lvdiffusor.sim.bench", "pybullet rearrangement episodes per minute"),
+    "llm": ("lvdiffusor.llm.bench", "refinement and text-only layouts per scene, embedded and over HTTP"),
 }
 
 
