@@ -94,7 +94,7 @@ def test_cli_samples_side_by_side(tmp_path, dinner):
     assert _png(out).size == grid_size_px(k, dinner, ncols=k)
 
 
-def test_cli_parquet_table(tmp_path, dinner):
+def test_cli_parquet_table(tmp_path, dinner, capsys):
     scenes = [_scene(f"t{i}", 0.01 * i) for i in range(6)]
     df = scenes_to_frame(scenes, "dinner_vanilla", "train")
     path = tmp_path / "full.parquet"
@@ -103,6 +103,7 @@ def test_cli_parquet_table(tmp_path, dinner):
     assert main(["render", "--domain", "dinner_vanilla", "--input", str(path), "--output", str(out),
                  "--max", "5", "--ncols", "5"]) == 0
     assert _png(out).size == grid_size_px(5, dinner, ncols=5)
+    assert "drawing the first 5 of 6 scenes" in capsys.readouterr().out
 
 
 def _one_error_line(capsys, argv) -> str:

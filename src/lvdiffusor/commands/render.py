@@ -24,6 +24,7 @@ from lvdiffusor.errors import LvdError
 from lvdiffusor.render import render_grid
 from lvdiffusor.scene import Scene, SceneObject
 
+DEFAULT_MAX = 64
 NAME = "render"
 HELP = "draw layouts (a scene file, samples, or a parquet table) top-down to a PNG"
 
@@ -37,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--input", required=True, type=Path, help="scene JSON, samples JSON or parquet")
     p.add_argument("--output", required=True, type=Path, help="PNG to write")
     p.add_argument("--scene", nargs="+", default=None, metavar="ID", help="draw only these scenes")
-    p.add_argument("--max", type=int, default=None, metavar="N", help="draw at most N scenes")
+    p.add_argument("--max", type=int, default=DEFAULT_MAX, metavar="N",
+                   help=f"draw at most N scenes (default {DEFAULT_MAX}: a whole dataset is too big for one PNG)")
     p.add_argument("--scenes", type=Path, default=None, dest="sizes_from",
                    help="scene file giving the sizes of a samples file's objects")
     p.add_argument("--ncols", type=int, default=4, help="panels per row (scene files, tables)")
@@ -154,7 +156,7 @@ def load_table(path: Path, domain: Domain) -> list[Scene]:
     return frame_to_scenes(df)
 
 
-def _select(ids: list[str], wanted: list[str] | None, limit: int | None, path: Path) -> list[int]:
+def _select(ids: list[str], wanted: list[str] | None, limit: int, path: Path) -> list[int]:
     """Returns the indices to draw: the --scene ids (in that order), then at most --max."""
     if wanted:
         unknown = [w for w in wanted if w not in ids]
@@ -163,11 +165,11 @@ def _select(ids: list[str], wanted: list[str] | None, limit: int | None, path: P
         chosen = [ids.index(w) for w in wanted]
     else:
         chosen = list(range(len(ids)))
-    if limit is not None:
-        if limit < 1:
-            raise InputError(f"--max must be at least 1, got {limit}")
-        chosen = chosen[:limit]
-    return chosen
+    if limit < 1:
+        raise InputError(f"--max must be at least 1, got {limit}")
+    if len(chosen) > limit:
+        print(f"drawing the first {limit} of {len(chosen)} scenes of {path} (--max)")
+    return chosen[:limit]
 
 
 def run(args: argparse.Namespace) -> int:
