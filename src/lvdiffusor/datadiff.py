@@ -104,7 +104,7 @@ def load_revision(rev: str, repo: Path, domain: str | None = None, variant: str 
                 tables[(d, v)] = df
     if not tables:
         which = f"data/{domain or '*'}/dataset/{variant or '*'}.parquet"
-        raise DiffError(f"revision {rev}: no dataset files {which} (committed with DVC and in its cache?)")
+        raise DiffError(f"revision {rev}: no dataset files {which} (committed as DVC outputs? in the DVC cache? `dvc fetch` brings them)")
     return Version(rev, tables)
 
 
