@@ -61,7 +61,7 @@ def sample(domain, n, seed=0):
 def test_same_prompt_and_seed_give_the_same_png(vlm_cfg, dinner_left):
     a = make_vlm(vlm_cfg, dinner_left).generate([DINNER_PROMPT], [123])[0]
     draw.table_texture.cache_clear()
-    draw._noise_field.cache_clear()
+    draw._noise_image.cache_clear()
     b = make_vlm(vlm_cfg, dinner_left).generate([DINNER_PROMPT], [123])[0]
     assert png_bytes(a.image) == png_bytes(b.image)
     assert a.truth == b.truth

@@ -36,7 +36,7 @@ from functools import lru_cache
 from typing import Callable, Sequence
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFilter
+from PIL import Image, ImageChops, ImageDraw, ImageFilter
 
 from lvdiffusor.scene import PixelFrame, SceneObject
 
@@ -116,23 +116,16 @@ def table_texture(size: tuple[int, int], scenario: str, variant: int, pixels_per
 
 
 @lru_cache(maxsize=8)
-def _grids(size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    w, h = size
-    gx = np.linspace(-1.0, 1.0, w, dtype=np.float32)[None, :]
-    gy = np.linspace(-1.0, 1.0, h, dtype=np.float32)[:, None]
-    return gx, gy
-
-
-@lru_cache(maxsize=8)
-def _noise_field(size: tuple[int, int], sigma: float) -> np.ndarray:
-    """Returns a luminance noise field larger than the image; each scene crops its own piece.
+def _noise_image(size: tuple[int, int], sigma: float) -> Image.Image:
+    """Returns luminance noise around 128, larger than the image; each scene crops its piece.
 
     One value per pixel for all three channels (as after a camera's demosaicing): it also
     halves the PNG's size and encoding time against independent channel noise.
     """
     w, h = size
     rng = np.random.default_rng([w, h, 7])
-    return (rng.standard_normal((h + 64, w + 64, 1)) * sigma).astype(np.float32)
+    noise = np.clip(np.rint(128.0 + rng.standard_normal((h + 64, w + 64)) * sigma), 0, 255).astype(np.uint8)
+    return Image.fromarray(np.repeat(noise[:, :, None], 3, axis=2))
 
 
 # --- the objects --------------------------------------------------------------------------
@@ -412,12 +405,14 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
     boxes = [_pixel_box(frame, o) for o in objects]
 
     # Soft shadows: the footprints shifted down-right, blurred, darkening the table.
-    mask = Image.new("L", size, 0)
+    # Drawn at half resolution: a soft shadow has no detail to lose, and blurs 4x faster.
+    half = (max(size[0] // 2, 1), max(size[1] // 2, 1))
+    mask = Image.new("L", half, 0)
     md = ImageDraw.Draw(mask)
     for o, (x0, y0, x1, y1) in zip(objects, boxes):
-        b = (x0 + shadow_offset[0], y0 + shadow_offset[1], x1 + shadow_offset[0], y1 + shadow_offset[1])
+        b = tuple(v / 2 for v in (x0 + shadow_offset[0], y0 + shadow_offset[1], x1 + shadow_offset[0], y1 + shadow_offset[1]))
         _shadow(md, o.category, b, SHADOW.get(o.category, 130))
-    mask = mask.filter(ImageFilter.BoxBlur(2)).filter(ImageFilter.BoxBlur(2))
+    mask = mask.filter(ImageFilter.BoxBlur(1)).filter(ImageFilter.BoxBlur(1)).resize(size, Image.BILINEAR)
     image = Image.composite(dark, table, mask)
 
     painter = Painter(image, rng)
@@ -446,17 +441,25 @@ class _Light:
         )
 
     def apply(self, image: Image.Image, size, sigma: float) -> Image.Image:
-        """Returns the image under this light, plus sensor noise."""
+        """Returns the image under this light, plus sensor noise.
+
+        The light varies slowly, so it is computed on a coarse grid and stretched; the
+        per-pixel work (multiply, gain, noise) runs in Pillow's C code.
+        """
         w, h = size
-        gx, gy = _grids(size)
+        gx = np.linspace(-1.0, 1.0, max(w // 8, 2))[None, :]
+        gy = np.linspace(-1.0, 1.0, max(h // 8, 2))[:, None]
         gain = 1.0 + self.strength * (np.cos(self.theta) * gx + np.sin(self.theta) * gy) - self.vignette * (gx * gx + gy * gy)
-        arr = np.asarray(image, dtype=np.float32)
-        arr *= gain[:, :, None] * self.white
+        gain = gain[:, :, None] * self.white
+        top = float(gain.max())
+        coarse = Image.fromarray(np.clip(np.rint(gain / top * 255.0), 0, 255).astype(np.uint8))
+        lit = ImageChops.multiply(image, coarse.resize(size, Image.BILINEAR))
+        lit = lit.point([min(255, int(round(v * top))) for v in range(256)] * 3)
         if sigma > 0:
             dx, dy = self.noise_offset
-            arr += _noise_field(size, sigma)[dy : dy + h, dx : dx + w]
-        np.clip(arr, 0, 255, out=arr)
-        return Image.fromarray(arr.astype(np.uint8))
+            noise = _noise_image(size, float(sigma)).crop((dx, dy, dx + w, dy + h))
+            lit = ImageChops.add(lit, noise, scale=1.0, offset=-128)
+        return lit
 
 
 def _shadow(md: ImageDraw.ImageDraw, category: str, b, alpha: int) -> None:
