@@ -423,3 +423,57 @@ def test_sdxl_with_a_tiny_random_pipeline(sdxl_cfg, dinner, tmp_path):
     assert [g.image.size for g in out] == [(32, 21)] * 3
     assert out[0].image.tobytes() == out[2].image.tobytes()  # same seed, other batch
     assert out[0].image.tobytes() != out[1].image.tobytes()
+
+
+# --- the layout prior on hand-made cases ------------------------------------------------------
+
+
+def test_relaxation_separates_boxes_and_keeps_anchors_and_stacks(dinner):
+    from lvdiffusor.scene import Workspace, pairwise_overlap
+    from lvdiffusor.vlm.layout_prior import relax_overlaps
+
+    ws = Workspace(0.9, 0.6)
+    # A fork overlapping the plate's right edge by 1 cm is pushed right; the plate hardly moves.
+    sizes = np.array([[0.26, 0.26], [0.03, 0.18]])
+    xy = relax_overlaps(np.array([[0.0, 0.0], [0.135, 0.0]]), sizes, ["plate", "fork"], ws, {})
+    assert pairwise_overlap(xy, sizes).max() == 0.0
+    assert abs(xy[0, 0]) < 0.002 and xy[1, 0] > 0.145
+    # A cup on its saucer is an intended stack: left where it is.
+    sizes = np.array([[0.14, 0.14], [0.11, 0.08]])
+    start = np.array([[0.2, 0.1], [0.2, 0.1]])
+    assert np.allclose(relax_overlaps(start, sizes, ["saucer", "cup"], ws, dinner.stacking), start)
+    # Boxes pushed against the table's edge stay inside it.
+    sizes = np.array([[0.2, 0.2], [0.2, 0.2]])
+    xy = relax_overlaps(np.array([[0.34, 0.0], [0.35, 0.0]]), sizes, ["napkin", "napkin"], ws, {})
+    assert np.all(np.abs(xy) + sizes / 2 <= ws.half_extent + 1e-9)
+    assert pairwise_overlap(xy, sizes).max() < 1e-6
+
+
+def test_free_spot_avoids_what_is_on_the_table():
+    from lvdiffusor.scene import Workspace
+    from lvdiffusor.vlm.layout_prior import free_spot
+
+    ws = Workspace(0.9, 0.6)
+    # The left two thirds are taken: the new 10 cm box must go to the right third.
+    taken_xy, taken_wh = np.array([[-0.15, 0.0]]), np.array([[0.6, 0.6]])
+    for seed in range(5):
+        x, y = free_spot(np.array([0.1, 0.1]), taken_xy, taken_wh, ws, np.random.default_rng(seed), tries=64)
+        assert x - 0.05 >= 0.15 - 1e-9 and abs(x) + 0.05 <= 0.45 and abs(y) + 0.05 <= 0.3
+
+
+def test_left_handed_layout_is_the_mirror_of_the_right_handed_one(dinner):
+    from lvdiffusor.vlm.layout_prior import sample_sizes, tidy_layout
+
+    cats = ["plate", "fork", "knife", "spoon", "glass", "napkin", "cup", "saucer"]
+    sizes = sample_sizes(cats, dinner, np.random.default_rng(0))
+    right = tidy_layout(cats, sizes, dinner, "right", np.random.default_rng(1))
+    left = tidy_layout(cats, sizes, dinner, "left", np.random.default_rng(1))
+    assert np.allclose(left, right * [-1, 1])
+    x = dict(zip(cats, right[:, 0]))
+    assert x["napkin"] < x["fork"] < x["plate"] < x["knife"] < x["spoon"] < x["saucer"]
+    assert right[cats.index("glass"), 1] > right[cats.index("knife"), 1]
+
+
+def test_make_vlm_takes_the_params_node(params, dinner):
+    vlm = make_vlm(params.vlm, dinner)  # a DictConfig, as other stages pass it
+    assert vlm.name == "procedural" and vlm.frame.size_px == (360, 240)
