@@ -133,6 +133,34 @@ def test_same_seed_gives_the_same_final_poses(dinner, cfg):
     assert a.steps == b.steps
 
 
+def test_seed_draws_the_cluttered_start_when_poses_are_absent(dinner, cfg):
+    scene = Scene("u", [SceneObject("plate", 0.26, 0.26), SceneObject("glass", 0.08, 0.08)])
+    goal = [[0.0, 0.0], [0.3, 0.2]]
+    a = run_episode(dinner, scene, goal, cfg, seed=1)
+    b = run_episode(dinner, scene, goal, cfg, seed=1)
+    c = run_episode(dinner, scene, goal, cfg, seed=2)
+    assert np.array_equal(a.final_xy(), b.final_xy()) and a.steps == b.steps
+    assert a.steps != c.steps  # another start, another motion
+    assert a.success and c.success
+
+
+def test_a_failed_grasp_fails_that_object_only(dinner, cfg, monkeypatch):
+    from lvdiffusor.sim.suction import SuctionGripper
+
+    scene = _scene(("plate", 0.26, 0.26, -0.25, 0.0), ("fork", 0.03, 0.18, 0.3, 0.0))
+    touches = SuctionGripper._tip_touches
+
+    def no_grip_on_plate(self, body):  # the suction cup never seals on the plate
+        return False if body == self.world.objects[0].body else touches(self, body)
+
+    monkeypatch.setattr(SuctionGripper, "_tip_touches", no_grip_on_plate)
+    r = run_episode(dinner, scene, [[0.1, 0.0], [-0.3, 0.1]], cfg)
+    plate, fork = r.objects
+    assert plate.reason == "grasp_failed" and not plate.success
+    assert plate.error == pytest.approx(0.35, abs=0.01)  # left where it was
+    assert fork.success
+
+
 def _rss_kb() -> int:
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -145,13 +173,13 @@ def test_memory_is_flat_over_repeated_episodes(dinner, cfg):
     # Objects already at their goal: each episode builds, settles, measures and disconnects.
     scene = _scene(("plate", 0.26, 0.26, 0.0, 0.0), ("fork", 0.03, 0.18, -0.25, 0.0))
     goal = scene.positions()
-    for _ in range(10):
+    for _ in range(6):
         run_episode(dinner, scene, goal, cfg)
     start = _rss_kb()
-    for _ in range(40):
+    for _ in range(30):
         run_episode(dinner, scene, goal, cfg)
     grown_mb = (_rss_kb() - start) / 1024
-    assert grown_mb < 8, f"RSS grew {grown_mb:.1f} MB over 40 episodes"
+    assert grown_mb < 6, f"RSS grew {grown_mb:.1f} MB over 30 episodes"
     # Every client was disconnected: a new one gets a low id again.
     c = p.connect(p.DIRECT)
     try:

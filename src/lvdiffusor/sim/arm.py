@@ -222,9 +222,10 @@ class ArmController:
         )
 
     def move_to(self, q_target, speed: float | None = None, until=None) -> bool:
-        """Moves to joint angles q_target; returns True early when `until()` holds.
+        """Moves to joint angles q_target; returns whether `until()` held (True without one).
 
-        Raises MotionBlocked when the joints do not settle within the step bound.
+        A guarded move (with `until`) that stalls returns False. An unguarded one that stops
+        making progress short of its target, or runs past the step bound, raises MotionBlocked.
         """
         q0 = self.q()
         q_target = np.asarray(q_target, dtype=float)
@@ -240,14 +241,26 @@ class ArmController:
                 self._command(self.q())
                 return True
         self._command(q_target)
+        tol = self.cfg.arm.settle_tolerance
+        best, since = math.inf, 0
         for _ in range(self.cfg.max_steps_per_action):
             if until is not None and until():
                 self._command(self.q())
                 return True
-            if float(np.max(np.abs(self.q() - q_target))) < self.cfg.arm.settle_tolerance:
+            error = float(np.max(np.abs(self.q() - q_target)))
+            if error < tol:
                 return until is None
+            # No progress for a while: pressed against something, or held a little short by a load.
+            best, since = (error, 0) if error < best - 1e-4 else (best, since + 1)
+            if since > 48:
+                if until is not None:
+                    self._command(self.q())  # a guarded move that stalled: stop pushing
+                    return False
+                if error < 10 * tol:
+                    return True
+                break
             self.world.step()
-        raise MotionBlocked(f"the arm did not settle within {self.cfg.max_steps_per_action} steps")
+        raise MotionBlocked(f"the arm stopped {error:.3f} rad short of its target")
 
     def move_tip(self, target) -> None:
         """Moves the tip to `target` (pointing down); raises IKError or MotionBlocked."""

@@ -4,12 +4,18 @@ scene's objects, and (for the benchmark) random scenes of a domain's vocabulary.
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, SceneObject
 from lvdiffusor.sim.config import ArrangementConfig
+
+
+class InitialPoseError(LvdError, ValueError):
+    """An initial arrangement cannot be built: missing poses, outside the table, or overlapping."""
 
 
 class ArrangementError(LvdError, ValueError):
@@ -64,3 +70,19 @@ def random_scene(domain: Domain, rng: np.random.Generator, scene_id: str) -> Sce
         v = domain.vocabulary[c]
         objs.append(SceneObject(c, float(rng.uniform(*v.width)), float(rng.uniform(*v.height))))
     return Scene(scene_id, objs)
+
+
+def initial_arrangement(scene: Scene, domain: Domain, cfg: ArrangementConfig, seed: int | Sequence[int]) -> Scene:
+    """Returns the scene itself when every object has a pose, else a cluttered one drawn from `seed`.
+
+    Raises InitialPoseError when only some objects have poses.
+    """
+    posed = [o.has_pose for o in scene.objects]
+    if all(posed):
+        return scene
+    if any(posed):
+        k = posed.index(False)
+        raise InitialPoseError(f"scene {scene.id}: object {k} ({scene.objects[k].category}) has no x, y "
+                               "while others do; give all initial poses or none")
+    seq = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(v) for v in seed]
+    return cluttered_arrangement(scene, domain, cfg, np.random.default_rng(seq))

@@ -11,6 +11,7 @@ import numpy as np
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, overlapping_pairs
+from lvdiffusor.sim.arrange import InitialPoseError, initial_arrangement
 from lvdiffusor.sim.arm import UR10_HOME, ArmController, IKError, Kinematics, MotionBlocked
 from lvdiffusor.sim.config import SimConfig
 from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, failure_reason
@@ -22,10 +23,6 @@ from lvdiffusor.sim.world import PhysicsExplosion, World, arm_base, build_world
 
 class GoalError(LvdError, ValueError):
     """A goal layout cannot be executed: outside the workspace, not finite, or misshapen."""
-
-
-class InitialPoseError(LvdError, ValueError):
-    """An initial arrangement cannot be built: missing poses, outside the table, or overlapping."""
 
 
 def check_goals(domain: Domain, scene: Scene, goal_xy) -> np.ndarray:
@@ -66,11 +63,11 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
                 gui: bool = False) -> EpisodeResult:
     """Returns the measured result of rearranging `initial` into `goal_xy` with the arm.
 
-    The simulation is deterministic: `seed` only labels the episode here (the initial
-    arrangement is drawn by the caller, see lvdiffusor.sim.arrange). Raises GoalError or
-    InitialPoseError before anything is simulated.
+    Objects without x, y start from a cluttered arrangement drawn from `seed`; everything after
+    that is deterministic (one seed, one result). `order` overrides containers-first. Raises
+    GoalError or InitialPoseError before anything is simulated.
     """
-    del seed  # every choice below is deterministic; kept so callers state what they ran
+    initial = initial_arrangement(initial, domain, sim_cfg.arrangement, seed)
     goals = check_goals(domain, initial, goal_xy)
     check_initial(domain, initial)
     exec_order = reorder_containers_first(initial.categories, domain, order)
@@ -135,8 +132,9 @@ def _measure(world: World, initial: Scene, goals: np.ndarray, rearranger: Rearra
         tilt = world.tilt(k) if finite else math.pi
         left = (not finite or pos[2] < world.table_top - 0.02
                 or abs(pos[0]) > ws.width / 2 + cfg.table_margin or abs(pos[1]) > ws.height / 2 + cfg.table_margin)
-        knocked = tilt > cfg.knocked_over_tilt
-        success = (not exploded) and err <= cfg.success_tolerance and not knocked and not left
+        left = bool(left)
+        knocked = bool(tilt > cfg.knocked_over_tilt)
+        success = bool((not exploded) and err <= cfg.success_tolerance and not knocked and not left)
         reason = "physics_explosion" if exploded else failure_reason(rec.reason, success, knocked, left)
         out.append(ObjectOutcome(
             o.category, float(goals[k][0]), float(goals[k][1]),

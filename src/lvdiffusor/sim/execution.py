@@ -12,7 +12,7 @@ from tqdm import tqdm
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import write_bytes
 from lvdiffusor.scene import Scene
-from lvdiffusor.sim.arrange import cluttered_arrangement
+from lvdiffusor.sim.arrange import initial_arrangement
 from lvdiffusor.sim.config import SimConfig
 from lvdiffusor.sim.episode import GoalError, InitialPoseError, check_goals, check_initial, run_episode
 from lvdiffusor.sim.metrics import EpisodeResult
@@ -27,26 +27,13 @@ class Execution:
     rejected: dict[str, str] = field(default_factory=dict)
 
 
-def initial_arrangement(scene: Scene, domain: Domain, cfg: SimConfig, seed: int, index: int) -> Scene:
-    """Returns the scene itself when every object has a pose, else a seeded cluttered one."""
-    posed = [o.has_pose for o in scene.objects]
-    if all(posed):
-        return scene
-    if any(posed):
-        k = posed.index(False)
-        raise InitialPoseError(f"scene {scene.id}: object {k} ({scene.objects[k].category}) has no x, y "
-                               "while others do; give all initial poses or none")
-    rng = np.random.default_rng([int(seed), int(index)])
-    return cluttered_arrangement(scene, domain, cfg.arrangement, rng)
-
-
 def prepare(scenes: Sequence[Scene], goals: Sequence[np.ndarray], domain: Domain, cfg: SimConfig,
             seed: int) -> tuple[list[tuple[Scene, np.ndarray]], dict[str, str]]:
     """Returns the (initial scene, goal) pairs that can run, and the rejected ones with why."""
     ready, rejected = [], {}
     for k, (scene, goal) in enumerate(zip(scenes, goals)):
         try:
-            initial = initial_arrangement(scene, domain, cfg, seed, k)
+            initial = initial_arrangement(scene, domain, cfg.arrangement, (seed, k))
             check_initial(domain, initial)
             ready.append((initial, check_goals(domain, initial, goal)))
         except (GoalError, InitialPoseError) as err:

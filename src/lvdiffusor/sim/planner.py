@@ -92,15 +92,13 @@ class Rearranger:
                 self.placed.add(i)
                 continue
             try:
-                self.ctrl.solve(self._above(self.goals[i], i))
+                self.ctrl.solve(self._tip_over(self.goals[i], i))
             except IKError:
                 self.records[i].reason = "unreachable_goal"
                 continue
             blocked = False
             for j in goal_blockers(self.world, i, self.goals[i], pending, self.cfg.planner.goal_clearance):
-                avoid = [i] + [k for k in pending if k != j]
-                place = free_place(self.world, j, [self._goal_box(k) for k in avoid],
-                                   self.cfg.planner.free_place_step, self.cfg.planner.free_place_margin)
+                place = self._away_place(i, j, pending)
                 if place is None or not self._transport(j, place, failure_owner=i):
                     self.records[i].reason = self.records[i].reason or "blocked_goal"
                     blocked = True
@@ -110,6 +108,16 @@ class Rearranger:
                 self.placed.add(i)
         self._counting = False
         self.ctrl.move_tip(self._tip_over(self.ctrl.tip()[0][:2], None))
+
+    def _away_place(self, i: int, j: int, pending: Sequence[int]) -> np.ndarray | None:
+        """Returns where to move blocker j: off every goal still to be used if there is room,
+        else off i's goal only (j then blocks a later goal and is moved again, like any other)."""
+        step, margin = self.cfg.planner.free_place_step, self.cfg.planner.free_place_margin
+        strict = [self._goal_box(k) for k in [i, *pending] if k != j]
+        place = free_place(self.world, j, strict, step, margin)
+        if place is None:
+            place = free_place(self.world, j, [self._goal_box(i)], step, margin)
+        return place
 
     def _goal_box(self, k: int) -> tuple[float, float, float, float]:
         o = self.world.objects[k]
@@ -125,9 +133,6 @@ class Rearranger:
         tall = self.world.objects[held].tall if held is not None else 0.0
         z = self._clearance_top(held) + tall + self.cfg.suction.lift_clearance
         return [float(xy[0]), float(xy[1]), z]
-
-    def _above(self, xy, i: int) -> list[float]:
-        return self._tip_over(xy, i)
 
     def _support_top(self, i: int, xy) -> float:
         """Returns the z that object i will stand on at xy: its stacking base's top, or the table."""
@@ -173,10 +178,19 @@ class Rearranger:
             reason = "arm_blocked"
         finally:
             self._counting = False
-        self.gripper.drop()
+        if self.gripper.held is not None:
+            self._set_down(k)
         owner = self.records[failure_owner]
         owner.reason = owner.reason or reason
         return False
+
+    def _set_down(self, k: int) -> None:
+        """Lowers a held object straight down and lets go, so a failure does not drop it from high."""
+        try:
+            self.gripper.release(self._support_top(k, self.world.xy(k)))
+        except (IKError, MotionBlocked):
+            pass
+        self.gripper.drop()
 
 
 def goal_blockers(world: World, i: int, goal_xy, candidates: Sequence[int], clearance: float) -> list[int]:

@@ -31,11 +31,11 @@ def top_down(world: World, width: int) -> tuple[Image.Image, PixelFrame]:
 
 
 def oblique(world: World, width: int) -> Image.Image:
-    """Returns a view of the table and the arm from above the user's side."""
+    """Returns a view of the table and the arm from above its far right corner."""
     ws = world.domain.ws
     h = int(width * 0.75)
-    target = [0, 0, world.table_top]
-    eye = [0, -ws.height * 1.6 - 0.4, world.table_top + ws.width * 1.1 + 0.4]
+    target = [0, -0.1, world.table_top]
+    eye = [ws.width * 0.65 + 0.2, ws.height * 0.9 + 0.35, world.table_top + ws.width * 0.55 + 0.4]
     view = p.computeViewMatrix(eye, target, [0, 0, 1])
     proj = p.computeProjectionMatrixFOV(55, width / h, 0.1, 10.0)
     return _render(world, width, h, view, proj)

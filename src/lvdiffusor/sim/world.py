@@ -148,7 +148,7 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
             for i, o in enumerate(initial.objects)
         ]
         base = arm_base(domain, cfg)
-        pedestal_half = [0.12, 0.12, (base[2] - 0.0) / 2.0]
+        pedestal_half = [0.07, 0.07, base[2] / 2.0]  # a column no wider than the base
         pedestal = p.createCollisionShape(p.GEOM_BOX, halfExtents=pedestal_half, physicsClientId=client)
         stand = p.createMultiBody(0, pedestal, -1, [base[0], base[1], base[2] / 2.0], physicsClientId=client)
         arm = build_arm(client, base, cfg.suction.tip_length, cfg.suction.tip_radius, cfg.arm.scale)
