@@ -7,7 +7,9 @@ bright_threshold: 0.2    # brighter than the table model by more than its grain 
 dark_threshold: 0.45     # darker than the deepest soft shadow on a plank seam
 min_area_m2: 0.0006      # smaller blobs are noise (a pen is ~0.0018 m^2)
 column_gap_m: 0.012      # pieces of one object drawn this far apart in a column are merged
-split_misfit: 0.12       # a blob whose size misfits every category by more is split if that fits better
+split_misfit: 0.12       # a blob misfitting every category by more is cut if its pieces fit better
+good_fit: 0.03           # ... and a blob that fits is cut only if every piece fits this well
+atypical: 0.0            # colour cuts are tried on blobs whose features are further than this (mean z^2)
 max_misfit: 0.45         # a blob that still misfits by more is no object of the vocabulary
 size_scale: 0.05         # how strongly the size range outweighs the shape/colour features
 min_confidence: 0.3

@@ -117,7 +117,7 @@ class PixelDetector:
         self.max_misfit = float(self.cfg.get("max_misfit", 0.45))
         self.split_misfit = float(self.cfg.get("split_misfit", 0.12))
         self.good_fit = float(self.cfg.get("good_fit", 0.03))
-        self.atypical = float(self.cfg.get("atypical", 2.5))
+        self.atypical = float(self.cfg.get("atypical", 0.0))
         self.size_scale = float(self.cfg.get("size_scale", 0.05))
         self.gap_m = float(self.cfg.get("column_gap_m", 0.012))
         protos = prototypes if prototypes is not None else load_prototypes(self.cfg.get("prototypes"))
@@ -335,6 +335,10 @@ class PixelDetector:
 
     def _cuts(self, mask: np.ndarray):
         """Yields candidate partitions of a blob, as lists of boolean masks."""
+        for axis in (0, 1):
+            cut = _valley_cut(mask, axis)
+            if cut:
+                yield cut
         # One distance transform gives every erosion (and, with a second, every opening).
         depth = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
         for r in (2.5, 4.5, 7.5):
@@ -398,6 +402,40 @@ class PixelDetector:
             e = self.edge_px
             out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
         return sorted(out, key=lambda o: -o.confidence)
+
+
+def _valley_cut(mask: np.ndarray, axis: int) -> list[np.ndarray]:
+    """Returns the blob cut at the valleys of its profile along `axis` (0: columns), or [].
+
+    Objects laid side by side and touching make a profile (pixels per column) that dips
+    where they meet: a plate's round edge against the straight side of a knife.
+    """
+    profile = mask.sum(axis=axis).astype(float)
+    n = len(profile)
+    if n < 8:
+        return []
+    left = np.maximum.accumulate(profile)
+    right = np.maximum.accumulate(profile[::-1])[::-1]
+    ratio = profile / np.maximum(np.minimum(left, right), 1.0)
+    inner = np.arange(2, n - 2)
+    local = inner[(ratio[inner] <= ratio[inner - 1]) & (ratio[inner] <= ratio[inner + 1]) & (ratio[inner] < 0.5)]
+    if len(local) == 0:
+        return []
+    cuts = [0]
+    for j in local:
+        if j - cuts[-1] >= 3:
+            cuts.append(int(j))
+    cuts.append(n)
+    pieces = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        piece = np.zeros_like(mask)
+        if axis == 0:
+            piece[:, a:b] = mask[:, a:b]
+        else:
+            piece[a:b] = mask[a:b]
+        if piece.any():
+            pieces.append(piece)
+    return pieces if len(pieces) >= 2 else []
 
 
 def _nested(pieces: list[Piece]) -> bool:

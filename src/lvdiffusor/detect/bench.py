@@ -1,0 +1,79 @@
+"""`lvd bench images [--count N] [--domain D] [--repeats R]`: images/s of imagine, of detect,
+and of the two together, at the default resolution (params.yaml's vlm and detector groups).
+
+Each figure is the median of R timed passes over the same N prompts, after one warm-up pass
+(which fills the renderer's texture caches), all measured in this one run. The last line
+weighs the domains by their number of prompts: the time to imagine and detect the default
+data set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from typing import Callable, Sequence
+
+from lvdiffusor.config import load_params, to_dict
+from lvdiffusor.detect import make_detector
+from lvdiffusor.domains import load_domain
+from lvdiffusor.prompting import make_prompts
+from lvdiffusor.vlm import make_vlm
+
+
+def median_rate(work: Callable[[], int], repeats: int) -> float:
+    """Returns the median items/s of `work` (which returns how many items it did) over repeats."""
+    work()  # warm-up
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        n = work()
+        rates.append(n / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lvd bench images", description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=40, help="images per pass")
+    parser.add_argument("--domain", action="append", help="a domain (repeatable; default: all four)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    params = load_params()
+    total_images, total_seconds = 0, 0.0
+    for name in args.domain or list(params.domain_names):
+        domain = load_domain(params, name)
+        table = make_prompts(domain, int(params.seed))
+        prompts = table["prompt"].head(args.count).tolist()
+        seeds = table["seed"].head(args.count).tolist()
+        vlm = make_vlm(to_dict(params.vlm), domain)
+        detector = make_detector(to_dict(params.detector), domain)
+        images = [g.image for g in vlm.generate(prompts, seeds)]
+
+        def imagine() -> int:
+            return len(vlm.generate(prompts, seeds))
+
+        def detect() -> int:
+            return len([detector.detect(im) for im in images])
+
+        def both() -> int:
+            return len([detector.detect(g.image) for g in vlm.generate(prompts, seeds)])
+
+        r_imagine = median_rate(imagine, args.repeats)
+        r_detect = median_rate(detect, args.repeats)
+        r_both = median_rate(both, args.repeats)
+        w, h = images[0].size
+        print(
+            f"{name:18s} {w}x{h}: imagine {r_imagine:6.1f} images/s, detect ({detector.name}) "
+            f"{r_detect:6.1f} images/s, both {r_both:6.1f} images/s (medians of {args.repeats} x {len(prompts)})"
+        )
+        total_images += len(table)
+        total_seconds += len(table) / r_both
+    print(
+        f"default data set: {total_images} images imagined and detected in {total_seconds:.0f} s "
+        f"({total_images / total_seconds:.1f} images/s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
