@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
 
-from lvdiffusor.domains import Domain
+from lvdiffusor.domains import Domain, Rule
 from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
 from lvdiffusor.scene import Scene, SceneObject
 
@@ -35,6 +35,13 @@ MAX_ITER = 300
 # L-BFGS-B calls BLAS on 16-number vectors: threads only cost there, and on a shared machine
 # they cost 10-20x. Found once; limiting it per call is cheap.
 _THREADPOOLS = ThreadpoolController()
+
+
+def direction(rule: Rule, domain: Domain) -> tuple[int, float]:
+    """Returns (axis, sign) of a side/behind/in_front rule: the object lies at sign * axis."""
+    if rule.kind == "side":
+        return 0, 1.0 if domain.resolve_side(rule.side or "dominant") == "right" else -1.0
+    return 1, 1.0 if rule.kind == "behind" else -1.0
 
 
 @dataclass(frozen=True)
@@ -74,11 +81,7 @@ def build_constraints(domain: Domain, categories: list[str], sizes: np.ndarray) 
                 si.append(i)
                 sj.append(a)
                 continue
-            axis = 0 if rule.kind == "side" else 1
-            if rule.kind == "side":
-                sign = 1.0 if domain.resolve_side(rule.side or "dominant") == "right" else -1.0
-            else:
-                sign = 1.0 if rule.kind == "behind" else -1.0
+            axis, sign = direction(rule, domain)
             hi.append(i)
             hj.append(a)
             ax.append(axis)
@@ -211,7 +214,7 @@ def _side_area(domain: Domain, categories: list[str], sizes: np.ndarray, root: s
         for rule in domain.rules:
             if rule.object == c and rule.anchor == root and rule.kind == "side":
                 area = float(sizes[i, 0] * sizes[i, 1])
-                if domain.resolve_side(rule.side or "dominant") == "right":
+                if direction(rule, domain)[1] > 0:
                     right += area
                 else:
                     left += area
@@ -239,10 +242,9 @@ def canonical_layout(domain: Domain, categories: list[str], sizes: np.ndarray, s
     xy[root] = np.clip([(left - right) / (2.0 * domain.workspace.height), -behind / 2.0], -limit[root], limit[root])
     placed = [root]
     stacked = {(c, s) for c, s in domain.stacking.items()}
-    edge: dict[tuple[int, str], float] = {}
+    edge: dict[tuple[int, int, float], float] = {}  # (anchor, axis, sign) -> reach so far
     for i in order[1:]:
         cat = categories[i]
-        w, h = sizes[i]
         rules = [(r, next(j for j in placed if categories[j] == r.anchor)) for r in domain.rules
                  if r.object == cat and any(categories[j] == r.anchor for j in placed)]
         support = [a for r, a in rules if r.kind == "stacked"]
@@ -250,31 +252,21 @@ def canonical_layout(domain: Domain, categories: list[str], sizes: np.ndarray, s
             xy[i] = xy[support[0]]
             placed.append(i)
             continue
-        ideal = xy[root].copy()
         if rules:
+            # The next free column (side) or row (behind, in front) outward from the anchor.
             rule, a = rules[0]
-            if rule.kind == "side":
-                s = 1.0 if domain.resolve_side(rule.side or "dominant") == "right" else -1.0
-                key = (a, "x", s)
-                start = edge.get(key, xy[a, 0] + s * sizes[a, 0] / 2.0)
-                ideal = np.array([start + s * (RULE_GAP + w / 2.0), xy[a, 1]])
-            else:
-                s = 1.0 if rule.kind == "behind" else -1.0
-                key = (a, "y", s)
-                start = edge.get(key, xy[a, 1] + s * sizes[a, 1] / 2.0)
-                ideal = np.array([xy[a, 0], start + s * (RULE_GAP + h / 2.0)])
+            axis, s = direction(rule, domain)
+            key = (a, axis, s)
+            ideal = xy[a].copy()
+            ideal[axis] = edge.get(key, xy[a, axis] + s * sizes[a, axis] / 2.0) + s * (RULE_GAP + sizes[i, axis] / 2.0)
         else:
-            ideal = np.array([xy[root, 0], xy[root, 1] - sizes[root, 1] / 2.0 - RULE_GAP - h / 2.0])
+            ideal = np.array([xy[root, 0], xy[root, 1] - sizes[root, 1] / 2.0 - RULE_GAP - sizes[i, 1] / 2.0])
         gx = np.arange(-limit[i, 0], limit[i, 0] + 1e-9, step)
         gy = np.arange(-limit[i, 1], limit[i, 1] + 1e-9, step)
         cand = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
         ok = np.ones(len(cand), dtype=bool)
         for rule, a in rules:
-            axis = 0 if rule.kind == "side" else 1
-            if rule.kind == "side":
-                s = 1.0 if domain.resolve_side(rule.side or "dominant") == "right" else -1.0
-            else:
-                s = 1.0 if rule.kind == "behind" else -1.0
+            axis, s = direction(rule, domain)
             ok &= s * (cand[:, axis] - xy[a, axis]) >= sizes[a, axis] / 2.0 + RULE_GAP
         for j in placed:
             if (cat, categories[j]) in stacked or (categories[j], cat) in stacked:
@@ -287,15 +279,7 @@ def canonical_layout(domain: Domain, categories: list[str], sizes: np.ndarray, s
         else:
             xy[i] = np.clip(ideal, -limit[i], limit[i])  # the optimiser gets to untangle it
         if rules:
-            rule, a = rules[0]
-            if rule.kind == "side":
-                s = 1.0 if domain.resolve_side(rule.side or "dominant") == "right" else -1.0
-                key = (a, "x", s)
-                reach = xy[i, 0] + s * w / 2.0
-            else:
-                s = 1.0 if rule.kind == "behind" else -1.0
-                key = (a, "y", s)
-                reach = xy[i, 1] + s * h / 2.0
+            reach = xy[i, axis] + s * sizes[i, axis] / 2.0
             edge[key] = reach if key not in edge else (max if s > 0 else min)(edge[key], reach)
         placed.append(i)
     return xy

@@ -80,6 +80,8 @@ class Refiner:
             "layout": AnswerCache(root / "text_only" if root else None, cache_mode),
         }
         self.schema = answer_schema()
+        # The in-context example of each task, rendered once: every scene's exchange starts with it.
+        self._pairs = {t: example.pair(t, domain) if example is not None else None for t in ("refine", "layout")}
 
     def refine(self, scene: Scene) -> Outcome:
         """Returns the refined scene (detected sizes, new positions) or the rejection."""
@@ -114,8 +116,7 @@ class Refiner:
 
     def _exchange(self, task: Task, scene_id: str, objects: Sequence[SceneObject]) -> tuple[Outcome, LayoutAnswer | None]:
         b = self.backend
-        pair = self.example.pair(task, self.domain) if self.example is not None else None
-        messages = build_messages(task, self.domain, objects, pair)
+        messages = build_messages(task, self.domain, objects, self._pairs[task])
         request = read_request(messages)
         key = request_key(
             {
