@@ -65,9 +65,9 @@ def _first(categories: list[str], name: str) -> int | None:
 
 
 def _dinner(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.random.Generator):
-    """The right-handed place setting: the plate in front, fork and napkin left, knife and
-    spoon right, the glass above the knife, the bowl behind the plate, the cup on its saucer
-    at the upper right."""
+    """Returns (centres, placed) of the right-handed place setting: the plate in front, fork
+    and napkin left, knife and spoon right, the glass above the knife, the bowl behind the
+    plate, the cup on its saucer at the upper right."""
     n = len(categories)
     xy = np.zeros((n, 2))
     placed = np.zeros(n, dtype=bool)
@@ -124,9 +124,10 @@ def _dinner(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.ra
 
 
 def _office(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.random.Generator):
-    """The right-handed desk: the keyboard in front, the monitor behind it at the back
-    centre, the mouse right of the keyboard; the rest packed in rows on the side the
-    scenario's rules give it (the dominant side for a mug or pen, the other for books)."""
+    """Returns (centres, placed) of the right-handed desk: the keyboard in front, the monitor
+    behind it at the back centre, the mouse right of the keyboard; the rest packed in rows
+    on the side the scenario's rules give it (the dominant side for a mug or pen, the other
+    for books)."""
     n = len(categories)
     xy = np.zeros((n, 2))
     placed = np.zeros(n, dtype=bool)
