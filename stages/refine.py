@@ -13,7 +13,9 @@ from lvdiffusor.data import check_finite, frame_to_scenes, read_table, write_tab
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import write_json, write_text
 from lvdiffusor.llm import dump_transcript, make_llm
-from lvdiffusor.llm.batch import DETECTION_META, DETECTIONS_SCHEMA, REFINED_SCHEMA, REJECTIONS_SCHEMA, refine_scenes
+from lvdiffusor.llm.batch import (
+    DETECTION_META, DETECTIONS_SCHEMA, REFINED_SCHEMA, REJECTIONS_SCHEMA, check_sizes, refine_scenes,
+)
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
 
@@ -22,6 +24,7 @@ def refine(llm_cfg: dict, domain: Domain, paths: Paths) -> dict:
     """Returns the stage's metrics after writing the refined layouts, rejections and transcripts."""
     detections = read_table(paths.detections, DETECTIONS_SCHEMA)
     check_finite(detections, paths.detections)
+    check_sizes(detections, paths.detections)
     scenes = frame_to_scenes(detections, DETECTION_META)
     refiner = make_llm(
         llm_cfg, domain, cache_root=paths.llm_cache, examples_dir=paths.root / llm_cfg.get("examples", "conf/llm/examples")

@@ -133,3 +133,47 @@ def test_a_replay_miss_ends_the_stage_with_one_line(workspace, root, params):
     assert out.stderr.strip().count("\n") == 0
     assert "no cached answer for scene s0" in out.stderr and "llm_cache/dinner_lefthanded/refine" in out.stderr
     assert not workspace.refined.exists()
+
+
+def test_no_detections_give_empty_tables(workspace, root, params, dinner_left):
+    stage = load_stage(root, "refine")
+    empty = scenes_to_frame([], DOMAIN, {}, list(DETECTIONS_SCHEMA)[9:])
+    write_table(empty, workspace.detections, DETECTIONS_SCHEMA)
+    m = stage.refine(to_dict(params.llm), dinner_left, workspace)
+    assert m["scenes_in"] == 0 and m["mean_displacement_m"] is None
+    assert read_table(workspace.refined, REFINED_SCHEMA).empty and read_table(workspace.rejections, REJECTIONS_SCHEMA).empty
+    assert workspace.transcripts.read_text() == "" and (workspace.llm_cache / "refine").is_dir()
+    assert "0 scenes" in stage.summary_line(dinner_left, m)
+
+
+def test_a_box_without_a_size_is_named(workspace, root, params, dinner_left):
+    from lvdiffusor.data import SchemaError
+
+    df = read_table(workspace.detections, DETECTIONS_SCHEMA)
+    df.loc[df.index[4], "width"] = 0.0
+    write_table(df, workspace.detections, DETECTIONS_SCHEMA)
+    with pytest.raises(SchemaError, match=r"detections\.parquet: scene s1: column 'width' must be positive"):
+        load_stage(root, "refine").refine(to_dict(params.llm), dinner_left, workspace)
+
+
+def test_refine_through_the_openai_backend_and_the_served_reasoner(workspace, root, params, dinner_left, domains):
+    from lvdiffusor.llm.server import serve
+
+    srv = serve(list(domains.values()), port=0)
+    try:
+        cfg = {"name": "openai", "base_url": srv.base_url, "model": "lvd-rules", "api_key_env": None,
+               "timeout": 10.0, "max_retries": 0, "temperature": 0.0, "seed": 0, "json_schema": True,
+               "max_reasks": 2, "cache": "replay_or_call", "examples": "conf/llm/examples"}
+        m = load_stage(root, "refine").refine(cfg, dinner_left, workspace)
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert (m["refined"], m["rejected"], m["llm"]) == (2, 1, "openai:lvd-rules")
+    refined = read_table(workspace.refined, REFINED_SCHEMA)
+    assert set(refined["llm"]) == {"openai:lvd-rules"}
+    embedded = Paths(workspace.root / "embedded", DOMAIN)
+    shutil.copytree(workspace.data, embedded.data)
+    shutil.copytree(workspace.root / "conf", embedded.root / "conf")
+    load_stage(root, "refine").refine(to_dict(params.llm), dinner_left, embedded)
+    same = read_table(embedded.refined, REFINED_SCHEMA)
+    assert refined[["x", "y"]].to_numpy().tolist() == same[["x", "y"]].to_numpy().tolist()

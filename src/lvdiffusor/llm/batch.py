@@ -37,6 +37,15 @@ REJECTIONS_SCHEMA = {"scene_id": pa.string(), "domain": pa.string(), "stage": pa
 DETECTION_META = ["prompt", "seed", "image_path", "vlm", "detector"]
 
 
+def check_sizes(df: pd.DataFrame, path: Any) -> None:
+    """Raises SchemaError naming the scene and column of the first box without a positive size."""
+    for column in ("width", "height"):
+        bad = ~(df[column].to_numpy(dtype=np.float64) > 0)
+        if bad.any():
+            row = df[bad].iloc[0]
+            raise SchemaError(f"{path}: scene {row['scene_id']}: column {column!r} must be positive, got {row[column]}")
+
+
 def _extra(schema: dict) -> list[str]:
     return list(schema)[len(layout_schema()):]
 
