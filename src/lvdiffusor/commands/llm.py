@@ -1,6 +1,6 @@
 """`lvd llm serve`: the rules reasoner as an OpenAI-compatible /v1/chat/completions endpoint.
 
-Point any OpenAI client at it (`llm=openai llm.base_url=http://127.0.0.1:PORT/v1
+Point any OpenAI client at it (`llm=openai llm.base_url=http://127.0.0.1:8765/v1
 llm.model=lvd-rules`) to run the LLM step over real HTTP without a model.
 """
 
@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="llm_command", metavar="ACTION", required=True)
     serve = sub.add_parser("serve", help="serve the rules reasoner on /v1/chat/completions")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    serve.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks a free one)")
+    serve.add_argument("--port", type=int, default=8765, help="port (default 8765, clear of vLLM's 8000; 0 picks a free one)")
     serve.add_argument("--params", default=None, help="params file with the domains (default: params.yaml)")
 
 

@@ -5,7 +5,7 @@ The base URL, the model and the NAME of the environment variable that holds the 
 config; the key itself is read from the environment and never stored, logged or cached.
 Temperature 0 and a fixed seed make answers as repeatable as the server allows. The answer
 schema travels as `response_format` (structured outputs) where the server accepts it; a server
-that answers such a request with HTTP 400 is asked again in plain text, for the rest of the run
+that answers such a request with HTTP 400 or 422 is asked again in plain text, for the rest of the run
 (the answer is validated either way).
 """
 
@@ -82,7 +82,7 @@ class OpenAIBackend:
             fmt = {"type": "json_schema", "json_schema": {"name": "layout_answer", "schema": dict(schema), "strict": True}}
             try:
                 return self._create(kwargs | {"response_format": fmt})
-            except self._openai.BadRequestError as err:
+            except (self._openai.BadRequestError, self._openai.UnprocessableEntityError) as err:
                 log.warning("%s refused response_format (%s); asking in plain text from now on", public_url(self.base_url), err.status_code)
                 self._structured = False
         return self._create(kwargs)
@@ -92,10 +92,10 @@ class OpenAIBackend:
         where = public_url(self.base_url)
         try:
             response = self._client.chat.completions.create(**kwargs)
-        except o.BadRequestError:
+        except (o.BadRequestError, o.UnprocessableEntityError) as err:
             if "response_format" in kwargs:
                 raise  # the caller falls back to plain text
-            raise BackendError(f"{where} rejected the request for model {self.model!r} (HTTP 400)") from None
+            raise BackendError(f"{where} rejected the request for model {self.model!r} (HTTP {err.status_code})") from None
         except (o.AuthenticationError, o.PermissionDeniedError) as err:
             raise BackendError(f"{where} refused the API key (HTTP {err.status_code})") from None
         except o.APITimeoutError:

@@ -204,9 +204,14 @@ def source_digest() -> str:
     import hashlib
     from pathlib import Path
 
+    from lvdiffusor import functional, prompting
+    from lvdiffusor.llm import ordering
+
+    # Everything the answers depend on beyond the request itself (which the cache key holds).
     h = hashlib.sha256()
-    for path in (Path(__file__), Path(placement.__file__)):
-        h.update(path.read_bytes())
+    for module in (placement, ordering, functional, prompting):
+        h.update(Path(module.__file__).read_bytes())
+    h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:12]
 
 
