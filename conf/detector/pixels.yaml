@@ -9,7 +9,7 @@ min_area_m2: 0.0006      # smaller blobs are noise (a pen is ~0.0018 m^2)
 column_gap_m: 0.012      # pieces of one object drawn this far apart in a column are merged
 split_misfit: 0.12       # a blob misfitting every category by more is cut if its pieces fit better
 good_fit: 0.03           # ... and a blob that fits is cut only if every piece fits this well
-atypical: 0.0            # colour cuts are tried on blobs whose features are further than this (mean z^2)
+atypical: 1.0            # colour cuts are tried on blobs whose features are further than this (mean z^2)
 max_misfit: 0.45         # a blob that still misfits by more is no object of the vocabulary
 size_scale: 0.05         # how strongly the size range outweighs the shape/colour features
 min_confidence: 0.3

@@ -58,6 +58,8 @@ class Segmentation:
     count: int
     rgb: np.ndarray  # float32 (H, W, 3) in [0, 1]
     solid: np.ndarray  # bool (H, W): foreground before holes were filled
+    gray: np.ndarray  # float32 (H, W): mean of the channels, in [0, 1]
+    saturation: np.ndarray  # float32 (H, W): (max - min) / max of the channels
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class PixelDetector:
         self.max_misfit = float(self.cfg.get("max_misfit", 0.45))
         self.split_misfit = float(self.cfg.get("split_misfit", 0.12))
         self.good_fit = float(self.cfg.get("good_fit", 0.03))
-        self.atypical = float(self.cfg.get("atypical", 0.0))
+        self.atypical = float(self.cfg.get("atypical", 1.0))
         self.size_scale = float(self.cfg.get("size_scale", 0.05))
         self.gap_m = float(self.cfg.get("column_gap_m", 0.012))
         protos = prototypes if prototypes is not None else load_prototypes(self.cfg.get("prototypes"))
@@ -139,15 +141,17 @@ class PixelDetector:
     def segment(self, image: Image.Image) -> Segmentation:
         """Returns the labelled foreground of an image."""
         rgb8 = np.asarray(image.convert("RGB"))
-        rgb = rgb8.astype(np.float32) / 255.0
+        rgb = rgb8.astype(np.float32) * np.float32(1 / 255)
+        # Channel planes, contiguous: reductions over a trailing axis of 3 are slow in numpy.
+        planes = [np.ascontiguousarray(rgb[..., c]) for c in range(3)]
         # No smoothing: it would bridge the one-pixel gaps between objects laid side by side;
         # the opening below removes the isolated noisy pixels instead.
-        log = np.log(rgb + 0.02)
-        bright = log.mean(axis=2)
-        chroma = log - bright[..., None]
-        table_chroma = np.median(chroma[::3, ::3].reshape(-1, 3), axis=0)
-        chroma_dist = np.sqrt(((chroma - table_chroma) ** 2).sum(axis=2))
-        table = chroma_dist < self.chroma_threshold
+        logs = [np.log(c + np.float32(0.02)) for c in planes]
+        bright = (logs[0] + logs[1] + logs[2]) * np.float32(1 / 3)
+        chroma = [lc - bright for lc in logs]
+        table_chroma = [np.float32(np.median(c[::3, ::3])) for c in chroma]
+        dist2 = sum((c - t) ** 2 for c, t in zip(chroma, table_chroma))
+        table = dist2 < np.float32(self.chroma_threshold**2)
         rel = bright - self._table_brightness(bright, table)
         fg = (~table) | (rel > self.bright_threshold) | (rel < -self.dark_threshold)
         # A 3 x 3 opening (min then max filter: separable, fast on uint8).
@@ -157,7 +161,11 @@ class PixelDetector:
         border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
         filled = fg | ~np.isin(back, border)
         labels, count = ndimage.label(filled)
-        return Segmentation(labels.astype(np.int32), int(count), rgb, fg)
+        top = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
+        low = np.minimum(np.minimum(planes[0], planes[1]), planes[2])
+        gray = (planes[0] + planes[1] + planes[2]) * np.float32(1 / 3)
+        saturation = (top - low) / (top + np.float32(1e-3))
+        return Segmentation(labels.astype(np.int32), int(count), rgb, fg, gray, saturation)
 
     def _table_brightness(self, bright: np.ndarray, table: np.ndarray) -> np.ndarray:
         """Returns the table's log brightness at every pixel: light surface plus row offsets."""
@@ -175,16 +183,19 @@ class PixelDetector:
             resid = samples - basis @ coef
             scale = 1.4826 * np.median(np.abs(resid[keep])) + 1e-3
             keep = keep & (np.abs(resid) < 3.0 * scale)
-        gu = np.arange(w) / w - 0.5
-        gv = np.arange(h) / h - 0.5
-        light = (coef[0] + coef[1] * gu + coef[3] * gu * gu)[None, :] + (coef[2] * gv + coef[5] * gv * gv)[:, None]
-        light = light + coef[4] * np.outer(gv, gu)
+        gu = (np.arange(w) / w - 0.5).astype(np.float32)
+        gv = (np.arange(h) / h - 0.5).astype(np.float32)
+        c = coef.astype(np.float32)
+        light = (c[0] + c[1] * gu + c[3] * gu * gu)[None, :] + (c[2] * gv + c[5] * gv * gv)[:, None]
+        light += (c[4] * gv)[:, None] * gu[None, :]
         # Planks and seams run along the rows: one offset per row, from its table pixels
         # (clipped, so grain and noise cannot drag it; rows hidden by objects keep 0).
-        resid = np.clip(bright - light, -0.3, 0.3)
-        n = table.sum(axis=1)
-        rows = np.where(n >= 8, (resid * table).sum(axis=1) / np.maximum(n, 1), 0.0)
-        return light + rows[:, None]
+        resid = np.clip(bright - light, np.float32(-0.3), np.float32(0.3))
+        resid[~table] = 0
+        n = np.count_nonzero(table, axis=1)
+        rows = np.where(n >= 8, resid.sum(axis=1) / np.maximum(n, 1), 0.0).astype(np.float32)
+        light += rows[:, None]
+        return light
 
     # --- components -------------------------------------------------------------------------
 
@@ -193,13 +204,15 @@ class PixelDetector:
         fragments of one object (a fork's head above its handle) merged."""
         ppm = seg.labels.shape[1] / self.domain.ws.width
         min_area = self.min_area_m2 * ppm * ppm
-        gray = seg.rgb.mean(axis=2)
+        gray = seg.gray
         blobs: list[Piece] = []
         for k, sl in enumerate(ndimage.find_objects(seg.labels), start=1):
             if sl is not None and (seg.labels[sl] == k).sum() >= min_area:
                 blobs.append(Piece(sl[0].start, sl[1].start, seg.labels[sl] == k))
         pieces = list(blobs)
         for blob in blobs:
+            if blob.mask.sum() < 2 * min_area:
+                continue  # too small to hold two objects
             cuts = [self._split(blob, seg, min_area)]
             if self._atypical(self._component(blob, seg, gray)):
                 cuts.append(self._colour_split(blob, seg, min_area))
@@ -268,11 +281,9 @@ class PixelDetector:
         qh, qw = max(h // 4, 1), max(w // 4, 1)
         v0, u0 = piece.v0, piece.u0
         g = gray[v0 : v0 + h, u0 : u0 + w][m]
-        rgb = seg.rgb[v0 : v0 + h, u0 : u0 + w][m]
+        sat = seg.saturation[v0 : v0 + h, u0 : u0 + w][m]
         k90 = int(0.9 * (len(g) - 1))
         p90 = float(np.partition(g, k90)[k90]) + 1e-3
-        mx = rgb.max(axis=1)
-        sat = (mx - rgb.min(axis=1)) / (mx + 1e-3)
         feats = np.array(
             [
                 m.mean(),
