@@ -201,30 +201,36 @@ def test_prompts_and_seeds_must_pair(vlm_cfg, dinner):
 # --- the runner and the stage ----------------------------------------------------------------
 
 
-class FlakyVlm:
-    """Fails on prompts containing 'teapot' like a backend that chokes on one scene."""
-
-    name = "flaky"
-
-    def __init__(self, inner):
-        self.inner = inner
-
-    def generate(self, prompts, seeds):
-        if any("teapot" in p for p in prompts):
-            raise VlmError("cannot draw a teapot")
-        return self.inner.generate(prompts, seeds)
-
-
 def test_runner_skips_and_counts_a_failing_scene(tmp_path, vlm_cfg, dinner, capsys):
     prompts = sample(dinner, 5).copy()
     prompts.loc[2, "prompt"] = prompts.loc[2, "prompt"].replace("one plate", "one teapot")
-    run = imagine_prompts(FlakyVlm(make_vlm(vlm_cfg, dinner)), prompts, tmp_path, batch_size=4)
+    # The procedural VLM cannot read a teapot in a dinner prompt: that scene alone fails.
+    run = imagine_prompts(make_vlm(vlm_cfg, dinner), prompts, tmp_path, batch_size=4)
     bad = prompts.loc[2, "scene_id"]
     assert run.images == 4 and list(run.failures) == [bad]
+    assert "teapot" in run.failures[bad]
     assert sorted(p.stem for p in tmp_path.glob("*.png")) == sorted(set(prompts["scene_id"]) - {bad})
     assert bad in capsys.readouterr().err
     assert [s.id for s in run.truth] == [s for s in prompts["scene_id"] if s != bad]
     assert run.metrics()["failures"] == 1
+
+
+def test_runner_counts_an_image_that_cannot_be_saved(tmp_path, dinner):
+    class DiskFull:
+        def save(self, *args, **kwargs):
+            raise OSError("No space left on device")
+
+    class Backend:
+        name = "stand-in"
+
+        def generate(self, prompts, seeds):
+            return [GeneratedImage(DiskFull() if s == seeds[-1] else Image.new("RGB", (4, 4)), []) for s in seeds]
+
+    prompts = sample(dinner, 3)
+    run = imagine_prompts(Backend(), prompts, tmp_path, batch_size=3)
+    last = prompts["scene_id"].iloc[-1]
+    assert run.images == 2 and "No space left" in run.failures[last]
+    assert not (tmp_path / f"{last}.png").exists()
 
 
 def test_runner_stops_when_the_backend_cannot_start(tmp_path, dinner):

@@ -99,4 +99,5 @@ def _save(image: GeneratedImage, path: Path) -> GeneratedImage | str:
         image.image.save(path, format="PNG", compress_level=1)
         return image
     except (OSError, ValueError) as err:
+        path.unlink(missing_ok=True)  # no half-written PNG for the detector to choke on
         return f"cannot save {path.name}: {err}"
