@@ -54,7 +54,7 @@ class Component:
 class Segmentation:
     """The foreground of one image and what the classifier needs from it."""
 
-    labels: np.ndarray  # int32 (H, W), 0 = table
+    labels: np.ndarray  # int32 (H, W), 0 = table; holes are filled per blob later
     count: int
     rgb: np.ndarray  # float32 (H, W, 3) in [0, 1]
     solid: np.ndarray  # bool (H, W): foreground before holes were filled
@@ -156,11 +156,7 @@ class PixelDetector:
         fg = (~table) | (rel > self.bright_threshold) | (rel < -self.dark_threshold)
         # A 3 x 3 opening (min then max filter: separable, fast on uint8).
         fg = ndimage.maximum_filter(ndimage.minimum_filter(fg.view(np.uint8), size=3), size=3).astype(bool)
-        # Holes: the parts of the table not connected to the image border.
-        back, _ = ndimage.label(~fg)
-        border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
-        filled = fg | ~np.isin(back, border)
-        labels, count = ndimage.label(filled)
+        labels, count = ndimage.label(fg)
         top = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
         low = np.minimum(np.minimum(planes[0], planes[1]), planes[2])
         gray = (planes[0] + planes[1] + planes[2]) * np.float32(1 / 3)
@@ -207,8 +203,8 @@ class PixelDetector:
         gray = seg.gray
         blobs: list[Piece] = []
         for k, sl in enumerate(ndimage.find_objects(seg.labels), start=1):
-            if sl is not None and (seg.labels[sl] == k).sum() >= min_area:
-                blobs.append(Piece(sl[0].start, sl[1].start, seg.labels[sl] == k))
+            if sl is not None and np.count_nonzero(seg.labels[sl] == k) >= min_area:
+                blobs.append(Piece(sl[0].start, sl[1].start, _fill_holes(seg.labels[sl] == k)))
         pieces = list(blobs)
         for blob in blobs:
             if blob.mask.sum() < 2 * min_area:
@@ -413,6 +409,15 @@ class PixelDetector:
             e = self.edge_px
             out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
         return sorted(out, key=lambda o: -o.confidence)
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Returns the mask with its holes filled: what is not connected to its box's border."""
+    back, n = ndimage.label(~mask)
+    if n <= 1:
+        return mask
+    border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
+    return mask | ~np.isin(back, border)
 
 
 def _valley_cut(mask: np.ndarray, axis: int) -> list[np.ndarray]:
