@@ -304,15 +304,18 @@ def place(
 
 
 def _place(domain: Domain, categories: list[str], sizes: np.ndarray, detected: np.ndarray | None) -> tuple[np.ndarray | None, str]:
-    c = build_constraints(domain, categories, sizes)
-    half = np.array([domain.workspace.width, domain.workspace.height]) / 2.0
-    canonical = canonical_layout(domain, categories, sizes)
-    tries: list[tuple[str, np.ndarray, np.ndarray]] = []
     if detected is not None and keeps_rules(domain, categories, sizes, np.round(detected, 4)):
         return np.asarray(detected, dtype=float), "unchanged"  # already fine: nothing to repair
+    c = build_constraints(domain, categories, sizes)
+    half = np.array([domain.workspace.width, domain.workspace.height]) / 2.0
     if detected is not None:
         repaired = repaired_start(c, np.asarray(detected, dtype=float))
-        tries += [("detected", repaired, repaired), ("canonical start", canonical, repaired)]
+        xy = optimise(c, sizes, half, repaired, repaired)
+        if keeps_rules(domain, categories, sizes, np.round(xy, 4)):
+            return xy, "detected"
+    # The canonical arrangement is only built when the detections do not lead anywhere.
+    canonical = canonical_layout(domain, categories, sizes)
+    tries = [("canonical start", canonical, repaired)] if detected is not None else []
     tries.append(("canonical", canonical, canonical))
     for how, start, target in tries:
         xy = optimise(c, sizes, half, start, target)
