@@ -8,13 +8,18 @@ detector; empty for a real model) and reports/D/imagine.json.
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 from lvdiffusor.config import to_dict
 from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, read_table, scenes_to_frame, write_table
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import atomic_dir, write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
-from lvdiffusor.vlm import ImagineRun, imagine_prompts, make_vlm
+from lvdiffusor.vlm import ImagineRun, contact_sheet, imagine_prompts, make_vlm
+
+SAMPLE_IMAGES = 9  # shown in MLflow as one contact sheet
 
 
 def imagine(vlm_cfg: dict, domain: Domain, paths: Paths) -> ImagineRun:
@@ -35,14 +40,27 @@ def imagine(vlm_cfg: dict, domain: Domain, paths: Paths) -> ImagineRun:
     return run
 
 
+def log_samples(run, paths: Paths) -> None:
+    """Logs a contact sheet of the first images to MLflow (not a DVC output: a glance only)."""
+    files = sorted(paths.images.glob("*.png"))[:SAMPLE_IMAGES]
+    if not files:
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        sheet = Path(tmp) / "imagine_samples.png"
+        contact_sheet(files).save(sheet)
+        run.log_artifact(sheet, artifact_path="figures")
+
+
 def main() -> None:
     def body(ctx: StageContext) -> None:
         assert ctx.domain is not None and ctx.paths is not None
         cfg = to_dict(ctx.params.vlm)
-        with stage_run("imagine", ctx.domain.name, ctx.params, logged={"vlm": cfg}) as run:
+        logged = {"vlm": cfg, "domain": ctx.params.domains[ctx.domain.name]}
+        with stage_run("imagine", ctx.domain.name, ctx.params, logged=logged) as run:
             result = imagine(cfg, ctx.domain, ctx.paths)
             run.log_metrics(result.metrics())
             run.log_artifact(ctx.paths.reports / "imagine.json")
+            log_samples(run, ctx.paths)
         mistakes = ", ".join(f"{k} {v}" for k, v in sorted(result.mistakes.items())) or "none"
         print(
             f"imagine {ctx.domain.name}: {result.images} images with vlm={cfg['name']} "

@@ -483,3 +483,16 @@ def test_left_handed_layout_is_the_mirror_of_the_right_handed_one(dinner):
 def test_make_vlm_takes_the_params_node(params, dinner):
     vlm = make_vlm(params.vlm, dinner)  # a DictConfig, as other stages pass it
     assert vlm.name == "procedural" and vlm.frame.size_px == (360, 240)
+
+
+def test_contact_sheet_tiles_in_order(tmp_path):
+    from lvdiffusor.vlm import contact_sheet
+
+    colours = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (9, 9, 9)]
+    files = []
+    for k, c in enumerate(colours):
+        Image.new("RGB", (10, 5), c).save(tmp_path / f"{k}.png")
+        files.append(tmp_path / f"{k}.png")
+    sheet = contact_sheet(files, columns=3, gap=4)
+    assert sheet.size == (38, 14)
+    assert [sheet.getpixel(p) for p in [(0, 0), (14, 0), (28, 0), (0, 9), (14, 9)]] == [*colours, (255, 255, 255)]

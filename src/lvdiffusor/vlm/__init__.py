@@ -10,9 +10,9 @@ from typing import Mapping
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.vlm.base import GeneratedImage, Vlm, VlmError, VlmSetupError
-from lvdiffusor.vlm.runner import ImagineRun, imagine_prompts
+from lvdiffusor.vlm.runner import ImagineRun, contact_sheet, imagine_prompts
 
-__all__ = ["BACKENDS", "GeneratedImage", "ImagineRun", "Vlm", "VlmError", "VlmSetupError", "imagine_prompts", "make_vlm"]
+__all__ = ["BACKENDS", "GeneratedImage", "ImagineRun", "Vlm", "VlmError", "VlmSetupError", "contact_sheet", "imagine_prompts", "make_vlm"]
 
 BACKENDS = ("procedural", "sdxl")
 

@@ -7,8 +7,10 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import pandas as pd
+from PIL import Image
 from tqdm import tqdm
 
 from lvdiffusor.errors import LvdError
@@ -101,3 +103,20 @@ def _save(image: GeneratedImage, path: Path) -> GeneratedImage | str:
     except (OSError, ValueError) as err:
         path.unlink(missing_ok=True)  # no half-written PNG for the detector to choke on
         return f"cannot save {path.name}: {err}"
+
+
+def contact_sheet(files: Sequence[Path], columns: int = 3, gap: int = 4) -> Image.Image:
+    """Returns the images of `files` tiled in a grid, in order (a glance at what was drawn)."""
+    if not files:
+        raise ValueError("a contact sheet needs at least one image")
+    images = []
+    for f in files:
+        with Image.open(f) as im:
+            images.append(im.convert("RGB"))
+    w = max(im.width for im in images)
+    h = max(im.height for im in images)
+    rows = -(-len(images) // columns)
+    sheet = Image.new("RGB", (columns * w + (columns - 1) * gap, rows * h + (rows - 1) * gap), (255, 255, 255))
+    for k, im in enumerate(images):
+        sheet.paste(im, ((k % columns) * (w + gap), (k // columns) * (h + gap)))
+    return sheet
