@@ -16,6 +16,7 @@ layout the optimiser accepts passes those checks with room to spare after roundi
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,8 @@ MAX_ITER = 300
 # L-BFGS-B calls BLAS on 16-number vectors: threads only cost there, and on a shared machine
 # they cost 10-20x. Found once; limiting it per call is cheap.
 _THREADPOOLS = ThreadpoolController()
+# The limit is process-wide: overlapping limits from server threads could restore it wrongly.
+_LIMIT_LOCK = threading.Lock()
 
 
 def direction(rule: Rule, domain: Domain) -> tuple[int, float]:
@@ -299,7 +302,7 @@ def place(
     Without detections, only the canonical arrangement.
     """
     sizes = np.asarray(sizes, dtype=float).reshape(-1, 2)
-    with _THREADPOOLS.limit(limits=1, user_api="blas"):
+    with _LIMIT_LOCK, _THREADPOOLS.limit(limits=1, user_api="blas"):
         return _place(domain, categories, sizes, detected)
 
 
