@@ -205,3 +205,12 @@ def test_rand_no_coll_method_is_deterministic_per_scene(dinner):
     b = method.generate(scenes[:1], 2, seed=5).goals
     np.testing.assert_array_equal(a[0], b[0])
     assert not np.array_equal(a[0], method.generate(scenes[:1], 2, seed=6).goals[0])
+
+
+def test_baselines_are_configured_by_params(params, dinner):
+    from lvdiffusor.config import to_dict
+
+    ev = to_dict(params.eval)
+    placer = RandNoColl(dinner, **ev["rand_no_coll"])
+    assert placer.layout(place_setting(), np.random.default_rng(0)).shape == (5, 2)
+    assert ev["dallebot"]["max_attempts"] == 10

@@ -192,3 +192,11 @@ def test_out_of_workspace_rate_counts_boxes_over_the_edge(dinner):
     assert out_of_workspace_rate([inside, outside, below, off_far], dinner) == 0.5
     with pytest.raises(MetricError):
         out_of_workspace_rate([], dinner)
+
+
+def test_kl_config_comes_from_params(params):
+    from lvdiffusor.config import to_dict
+
+    cfg = KLConfig.from_params(to_dict(params.eval.kl))
+    assert cfg.grid_size >= 64 and cfg.min_std > 0 and 0 < cfg.floor < 1e-3
+    assert cfg.bandwidth in ("scott", "silverman") or float(cfg.bandwidth) > 0

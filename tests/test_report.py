@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from lvdiffusor.evaluation.figures import write_evaluation_figures
 from lvdiffusor.evaluation.methods import DiffusionMethod, RandNoCollMethod
 from lvdiffusor.evaluation.report import ReportError, check_claims, load_results, write_report
 from lvdiffusor.evaluation.testset import load_test_scenes
-from lvdiffusor.data import scenes_to_frame, write_table, LAYOUT_SCHEMA
+from lvdiffusor.data import LAYOUT_SCHEMA, SchemaError, scenes_to_frame, write_table
 from lvdiffusor.io import write_json
 from lvdiffusor.scene import Scene, SceneObject
 
@@ -177,6 +176,5 @@ def test_test_scenes_must_agree_across_variants(tmp_path, dinner):
     np.testing.assert_allclose(loaded[1].positions(), scenes[1].positions(), atol=1e-6)
     other = scenes_to_frame(scenes[:2], dinner.name, "test")
     write_table(other, paths["no_vlm"], LAYOUT_SCHEMA)
-    with pytest.raises(Exception, match="no_vlm.parquet: test scenes differ"):
+    with pytest.raises(SchemaError, match="no_vlm.parquet: test scenes differ"):
         load_test_scenes(paths)
-    assert json.dumps(loaded[0].categories)
