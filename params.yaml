@@ -676,6 +676,8 @@ detector:
   min_area_m2: 0.0006
   column_gap_m: 0.012
   split_misfit: 0.12
+  good_fit: 0.03
+  atypical: 1.0
   max_misfit: 0.45
   size_scale: 0.05
   min_confidence: 0.3
@@ -706,7 +708,7 @@ train:
   val_repeats: 4
   max_minutes: 3.0
   checkpoint_every: 25
-  num_threads: 0
+  num_threads: 1
 sampler:
   name: heun
   steps: 18
@@ -726,7 +728,7 @@ eval:
   gallery_scenes: 4
 sim:
   time_step: 0.004166666666666667
-  solver_iterations: 150
+  solver_iterations: 50
   table_height: 0.62
   table_margin: 0.05
   success_tolerance: 0.02

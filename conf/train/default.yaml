@@ -9,4 +9,4 @@ val_every: 1            # epochs between validation losses
 val_repeats: 4          # fixed noise draws per validation scene
 max_minutes: 3.0
 checkpoint_every: 25    # epochs between atomic checkpoints (resume with `lvd train --resume`)
-num_threads: 0          # torch threads; 0 keeps torch's default
+num_threads: 1          # torch threads for training; batch 16 gains nothing from more, and 1 is robust on a shared machine

@@ -1,0 +1,232 @@
+"""`lvd bench diffusion`: training, solver and forward-pass throughput, measured in one run.
+
+Prints, on this machine and in one run (medians; ratios are what compare across machines):
+- the fp32 matmul peak (a large torch matmul) and the score network's forward throughput as a
+  fraction of it (FLOPs per forward from the layer shapes, GraphScoreNet.matmul_flops);
+- training throughput in scenes/s at the default batch size (the real training loop);
+- per solver: layouts/s for 1,000 scenes of 6 to 8 objects, NFE, and the coverage score on a
+  val split (lvdiffusor.evaluation.metrics.coverage_score), with its ratio to RK45's.
+
+Data: rule-keeping synthetic layouts of the domain (lvdiffusor.diffusion.synthetic), or with
+`--model PATH --dataset PATH` a trained model and its dataset's val split.
+`--sigma-study 5,10,20,50` also trains one model per sigma_max and compares them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from lvdiffusor.config import load_params, to_dict
+from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
+from lvdiffusor.diffusion.model import GoalModel, load_model
+from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes
+from lvdiffusor.diffusion.train import TrainResult, train_model
+from lvdiffusor.domains import Domain, load_domain
+from lvdiffusor.functional import is_functional
+from lvdiffusor.scene import Scene
+
+
+def _median_seconds(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def matmul_peak(n: int = 2048, repeats: int = 7) -> float:
+    """Returns this machine's fp32 matmul throughput in FLOP/s (median of `repeats`)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    return 2 * n**3 / _median_seconds(lambda: a @ b, repeats)
+
+
+def forward_fraction(model: GoalModel, peak: float, scenes: int = CHUNK_SCENES, objects: int = 8,
+                     repeats: int = 9) -> tuple[float, float]:
+    """Returns (FLOP/s, fraction of `peak`) of the score network's forward on full scenes."""
+    g = torch.Generator().manual_seed(0)
+    dev = model.device
+    x = torch.randn(scenes, objects, 2, generator=g).to(dev)
+    t = torch.rand(scenes, generator=g).to(dev)
+    sizes = (torch.rand(scenes, objects, 2, generator=g) * 0.5).to(dev)
+    cats = torch.randint(0, len(model.categories), (scenes, objects), generator=g).to(dev)
+    mask = torch.ones(scenes, objects, dtype=torch.bool, device=dev)
+    net = model.score_net
+    with torch.inference_mode():
+        net(x, t, sizes, cats, mask)
+        sec = _median_seconds(lambda: net(x, t, sizes, cats, mask), repeats)
+    rate = net.matmul_flops(scenes * objects, scenes) / sec
+    return rate, rate / peak
+
+
+def scenes_with_counts(domain: Domain, n: int, lo: int, hi: int, seed: int) -> list[Scene]:
+    """Returns n synthetic scenes of lo..hi objects (drawn, kept if their count fits)."""
+    rng = np.random.default_rng(seed)
+    out: list[Scene] = []
+    while len(out) < n:
+        s = synthetic_scene(domain, rng, f"b{len(out):05d}")
+        if lo <= len(s) <= hi:
+            out.append(s)
+    return out
+
+
+def coverage(model: GoalModel, val: Sequence[Scene], k: int, solver: str, options: dict, seed: int) -> float:
+    """Returns the mean coverage score (m^2) of K goals per val scene."""
+    from lvdiffusor.evaluation.metrics import coverage_score
+
+    goals = draw_goals(model, val, k, solver, options, seed)
+    return float(np.mean([coverage_score(s, xy) for s, xy in zip(val, goals.positions)]))
+
+
+def train_synthetic(params, domain: Domain, train_scenes, val_scenes, seconds: float,
+                    model_overrides: dict | None = None, steps: int | None = None) -> TrainResult:
+    """Returns a model trained on synthetic scenes for `seconds`, or exactly `steps` steps."""
+    cfg = dict(to_dict(params.train))
+    cfg.update(max_minutes=seconds / 60.0, epochs=10**6)
+    if steps:
+        cfg.update(max_minutes=10**6)
+    model_cfg = {**to_dict(params.model), **(model_overrides or {})}
+    return train_model(train_scenes, val_scenes, domain=domain.name, categories=domain.categories,
+                       workspace=domain.ws, max_objects=domain.max_objects, model_cfg=model_cfg,
+                       train_cfg=cfg, seed=int(params.seed), max_steps=steps)
+
+
+def steady_rate(result: TrainResult, batch_size: int) -> float:
+    """Returns training scenes/s from the epochs after the first (start-up excluded)."""
+    h = result.history
+    if len(h) < 3:
+        return result.metrics["scenes_per_s"] or float("nan")
+    steps = h[-1]["step"] - h[0]["step"]
+    return steps * batch_size / (h[-1]["seconds"] - h[0]["seconds"])
+
+
+def pairwise_scale(domain: Domain, scenes: Sequence[Scene]) -> tuple[float, float]:
+    """Returns (max, median) Euclidean distance between layouts of the same objects, normalised units.
+
+    Song & Ermon (2020), technique 1: sigma_max should be about the largest such distance.
+    """
+    half = domain.ws.half_extent
+    groups: dict[tuple, list[np.ndarray]] = {}
+    for s in scenes:
+        order = sorted(range(len(s)), key=lambda i: (s.objects[i].category, i))
+        key = tuple(s.objects[i].category for i in order)
+        groups.setdefault(key, []).append((s.positions()[order] / half).ravel())
+    dmax, meds = 0.0, []
+    for vecs in groups.values():
+        if len(vecs) < 2:
+            continue
+        v = np.stack(vecs)
+        d = np.sqrt(((v[:, None] - v[None]) ** 2).sum(-1))[np.triu_indices(len(v), 1)]
+        dmax = max(dmax, float(d.max()))
+        meds.append(float(np.median(d)))
+    return dmax, float(np.median(meds)) if meds else float("nan")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lvd bench diffusion", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--domain", default="dinner_vanilla")
+    parser.add_argument("--train-seconds", type=float, default=60.0, help="training time of the bench model")
+    parser.add_argument("--train-steps", type=int, default=0,
+                        help="train the bench and study models for exactly this many steps instead")
+    parser.add_argument("--skip-bench", action="store_true", help="only the sigma_max study")
+    parser.add_argument("--scenes", type=int, default=1000, help="scenes of 6-8 objects for solver throughput")
+    parser.add_argument("--val", type=int, default=60, help="val scenes for the coverage score")
+    parser.add_argument("--k", type=int, default=10, help="samples per val scene for the coverage score")
+    parser.add_argument("--solvers", default="rk45,euler,heun,dpm2")
+    parser.add_argument("--model", default=None, help="a trained model file instead of training one")
+    parser.add_argument("--dataset", default=None, help="with --model: dataset parquet whose val split to score")
+    parser.add_argument("--sigma-study", default=None, metavar="S1,S2,..",
+                        help="also train one model per sigma_max and compare coverage and rule keeping")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    params = load_params()
+    domain = load_domain(params, args.domain)
+    print(f"lvd bench diffusion: domain {domain.name}, torch {torch.__version__}, "
+          f"{torch.get_num_threads()} threads, device {'cuda' if torch.cuda.is_available() else 'cpu'}")
+    seed = int(params.seed)
+    train_scenes = synthetic_scenes(domain, domain.sizes.train, seed, "train")
+    val = synthetic_scenes(domain, args.val, seed + 1, "val")
+    if not args.skip_bench:
+        throughput(args, params, domain, train_scenes, val)
+    if args.sigma_study:
+        sigma_study(args, params, domain, train_scenes, val, [float(v) for v in args.sigma_study.split(",")])
+    return 0
+
+
+def throughput(args, params, domain: Domain, train_scenes, val) -> None:
+    """Prints matmul peak, training scenes/s, forward fraction of peak, and per-solver figures."""
+    seed, bs = int(params.seed), int(params.train.batch_size)
+    peak = matmul_peak()
+    print(f"matmul peak (fp32, 2048^3, median of 7): {peak / 1e9:.1f} GFLOP/s")
+    if args.model:
+        model = load_model(args.model)
+        if args.dataset:
+            from lvdiffusor.diffusion.variant import read_splits
+
+            _, val = read_splits(args.dataset, domain)
+    else:
+        threads = torch.get_num_threads()
+        result = train_synthetic(params, domain, train_scenes, val, args.train_seconds,
+                                 steps=args.train_steps or None)
+        model = result.model
+        print(f"training: {steady_rate(result, bs):.0f} scenes/s at batch {bs} "
+              f"({torch.get_num_threads()} threads, train.num_threads={params.train.num_threads}; "
+              f"{result.metrics['steps']} steps in {result.metrics['seconds']:.0f} s, "
+              f"{len(train_scenes)} synthetic scenes, val loss {result.metrics['val_loss']:.3f})")
+        torch.set_num_threads(threads)  # sampling uses every thread again
+    params_n = sum(p.numel() for p in model.score_net.parameters())
+    rate, frac = forward_fraction(model, peak)
+    print(f"forward: {rate / 1e9:.1f} GFLOP/s = {100 * frac:.0f}% of matmul peak "
+          f"({params_n} parameters, {CHUNK_SCENES} scenes x 8 objects per call, "
+          f"{model.score_net.matmul_flops(8, 1) / 1e6:.2f} MFLOP per scene)")
+
+    bench_scenes = scenes_with_counts(domain, args.scenes, 6, 8, seed + 2)
+    rows = []
+    for name in args.solvers.split(","):
+        options = to_dict(params.sampler) if params.sampler.name == name else {}
+        options = {k: v for k, v in options.items() if k != "name"}
+        t0 = time.perf_counter()
+        goals = draw_goals(model, bench_scenes, 1, name, options, seed)
+        sec = time.perf_counter() - t0
+        cs = coverage(model, val, args.k, name, options, seed)
+        rows.append((name, goals.nfe, len(bench_scenes) / sec, cs))
+    ref = next((r for r in rows if r[0] == "rk45"), rows[0])
+    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each; coverage: {len(val)} val scenes, "
+          f"K={args.k}):")
+    for name, nfe, lps, cs in rows:
+        print(f"  {name:6s} NFE {nfe:4d} ({ref[1] / nfe:5.1f}x fewer than {ref[0]})  {lps:8.0f} layouts/s  "
+              f"coverage {cs:.4f} m^2 ({100 * (cs / ref[3] - 1):+.1f}% vs {ref[0]})")
+
+
+def sigma_study(args, params, domain: Domain, train_scenes, val, values: Sequence[float]) -> None:
+    """Prints, per sigma_max, the coverage score, rule keeping and RK45 NFE of a model trained with it."""
+    seed = int(params.seed)
+    dmax, dmed = pairwise_scale(domain, train_scenes)
+    print(f"sigma_max study: largest distance between same-object training layouts {dmax:.2f}, "
+          f"median {dmed:.2f} (normalised units; Song & Ermon 2020: sigma_max ~ the largest)")
+    for s in values:
+        res = train_synthetic(params, domain, train_scenes, val, args.train_seconds, {"sigma_max": s},
+                              args.train_steps or None)
+        goals = draw_goals(res.model, val, args.k, "heun", {}, seed)
+        from lvdiffusor.evaluation.metrics import coverage_score
+
+        cs = float(np.mean([coverage_score(v, g) for v, g in zip(val, goals.positions)]))
+        ok = np.mean([is_functional(v.with_positions(xy), domain) for v, g in zip(val, goals.positions) for xy in g])
+        rk = draw_goals(res.model, val, args.k, "rk45", {}, seed)
+        cs_rk = float(np.mean([coverage_score(v, g) for v, g in zip(val, rk.positions)]))
+        print(f"  sigma_max {s:5.1f}: coverage heun {cs:.4f} / rk45 {cs_rk:.4f} m^2, rules kept {100 * ok:.0f}% (heun), "
+              f"RK45 NFE {rk.nfe}, {res.metrics['steps']} steps in {res.metrics['seconds']:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""Stage `train` and `lvd train --resume` on a small synthetic dataset file: the outputs dvc.yaml
+names, the loss curve, MLflow logging (params, per-epoch losses, the model artifact), and
+`lvd sample` finding the model at its default path."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pyarrow as pa
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from lvdiffusor.data import layout_schema, scenes_to_frame, write_table
+from lvdiffusor.diffusion import synthetic_scenes
+
+ROOT_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory, params, dinner):
+    root = tmp_path_factory.mktemp("repo")
+    cfg = OmegaConf.to_container(params, resolve=True)
+    cfg["model"].update(hidden=32, category_embedding=8, time_embedding=16)
+    cfg["train"].update(epochs=2, checkpoint_every=1, max_minutes=1.0)
+    (root / "params.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(cfg)))
+    scenes = synthetic_scenes(dinner, 24, 0, "tr") + synthetic_scenes(dinner, 6, 1, "va")
+    split = {s.id: ("train" if s.id.startswith("tr") else "val") for s in scenes}
+    df = scenes_to_frame(scenes, dinner.name, split)
+    df["variant"] = "full"
+    write_table(df, root / "data" / dinner.name / "dataset" / "full.parquet", layout_schema({"variant": pa.string()}))
+    return root
+
+
+def test_stage_writes_exactly_its_outputs_and_logs_to_mlflow(workspace):
+    env = dict(os.environ, LVD_ROOT=str(workspace), LVD_TRACKING="1",
+               MLFLOW_TRACKING_URI=f"sqlite:///{workspace / 'mlflow.db'}")
+    proc = subprocess.run([sys.executable, os.path.join(ROOT_DIR, "stages", "train.py"), "--domain", "dinner_vanilla",
+                           "--variant", "full", "--params", str(workspace / "params.yaml")],
+                          capture_output=True, text=True, env=env, cwd=workspace, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1].startswith("train dinner_vanilla/full: 2 epochs")
+    model = workspace / "models" / "dinner_vanilla" / "full.pt"
+    rec = torch.load(model, weights_only=True)
+    assert rec["domain"] == "dinner_vanilla" and rec["train_state"]["epoch"] == 2
+    metrics = json.loads((workspace / "reports" / "dinner_vanilla" / "train_full.json").read_text())
+    for key in ("train_loss", "val_loss", "epochs", "steps", "seconds", "scenes_per_s", "parameters"):
+        assert metrics[key] is not None, key
+    assert metrics["steps"] == 4 and metrics["epochs"] == 2
+    with open(workspace / "reports" / "dinner_vanilla" / "loss_full.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["epoch", "train_loss", "val_loss"] and [r["epoch"] for r in rows] == ["1", "2"]
+    assert float(rows[-1]["val_loss"]) == pytest.approx(metrics["val_loss"], rel=1e-4)
+
+    import mlflow
+
+    mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
+    client = mlflow.MlflowClient()
+    exp = client.get_experiment_by_name("lvdiffusor-dinner_vanilla")
+    (run,) = client.search_runs([exp.experiment_id])
+    assert run.data.params["train.lr"] == "0.0002" and run.data.params["variant"] == "full"
+    history = client.get_metric_history(run.info.run_id, "val_loss")
+    assert sorted(m.step for m in history) == [1, 2]
+    assert [a.path for a in client.list_artifacts(run.info.run_id, "model")] == ["model/full.pt"]
+
+
+def test_lvd_train_resumes_and_lvd_sample_finds_the_model(workspace, monkeypatch, capsys):
+    from lvdiffusor.cli import main
+
+    stage_model = workspace / "models" / "dinner_vanilla" / "full.pt"
+    if not stage_model.exists():
+        pytest.skip("needs the stage test's model")
+    monkeypatch.setenv("LVD_ROOT", str(workspace))
+    monkeypatch.setenv("LVD_TRACKING", "0")
+    params = workspace / "params.yaml"
+    cfg = OmegaConf.load(params)
+    cfg.train.epochs = 3
+    more = workspace / "params3.yaml"
+    more.write_text(OmegaConf.to_yaml(cfg))
+    assert main(["train", "--domain", "dinner_vanilla", "--variant", "full", "--resume", "--params", str(more)]) == 0
+    assert "3 epochs, 6 steps" in capsys.readouterr().out
+    rows = (workspace / "reports" / "dinner_vanilla" / "loss_full.csv").read_text().splitlines()
+    assert len(rows) == 4  # header + epochs 1..3, the first two carried over from the checkpoint
+    src = workspace / "scenes.json"
+    src.write_text(json.dumps({"scenes": [{"id": "a", "objects": [
+        {"category": "plate", "width": 0.26, "height": 0.26}, {"category": "fork", "width": 0.03, "height": 0.18}]}]}))
+    out = workspace / "goals.json"
+    assert main(["sample", "--domain", "dinner_vanilla", "--input", str(src), "--num-samples", "2",
+                 "--output", str(out), "--params", str(params)]) == 0
+    assert len(json.loads(out.read_text())["scenes"][0]["samples"]) == 2
+    assert main(["train", "--domain", "dinner_vanilla", "--variant", "no_llm", "--params", str(more)]) == 2
+    assert "no_llm.parquet: not found" in capsys.readouterr().err
