@@ -2,7 +2,8 @@
 and of the two together, at the default resolution (params.yaml's vlm and detector groups).
 
 Each figure is the median of R timed passes over the same N prompts, after one warm-up pass
-(which fills the renderer's texture caches), all measured in this one run. The last line
+(which fills the renderer's texture caches), all measured in this one run, per wall-clock
+second and per CPU second of this process (the steadier figure on a shared machine). The last line
 weighs the domains by their number of prompts: the time to imagine and detect the default
 data set.
 """
@@ -21,15 +22,18 @@ from lvdiffusor.prompting import make_prompts
 from lvdiffusor.vlm import make_vlm
 
 
-def median_rate(work: Callable[[], int], repeats: int) -> float:
-    """Returns the median items/s of `work` (which returns how many items it did) over repeats."""
+def median_rate(work: Callable[[], int], repeats: int) -> tuple[float, float]:
+    """Returns the median items per wall-clock second and per CPU second of this process of
+    `work` (which returns how many items it did) over repeats. On a shared machine the second
+    is the steadier figure: it does not count the time other processes hold the cores."""
     work()  # warm-up
-    rates = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         n = work()
-        rates.append(n / (time.perf_counter() - start))
-    return statistics.median(rates)
+        wall.append(n / (time.perf_counter() - start))
+        cpu.append(n / max(time.process_time() - start_cpu, 1e-9))
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -39,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
     params = load_params()
-    total_images, total_seconds = 0, 0.0
+    total_images, total_seconds, total_cpu = 0, 0.0, 0.0
     for name in args.domain or list(params.domain_names):
         domain = load_domain(params, name)
         table = make_prompts(domain, int(params.seed))
@@ -58,19 +62,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         def both() -> int:
             return len([detector.detect(g.image) for g in vlm.generate(prompts, seeds)])
 
-        r_imagine = median_rate(imagine, args.repeats)
-        r_detect = median_rate(detect, args.repeats)
-        r_both = median_rate(both, args.repeats)
+        (wi, ci), (wd, cd), (wb, cb) = (median_rate(f, args.repeats) for f in (imagine, detect, both))
         w, h = images[0].size
         print(
-            f"{name:18s} {w}x{h}: imagine {r_imagine:6.1f} images/s, detect ({detector.name}) "
-            f"{r_detect:6.1f} images/s, both {r_both:6.1f} images/s (medians of {args.repeats} x {len(prompts)})"
+            f"{name:18s} {w}x{h}: images/s (wall, per CPU second) imagine {wi:6.1f} {ci:6.1f} | "
+            f"detect ({detector.name}) {wd:6.1f} {cd:6.1f} | both {wb:6.1f} {cb:6.1f} "
+            f"(medians of {args.repeats} x {len(prompts)})"
         )
         total_images += len(table)
-        total_seconds += len(table) / r_both
+        total_seconds += len(table) / wb
+        total_cpu += len(table) / cb
     print(
-        f"default data set: {total_images} images imagined and detected in {total_seconds:.0f} s "
-        f"({total_images / total_seconds:.1f} images/s)"
+        f"default data set: {total_images} images imagined and detected in {total_seconds:.0f} s wall "
+        f"({total_images / total_seconds:.1f} images/s), {total_cpu:.0f} CPU s ({total_images / total_cpu:.1f} images/s)"
     )
     return 0
 

@@ -1,0 +1,16 @@
+"""`lvd bench images` runs and prints its figures (tiny counts: a smoke test, not a timing)."""
+
+from __future__ import annotations
+
+import re
+
+from lvdiffusor.cli import main
+
+
+def test_bench_images_prints_rates(capsys):
+    assert main(["bench", "images", "--count", "2", "--repeats", "1", "--domain", "dinner_vanilla"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("dinner_vanilla     360x240: images/s")
+    rates = [float(x) for x in re.findall(r"\b(\d+\.\d)\b", out[0])]
+    assert len(rates) == 6 and all(r > 0 for r in rates)
+    assert out[1].startswith("default data set: 1325 images")
