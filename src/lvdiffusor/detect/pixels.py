@@ -10,10 +10,13 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    and seams run along the rows), both fitted robustly on the pixels whose chroma is the table's.
 2. Foreground: a pixel whose chroma is far from the table's, or which is brighter or darker
    than the table model by more than its texture and shadows can explain. The mask is opened
-   (noise, seams), closed along the columns (a fork's head and its handle are drawn apart),
-   its holes filled, and labelled into connected components (scipy.ndimage).
-3. Splitting: a component whose size fits no category is eroded until it falls apart, and
-   its pixels are given to the nearest piece (distance transform), when the pieces fit better.
+   (noise, seams) and labelled into connected components (scipy.ndimage), holes filled.
+3. Touching objects: each blob is cut in the ways that can separate objects laid against
+   each other (at the valleys of its row or column profile; by erosion, each pixel going to
+   the nearest core; by opening with a disk, which keeps a plate and leaves the knife beside
+   it; by two colour clusters), and a cut is kept when its pieces fit the vocabulary's sizes
+   better. Pieces of one object drawn apart in a column (a fork's head above its handle) are
+   merged when together they fit better; cuts are judged after that merge.
 4. Classification: the size in metres against the vocabulary's size ranges (a strong cue),
    plus shape and colour features (fill ratio, fill of the four border bands, brightness,
    dark fraction, saturation, solidity) scored against per-category prototypes (mean and
