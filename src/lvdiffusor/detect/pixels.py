@@ -26,6 +26,7 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +42,7 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
+_SERIAL = itertools.count()
 FEATURES = ("fill", "top", "bottom", "left", "right", "gray", "dark", "saturation", "solid")
 
 
@@ -72,11 +74,11 @@ class Piece:
     v0: int
     u0: int
     mask: np.ndarray
-    sources: tuple[int, ...] = ()  # ids of the pieces a union was made of
+    sources: tuple[int, ...] = ()  # serial numbers of the pieces a union was made of
 
     def __post_init__(self) -> None:
         if not self.sources:
-            object.__setattr__(self, "sources", (id(self),))
+            object.__setattr__(self, "sources", (next(_SERIAL),))
 
     @property
     def box(self) -> tuple[int, int, int, int]:
@@ -225,7 +227,8 @@ class PixelDetector:
                 # fork cut off a plate fits nothing alone, but does with the handle below it.
                 trial = pieces[:i] + parts + pieces[i + 1 :]
                 merged = self._merge_fragments(trial, ppm)
-                if _nested([p for p in merged if set(p.sources) & {id(q) for q in parts}]):
+                ids = {i for q in parts for i in q.sources}
+                if _nested([p for p in merged if ids & set(p.sources)]):
                     continue  # a rim around its own centre is one object, not two
                 after = self._worst_fit(merged, parts, ppm)
                 if (after < before or (after <= self.good_fit and before <= self.split_misfit)) and after < best_after:
@@ -236,7 +239,7 @@ class PixelDetector:
 
     def _worst_fit(self, merged: list["Piece"], members: list["Piece"], ppm: float) -> float:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
-        ids = {id(m) for m in members}
+        ids = {i for m in members for i in m.sources}
         width_px = round(ppm * self.domain.ws.width)
         return max((self._box_misfit(p.box, width_px) for p in merged if ids & set(p.sources)), default=0.0)
 
