@@ -13,4 +13,5 @@ def test_bench_images_prints_rates(capsys):
     assert out[0].startswith("dinner_vanilla     360x240: images/s")
     rates = [float(x) for x in re.findall(r"\b(\d+\.\d)\b", out[0])]
     assert len(rates) == 6 and all(r > 0 for r in rates)
-    assert re.match(r"default data set: \d+ images imagined and detected", out[1])
+    assert "detector vs what was drawn: precision" in out[1]
+    assert re.match(r"default data set: \d+ images imagined and detected", out[2])

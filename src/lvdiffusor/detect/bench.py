@@ -1,5 +1,7 @@
 """`lvd bench images [--count N] [--domain D] [--repeats R]`: images/s of imagine, of detect,
-and of the two together, at the default resolution (params.yaml's vlm and detector groups).
+and of the two together, at the default resolution (params.yaml's vlm and detector groups),
+and the detector's precision, recall and category accuracy on those images against what the
+procedural VLM drew (IoU >= 0.5; overall and on objects that overlap no other).
 
 Each figure is the median of R timed passes over the same N prompts, after one warm-up pass
 (which fills the renderer's texture caches), all measured in this one run, per wall-clock
@@ -16,7 +18,7 @@ import time
 from typing import Callable, Sequence
 
 from lvdiffusor.config import load_params, to_dict
-from lvdiffusor.detect import make_detector
+from lvdiffusor.detect import make_detector, score_scenes
 from lvdiffusor.domains import load_domain
 from lvdiffusor.prompting import make_prompts
 from lvdiffusor.vlm import make_vlm
@@ -51,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         seeds = table["seed"].head(args.count).tolist()
         vlm = make_vlm(to_dict(params.vlm), domain)
         detector = make_detector(to_dict(params.detector), domain)
-        images = [g.image for g in vlm.generate(prompts, seeds)]
+        generated = vlm.generate(prompts, seeds)
+        images = [g.image for g in generated]
 
         def imagine() -> int:
             return len(vlm.generate(prompts, seeds))
@@ -69,6 +72,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"detect ({detector.name}) {wd:6.1f} {cd:6.1f} | both {wb:6.1f} {cb:6.1f} "
             f"(medians of {args.repeats} x {len(prompts)})"
         )
+        if all(g.truth is not None for g in generated):
+            q = score_scenes([g.truth for g in generated], [detector.detect(im) for im in images]).summary()
+            print(
+                f"{'':18s} detector vs what was drawn: precision {q['precision']:.3f}, recall {q['recall']:.3f}, "
+                f"category accuracy {q['category_accuracy']:.3f}; objects overlapping no other: recall "
+                f"{q['recall_isolated']:.3f}, category accuracy {q['category_accuracy_isolated']:.3f} "
+                f"({q['truth']} objects, {q['truth_isolated']} non-overlapping)"
+            )
         total_images += len(table)
         total_seconds += len(table) / wb
         total_cpu += len(table) / cb
