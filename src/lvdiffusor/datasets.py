@@ -156,14 +156,15 @@ class Assembly:
     """The three variant tables and what assembling them dropped or missed."""
 
     tables: dict[str, pd.DataFrame]
+    chosen: dict[str, dict[str, list[Scene]]]  # variant -> split -> the scenes of its table
     dropped: dict[str, dict[str, int]]  # variant -> reason -> scenes (train and val candidates)
     candidates: dict[str, int]  # variant -> train and val scenes in its source
     shortfall: dict[str, dict[str, int]]  # variant -> split -> scenes missing from the sizes
     warnings: list[str]
 
     def scenes(self, variant: str, splits: Sequence[str] = SPLITS) -> list[Scene]:
-        df = self.tables[variant]
-        return frame_to_scenes(df[df["split"].isin(list(splits))])
+        """Returns the scenes of a variant's splits, in table order."""
+        return [s for split in splits for s in self.chosen[variant][split]]
 
 
 def _source_scenes(df: pd.DataFrame, source: str) -> list[Scene]:
@@ -194,7 +195,7 @@ def assemble(sources: Sources, domain: Domain) -> Assembly:
     """Returns the variants of `domain` assembled from its checked source tables."""
     by_source = {name: _source_scenes(df, name) for name, df in sources.tables.items()}
     sizes = {"train": domain.sizes.train, "val": domain.sizes.val, "test": domain.sizes.test}
-    tables, dropped, candidates, shortfall, warnings = {}, {}, {}, {}, []
+    tables, picked, dropped, candidates, shortfall, warnings = {}, {}, {}, {}, {}, []
 
     test_drops: Counter = Counter()
     test = _take_usable(by_source["refined"], "test", sizes["test"], domain, test_drops)
@@ -215,10 +216,11 @@ def assemble(sources: Sources, domain: Domain) -> Assembly:
                 warnings.append(f"warning: {domain.name} {variant}: {split} has {len(chosen[split])} usable scenes of {sizes[split]} wanted")
         frames = [_variant_frame(chosen[split], domain, variant, split) for split in SPLITS]
         tables[variant] = pd.concat(frames, ignore_index=True)
+        picked[variant] = chosen
     dropped["test"] = {r: test_drops[r] for r in DROP_REASONS}
     if len(test) < sizes["test"]:  # one test split, shared by every variant: say it once
         warnings.append(f"warning: {domain.name} test (refined, in every variant): {len(test)} usable scenes of {sizes['test']} wanted")
-    return Assembly(tables, dropped, candidates, shortfall, warnings)
+    return Assembly(tables, picked, dropped, candidates, shortfall, warnings)
 
 
 def _variant_frame(scenes: list[Scene], domain: Domain, variant: str, split: str) -> pd.DataFrame:
