@@ -7,6 +7,7 @@ stages:
       deps:
         - stages/prompts.py
         - src/lvdiffusor/prompting.py
+        - src/lvdiffusor/data.py
       params:
         - seed
         - domains.${item}
@@ -20,6 +21,7 @@ stages:
       deps:
         - stages/imagine.py
         - src/lvdiffusor/vlm
+        - src/lvdiffusor/prompting.py
         - data/${item}/prompts.parquet
       params:
         - vlm
@@ -59,6 +61,8 @@ stages:
       deps:
         - stages/refine.py
         - src/lvdiffusor/llm
+        - src/lvdiffusor/functional.py
+        - src/lvdiffusor/prompting.py
         - conf/llm/examples
         - data/${item}/detections.parquet
       params:
@@ -81,6 +85,8 @@ stages:
       deps:
         - stages/imagine_text_only.py
         - src/lvdiffusor/llm
+        - src/lvdiffusor/functional.py
+        - src/lvdiffusor/prompting.py
         - conf/llm/examples
         - data/${item}/prompts.parquet
       params:
