@@ -94,6 +94,8 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
         g.image.save(data / "images" / f"{sid}.png")
     bad = data / "images" / f"{prompts['scene_id'].iloc[0]}.png"
     bad.write_bytes(bad.read_bytes()[:200])
+    empty = data / "images" / f"{prompts['scene_id'].iloc[1]}.png"
+    Image.new("RGB", images[1].image.size, (150, 100, 62)).save(empty)  # a bare table
     (tmp_path / "dvc.yaml").write_text("stages: {}\n")
     env = {**os.environ, "LVD_ROOT": str(tmp_path), "LVD_TRACKING": "0"}
     res = subprocess.run(
@@ -101,11 +103,12 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
     )
     assert res.returncode == 0, res.stderr
-    assert bad.name in res.stderr
-    assert res.stdout.strip().startswith(f"detect {name}: 5 images (1 unreadable")
+    assert bad.name in res.stderr and f"no objects detected in {empty.name}" in res.stderr
+    assert res.stdout.strip().startswith(f"detect {name}: 5 images (1 unreadable, 1 with no detections)")
     metrics = json.loads((tmp_path / "reports" / name / "detect.json").read_text())
     assert metrics["images"] == 5 and metrics["unreadable_images"] == 1
-    assert metrics["recall_isolated"] >= 0.8
+    assert metrics["scenes_without_detections"] == 1
+    assert metrics["recall_isolated"] >= 0.6  # the bare table's truth counts as missed
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -113,7 +116,7 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
     assert schema.names == list(LAYOUT_SCHEMA) + ["confidence", "prompt", "seed", "image_path", "vlm", "detector"]
     assert schema.field("confidence").type == pa.float32() and schema.field("seed").type == pa.int64()
     table = read_table(data / "detections.parquet", LAYOUT_SCHEMA)
-    assert set(table["scene_id"]) <= set(prompts["scene_id"].iloc[1:])
+    assert set(table["scene_id"]) == set(prompts["scene_id"].iloc[2:])
     assert set(table["detector"]) == {"pixels"} and set(table["vlm"]) == {"procedural"}
     assert table["image_path"].iloc[0].startswith(f"data/{name}/images/")
     overlay = Image.open(tmp_path / "reports" / name / "detections_overlay.png")
