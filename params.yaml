@@ -739,11 +739,12 @@ sim:
   arm:
     scale: 1.2
     base_offset: 0.3
-    base_height: 0.45
+    base_height: 0.6
     joint_speed: 2.5
     joint_force: 3000.0
     position_gain: 0.3
     settle_tolerance: 0.003
+    cartesian_step: 0.05
   ik:
     refinements: 8
     tolerance: 0.001

@@ -209,3 +209,22 @@ def test_cli_rejects_bad_input_and_gui_without_display(tmp_path, monkeypatch, ca
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert main(["execute", "--domain", "dinner_vanilla", "--input", str(bad), "--gui"]) == 2
     assert "--gui needs a display" in capsys.readouterr().err
+
+
+def test_summary_counts_known_outcomes():
+    from lvdiffusor.sim import EpisodeResult, ObjectOutcome, summarize
+
+    def obj(success, reason=None, knocked=False, collisions=0):
+        return ObjectOutcome("plate", 0, 0, 0, 0, 0.01, 0.0, 0.0, success, knocked, False, collisions, 0, reason)
+
+    a = EpisodeResult("a", [obj(True), obj(False, "unreachable_goal")], [0, 1], 100, 0.5, 2.0)
+    b = EpisodeResult("b", [obj(True), obj(True, collisions=2)], [0, 1], 300, 1.5, 4.0)
+    c = EpisodeResult("c", [obj(False, "knocked_over", knocked=True)], [0], 50, 0.2, 1.0, goal_overlaps=1)
+    m = summarize([a, b, c], rejected={"d": "outside"})
+    assert m["objects"] == 5 and m["success_rate"] == pytest.approx(0.6)
+    assert m["scene_success_rate"] == pytest.approx(1 / 3)
+    assert m["failures"] == {"knocked_over": 1, "unreachable_goal": 1}
+    assert m["knocked_over"] == 1 and m["collisions"] == 2 and m["goal_overlaps"] == 1
+    assert m["steps"] == 450 and m["rejected_scenes"] == 1
+    assert m["median_episode_wall_s"] == 2.0 and m["episodes_per_minute"] == pytest.approx(30.0)
+    assert m["per_scene"]["b"] == {"success_rate": 1.0, "success": True}

@@ -1,7 +1,7 @@
 # pybullet execution of the rearrangement (paper, Algorithm 1). Every timeout is in simulation
 # steps, never wall-clock, so runs are reproducible.
 time_step: 0.004166666666666667   # 1/240 s
-solver_iterations: 150
+solver_iterations: 50               # enough for the weld and the stacks; 150 costs 2-3x the time
 table_height: 0.62                # table top above the floor (m)
 table_margin: 0.05                # the table top is the workspace plus this rim on every side (m)
 success_tolerance: 0.02           # an object succeeds within 2 cm of its goal, upright, on the table
@@ -14,11 +14,12 @@ arm:
   # whole office desk; the base stands on a pedestal behind the near (-y) edge.
   scale: 1.2
   base_offset: 0.3                # behind the near edge (m)
-  base_height: 0.45               # above the table top (m)
+  base_height: 0.6                # above the table top (m)
   joint_speed: 2.5                # rad/s, the fastest joint of every move
   joint_force: 3000.0             # N m
   position_gain: 0.3
   settle_tolerance: 0.003         # rad: a move ends when every joint is this close
+  cartesian_step: 0.05            # m between IK waypoints of a straight tip move
 ik:
   refinements: 8
   tolerance: 0.001                # m, tip position

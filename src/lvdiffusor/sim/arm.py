@@ -227,22 +227,32 @@ class ArmController:
         A guarded move (with `until`) that stalls returns False. An unguarded one that stops
         making progress short of its target, or runs past the step bound, raises MotionBlocked.
         """
-        q0 = self.q()
-        q_target = np.asarray(q_target, dtype=float)
+        return self.move_through([q_target], speed, until)
+
+    def move_through(self, path, speed: float | None = None, until=None) -> bool:
+        """Moves along joint-space waypoints without stopping, then settles on the last one."""
         dt = self.cfg.time_step
-        span = float(np.max(np.abs(q_target - q0)))
-        n = max(1, int(math.ceil(span / ((speed or self.cfg.arm.joint_speed) * dt))))
-        n = min(n, self.cfg.max_steps_per_action)
-        qd = (q_target - q0) / (n * dt)
-        for k in range(1, n + 1):
-            self._command(q0 + (q_target - q0) * (k / n), qd)
-            self.world.step()
-            if until is not None and until():
-                self._command(self.q())
-                return True
+        budget = self.cfg.max_steps_per_action
+        q0 = self.q()
+        for q1 in path:
+            q1 = np.asarray(q1, dtype=float)
+            span = float(np.max(np.abs(q1 - q0)))
+            n = min(max(1, int(math.ceil(span / ((speed or self.cfg.arm.joint_speed) * dt)))), budget)
+            qd = (q1 - q0) / (n * dt)
+            for k in range(1, n + 1):
+                self._command(q0 + (q1 - q0) * (k / n), qd)
+                self.world.step()
+                if until is not None and until():
+                    self._command(self.q())
+                    return True
+            q0 = q1
+        return self._settle(q0, until)
+
+    def _settle(self, q_target, until) -> bool:
         self._command(q_target)
         tol = self.cfg.arm.settle_tolerance
         best, since = math.inf, 0
+        error = math.inf
         for _ in range(self.cfg.max_steps_per_action):
             if until is not None and until():
                 self._command(self.q())
@@ -262,9 +272,29 @@ class ArmController:
             self.world.step()
         raise MotionBlocked(f"the arm stopped {error:.3f} rad short of its target")
 
+    def cartesian_path(self, target) -> list[np.ndarray]:
+        """Returns joint waypoints that keep the tip on the straight line to `target`.
+
+        Raises IKError when a point of the line cannot be reached.
+        """
+        start, _ = self.tip()
+        target = np.asarray(target, dtype=float)
+        n = max(1, int(math.ceil(np.linalg.norm(target - start) / self.cfg.arm.cartesian_step)))
+        path, q = [], self.q()
+        for k in range(1, n + 1):
+            q = self.kin.solve(start + (target - start) * (k / n), q)
+            path.append(q)
+        return path
+
     def move_tip(self, target) -> None:
-        """Moves the tip to `target` (pointing down); raises IKError or MotionBlocked."""
-        self.move_to(self.solve(target))
+        """Moves the tip in a straight line to `target` (pointing down), so that a lifted or
+        lowered object goes straight up or down; where the line leaves the reachable space it
+        moves in joint space instead. Raises IKError or MotionBlocked."""
+        try:
+            path = self.cartesian_path(target)
+        except IKError:
+            path = [self.solve(target)]
+        self.move_through(path)
 
     def lower_until(self, bottom, until) -> bool:
         """Lowers the tip towards `bottom` at the lowering speed; returns whether `until()` held."""

@@ -26,6 +26,7 @@ class ArmConfig(_Strict):
     joint_force: float = Field(gt=0)
     position_gain: float = Field(gt=0, le=1)
     settle_tolerance: float = Field(gt=0)
+    cartesian_step: float = Field(gt=0)
 
 
 class IKConfig(_Strict):

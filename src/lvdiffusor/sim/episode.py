@@ -12,7 +12,7 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, overlapping_pairs
 from lvdiffusor.sim.arrange import InitialPoseError, initial_arrangement
-from lvdiffusor.sim.arm import UR10_HOME, ArmController, IKError, Kinematics, MotionBlocked
+from lvdiffusor.sim.arm import UR10_HOME, UR10_REST, ArmController, IKError, Kinematics, MotionBlocked
 from lvdiffusor.sim.config import SimConfig
 from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, failure_reason
 from lvdiffusor.sim.planner import Rearranger, reorder_containers_first
@@ -91,7 +91,10 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
             world.on_step.append(lambda: _grab(world, frames, sim_cfg))
         try:
             world.step(24)  # let the objects settle on the table
+            ctrl.move_to(UR10_REST)  # turn to face the table, high above it
             rearranger.run(exec_order)
+            ctrl.move_tip(kin.forward(UR10_REST)[0])
+            ctrl.move_to(UR10_REST)
             ctrl.move_to(UR10_HOME)
             world.step(48)
         except PhysicsExplosion:
@@ -104,8 +107,9 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
             img, frame = top_down(world, sim_cfg.render.width)
             boxes = [_box(o, g) for o, g in zip(initial.objects, goals)]
             after = draw_goals(img, frame, boxes, ok=[o.success for o in outcomes])
+        overlaps = len(overlapping_pairs(initial.with_positions(goals).objects, domain.stacking))
         return EpisodeResult(initial.id, outcomes, exec_order, world.steps, world.sim_time,
-                             time.perf_counter() - start, exploded, frames, before, after)
+                             time.perf_counter() - start, exploded, overlaps, frames, before, after)
     finally:
         kin.close()
         world.close()

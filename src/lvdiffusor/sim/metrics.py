@@ -41,6 +41,7 @@ class EpisodeResult:
     sim_time: float  # s
     wall_time: float  # s
     exploded: bool = False
+    goal_overlaps: int = 0  # object pairs whose goal boxes overlap (other than stacking)
     frames: list = field(default_factory=list, repr=False)  # PIL images for a GIF
     before: object = field(default=None, repr=False)  # PIL image
     after: object = field(default=None, repr=False)
@@ -66,6 +67,7 @@ class EpisodeResult:
             "sim_time_s": self.sim_time,
             "wall_time_s": self.wall_time,
             "exploded": self.exploded,
+            "goal_overlaps": self.goal_overlaps,
             "objects": [_finite(asdict(o)) for o in self.objects],
         }
 
@@ -104,6 +106,7 @@ def summarize(results: Sequence[EpisodeResult], rejected: dict[str, str] | None 
         "collisions": int(sum(o.collisions for o in objs)),
         "moved_away": int(sum(o.moved_away for o in objs)),
         "exploded": int(sum(r.exploded for r in results)),
+        "goal_overlaps": int(sum(r.goal_overlaps for r in results)),
         "failures": dict(sorted(reasons.items())),
         "rejected_scenes": len(rejected or {}),
         "sim_time_s": float(sum(r.sim_time for r in results)),

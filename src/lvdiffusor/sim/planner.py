@@ -66,7 +66,6 @@ class Rearranger:
         self.records = [ObjectRecord() for _ in self.world.objects]
         self.world.on_step.append(self._count_collisions)
         self.cfg = self.world.cfg
-        self.placed: set[int] = set()
 
     # -- collision bookkeeping ---------------------------------------------------------------
     def _count_collisions(self) -> None:
@@ -86,10 +85,9 @@ class Rearranger:
     # -- Algorithm 1 -------------------------------------------------------------------------
     def run(self, order: Sequence[int]) -> None:
         for pos, i in enumerate(order):
-            pending = [j for j in order[pos + 1:]]
+            pending = list(order[pos + 1:])  # not yet moved: these may stand in i's way
             if np.linalg.norm(self.world.xy(i) - self.goals[i]) < self.cfg.success_tolerance / 4:
                 self.records[i].skipped = True
-                self.placed.add(i)
                 continue
             try:
                 self.ctrl.solve(self._tip_over(self.goals[i], i))
@@ -104,10 +102,8 @@ class Rearranger:
                     blocked = True
                     break
                 self.records[j].moved_away += 1
-            if not blocked and self._transport(i, self.goals[i], failure_owner=i):
-                self.placed.add(i)
-        self._counting = False
-        self.ctrl.move_tip(self._tip_over(self.ctrl.tip()[0][:2], None))
+            if not blocked:
+                self._transport(i, self.goals[i], failure_owner=i)
 
     def _away_place(self, i: int, j: int, pending: Sequence[int]) -> np.ndarray | None:
         """Returns where to move blocker j: off every goal still to be used if there is room,
