@@ -142,3 +142,35 @@ def test_size_misfit_zero_inside_and_log_outside(dinner):
     assert m[0, cats.index("plate")] == 0.0
     assert m[1, cats.index("plate")] == pytest.approx(np.log(0.52 / 0.28))
     assert m[0, cats.index("fork")] > 1.0
+
+
+def test_runner_batches_skips_unreadable_and_counts_empty(tmp_path):
+    from PIL import Image
+
+    from lvdiffusor.detect.runner import detect_files
+
+    class Batched:
+        name = "stand-in"
+        batch_size = 2
+
+        def __init__(self):
+            self.chunks = []
+
+        def detect(self, image):
+            raise AssertionError("the runner must use detect_batch")
+
+        def detect_batch(self, images):
+            self.chunks.append(len(images))
+            return [[] if im.getpixel((0, 0)) == (0, 0, 0) else [box("plate", 0, 0, 1, 1)] for im in images]
+
+    files = []
+    for name, colour in [("a", (9, 9, 9)), ("b", (0, 0, 0)), ("c", (9, 9, 9)), ("d", (9, 9, 9))]:
+        Image.new("RGB", (8, 8), colour).save(tmp_path / f"{name}.png")
+        files.append(tmp_path / f"{name}.png")
+    (tmp_path / "c.png").write_bytes(b"not a png")
+    det = Batched()
+    run = detect_files(files, det)
+    assert det.chunks == [2, 1]
+    assert list(run.detections) == ["a", "b", "d"]
+    assert run.unreadable == ["c.png"] and run.empty == ["b"]
+    assert run.images == 3

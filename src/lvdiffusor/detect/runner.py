@@ -12,7 +12,7 @@ from typing import Sequence
 from PIL import Image, UnidentifiedImageError
 from tqdm import tqdm
 
-from lvdiffusor.detect.base import Detector, DetectorError
+from lvdiffusor.detect.base import Detector, DetectorError, detect_all
 from lvdiffusor.scene import SceneObject
 
 
@@ -45,20 +45,32 @@ class DetectionRun:
 
 
 def detect_files(files: Sequence[Path], detector: Detector, desc: str = "detect") -> DetectionRun:
-    """Returns the detections of each readable file, keyed by file stem, in file order."""
+    """Returns the detections of each readable file, keyed by file stem, in file order.
+
+    Images go to the detector `detector.batch_size` at a time (1 when it has none), so a
+    model backend can batch them on its device.
+    """
     run = DetectionRun()
+    batch = max(int(getattr(detector, "batch_size", 1) or 1), 1)
+    pending: list[tuple[str, Image.Image]] = []
+
+    def flush() -> None:
+        for (name, _), found in zip(pending, detect_all(detector, [im for _, im in pending])):
+            run.detections[Path(name).stem] = found
+            if not found:
+                tqdm.write(f"{desc}: no objects detected in {name}", file=sys.stderr)
+                run.empty.append(Path(name).stem)
+        pending.clear()
+
     start = time.perf_counter()
     for path in tqdm(files, desc=desc, unit="img", disable=None):
         try:
-            image = load_image(path)
+            pending.append((Path(path).name, load_image(path)))
         except DetectorError as err:
             tqdm.write(f"{desc}: skipped {err}", file=sys.stderr)
             run.unreadable.append(Path(path).name)
-            continue
-        found = detector.detect(image)
-        run.detections[Path(path).stem] = found
-        if not found:
-            tqdm.write(f"{desc}: no objects detected in {Path(path).name}", file=sys.stderr)
-            run.empty.append(Path(path).stem)
+        if len(pending) >= batch:
+            flush()
+    flush()
     run.seconds = time.perf_counter() - start
     return run
