@@ -1,7 +1,8 @@
 """What changed between two versions of the datasets (`lvd data diff A B`).
 
 A version is a dataset folder (data/D/dataset), one variant file, or a git revision whose
-variant files are read through `dvc.api` (from the DVC cache or remote, as DVC resolves them).
+variant files are read through `dvc.api.DVCFileSystem` (from the DVC cache or remote, as DVC
+resolves them).
 For each (domain, variant) present in either version the diff reports the scenes and objects
 added and removed, per-category counts, and the shift of each category's position distribution:
 the mean x/y shift, the change of the x/y standard deviation, and the 2-D energy distance.
@@ -77,22 +78,32 @@ def _is_revision(spec: str, repo: Path) -> bool:
 
 
 def load_revision(rev: str, repo: Path, domain: str | None = None, variant: str | None = None) -> Version:
-    """Returns the variant files of git revision `rev` of `repo`, read through dvc.api."""
-    import dvc.api
+    """Returns the variant files of git revision `rev` of `repo`, read through dvc.api.
+
+    One DVCFileSystem per revision (dvc.api's filesystem, what dvc.api.open uses inside) serves
+    every file, instead of building the revision's repository again for each of them.
+    """
+    from dvc.api import DVCFileSystem
     from dvc.exceptions import DvcException
 
     tables: dict[tuple[str, str], pd.DataFrame] = {}
     domains = [domain] if domain else list(DOMAIN_NAMES)
     variants = [variant] if variant else list(VARIANTS)
+    try:
+        fs = DVCFileSystem(str(repo), rev=rev)
+    except DvcException as err:
+        raise DiffError(f"revision {rev}: cannot be read with DVC: {err}") from None
     with tempfile.TemporaryDirectory(prefix="lvd-diff-") as scratch:
         for d in domains:
             for v in variants:
                 rel = f"data/{d}/dataset/{v}.parquet"
-                try:
-                    with dvc.api.open(rel, repo=str(repo), rev=rev, mode="rb") as fh:
-                        data = fh.read()
-                except (FileNotFoundError, DvcException):
+                if not fs.exists(rel):
                     continue  # this revision has no such variant file; the diff says so
+                try:
+                    with fs.open(rel, mode="rb") as fh:
+                        data = fh.read()
+                except (OSError, DvcException) as err:
+                    raise DiffError(f"{rev}:{rel}: cannot be read (is it in the DVC cache? `dvc fetch`): {err}") from None
                 local = Path(scratch) / d / f"{v}.parquet"
                 local.parent.mkdir(parents=True, exist_ok=True)
                 local.write_bytes(data)
