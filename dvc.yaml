@@ -107,8 +107,11 @@ stages:
       cmd: python stages/dataset.py --domain ${item}
       deps:
         - stages/dataset.py
+        - src/lvdiffusor/datasets.py
         - src/lvdiffusor/data.py
         - src/lvdiffusor/functional.py
+        - src/lvdiffusor/domains.py
+        - src/lvdiffusor/scene.py
         - data/${item}/prompts.parquet
         - data/${item}/detections.parquet
         - data/${item}/refined.parquet

@@ -969,6 +969,7 @@ variants:
 - no_llm
 - no_vlm
 seed: 0
+shard: null
 tracking:
   uri: mlflow.db
   artifacts: mlartifacts

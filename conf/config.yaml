@@ -21,6 +21,10 @@ defaults:
 domain_names: [dinner_vanilla, dinner_lefthanded, office_vanilla, office_lefthanded]
 variants: [full, no_llm, no_vlm]
 seed: 0
+# The image stages can run one shard of their scenes (`shard=i/n`, e.g. with a Hydra launcher:
+# python stages/imagine.py --domain D -m 'shard=0/2,1/2' hydra/launcher=joblib), then merge
+# them with --merge n. null: the whole stage in one process (what dvc repro does).
+shard: null
 tracking:
   # Relative paths are resolved against the repository root, so queued DVC experiments
   # (which run in .dvc/tmp/exps) log to the same store.
