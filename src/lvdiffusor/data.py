@@ -145,31 +145,38 @@ def scenes_to_frame(
 
 def frame_to_scenes(df: pd.DataFrame, meta_columns: Sequence[str] = ()) -> list[Scene]:
     """Returns the scenes of a long-format frame, in first-appearance order of scene_id."""
-    scenes = []
     if df.empty:
-        return scenes
-    order = pd.unique(df["scene_id"])
-    has_conf = "confidence" in df.columns
-    for scene_id, group in df.groupby("scene_id", sort=False):
-        group = group.sort_values("object_index", kind="stable")
+        return []
+    # One stable sort and plain numpy columns: itertuples per scene dominated big tables.
+    codes, uniques = pd.factorize(df["scene_id"], sort=False)
+    order = np.lexsort((df["object_index"].to_numpy(), codes))
+    codes = codes[order]
+    cat = df["category"].to_numpy()[order]
+    cols = {c: df[c].to_numpy(dtype=np.float64)[order] for c in ("width", "height", "x", "y")}
+    conf = df["confidence"].to_numpy(dtype=np.float64)[order] if "confidence" in df.columns else None
+    split = df["split"].to_numpy()[order]
+    dom = df["domain"].to_numpy()[order]
+    meta_arrays = {c: df[c].to_numpy()[order] for c in meta_columns}
+    bounds = np.flatnonzero(np.diff(codes)) + 1
+    starts = np.concatenate([[0], bounds])
+    ends = np.concatenate([bounds, [len(codes)]])
+    scenes = []
+    for a, b in zip(starts, ends):
         objs = [
             SceneObject(
-                category=str(r.category),
-                width=float(r.width),
-                height=float(r.height),
-                x=float(r.x),
-                y=float(r.y),
-                confidence=float(r.confidence) if has_conf else 1.0,
+                category=str(cat[i]),
+                width=float(cols["width"][i]),
+                height=float(cols["height"][i]),
+                x=float(cols["x"][i]),
+                y=float(cols["y"][i]),
+                confidence=float(conf[i]) if conf is not None else 1.0,
             )
-            for r in group.itertuples(index=False)
+            for i in range(a, b)
         ]
-        first = group.iloc[0]
-        meta = {"split": first["split"], "domain": first["domain"]}
-        for c in meta_columns:
-            meta[c] = first[c]
-        scenes.append(Scene(str(scene_id), objs, meta))
-    index = {sid: i for i, sid in enumerate(order)}
-    scenes.sort(key=lambda s: index[s.id])
+        meta = {"split": split[a], "domain": dom[a]}
+        for c, arr in meta_arrays.items():
+            meta[c] = arr[a]
+        scenes.append(Scene(str(uniques[codes[a]]), objs, meta))
     return scenes
 
 
