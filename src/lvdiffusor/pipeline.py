@@ -135,6 +135,9 @@ def stage_main(
     except LvdError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
         sys.exit(2)
+    except OSError as err:  # a full disk, a permission: the outputs already written stay intact
+        print(f"{name}: error: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
+        sys.exit(2)
 
 
 def _run_hydra(name: str, root: Path, overrides: list[str], run_with: Callable[[DictConfig], None]) -> None:
