@@ -215,8 +215,8 @@ class PixelDetector:
             if blob.mask.sum() < 2 * min_area:
                 continue  # too small to hold two objects
             cuts = [self._split(blob, seg, min_area)]
-            if self._atypical(self._component(blob, seg, gray)):
-                cuts.append(self._colour_split(blob, seg, min_area))
+            if self._atypical(self._component(blob, seg, gray)) or self._may_carry(blob, ppm):
+                cuts.extend(self._colour_split(blob, seg, min_area, k) for k in (2, 3))
             i = next(j for j, p in enumerate(pieces) if p is blob)
             before = self._worst_fit(self._merge_fragments(pieces, ppm), [blob], ppm)
             best, best_after = None, np.inf
@@ -228,7 +228,7 @@ class PixelDetector:
                 trial = pieces[:i] + parts + pieces[i + 1 :]
                 merged = self._merge_fragments(trial, ppm)
                 ids = {i for q in parts for i in q.sources}
-                if _nested([p for p in merged if ids & set(p.sources)]):
+                if self._nested([p for p in merged if ids & set(p.sources)], ppm):
                     continue  # a rim around its own centre is one object, not two
                 after = self._worst_fit(merged, parts, ppm)
                 if (after < before or (after <= self.good_fit and before <= self.split_misfit)) and after < best_after:
@@ -236,6 +236,35 @@ class PixelDetector:
             if best is not None:
                 pieces = best
         return [self._component(p, seg, gray) for p in self._merge_fragments(pieces, ppm)]
+
+    def _nested(self, pieces: list["Piece"], ppm: float) -> bool:
+        """Returns whether one piece's box lies mostly inside another's, unless the two fit
+        a pair the domain stacks on purpose (a cup on its saucer)."""
+        for a in pieces:
+            for b in pieces:
+                au0, av0, au1, av1 = a.box
+                bu0, bv0, bu1, bv1 = b.box
+                inter = max(min(au1, bu1) - max(au0, bu0), 0) * max(min(av1, bv1) - max(av0, bv0), 0)
+                if a is not b and inter > 0.6 * (au1 - au0) * (av1 - av0) and not self._stacked(a, b, ppm):
+                    return True
+        return False
+
+    def _may_carry(self, blob: "Piece", ppm: float) -> bool:
+        """Returns whether a blob fits a category something may stand on (a saucer)."""
+        size = (np.array(blob.box[2:], float) - blob.box[:2] - 2 * self.edge_px) / ppm
+        misfit = size_misfit(size, self.domain)[0]
+        cats = self.domain.categories
+        return any(misfit[cats.index(b)] <= self.good_fit for b in set(self.domain.stacking.values()))
+
+    def _stacked(self, top: "Piece", base: "Piece", ppm: float) -> bool:
+        """Returns whether `top` fits a category that the domain lets stand on one `base` fits."""
+        sizes = np.array([top.box[2:], base.box[2:]], float) - np.array([top.box[:2], base.box[:2]], float)
+        misfit = size_misfit((sizes - 2 * self.edge_px) / ppm, self.domain)
+        cats = self.domain.categories
+        return any(
+            misfit[0, cats.index(t)] <= self.good_fit and misfit[1, cats.index(b)] <= self.good_fit
+            for t, b in self.domain.stacking.items()
+        )
 
     def _worst_fit(self, merged: list["Piece"], members: list["Piece"], ppm: float) -> float:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
@@ -324,19 +353,19 @@ class PixelDetector:
         z2 = (((comp.features[None, :] - self.mean) / self.std) ** 2).mean(axis=1)
         return bool(z2.min() > self.atypical)
 
-    def _colour_split(self, blob: "Piece", seg: Segmentation, min_area: float) -> list["Piece"]:
-        """Returns the pieces of a blob cut by colour (two clusters of its pixels: a fork on a
-        red napkin), or [] when the clusters do not make separate, non-nested pieces."""
+    def _colour_split(self, blob: "Piece", seg: Segmentation, min_area: float, k: int = 2) -> list["Piece"]:
+        """Returns the pieces of a blob cut by colour (k clusters of its pixels: a fork on a
+        red napkin, a cup on its saucer), or [] when they do not make two pieces."""
         from scipy.cluster.vq import kmeans2
 
         h, w = blob.mask.shape
         pix = seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w][blob.mask]
         step = max(len(pix) // 1500, 1)
-        centres, _ = kmeans2(pix[::step].astype(np.float64), 2, minit="++", seed=0)
+        centres, _ = kmeans2(pix[::step].astype(np.float64), k, minit="++", seed=0)
         dist = ((seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w, None, :] - centres[None, None]) ** 2).sum(-1)
         owner = np.where(blob.mask, dist.argmin(axis=-1) + 1, 0)
         pieces = []
-        for j in (1, 2):
+        for j in range(1, k + 1):
             part = ndimage.minimum_filter(owner == j, size=3)
             part = ndimage.maximum_filter(part, size=3) & (owner == j)
             lab, n = ndimage.label(part)
@@ -458,20 +487,6 @@ def _valley_cut(mask: np.ndarray, axis: int) -> list[np.ndarray]:
         if piece.any():
             pieces.append(piece)
     return pieces if len(pieces) >= 2 else []
-
-
-def _nested(pieces: list[Piece]) -> bool:
-    """Returns whether one piece's box lies mostly inside another's."""
-    for a in pieces:
-        for b in pieces:
-            if a is b:
-                continue
-            au0, av0, au1, av1 = a.box
-            bu0, bv0, bu1, bv1 = b.box
-            inter = max(min(au1, bu1) - max(au0, bu0), 0) * max(min(av1, bv1) - max(av0, bv0), 0)
-            if inter > 0.6 * (au1 - au0) * (av1 - av0):
-                return True
-    return False
 
 
 def load_prototypes(path: str | Path | None = None) -> dict:
