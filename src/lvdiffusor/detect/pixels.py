@@ -26,7 +26,6 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
 
 from __future__ import annotations
 
-import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,12 +36,12 @@ from PIL import Image
 from scipy import ndimage
 
 from lvdiffusor.detect.base import DetectorError
+from lvdiffusor.detect.blobs import Piece, fill_holes, geometric_cuts
 from lvdiffusor.detect.sizes import size_misfit
 from lvdiffusor.domains import Domain
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
-_SERIAL = itertools.count()
 FEATURES = ("fill", "top", "bottom", "left", "right", "gray", "dark", "saturation", "solid")
 
 
@@ -65,43 +64,6 @@ class Segmentation:
     solid: np.ndarray  # bool (H, W): foreground before holes were filled
     gray: np.ndarray  # float32 (H, W): mean of the channels, in [0, 1]
     saturation: np.ndarray  # float32 (H, W): (max - min) / max of the channels
-
-
-@dataclass(frozen=True)
-class Piece:
-    """A boolean mask whose top-left pixel is (v0, u0) in the image, cropped to its pixels."""
-
-    v0: int
-    u0: int
-    mask: np.ndarray
-    sources: tuple[int, ...] = ()  # serial numbers of the pieces a union was made of
-
-    def __post_init__(self) -> None:
-        if not self.sources:
-            object.__setattr__(self, "sources", (next(_SERIAL),))
-
-    @property
-    def box(self) -> tuple[int, int, int, int]:
-        h, w = self.mask.shape
-        return (self.u0, self.v0, self.u0 + w, self.v0 + h)
-
-    @classmethod
-    def crop(cls, v0: int, u0: int, mask: np.ndarray) -> "Piece":
-        rows = np.flatnonzero(mask.any(axis=1))
-        cols = np.flatnonzero(mask.any(axis=0))
-        return cls(v0 + int(rows[0]), u0 + int(cols[0]), mask[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1])
-
-    @classmethod
-    def union(cls, pieces: list["Piece"]) -> "Piece":
-        u0 = min(p.u0 for p in pieces)
-        v0 = min(p.v0 for p in pieces)
-        u1 = max(p.box[2] for p in pieces)
-        v1 = max(p.box[3] for p in pieces)
-        mask = np.zeros((v1 - v0, u1 - u0), dtype=bool)
-        for p in pieces:
-            h, w = p.mask.shape
-            mask[p.v0 - v0 : p.v0 - v0 + h, p.u0 - u0 : p.u0 - u0 + w] |= p.mask
-        return cls(v0, u0, mask, tuple(i for p in pieces for i in p.sources))
 
 
 def _quadratic_basis(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -209,7 +171,7 @@ class PixelDetector:
         blobs: list[Piece] = []
         for k, sl in enumerate(ndimage.find_objects(seg.labels), start=1):
             if sl is not None and np.count_nonzero(seg.labels[sl] == k) >= min_area:
-                blobs.append(Piece(sl[0].start, sl[1].start, _fill_holes(seg.labels[sl] == k)))
+                blobs.append(Piece(sl[0].start, sl[1].start, fill_holes(seg.labels[sl] == k)))
         pieces = list(blobs)
         for blob in blobs:
             if blob.mask.sum() < 2 * min_area:
@@ -237,7 +199,7 @@ class PixelDetector:
                 pieces = best
         return [self._component(p, seg, gray) for p in self._merge_fragments(pieces, ppm)]
 
-    def _nested(self, pieces: list["Piece"], ppm: float) -> bool:
+    def _nested(self, pieces: list[Piece], ppm: float) -> bool:
         """Returns whether one piece's box lies mostly inside another's, unless the two fit
         a pair the domain stacks on purpose (a cup on its saucer)."""
         for a in pieces:
@@ -249,14 +211,14 @@ class PixelDetector:
                     return True
         return False
 
-    def _may_carry(self, blob: "Piece", ppm: float) -> bool:
+    def _may_carry(self, blob: Piece, ppm: float) -> bool:
         """Returns whether a blob fits a category something may stand on (a saucer)."""
         size = (np.array(blob.box[2:], float) - blob.box[:2] - 2 * self.edge_px) / ppm
         misfit = size_misfit(size, self.domain)[0]
         cats = self.domain.categories
         return any(misfit[cats.index(b)] <= self.good_fit for b in set(self.domain.stacking.values()))
 
-    def _stacked(self, top: "Piece", base: "Piece", ppm: float) -> bool:
+    def _stacked(self, top: Piece, base: Piece, ppm: float) -> bool:
         """Returns whether `top` fits a category that the domain lets stand on one `base` fits."""
         sizes = np.array([top.box[2:], base.box[2:]], float) - np.array([top.box[:2], base.box[:2]], float)
         misfit = size_misfit((sizes - 2 * self.edge_px) / ppm, self.domain)
@@ -266,7 +228,7 @@ class PixelDetector:
             for t, b in self.domain.stacking.items()
         )
 
-    def _worst_fit(self, merged: list["Piece"], members: list["Piece"], ppm: float) -> float:
+    def _worst_fit(self, merged: list[Piece], members: list[Piece], ppm: float) -> float:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
         ids = {i for m in members for i in m.sources}
         width_px = round(ppm * self.domain.ws.width)
@@ -278,7 +240,7 @@ class PixelDetector:
         size = (np.array(box[2:], float) - box[:2] - 2 * self.edge_px) / ppm
         return float(size_misfit(size, self.domain).min())
 
-    def _merge_fragments(self, pieces: list["Piece"], ppm: float) -> list["Piece"]:
+    def _merge_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
         """Returns the pieces with those of one object drawn apart joined: stacked in a
         column, a few pixels apart, and together of a size that fits the vocabulary better
         than either alone."""
@@ -306,7 +268,7 @@ class PixelDetector:
             out.append(members[0] if len(members) == 1 else Piece.union(members))
         return out
 
-    def _component(self, piece: "Piece", seg: Segmentation, gray: np.ndarray) -> Component:
+    def _component(self, piece: Piece, seg: Segmentation, gray: np.ndarray) -> Component:
         m = piece.mask
         h, w = m.shape
         qh, qw = max(h // 4, 1), max(w // 4, 1)
@@ -330,7 +292,7 @@ class PixelDetector:
         )
         return Component(piece.box, int(m.sum()), feats)
 
-    def _split(self, blob: "Piece", seg: Segmentation, min_area: float) -> list["Piece"]:
+    def _split(self, blob: Piece, seg: Segmentation, min_area: float) -> list[Piece]:
         """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
         size, or [] when no cut gives two pieces.
 
@@ -339,7 +301,7 @@ class PixelDetector:
         and leaves what is thin beside it (a knife against a plate) as the residue.
         """
         best, best_fit = [], np.inf
-        for cut in self._cuts(blob.mask):
+        for cut in geometric_cuts(blob.mask):
             parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if q.sum() >= min_area]
             if len(parts) < 2:
                 continue
@@ -353,7 +315,7 @@ class PixelDetector:
         z2 = (((comp.features[None, :] - self.mean) / self.std) ** 2).mean(axis=1)
         return bool(z2.min() > self.atypical)
 
-    def _colour_split(self, blob: "Piece", seg: Segmentation, min_area: float, k: int = 2) -> list["Piece"]:
+    def _colour_split(self, blob: Piece, seg: Segmentation, min_area: float, k: int = 2) -> list[Piece]:
         """Returns the pieces of a blob cut by colour (k clusters of its pixels: a fork on a
         red napkin, a cup on its saucer), or [] when they do not make two pieces."""
         from scipy.cluster.vq import kmeans2
@@ -374,33 +336,6 @@ class PixelDetector:
                 if q.sum() >= min_area:
                     pieces.append(Piece.crop(blob.v0, blob.u0, q))
         return pieces if len(pieces) >= 2 else []
-
-    def _cuts(self, mask: np.ndarray):
-        """Yields candidate partitions of a blob, as lists of boolean masks."""
-        for axis in (0, 1):
-            cut = _valley_cut(mask, axis)
-            if cut:
-                yield cut
-        # One distance transform gives every erosion (and, with a second, every opening).
-        depth = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
-        for r in (2.5, 4.5, 7.5):
-            seeds, n = ndimage.label(depth > r)
-            if n >= 2:
-                _, (iv, iu) = ndimage.distance_transform_edt(seeds == 0, return_indices=True)
-                owner = np.where(mask, seeds[iv, iu], 0)
-                yield [owner == j for j in range(1, n + 1)]
-                break
-        for r in (4.5, 8.5):
-            core = depth > r
-            if not core.any():
-                break
-            body = mask & (ndimage.distance_transform_edt(~core) <= r)
-            rest = ndimage.minimum_filter(mask & ~body, size=3)
-            rest = ndimage.maximum_filter(rest, size=3) & mask & ~body
-            lab_b, nb = ndimage.label(body)
-            lab_r, nr = ndimage.label(rest)
-            if nb + nr >= 2:
-                yield [lab_b == j for j in range(1, nb + 1)] + [lab_r == j for j in range(1, nr + 1)]
 
     # --- classification ---------------------------------------------------------------------
 
@@ -444,49 +379,6 @@ class PixelDetector:
             e = self.edge_px
             out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
         return sorted(out, key=lambda o: -o.confidence)
-
-
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
-    """Returns the mask with its holes filled: what is not connected to its box's border."""
-    back, n = ndimage.label(~mask)
-    if n <= 1:
-        return mask
-    border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
-    return mask | ~np.isin(back, border)
-
-
-def _valley_cut(mask: np.ndarray, axis: int) -> list[np.ndarray]:
-    """Returns the blob cut at the valleys of its profile along `axis` (0: columns), or [].
-
-    Objects laid side by side and touching make a profile (pixels per column) that dips
-    where they meet: a plate's round edge against the straight side of a knife.
-    """
-    profile = mask.sum(axis=axis).astype(float)
-    n = len(profile)
-    if n < 8:
-        return []
-    left = np.maximum.accumulate(profile)
-    right = np.maximum.accumulate(profile[::-1])[::-1]
-    ratio = profile / np.maximum(np.minimum(left, right), 1.0)
-    inner = np.arange(2, n - 2)
-    local = inner[(ratio[inner] <= ratio[inner - 1]) & (ratio[inner] <= ratio[inner + 1]) & (ratio[inner] < 0.5)]
-    if len(local) == 0:
-        return []
-    cuts = [0]
-    for j in local:
-        if j - cuts[-1] >= 3:
-            cuts.append(int(j))
-    cuts.append(n)
-    pieces = []
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        piece = np.zeros_like(mask)
-        if axis == 0:
-            piece[:, a:b] = mask[:, a:b]
-        else:
-            piece[a:b] = mask[a:b]
-        if piece.any():
-            pieces.append(piece)
-    return pieces if len(pieces) >= 2 else []
 
 
 def load_prototypes(path: str | Path | None = None) -> dict:
