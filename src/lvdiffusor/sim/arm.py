@@ -43,6 +43,7 @@ UR10_REST = np.array([math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
 # The same, turned to face away from the table, so that top-down images do not see the arm.
 UR10_HOME = np.array([-math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
 TIP_DOWN = p.getQuaternionFromEuler([math.pi, 0.0, 0.0])
+_MAX_WAYPOINT_JUMP = 0.8  # rad between the IK solutions of two points of one straight tip move
 
 
 @dataclass
@@ -282,7 +283,11 @@ class ArmController:
         n = max(1, int(math.ceil(np.linalg.norm(target - start) / self.cfg.arm.cartesian_step)))
         path, q = [], self.q()
         for k in range(1, n + 1):
-            q = self.kin.solve(start + (target - start) * (k / n), q)
+            q_next = self.kin.solve(start + (target - start) * (k / n), q)
+            # A jump between neighbouring waypoints is a switch of IK branch, not a straight line.
+            if float(np.max(np.abs(q_next - q))) > _MAX_WAYPOINT_JUMP:
+                raise IKError("the straight line needs a change of arm posture")
+            q = q_next
             path.append(q)
         return path
 

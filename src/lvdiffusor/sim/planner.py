@@ -46,7 +46,6 @@ class ObjectRecord:
     reason: str | None = None  # the first failure, if any
     moved_away: int = 0  # times it was moved out of another object's way
     collisions: int = 0  # contact onsets with other objects while it was being handled
-    skipped: bool = False  # already at its goal
 
 
 @dataclass
@@ -87,8 +86,7 @@ class Rearranger:
         for pos, i in enumerate(order):
             pending = list(order[pos + 1:])  # not yet moved: these may stand in i's way
             if np.linalg.norm(self.world.xy(i) - self.goals[i]) < self.cfg.success_tolerance / 4:
-                self.records[i].skipped = True
-                continue
+                continue  # already at its goal
             try:
                 self.ctrl.solve(self._tip_over(self.goals[i], i))
             except IKError:
