@@ -39,10 +39,14 @@ def median_rate(work: Callable[[], int], repeats: int) -> tuple[float, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="lvd bench images", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="lvd bench images",
+        description="images/s of imagine, of detect and of both at the default resolution, and the "
+        "detector's precision, recall and category accuracy on the same images",
+    )
     parser.add_argument("--count", type=int, default=40, help="images per pass")
     parser.add_argument("--domain", action="append", help="a domain (repeatable; default: all four)")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="timed passes (the median is printed)")
     args = parser.parse_args(argv)
     params = load_params()
     total_images, total_seconds, total_cpu = 0, 0.0, 0.0
