@@ -204,7 +204,7 @@ def _combine(verdicts: Sequence[bool | None], complete: bool) -> bool | None:
 
 
 def _verdict(c: Claim) -> str:
-    return {True: "holds", False: "**does not hold**", None: "cannot be checked"}[c.holds]
+    return {True: "holds", False: "**does not hold**", None: "cannot be checked on every domain yet"}[c.holds]
 
 
 def _coverage_table(evaluated: Sequence[DomainResults]) -> str:
@@ -336,8 +336,12 @@ def render_report(results: Sequence[DomainResults], params: Mapping) -> str:
         title = DOMAIN_TITLES.get(r.name, r.name)
         pairs = list(next(iter(r.metrics["methods"].values()))["kl"])
         table_note = " (the paper's Table I)" if r.name == "dinner_lefthanded" else ""
+        wanted = ((params.get("domains") or {}).get(r.name) or {}).get("sizes", {}).get("test")
+        shortfall = (f" **The domain asks for {wanted} test scenes; the dataset had only {r.metrics['num_test_scenes']} "
+                     "usable ones, so these numbers rest on fewer configurations than the paper's 30.**"
+                     if wanted and r.metrics["num_test_scenes"] < wanted else "")
         out += [f"## {title}", "",
-                f"{r.metrics['num_test_scenes']} test scenes × {r.metrics['num_samples']} goals. "
+                f"{r.metrics['num_test_scenes']} test scenes × {r.metrics['num_samples']} goals.{shortfall} "
                 f"Figures: `{r.name}/figures/` (KDE heat maps, gallery, time per goal).", "",
                 f"Marginal KL(test ‖ generated){table_note}, lower is better:", "",
                 markdown_table(["Method"] + pairs, kl_rows(r.metrics["methods"], pairs)),
