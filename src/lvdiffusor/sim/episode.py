@@ -91,16 +91,17 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
             world.on_step.append(lambda: _grab(world, frames, sim_cfg))
         try:
             world.step(24)  # let the objects settle on the table
-            ctrl.move_to(UR10_REST)  # turn to face the table, high above it
-            rearranger.run(exec_order)
-            ctrl.move_tip(kin.forward(UR10_REST)[0])
-            ctrl.move_to(UR10_REST)
-            ctrl.move_to(UR10_HOME)
+            try:
+                ctrl.move_to(UR10_REST)  # turn to face the table, high above it
+            except MotionBlocked:
+                for rec in rearranger.records:
+                    rec.reason = "arm_blocked"
+            else:
+                rearranger.run(exec_order)
+                _go_home(ctrl, kin)
             world.step(48)
         except PhysicsExplosion:
             exploded = True
-        except (IKError, MotionBlocked):
-            pass  # going home failed; the objects are measured where they are
         outcomes = _measure(world, initial, goals, rearranger, exploded)
         after = None
         if images:
@@ -113,6 +114,16 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
     finally:
         kin.close()
         world.close()
+
+
+def _go_home(ctrl: ArmController, kin: Kinematics) -> None:
+    """Lifts the tip straight to the ready pose, then turns the arm away from the table."""
+    try:
+        ctrl.move_tip(kin.forward(UR10_REST)[0])
+        ctrl.move_to(UR10_REST)
+        ctrl.move_to(UR10_HOME)
+    except (IKError, MotionBlocked):
+        pass  # the objects are measured where they are; only the after image may show the arm
 
 
 def _box(o, g) -> tuple[float, float, float, float]:
