@@ -12,6 +12,7 @@ from lvdiffusor.config import to_dict
 from lvdiffusor.data import frame_to_scenes
 from lvdiffusor.datasets import read_variant
 from lvdiffusor.domains import Domain
+from lvdiffusor.errors import LvdError
 from lvdiffusor.io import atomic_dir, write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.sim import load_sim_config, summarize
@@ -28,6 +29,8 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
     seed = int(params["seed"])
     df = read_variant(paths.dataset("full"))
     scenes = frame_to_scenes(df[df["split"] == "test"])[: cfg.num_scenes]
+    if not scenes:
+        raise LvdError(f"{paths.dataset('full')}: no test scenes to execute")
     objects_only = [s.with_positions(s.positions() * float("nan")) for s in scenes]
     sampler = to_dict(params["sampler"])
     model = load_model(paths.model("full"))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import time
+import zlib
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from lvdiffusor.sim.episode import run_episode
 
 def bench_domain(domain, cfg, episodes: int, seed: int) -> dict:
     """Returns the medians of `episodes` random episodes of one domain."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, zlib.crc32(domain.name.encode())])  # own scenes per domain
     spread = cfg.arrangement.model_copy(update={"region": 1.0})
     walls, steps, sim, success = [], [], [], []
     for k in range(episodes):
