@@ -228,3 +228,34 @@ def test_summary_counts_known_outcomes():
     assert m["steps"] == 450 and m["rejected_scenes"] == 1
     assert m["median_episode_wall_s"] == 2.0 and m["episodes_per_minute"] == pytest.approx(30.0)
     assert m["per_scene"]["b"] == {"success_rate": 1.0, "success": True}
+
+
+def test_overlapping_or_partial_initial_poses_are_rejected(dinner, cfg):
+    from lvdiffusor.sim import InitialPoseError
+
+    overlap = _scene(("plate", 0.26, 0.26, 0.0, 0.0), ("fork", 0.03, 0.18, 0.1, 0.0))
+    with pytest.raises(InitialPoseError, match=r"objects 0 \(plate\) and 1 \(fork\) overlap"):
+        run_episode(dinner, overlap, [[0.0, 0.0], [-0.3, 0.0]], cfg)
+    partial = Scene("p", [SceneObject("plate", 0.26, 0.26, 0.0, 0.0), SceneObject("fork", 0.03, 0.18)])
+    with pytest.raises(InitialPoseError, match=r"object 1 \(fork\) has no x, y"):
+        run_episode(dinner, partial, [[0.0, 0.0], [-0.3, 0.0]], cfg)
+
+
+def test_containers_first_is_a_stable_permutation(dinner):
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    bases = set(dinner.containers) | set(dinner.stacking.values())
+
+    @settings(max_examples=60, deadline=None)
+    @given(st.lists(st.sampled_from(dinner.categories), min_size=1, max_size=8))
+    def check(cats):
+        order = reorder_containers_first(cats, dinner)
+        assert sorted(order) == list(range(len(cats)))
+        kinds = [cats[i] in bases for i in order]
+        assert kinds == sorted(kinds, reverse=True)  # every container before every other object
+        firsts = [i for i in order if cats[i] in bases]
+        rest = [i for i in order if cats[i] not in bases]
+        assert firsts == sorted(firsts) and rest == sorted(rest)  # otherwise the order is kept
+
+    check()
