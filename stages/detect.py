@@ -9,49 +9,90 @@ reports/D/detect.json and reports/D/detections_overlay.png.
 from __future__ import annotations
 
 import io
-
-import pyarrow as pa
+import json
 
 from lvdiffusor.config import to_dict
-from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, layout_schema, read_table
+from lvdiffusor.data import DETECTIONS_SCHEMA, LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, read_table
 from lvdiffusor.data import frame_to_scenes, scenes_to_frame, write_table
 from lvdiffusor.detect import OverlayPanel, make_detector, overlay_grid, score_scenes
-from lvdiffusor.detect.runner import detect_files, load_image
+from lvdiffusor.detect.runner import DetectionRun, detect_files, load_image
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import write_bytes, write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
+from lvdiffusor.sharding import Shard, finish, shard_folders
 from lvdiffusor.scene import Scene
 from lvdiffusor.tracking import stage_run
 
-DETECTIONS_SCHEMA = layout_schema(
-    {"confidence": pa.float32(), "prompt": pa.string(), "seed": pa.int64(),
-     "image_path": pa.string(), "vlm": pa.string(), "detector": pa.string()}
-)
 OVERLAY_SCENES = 4
 
 
-def detect(params, domain: Domain, paths: Paths) -> dict:
-    """Returns the stage's metrics after writing detections, metrics and the overlay figure."""
+def _inputs(domain: Domain, paths: Paths):
+    """Returns the prompts (by scene id), the VLM's truth and the image files, checked."""
     prompts = read_table(paths.prompts, PROMPTS_SCHEMA).set_index("scene_id")
     truth = {s.id: s.objects for s in frame_to_scenes(read_table(paths.vlm_truth, LAYOUT_SCHEMA))}
     files = sorted(paths.images.glob("*.png"))
     unknown = [f.name for f in files if f.stem not in prompts.index]
     if unknown:
         raise SchemaError(f"{paths.images / unknown[0]}: no scene {unknown[0][:-4]!r} in {paths.prompts}")
-    detector = make_detector(to_dict(params.detector), domain)
-    run = detect_files(files, detector, desc=f"detect {domain.name}")
+    return prompts, truth, files
 
+
+def detect(params, domain: Domain, paths: Paths, shard: Shard | None = None) -> dict:
+    """Returns the stage's metrics after writing detections, metrics and the overlay figure.
+
+    With a shard, only its images are detected, into the shard's folder (merged later).
+    """
+    prompts, truth, files = _inputs(domain, paths)
+    detector = make_detector(to_dict(params.detector), domain)
+    run = detect_files(shard.select(files) if shard else files, detector, desc=f"detect {domain.name}")
+    frame = _frame(params, domain, paths, prompts, run, detector.name)
+    if shard:
+        out = shard.folder(paths.data, "detect")
+        write_table(frame, out / "detections.parquet", DETECTIONS_SCHEMA)
+        part = {"stems": list(run.detections), "unreadable": run.unreadable, "empty": run.empty,
+                "seconds": run.seconds, "detector": detector.name}
+        finish(out, part)
+        return {"images": run.images, "unreadable_images": len(run.unreadable), "images_per_s": run.images_per_s}
+    return _write(domain, paths, frame, truth, run)
+
+
+def merge(params, domain: Domain, paths: Paths, count: int) -> dict:
+    """Returns the metrics after joining `count` detect shards into the stage's outputs."""
+    prompts, truth, files = _inputs(domain, paths)
+    run, name = DetectionRun(), str(params.detector.name)
+    found: dict = {}
+    for part in shard_folders(paths.data, "detect", count):
+        info = json.loads((part / "shard.json").read_text())
+        scenes = {s.id: s.objects for s in frame_to_scenes(read_table(part / "detections.parquet", DETECTIONS_SCHEMA))}
+        found.update({stem: scenes.get(stem, []) for stem in info["stems"]})
+        run.unreadable += info["unreadable"]
+        run.empty += info["empty"]
+        run.seconds += info["seconds"]
+        name = info["detector"]
+    order = {f.stem: k for k, f in enumerate(files)}  # the unsharded run's order: file order
+    run.detections = dict(sorted(found.items(), key=lambda kv: order[kv[0]]))
+    run.empty.sort(key=order.get)
+    run.unreadable.sort()
+    return _write(domain, paths, _frame(params, domain, paths, prompts, run, name), truth, run)
+
+
+def _frame(params, domain: Domain, paths: Paths, prompts, run: DetectionRun, detector: str):
+    """Returns the detections table of a run, with each scene's provenance."""
     scenes = []
     for stem, objects in run.detections.items():
         row = prompts.loc[stem]
         meta = {"prompt": row["prompt"], "seed": int(row["seed"]), "vlm": str(params.vlm.name),
                 "image_path": str((paths.images / f"{stem}.png").relative_to(paths.root)),
-                "detector": detector.name}
+                "detector": detector}
         scenes.append(Scene(stem, objects, meta))
-    frame = scenes_to_frame(scenes, domain.name, prompts["split"].to_dict(), list(DETECTIONS_SCHEMA)[len(LAYOUT_SCHEMA):])
-    write_table(frame, paths.detections, DETECTIONS_SCHEMA)
+    return scenes_to_frame(scenes, domain.name, prompts["split"].to_dict(), list(DETECTIONS_SCHEMA)[len(LAYOUT_SCHEMA):])
 
-    counts = score_scenes([truth.get(s.id, []) for s in scenes], [s.objects for s in scenes])
+
+def _write(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun) -> dict:
+    """Returns the metrics after writing detections.parquet, detect.json and the overlay."""
+    write_table(frame, paths.detections, DETECTIONS_SCHEMA)
+    ids = list(run.detections)
+    counts = score_scenes([truth.get(i, []) for i in ids], list(run.detections.values()))
     metrics = {
         **counts.summary(),
         "images": run.images,
@@ -61,8 +102,8 @@ def detect(params, domain: Domain, paths: Paths) -> dict:
         "images_per_s": run.images_per_s,
     }
     write_json(paths.reports / "detect.json", metrics)
-    panels = [OverlayPanel(load_image(paths.images / f"{s.id}.png"), s.objects, truth.get(s.id), s.id)
-              for s in scenes[:OVERLAY_SCENES]]
+    panels = [OverlayPanel(load_image(paths.images / f"{i}.png"), run.detections[i], truth.get(i), i)
+              for i in ids[:OVERLAY_SCENES]]
     buf = io.BytesIO()
     overlay_grid(panels, domain).save(buf, format="PNG")
     write_bytes(paths.reports / "detections_overlay.png", buf.getvalue())
@@ -80,18 +121,31 @@ def summary_line(domain: Domain, m: dict) -> str:
     )
 
 
+def add_arguments(p) -> None:
+    p.add_argument("--shard", default=None, help="detect only shard i/n of the images (also the param `shard`)")
+    p.add_argument("--merge", type=int, default=None, metavar="N", help="merge N finished shards into the outputs")
+
+
 def main() -> None:
     def body(ctx: StageContext) -> None:
         assert ctx.domain is not None and ctx.paths is not None
-        logged = {"detector": to_dict(ctx.params.detector), "vlm": {"name": ctx.params.vlm.name}}
+        if ctx.args.merge:
+            print(summary_line(ctx.domain, merge(ctx.params, ctx.domain, ctx.paths, ctx.args.merge)))
+            return
+        shard = Shard.parse(ctx.args.shard or ctx.params.get("shard"))
+        logged = {"detector": to_dict(ctx.params.detector), "vlm": {"name": ctx.params.vlm.name}, "shard": str(shard)}
         with stage_run("detect", ctx.domain.name, ctx.params, logged=logged) as run:
-            metrics = detect(ctx.params, ctx.domain, ctx.paths)
+            metrics = detect(ctx.params, ctx.domain, ctx.paths, shard)
             run.log_metrics(metrics)
-            run.log_artifact(ctx.paths.reports / "detect.json")
-            run.log_artifact(ctx.paths.reports / "detections_overlay.png")
-        print(summary_line(ctx.domain, metrics))
+            if not shard:
+                run.log_artifact(ctx.paths.reports / "detect.json")
+                run.log_artifact(ctx.paths.reports / "detections_overlay.png")
+        if shard:
+            print(f"detect {ctx.domain.name}: shard {shard.index}/{shard.count}: {metrics['images']} images")
+        else:
+            print(summary_line(ctx.domain, metrics))
 
-    stage_main("detect", body)
+    stage_main("detect", body, add_arguments=add_arguments)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,24 @@ PROMPTS_SCHEMA: dict[str, pa.DataType] = {
 
 SPLITS = ("train", "val", "test")
 
+# The tables between stages (docs/ARCHITECTURE.md): the layout columns plus provenance.
+DETECTIONS_SCHEMA: dict[str, pa.DataType] = {
+    **LAYOUT_SCHEMA,
+    "confidence": pa.float32(), "prompt": pa.string(), "seed": pa.int64(),
+    "image_path": pa.string(), "vlm": pa.string(), "detector": pa.string(),
+}
+REFINED_SCHEMA: dict[str, pa.DataType] = {
+    **LAYOUT_SCHEMA,
+    "prompt": pa.string(), "seed": pa.int64(), "image_path": pa.string(), "vlm": pa.string(),
+    "detector": pa.string(), "llm": pa.string(),
+    "removed": pa.string(),  # JSON list of {id, category, reason}
+    "moved": pa.string(),  # JSON {new_index: {from, dx, dy}}
+}
+TEXT_ONLY_SCHEMA: dict[str, pa.DataType] = {**LAYOUT_SCHEMA, "prompt": pa.string(), "seed": pa.int64(), "llm": pa.string()}
+REJECTIONS_SCHEMA: dict[str, pa.DataType] = {
+    "scene_id": pa.string(), "domain": pa.string(), "stage": pa.string(), "reason": pa.string(),
+}
+
 
 class SchemaError(LvdError, ValueError):
     """A table does not match the schema it must have."""

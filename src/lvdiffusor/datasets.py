@@ -30,7 +30,19 @@ import pyarrow as pa
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
-from lvdiffusor.data import PROMPTS_SCHEMA, SPLITS, check_finite, frame_to_scenes, layout_schema, read_table, scenes_to_frame, write_table
+from lvdiffusor.data import (
+    DETECTIONS_SCHEMA,
+    PROMPTS_SCHEMA,
+    REFINED_SCHEMA,
+    SPLITS,
+    TEXT_ONLY_SCHEMA,
+    check_finite,
+    frame_to_scenes,
+    layout_schema,
+    read_table,
+    scenes_to_frame,
+    write_table,
+)
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.functional import check_rules, has_collision, out_of_workspace
@@ -44,12 +56,9 @@ SOURCE_OF = {"full": "refined", "no_llm": "detections", "no_vlm": "text_only"}
 
 # What this stage reads of each upstream table (docs/ARCHITECTURE.md); extra columns are kept.
 SOURCE_SCHEMAS: dict[str, dict[str, pa.DataType]] = {
-    "detections": layout_schema({"confidence": pa.float32(), "prompt": pa.string(), "seed": pa.int64(),
-                                 "image_path": pa.string(), "vlm": pa.string(), "detector": pa.string()}),
-    "refined": layout_schema({"prompt": pa.string(), "seed": pa.int64(), "image_path": pa.string(),
-                              "vlm": pa.string(), "detector": pa.string(), "llm": pa.string(),
-                              "removed": pa.string(), "moved": pa.string()}),
-    "text_only": layout_schema({"prompt": pa.string(), "seed": pa.int64(), "llm": pa.string()}),
+    "detections": DETECTIONS_SCHEMA,
+    "refined": REFINED_SCHEMA,
+    "text_only": TEXT_ONLY_SCHEMA,
 }
 _BACKENDS = {"detections": ("vlm", "detector"), "refined": ("vlm", "detector", "llm"), "text_only": ("llm",)}
 

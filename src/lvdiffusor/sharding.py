@@ -44,9 +44,11 @@ class Shard:
             raise ShardError(f"shard {text!r}: expected i/n with 0 <= i < n, e.g. shard=0/4")
         return cls(int(m.group(1)), int(m.group(2)))
 
-    def select(self, table: pd.DataFrame) -> pd.DataFrame:
-        """Returns the rows of `table` whose position is `index` modulo `count`."""
-        return table.iloc[self.index :: self.count]
+    def select(self, items):
+        """Returns the rows of a DataFrame (or items of a list) whose position is `index` modulo `count`."""
+        if isinstance(items, pd.DataFrame):
+            return items.iloc[self.index :: self.count]
+        return list(items)[self.index :: self.count]
 
     def folder(self, data_dir: Path, stage: str) -> Path:
         return data_dir / "shards" / stage / f"{self.index}-of-{self.count}"

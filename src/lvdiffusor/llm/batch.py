@@ -15,25 +15,22 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
 from tqdm import tqdm
 
-from lvdiffusor.data import SchemaError, layout_schema, scenes_to_frame
+from lvdiffusor.data import (  # noqa: F401  (re-exported: the stages import them from here)
+    DETECTIONS_SCHEMA,
+    LAYOUT_SCHEMA,
+    REFINED_SCHEMA,
+    REJECTIONS_SCHEMA,
+    TEXT_ONLY_SCHEMA,
+    SchemaError,
+    scenes_to_frame,
+)
 from lvdiffusor.domains import Domain
 from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
 from lvdiffusor.llm.refine import Outcome, Refiner
 from lvdiffusor.scene import Scene, SceneObject
 
-DETECTIONS_SCHEMA = layout_schema(
-    {"confidence": pa.float32(), "prompt": pa.string(), "seed": pa.int64(),
-     "image_path": pa.string(), "vlm": pa.string(), "detector": pa.string()}
-)
-REFINED_SCHEMA = layout_schema(
-    {"prompt": pa.string(), "seed": pa.int64(), "image_path": pa.string(), "vlm": pa.string(),
-     "detector": pa.string(), "llm": pa.string(), "removed": pa.string(), "moved": pa.string()}
-)
-TEXT_ONLY_SCHEMA = layout_schema({"prompt": pa.string(), "seed": pa.int64(), "llm": pa.string()})
-REJECTIONS_SCHEMA = {"scene_id": pa.string(), "domain": pa.string(), "stage": pa.string(), "reason": pa.string()}
 DETECTION_META = ["prompt", "seed", "image_path", "vlm", "detector"]
 
 
@@ -47,7 +44,7 @@ def check_sizes(df: pd.DataFrame, path: Any) -> None:
 
 
 def _extra(schema: dict) -> list[str]:
-    return list(schema)[len(layout_schema()):]
+    return list(schema)[len(LAYOUT_SCHEMA):]
 
 
 @dataclass

@@ -132,7 +132,7 @@ def _office(categories: list[str], sizes: np.ndarray, domain: Domain, rng: np.ra
     xy = np.zeros((n, 2))
     placed = np.zeros(n, dtype=bool)
     ws = domain.ws
-    hx, hy = ws.width / 2, ws.height / 2
+    hy = ws.height / 2
     k = _first(categories, "keyboard")
     kb_wh = sizes[k] if k is not None else np.array([0.42, 0.14])
     kb_xy = np.array([rng.normal(0.0, 0.04), -hy + rng.uniform(0.08, 0.16) + kb_wh[1] / 2])
