@@ -8,5 +8,7 @@ handedness: left
 prompt:
   functional_layout: left-handed layout
 # Dataset sizes: training examples as in the paper, a validation split, and 30 test examples.
-# `oversample` draws extra prompts so that rejected scenes still leave these sizes.
-sizes: {train: 161, val: 20, test: 30, oversample: 1.25}
+# `oversample` draws extra prompts so that rejected scenes still leave these sizes: the pixel
+# detector misses objects that overlap (recall ~0.83 overall), and refine rejects a scene that
+# lacks a required object, so about 40% of dinner and 30% of office scenes are rejected.
+sizes: {train: 161, val: 20, test: 30, oversample: 1.6}
