@@ -107,9 +107,8 @@ def run(args: argparse.Namespace) -> int:
     goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
                                         solver_cfg=sampler, seed=seed)]
     ready, rejected = prepare(scenes, goals, domain, cfg, seed)
-    if rejected:
-        sid, why = next(iter(rejected.items()))
-        raise LvdError(why)
+    if rejected:  # the user's own input: stop before anything runs, naming the first bad scene
+        raise LvdError(next(iter(rejected.values())))
     results = execute(ready, domain, cfg, seed, gui=args.gui)
     for r in results:
         bad = [f"{o.category}: {o.reason}" for o in r.objects if not o.success]
