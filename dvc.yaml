@@ -180,12 +180,14 @@ stages:
       deps:
         - stages/execute.py
         - src/lvdiffusor/sim
+        - src/lvdiffusor/diffusion
         - data/${item}/dataset
         - models/${item}/full.pt
       params:
         - seed
         - sim
         - sampler
+        - domains.${item}
       outs:
         - reports/${item}/execution:
             cache: false
