@@ -162,7 +162,7 @@ domains:
       train: 969
       val: 60
       test: 30
-      oversample: 1.25
+      oversample: 2.2
   dinner_lefthanded:
     scenario: dinner
     workspace:
@@ -325,7 +325,7 @@ domains:
       train: 132
       val: 16
       test: 30
-      oversample: 1.25
+      oversample: 2.2
   office_vanilla:
     scenario: office
     workspace:
@@ -490,7 +490,7 @@ domains:
       train: 165
       val: 20
       test: 30
-      oversample: 1.25
+      oversample: 1.6
   office_lefthanded:
     scenario: office
     workspace:
@@ -655,7 +655,7 @@ domains:
       train: 161
       val: 20
       test: 30
-      oversample: 1.25
+      oversample: 1.6
 vlm:
   name: procedural
   pixels_per_metre: 400
