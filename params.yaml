@@ -695,7 +695,7 @@ model:
   fourier_scale: 16.0
   sigma_data: 0.5
   sigma_min: 0.01
-  sigma_max: 50.0
+  sigma_max: 5.0
   eps: 0.001
 train:
   lr: 0.0002
@@ -711,7 +711,7 @@ train:
   num_threads: 1
 sampler:
   name: heun
-  steps: 18
+  steps: 12
   rho: 7.0
 eval:
   num_samples: 10

@@ -15,7 +15,7 @@ from lvdiffusor.diffusion import (
 )
 from lvdiffusor.diffusion.samplers import get_sigmas_karras
 from lvdiffusor.functional import is_functional
-from lvdiffusor.scene import Scene, SceneObject
+from lvdiffusor.scene import Scene, SceneObject, Workspace
 
 SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "sigma_min": 0.01,
          "sigma_max": 5.0, "eps": 1e-3}
@@ -67,8 +67,7 @@ def test_karras_schedule_ends_at_zero():
 def test_default_network_has_about_180k_parameters(params):
     from lvdiffusor.config import to_dict
 
-    model = new_model("d", list("abcdefghi"), __import__("lvdiffusor.scene").scene.Workspace(0.9, 0.6), 8,
-                      to_dict(params.model), "cpu")
+    model = new_model("d", list("abcdefghi"), Workspace(0.9, 0.6), 8, to_dict(params.model), "cpu")
     n = sum(p.numel() for p in model.score_net.parameters())
     assert 160_000 <= n <= 200_000
 

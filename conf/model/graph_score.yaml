@@ -7,5 +7,5 @@ fourier_scale: 16.0     # std of the Gaussian-Fourier frequencies of t
 sigma_data: 0.5         # spread of the normalised layouts; input scaling c_in = 1/sqrt(sigma^2 + sigma_data^2)
 # VE SDE sigma(t) = sigma_min (sigma_max / sigma_min)^t, positions in half-extent units ([-1, 1]).
 sigma_min: 0.01
-sigma_max: 50.0
+sigma_max: 5.0          # the paper says 50; 5 fits layouts in [-1, 1] better (docs/diffusion.md, sigma_max study)
 eps: 1.0e-3             # t ~ U(eps, 1) in the loss; the ODE is solved from t = 1 to eps

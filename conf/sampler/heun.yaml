@@ -1,5 +1,5 @@
 # Heun's 2nd-order method on a Karras schedule of the probability-flow ODE (Karras et al. 2022,
-# Algorithm 1); NFE = 2 steps - 1. The default: RK45's quality at a tenth of its NFE.
+# Algorithm 1); NFE = 2 steps - 1 = 23: RK45's coverage within 1% at 1/13 of its NFE (docs/diffusion.md).
 name: heun
-steps: 18
+steps: 12
 rho: 7.0

@@ -140,19 +140,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenes", type=int, default=1000, help="scenes of 6-8 objects for solver throughput")
     parser.add_argument("--val", type=int, default=60, help="val scenes for the coverage score")
     parser.add_argument("--k", type=int, default=10, help="samples per val scene for the coverage score")
-    parser.add_argument("--solvers", default="rk45,euler,heun,dpm2")
+    parser.add_argument("--solvers", default="rk45,euler,heun,dpm2",
+                        help="comma-separated NAME or NAME:STEPS, e.g. rk45,heun:12")
     parser.add_argument("--model", default=None, help="a trained model file instead of training one")
     parser.add_argument("--dataset", default=None, help="with --model: dataset parquet whose val split to score")
     parser.add_argument("--sigma-study", default=None, metavar="S1,S2,..",
                         help="also train one model per sigma_max and compare coverage and rule keeping")
+    parser.add_argument("--seed", type=int, default=None, help="override params.yaml seed (data, training, sampling)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     params = load_params()
+    if args.seed is not None:
+        params.seed = args.seed
     domain = load_domain(params, args.domain)
     print(f"lvd bench diffusion: domain {domain.name}, torch {torch.__version__}, "
-          f"{torch.get_num_threads()} threads, device {'cuda' if torch.cuda.is_available() else 'cpu'}")
+          f"{torch.get_num_threads()} threads, device {'cuda' if torch.cuda.is_available() else 'cpu'}, seed {params.seed}")
     seed = int(params.seed)
     train_scenes = synthetic_scenes(domain, domain.sizes.train, seed, "train")
     val = synthetic_scenes(domain, args.val, seed + 1, "val")
@@ -192,19 +196,25 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
 
     bench_scenes = scenes_with_counts(domain, args.scenes, 6, 8, seed + 2)
     rows = []
-    for name in args.solvers.split(","):
+    for spec in args.solvers.split(","):
+        # NAME (params.yaml's options if it is the configured sampler, else the solver's defaults)
+        # or NAME:STEPS
+        name, _, steps = spec.partition(":")
         options = to_dict(params.sampler) if params.sampler.name == name else {}
         options = {k: v for k, v in options.items() if k != "name"}
+        if steps:
+            options["steps"] = int(steps)
+            name = spec
         t0 = time.perf_counter()
-        goals = draw_goals(model, bench_scenes, 1, name, options, seed)
+        goals = draw_goals(model, bench_scenes, 1, name.partition(":")[0], options, seed)
         sec = time.perf_counter() - t0
-        cs = coverage(model, val, args.k, name, options, seed)
+        cs = coverage(model, val, args.k, name.partition(":")[0], options, seed)
         rows.append((name, goals.nfe, len(bench_scenes) / sec, cs))
     ref = next((r for r in rows if r[0] == "rk45"), rows[0])
     print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each; coverage: {len(val)} val scenes, "
           f"K={args.k}):")
     for name, nfe, lps, cs in rows:
-        print(f"  {name:6s} NFE {nfe:4d} ({ref[1] / nfe:5.1f}x fewer than {ref[0]})  {lps:8.0f} layouts/s  "
+        print(f"  {name:8s} NFE {nfe:4d} ({ref[1] / nfe:5.1f}x fewer than {ref[0]})  {lps:8.0f} layouts/s  "
               f"coverage {cs:.4f} m^2 ({100 * (cs / ref[3] - 1):+.1f}% vs {ref[0]})")
 
 

@@ -100,7 +100,7 @@ def sample_euler(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
 
 @register("heun")
 def sample_heun(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                disable: bool | None = None, steps: int = 18, rho: float = 7.0) -> tuple[torch.Tensor, int]:
+                disable: bool | None = None, steps: int = 12, rho: float = 7.0) -> tuple[torch.Tensor, int]:
     """Heun's 2nd-order method on a Karras schedule, deterministic (Karras et al. 2022, Algorithm 1)."""
     sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho, x.device)
     nfe = 0
@@ -120,7 +120,7 @@ def sample_heun(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
 
 @register("dpm2")
 def sample_dpm2(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                disable: bool | None = None, steps: int = 12, rho: float = 7.0) -> tuple[torch.Tensor, int]:
+                disable: bool | None = None, steps: int = 10, rho: float = 7.0) -> tuple[torch.Tensor, int]:
     """DPM-Solver-2 (Lu et al. 2022, Algorithm 1): midpoint in log sigma on a Karras schedule, as in k-diffusion."""
     sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho, x.device)
     nfe = 0
