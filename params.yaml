@@ -700,14 +700,16 @@ model:
 train:
   lr: 0.0002
   batch_size: 16
-  epochs: 200
+  steps: 12000
+  epochs: 1000
+  max_minutes: 3.0
   warmup_steps: 200
   grad_clip: 1.0
   ema_decay: 0.999
-  val_every: 1
+  val_every_steps: 250
   val_repeats: 4
-  max_minutes: 3.0
-  checkpoint_every: 25
+  keep_best: true
+  checkpoint_every_s: 30
   num_threads: 1
 sampler:
   name: heun

@@ -173,7 +173,7 @@ def toy_result(dinner):
     return train_model(_toy(256, 0, "t"), _toy(32, 1, "v"), domain=dinner.name, categories=dinner.categories,
                        workspace=dinner.ws, max_objects=dinner.max_objects, model_cfg=cfg,
                        train_cfg={"epochs": 300, "batch_size": 64, "lr": 1e-3, "warmup_steps": 50,
-                                  "ema_decay": 0.99, "max_minutes": 2.0, "num_threads": 1},
+                                  "ema_decay": 0.99, "max_minutes": 2.0, "num_threads": 1, "val_every_steps": 20},
                        seed=0, device="cpu")
 
 
@@ -246,7 +246,7 @@ def test_resume_equals_straight_training(tmp_path, dinner):
     scenes, val = synthetic_scenes(dinner, 40, 0), synthetic_scenes(dinner, 8, 1, "v")
     common = dict(domain=dinner.name, categories=dinner.categories, workspace=dinner.ws,
                   max_objects=dinner.max_objects, model_cfg=SMALL, seed=3, device="cpu")
-    cfg = {"batch_size": 16, "warmup_steps": 5, "max_minutes": 5.0, "num_threads": 1, "checkpoint_every": 1}
+    cfg = {"batch_size": 16, "warmup_steps": 5, "max_minutes": 5.0, "num_threads": 1, "val_every_steps": 1}
     straight = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "a.pt", **common)
     train_model(scenes, val, train_cfg={**cfg, "epochs": 2}, out_path=tmp_path / "b.pt", **common)
     resumed = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "b.pt",

@@ -26,7 +26,7 @@ def workspace(tmp_path_factory, params, dinner):
     root = tmp_path_factory.mktemp("repo")
     cfg = OmegaConf.to_container(params, resolve=True)
     cfg["model"].update(hidden=32, category_embedding=8, time_embedding=16)
-    cfg["train"].update(epochs=2, checkpoint_every=1, max_minutes=1.0)
+    cfg["train"].update(epochs=2, val_every_steps=1, max_minutes=1.0)
     (root / "params.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(cfg)))
     scenes = synthetic_scenes(dinner, 24, 0, "tr") + synthetic_scenes(dinner, 6, 1, "va")
     split = {s.id: ("train" if s.id.startswith("tr") else "val") for s in scenes}

@@ -1,12 +1,14 @@
 # Training the score network (paper, appendix: Adam 2e-4, batch 16).
 lr: 2.0e-4
 batch_size: 16
-epochs: 200             # upper bound; max_minutes caps the wall clock
+steps: 12000            # optimizer steps; the first of steps / epochs / max_minutes ends training
+epochs: 1000
+max_minutes: 3.0        # wall-clock cap (12,000 steps take about a minute on 2 cores)
 warmup_steps: 200       # linear learning-rate warm-up
 grad_clip: 1.0          # max global gradient norm
 ema_decay: 0.999        # EMA weights are validated, sampled and saved
-val_every: 1            # epochs between validation losses
+val_every_steps: 250    # one validation and one row of the loss curve per this many steps
 val_repeats: 4          # fixed noise draws per validation scene
-max_minutes: 3.0
-checkpoint_every: 25    # epochs between atomic checkpoints (resume with `lvd train --resume`)
+keep_best: true         # save the EMA weights of the best validation loss (small sets overfit)
+checkpoint_every_s: 30  # seconds between atomic checkpoints (resume with `lvd train --resume`)
 num_threads: 1          # torch threads for training; batch 16 gains nothing from more, and 1 is robust on a shared machine

@@ -39,14 +39,16 @@ class TrainConfig:
 
     lr: float = 2e-4
     batch_size: int = 16
-    epochs: int = 200
+    epochs: int = 1000
+    steps: int = 12000
     warmup_steps: int = 200
     grad_clip: float = 1.0
     ema_decay: float = 0.999
-    val_every: int = 1
+    val_every_steps: int = 250
     val_repeats: int = 4
     max_minutes: float = 3.0
-    checkpoint_every: int = 25
+    checkpoint_every_s: float = 30.0
+    keep_best: bool = True
     num_threads: int = 0  # 0: leave torch's default
 
     @classmethod
@@ -120,8 +122,13 @@ def train_model(
 ) -> TrainResult:
     """Returns the trained model after DSM training on `train_scenes`, validated on `val_scenes`.
 
-    Checkpoints go to `out_path` (atomically) every `checkpoint_every` epochs and at the end;
-    `resume` continues from the train_state in `out_path`. `max_steps` stops early (tests).
+    Training stops after `steps` optimizer steps, `epochs` epochs or `max_minutes`, whichever
+    comes first. Every `val_every_steps` steps (at the end of an epoch) a round ends: one row of
+    the loss curve (mean train loss of the round, validation loss of the EMA weights on fixed
+    noise). With `keep_best` the model keeps the EMA weights of the best validation loss (the
+    small datasets overfit after ~7,000 steps). Checkpoints go to `out_path` (atomically) every
+    `checkpoint_every_s` seconds and at the end; `resume` continues from the train_state there.
+    `max_steps` stops early (tests).
     """
     cfg = train_cfg if isinstance(train_cfg, TrainConfig) else TrainConfig.from_mapping(train_cfg)
     if cfg.num_threads > 0:
@@ -140,6 +147,7 @@ def train_model(
     gen = torch.Generator(device=dev).manual_seed(seed)
     perm_gen = torch.Generator().manual_seed(seed)  # host side: batch indices never touch the device
     epoch, step, elapsed, history = 0, 0, 0.0, []
+    best_val, best_step, best_weights = math.inf, 0, None
 
     if resume:
         if out_path is None or not Path(out_path).exists():
@@ -157,10 +165,17 @@ def train_model(
         perm_gen.set_state(state["perm_generator"].cpu())
         epoch, step, elapsed = int(state["epoch"]), int(state["step"]), float(state["elapsed"])
         history = [dict(h) for h in state["history"]]
+        best_val, best_step = float(state["best_val"]), int(state["best_step"])
+        best_weights = state.get("best_weights")
 
     val_noise = _val_noise(val, loss_fn, cfg.val_repeats, seed) if val is not None else None
     n_train = len(train)
     bs = min(cfg.batch_size, n_train)
+    budget = min(cfg.steps, max_steps) if max_steps is not None else cfg.steps
+
+    def saved_weights() -> dict[str, torch.Tensor]:
+        # The EMA weights of the best validation loss (keep_best), else the latest EMA weights.
+        return best_weights if (cfg.keep_best and best_weights is not None) else ema.state_dict()
 
     def checkpoint(final: bool) -> None:
         if out_path is None:
@@ -172,18 +187,20 @@ def train_model(
             "generator": gen.get_state(),
             "perm_generator": perm_gen.get_state(),
             "epoch": epoch, "step": step, "elapsed": elapsed, "history": history,
+            "best_val": best_val, "best_step": best_step, "best_weights": best_weights,
             "train_config": dict(cfg.__dict__), "seed": int(seed), "final": bool(final),
         }
-        save_model(out_path, model, weights=ema.state_dict(), train_state=state)
+        save_model(out_path, model, weights=saved_weights(), train_state=state)
 
     started = time.perf_counter() - elapsed
-    bar = tqdm(total=cfg.epochs, initial=epoch, desc=f"train {domain}", unit="epoch", disable=None)
-    stopped = "epochs"
-    while epoch < cfg.epochs:
+    last_checkpoint = time.perf_counter()
+    bar = tqdm(total=budget, initial=step, desc=f"train {domain}", unit="step", disable=None)
+    stopped = None
+    total = torch.zeros((), device=dev)  # summed on the device: read once per round, no per-step sync
+    round_steps = 0
+    while stopped is None:
         net.train()
         order = torch.randperm(n_train, generator=perm_gen).numpy()
-        total = torch.zeros((), device=dev)
-        steps_this_epoch = 0
         for k in range(0, n_train, bs):
             batch = train.take(order[k:k + bs])
             t, z = loss_fn.draw(batch, gen)
@@ -197,40 +214,48 @@ def train_model(
             ema.update(net)
             total += loss.detach()
             step += 1
-            steps_this_epoch += 1
-            if max_steps is not None and step >= max_steps:
+            round_steps += 1
+            if step >= budget:
                 break
         epoch += 1
-        train_loss = float(total) / max(steps_this_epoch, 1)
+        elapsed = time.perf_counter() - started
+        if step >= budget:
+            stopped = "max_steps" if max_steps is not None and step >= max_steps else "steps"
+        elif epoch >= cfg.epochs:
+            stopped = "epochs"
+        elif elapsed >= cfg.max_minutes * 60.0:
+            stopped = "max_minutes"
+        # A round (one row of the loss curve, one validation) ends every val_every_steps steps.
+        if round_steps < cfg.val_every_steps and stopped is None:
+            continue
+        train_loss = float(total) / max(round_steps, 1)
+        total.zero_()
+        bar.update(round_steps)
+        round_steps = 0
         if not math.isfinite(train_loss):
             raise TrainingDiverged(
                 f"training of {domain} diverged: the loss is {train_loss} in epoch {epoch} (step {step}); "
                 f"lower train.lr or train.grad_clip, or check the dataset for extreme values"
             )
-        val_loss = None
-        if val_noise is not None and (epoch % max(cfg.val_every, 1) == 0 or epoch == cfg.epochs):
-            val_loss = _validate(ema.module, val, loss_fn, val_noise)
-        elapsed = time.perf_counter() - started
+        val_loss = _validate(ema.module, val, loss_fn, val_noise) if val_noise is not None else None
+        if val_loss is not None and val_loss < best_val:
+            best_val, best_step, best_weights = val_loss, step, ema.state_dict()
         row = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "step": step, "seconds": elapsed}
         history.append(row)
         if on_epoch is not None:
             on_epoch(row)
-        bar.update(1)
-        bar.set_postfix(loss=f"{train_loss:.3f}", val=f"{val_loss:.3f}" if val_loss is not None else "-")
-        if max_steps is not None and step >= max_steps:
-            stopped = "max_steps"
-            break
-        if elapsed >= cfg.max_minutes * 60.0:
-            stopped = "max_minutes"
-            break
-        if out_path is not None and epoch % max(cfg.checkpoint_every, 1) == 0:
+        bar.set_postfix(epoch=epoch, loss=f"{train_loss:.3f}", val=f"{val_loss:.3f}" if val_loss is not None else "-")
+        if stopped is None and out_path is not None and time.perf_counter() - last_checkpoint >= cfg.checkpoint_every_s:
             checkpoint(final=False)
+            last_checkpoint = time.perf_counter()
     bar.close()
 
-    last_val = next((h["val_loss"] for h in reversed(history) if h["val_loss"] is not None), None)
+    keep = cfg.keep_best and best_weights is not None
     model.metrics = {
         "train_loss": history[-1]["train_loss"] if history else None,
-        "val_loss": last_val,
+        "val_loss": best_val if keep else (history[-1]["val_loss"] if history else None),
+        "final_val_loss": history[-1]["val_loss"] if history else None,
+        "best_step": best_step if keep else step,
         "epochs": epoch,
         "steps": step,
         "seconds": round(elapsed, 3),
@@ -241,7 +266,7 @@ def train_model(
         "stopped_by": stopped,
     }
     checkpoint(final=True)
-    # From here on the network holds the EMA weights: the ones used for sampling.
-    model.score_net.load_state_dict(ema.state_dict())
+    # From here on the network holds the weights used for sampling (EMA; the best if keep_best).
+    model.score_net.load_state_dict(saved_weights())
     model.score_net.eval()
     return TrainResult(model, history, dict(model.metrics))
