@@ -35,7 +35,10 @@ def load_params(path: str | Path | None = None) -> DictConfig:
     try:
         cfg = OmegaConf.load(path)
     except Exception as err:  # yaml errors come in many classes
-        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).strip().splitlines()[0]
+        raise ConfigError(f"{path}: not valid YAML: {problem}{where}") from None
     if not isinstance(cfg, DictConfig):
         raise ConfigError(f"{path}: expected a mapping at the top level")
     return cfg

@@ -127,11 +127,16 @@ def stage_main(
         paths = Paths(root, args.domain) if per_domain else None
         body(StageContext(params, domain, paths, args))
 
+    if overrides:
+        _run_hydra(name, root, overrides, lambda cfg: _guarded(name, run_with, cfg))
+    else:
+        _guarded(name, lambda _: run_with(load_params(args.params)), None)
+
+
+def _guarded(name: str, fn: Callable, arg) -> None:
+    """Runs fn(arg); a user-caused error ends the process with one line and exit code 2."""
     try:
-        if overrides:
-            _run_hydra(name, root, overrides, run_with)
-        else:
-            run_with(load_params(args.params))
+        fn(arg)
     except LvdError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
         sys.exit(2)
@@ -149,8 +154,11 @@ def _run_hydra(name: str, root: Path, overrides: list[str], run_with: Callable[[
 
     @hydra.main(config_path=str(root / "conf"), config_name="config", version_base=None)
     def _job(cfg: DictConfig) -> None:
+        from omegaconf import OmegaConf
+
         job = HydraConfig.get().job
-        os.environ["LVD_HYDRA_JOB"] = f"{job.num}:{job.override_dirname or 'default'}"
+        num = OmegaConf.select(job, "num", default=0, throw_on_missing=False)
+        os.environ["LVD_HYDRA_JOB"] = f"{num if num is not None else 0}:{job.override_dirname or 'default'}"
         run_with(cfg)
 
     sys.argv = [f"stages/{name}.py", *overrides]
