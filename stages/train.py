@@ -9,9 +9,15 @@ file to MLflow. `lvd train` does the same work by hand.
 from __future__ import annotations
 
 import argparse
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
-from lvdiffusor.diffusion.variant import VARIANTS, logged_params, summary_line, train_variant
+from lvdiffusor.diffusion.variant import (
+    VARIANTS,
+    logged_params,
+    summary_line,
+    train_variant,
+)
 from lvdiffusor.domains import Domain
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run

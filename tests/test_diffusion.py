@@ -10,8 +10,21 @@ import pytest
 import torch
 
 from lvdiffusor.diffusion import (
-    SOLVERS, DSMLoss, GraphScoreNet, ModelFileError, SceneInputError, TrainingDiverged, VESDE,
-    draw_goals, load_model, new_model, pad_scenes, sample_goals, save_model, synthetic_scenes, train_model,
+    SOLVERS,
+    VESDE,
+    DSMLoss,
+    GraphScoreNet,
+    ModelFileError,
+    SceneInputError,
+    TrainingDiverged,
+    draw_goals,
+    load_model,
+    new_model,
+    pad_scenes,
+    sample_goals,
+    save_model,
+    synthetic_scenes,
+    train_model,
 )
 from lvdiffusor.diffusion.samplers import get_sigmas_karras
 from lvdiffusor.functional import is_functional
@@ -90,7 +103,7 @@ def test_padded_objects_change_nothing():
     net = GraphScoreNet(9, VESDE().sigma, hidden=32, category_embedding=8, time_embedding=16)
     x, t, s, c, m = _batch()
     out = net(x, t, s, c, m)
-    pad = lambda a, fill: torch.cat([a, fill], dim=1)  # noqa: E731
+    pad = lambda a, fill: torch.cat([a, fill], dim=1)
     xp = pad(x, torch.randn(3, 3, 2) * 100)
     sp = pad(s, torch.rand(3, 3, 2))
     cp = pad(c, torch.randint(0, 9, (3, 3)))
@@ -244,8 +257,8 @@ def test_model_file_round_trip_with_weights_only(tmp_path, dinner):
 
 def test_resume_equals_straight_training(tmp_path, dinner):
     scenes, val = synthetic_scenes(dinner, 40, 0), synthetic_scenes(dinner, 8, 1, "v")
-    common = dict(domain=dinner.name, categories=dinner.categories, workspace=dinner.ws,
-                  max_objects=dinner.max_objects, model_cfg=SMALL, seed=3, device="cpu")
+    common = {"domain": dinner.name, "categories": dinner.categories, "workspace": dinner.ws,
+              "max_objects": dinner.max_objects, "model_cfg": SMALL, "seed": 3, "device": "cpu"}
     cfg = {"batch_size": 16, "warmup_steps": 5, "max_minutes": 5.0, "num_threads": 1, "val_every_steps": 1}
     straight = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "a.pt", **common)
     train_model(scenes, val, train_cfg={**cfg, "epochs": 2}, out_path=tmp_path / "b.pt", **common)

@@ -41,7 +41,7 @@ def test_stage_writes_exactly_its_outputs_and_logs_to_mlflow(workspace):
                MLFLOW_TRACKING_URI=f"sqlite:///{workspace / 'mlflow.db'}")
     proc = subprocess.run([sys.executable, os.path.join(ROOT_DIR, "stages", "train.py"), "--domain", "dinner_vanilla",
                            "--variant", "full", "--params", str(workspace / "params.yaml")],
-                          capture_output=True, text=True, env=env, cwd=workspace, timeout=300)
+                          check=False, capture_output=True, text=True, env=env, cwd=workspace, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1].startswith("train dinner_vanilla/full: 2 epochs")
     model = workspace / "models" / "dinner_vanilla" / "full.pt"

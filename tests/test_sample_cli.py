@@ -110,6 +110,6 @@ def test_console_script_exits_nonzero_without_traceback(tmp_path, model_path):
     src.write_text(json.dumps({"scenes": [{"id": "s1", "objects": [dict(PLATE, category="teapot")]}]}))
     proc = subprocess.run([sys.executable, "-m", "lvdiffusor.cli", "sample", "--domain", "dinner_vanilla",
                            "--input", str(src), "--output", str(tmp_path / "o.json"), "--model", str(model_path)],
-                          capture_output=True, text=True, timeout=120)
+                          check=False, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "scene s1: object 0: category 'teapot'" in proc.stderr

@@ -13,16 +13,44 @@ Public faces:
 from lvdiffusor.diffusion.batching import PaddedScenes, SceneInputError, pad_scenes
 from lvdiffusor.diffusion.goals import GoalSamples, draw_goals, sample_goals
 from lvdiffusor.diffusion.loss import DSMLoss
-from lvdiffusor.diffusion.model import GoalModel, ModelFileError, load_model, new_model, save_model
+from lvdiffusor.diffusion.model import (
+    GoalModel,
+    ModelFileError,
+    load_model,
+    new_model,
+    save_model,
+)
 from lvdiffusor.diffusion.samplers import SOLVERS, get_solver
 from lvdiffusor.diffusion.score_net import GraphScoreNet
 from lvdiffusor.diffusion.sde import VESDE
 from lvdiffusor.diffusion.synthetic import synthetic_scenes
-from lvdiffusor.diffusion.train import TrainConfig, TrainingDiverged, TrainResult, train_model
+from lvdiffusor.diffusion.train import (
+    TrainConfig,
+    TrainingDiverged,
+    TrainResult,
+    train_model,
+)
 
 __all__ = [
-    "DSMLoss", "GoalModel", "GoalSamples", "GraphScoreNet", "ModelFileError", "PaddedScenes",
-    "SOLVERS", "SceneInputError", "TrainConfig", "TrainResult", "TrainingDiverged", "VESDE",
-    "draw_goals", "get_solver", "load_model", "new_model", "pad_scenes", "sample_goals",
-    "save_model", "synthetic_scenes", "train_model",
+    "SOLVERS",
+    "VESDE",
+    "DSMLoss",
+    "GoalModel",
+    "GoalSamples",
+    "GraphScoreNet",
+    "ModelFileError",
+    "PaddedScenes",
+    "SceneInputError",
+    "TrainConfig",
+    "TrainResult",
+    "TrainingDiverged",
+    "draw_goals",
+    "get_solver",
+    "load_model",
+    "new_model",
+    "pad_scenes",
+    "sample_goals",
+    "save_model",
+    "synthetic_scenes",
+    "train_model",
 ]

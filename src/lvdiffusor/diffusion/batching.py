@@ -10,8 +10,8 @@ the scene, the object and the field.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -37,7 +37,7 @@ class PaddedScenes:
     def __len__(self) -> int:
         return int(self.counts.shape[0])
 
-    def to(self, device: torch.device | str) -> "PaddedScenes":
+    def to(self, device: torch.device | str) -> PaddedScenes:
         return replace(
             self,
             x=self.x.to(device),
@@ -46,7 +46,7 @@ class PaddedScenes:
             mask=self.mask.to(device),
         )
 
-    def take(self, index: np.ndarray) -> "PaddedScenes":
+    def take(self, index: np.ndarray) -> PaddedScenes:
         """Returns the scenes at `index` (host integers), padded to their own largest count."""
         n = int(self.counts[index].max())
         idx = torch.from_numpy(np.ascontiguousarray(index)).to(self.x.device)
@@ -58,7 +58,7 @@ class PaddedScenes:
             self.counts[index],
         )
 
-    def repeat(self, k: int) -> "PaddedScenes":
+    def repeat(self, k: int) -> PaddedScenes:
         """Returns each scene repeated k times in a row (scene 0 k times, then scene 1, ...)."""
         return PaddedScenes(
             self.x.repeat_interleave(k, 0),

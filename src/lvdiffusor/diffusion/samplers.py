@@ -9,7 +9,8 @@ and the number of score evaluations. Each solver says in one line what it implem
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 import torch

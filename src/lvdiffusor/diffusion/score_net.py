@@ -20,7 +20,7 @@ wins the max over the non-negative real messages and adds nothing to the sum).
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn

@@ -14,17 +14,23 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
-import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.loss import DSMLoss
-from lvdiffusor.diffusion.model import GoalModel, ModelFileError, new_model, read_model_file, save_model
+from lvdiffusor.diffusion.model import (
+    GoalModel,
+    ModelFileError,
+    new_model,
+    read_model_file,
+    save_model,
+)
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, Workspace
 
@@ -52,7 +58,7 @@ class TrainConfig:
     num_threads: int = 0  # 0: leave torch's default
 
     @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any]) -> "TrainConfig":
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> TrainConfig:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(cfg) - known)
         if unknown:

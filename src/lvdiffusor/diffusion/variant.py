@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping, Protocol
+from typing import Any, Protocol
 
 from lvdiffusor.config import to_dict
 from lvdiffusor.data import LAYOUT_SCHEMA, check_finite, frame_to_scenes, read_table
@@ -19,7 +20,6 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_json, write_text
 from lvdiffusor.scene import Scene
-
 
 VARIANTS = ("full", "no_llm", "no_vlm")
 
