@@ -159,14 +159,16 @@ def check_claims(results: Sequence[DomainResults]) -> list[Claim]:
     by_name = {r.name: r for r in evaluated}
     parts, verdicts = [], []
     for scenario in ("dinner", "office"):
-        gaps = {}
+        gaps, ratios = {}, {}
         for hand in ("vanilla", "lefthanded"):
             r = by_name.get(f"{scenario}_{hand}")
             if r is not None and _mean(r, "ours") is not None and _mean(r, "dallebot") is not None:
                 gaps[hand] = _mean(r, "dallebot") - _mean(r, "ours")
+                ratios[hand] = _mean(r, "dallebot") / _mean(r, "ours") if _mean(r, "ours") > 0 else float("inf")
         if len(gaps) == 2:
             verdicts.append(gaps["lefthanded"] > gaps["vanilla"])
-            parts.append(f"{scenario}: DALL-E-Bot-style minus ours is {gaps['lefthanded']:.4f} left-handed vs {gaps['vanilla']:.4f} vanilla")
+            parts.append(f"{scenario}: DALL-E-Bot-style minus ours is {gaps['lefthanded']:.4f} left-handed vs "
+                         f"{gaps['vanilla']:.4f} vanilla (ratio {ratios['lefthanded']:.2f} vs {ratios['vanilla']:.2f})")
         else:
             verdicts.append(None)
             parts.append(f"{scenario}: n/a (a domain is missing)")
