@@ -17,6 +17,7 @@ from lvdiffusor.evaluation.metrics import (
     kl_divergence,
     marginal_kl,
     matching_distance,
+    mean_goal_distance,
     out_of_workspace_rate,
     pair_name,
     relative_grid,
@@ -74,6 +75,8 @@ def test_coverage_is_the_minimum_over_samples():
     samples = np.stack([shifted, swapped_and_off])
     assert coverage_score(gt, samples) == pytest.approx(0.0025, abs=1e-15)
     assert coverage_score(gt, shifted[None]) == pytest.approx(0.01, abs=1e-15)
+    # A single goal's expected error: the mean, not the min, of the two distances.
+    assert mean_goal_distance(gt, samples) == pytest.approx((0.01 + 0.0025) / 2, abs=1e-15)
 
 
 def test_coverage_rejects_goals_of_the_wrong_shape():

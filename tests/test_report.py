@@ -83,6 +83,8 @@ def test_evaluation_scores_figures_and_report(tmp_path, dinner, params):
     assert "dinner_vanilla/execution.json is missing" in text
     assert "not available here" in text
     assert "asks for 30 test scenes; the dataset had only 4" in text
+    assert f"{m['ours']['goal_distance']['mean']:.4f} ± {m['ours']['goal_distance']['std']:.4f}" in text
+    assert m["ours"]["goal_distance"]["mean"] >= m["ours"]["coverage"]["mean"]
 
 
 def fake_metrics(ours: float, dallebot: float, rand: float, no_llm: float, no_vlm: float, fa: float = 1.0) -> dict:

@@ -57,6 +57,18 @@ def coverage_score(gt: Scene, samples: np.ndarray) -> float:
     return min(matching_distance(gt, s) for s in samples)
 
 
+def mean_goal_distance(gt: Scene, samples: np.ndarray) -> float:
+    """Returns the mean over the K samples of the matching distance to `gt`: a single goal's error.
+
+    The coverage score forgives a method whose goals are right only now and then (the min over
+    K picks the lucky one); this is the number a robot executing one goal would meet.
+    """
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.ndim != 3 or samples.shape[0] == 0:
+        raise MetricError(f"scene {gt.id}: expected K x {len(gt)} x 2 goals, got {samples.shape}")
+    return float(np.mean([matching_distance(gt, s) for s in samples]))
+
+
 def goal_scenes(gt: Scene, samples: np.ndarray) -> list[Scene]:
     """Returns the K generated layouts of `samples` as scenes with the test objects' sizes."""
     return [gt.with_positions(s) for s in np.asarray(samples, dtype=np.float64)]

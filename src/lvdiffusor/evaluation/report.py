@@ -209,14 +209,14 @@ def _verdict(c: Claim) -> str:
     return {True: "holds", False: "**does not hold**", None: "cannot be checked on every domain yet"}[c.holds]
 
 
-def _coverage_table(evaluated: Sequence[DomainResults]) -> str:
+def _coverage_table(evaluated: Sequence[DomainResults], field: str = "coverage") -> str:
     keys = method_order(sorted({k for r in evaluated for k in r.metrics["methods"]}))
     rows = []
     for key in keys:
         row = [label(key)]
         for r in evaluated:
-            m = r.metrics["methods"].get(key)
-            row.append("n/a" if m is None else f"{m['coverage']['mean']:.4f} ± {m['coverage']['std']:.4f}")
+            m = r.metrics["methods"].get(key, {}).get(field)
+            row.append("n/a" if m is None else f"{m['mean']:.4f} ± {m['std']:.4f}")
         rows.append(row)
     return markdown_table(["Method"] + [DOMAIN_TITLES.get(r.name, r.name) for r in evaluated], rows)
 
@@ -319,6 +319,11 @@ def render_report(results: Sequence[DomainResults], params: Mapping) -> str:
 
     out += ["## Coverage score (the paper's coverage figure)", "", "![coverage](coverage.png)", ""]
     out += [_coverage_table(evaluated) if evaluated else "No domain has been evaluated.", ""]
+    if evaluated:
+        out += ["Single-goal distance: the mean (not the min) over the K goals of the same matching distance, "
+                "the error a robot executing one goal meets. The coverage score's min over K forgives a method "
+                "whose goals are right only now and then; this one does not.", "",
+                _coverage_table(evaluated, "goal_distance")]
 
     if evaluated:
         out += ["Time per goal (seconds; the diffusion models sample all test scenes in one batch, DALL-E-Bot-style "

@@ -18,6 +18,7 @@ from lvdiffusor.evaluation.metrics import (
     functional_accuracy,
     goal_scenes,
     marginal_kl,
+    mean_goal_distance,
     out_of_workspace_rate,
     pair_name,
     relative_positions,
@@ -85,6 +86,7 @@ def evaluate_methods(
         scores = [coverage_score(s, g) for s, g in zip(test_scenes, result.goals)]
         per_method[method.key] = {
             "coverage": summarise(scores),
+            "goal_distance": summarise([mean_goal_distance(s, g) for s, g in zip(test_scenes, result.goals)]),
             "kl": kl_scores(test_scenes, flat, domain, kl_cfg),
             **layout_scores(flat, domain),
             "time_per_goal_s": result.seconds / result.num_goals,
