@@ -700,9 +700,10 @@ model:
 train:
   lr: 0.0002
   batch_size: 16
-  steps: 12000
-  epochs: 1000
+  steps: 24000
+  epochs: 2000
   max_minutes: 3.0
+  patience_steps: 3000
   warmup_steps: 200
   grad_clip: 1.0
   ema_decay: 0.999

@@ -281,3 +281,24 @@ def test_nan_guard_stops_with_a_clear_message(dinner):
                     max_objects=dinner.max_objects, model_cfg=SMALL,
                     train_cfg={"epochs": 3, "lr": 1e38, "warmup_steps": 1, "grad_clip": 1e38, "num_threads": 1},
                     seed=0, device="cpu")
+
+
+def test_keeps_the_best_weights_and_stops_on_the_plateau(tmp_path, dinner, monkeypatch):
+    from lvdiffusor.diffusion import train as train_module
+
+    scripted = iter([3.0, 2.0, 2.5, 2.6, 2.7, 2.8, 2.9])
+    monkeypatch.setattr(train_module, "_validate", lambda net, val, loss, noise: next(scripted))
+    scenes = synthetic_scenes(dinner, 32, 0)  # 2 steps per epoch
+    res = train_model(scenes, synthetic_scenes(dinner, 4, 1, "v"), domain=dinner.name,
+                      categories=dinner.categories, workspace=dinner.ws, max_objects=dinner.max_objects,
+                      model_cfg=SMALL, seed=0, device="cpu", out_path=tmp_path / "m.pt",
+                      train_cfg={"epochs": 50, "val_every_steps": 2, "patience_steps": 6, "num_threads": 1})
+    assert res.metrics["stopped_by"] == "plateau" and res.metrics["steps"] == 10
+    assert res.metrics["best_step"] == 4 and res.metrics["val_loss"] == 2.0
+    assert res.metrics["final_val_loss"] == 2.7  # rounds at steps 2, 4, ..., 10: 6 steps past the best
+    rec = torch.load(tmp_path / "m.pt", weights_only=True)
+    state = rec["train_state"]
+    for k, v in rec["weights"].items():
+        assert torch.equal(v, state["best_weights"][k])
+    assert any(not torch.equal(v, state["ema"][k]) for k, v in rec["weights"].items())
+    assert all(torch.equal(v, res.model.score_net.state_dict()[k]) for k, v in rec["weights"].items())

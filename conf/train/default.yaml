@@ -1,9 +1,10 @@
 # Training the score network (paper, appendix: Adam 2e-4, batch 16).
 lr: 2.0e-4
 batch_size: 16
-steps: 12000            # optimizer steps; the first of steps / epochs / max_minutes ends training
-epochs: 1000
-max_minutes: 3.0        # wall-clock cap (12,000 steps take about a minute on 2 cores)
+steps: 24000            # optimizer steps; the first of steps / epochs / max_minutes / plateau ends training
+epochs: 2000
+max_minutes: 3.0        # wall-clock cap (24,000 steps take about two minutes on 2 cores)
+patience_steps: 3000    # the plateau: stop when the val loss has not improved for this many steps (0: never)
 warmup_steps: 200       # linear learning-rate warm-up
 grad_clip: 1.0          # max global gradient norm
 ema_decay: 0.999        # EMA weights are validated, sampled and saved

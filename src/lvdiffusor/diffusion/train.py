@@ -45,8 +45,8 @@ class TrainConfig:
 
     lr: float = 2e-4
     batch_size: int = 16
-    epochs: int = 1000
-    steps: int = 12000
+    epochs: int = 2000
+    steps: int = 24000
     warmup_steps: int = 200
     grad_clip: float = 1.0
     ema_decay: float = 0.999
@@ -55,6 +55,7 @@ class TrainConfig:
     max_minutes: float = 3.0
     checkpoint_every_s: float = 30.0
     keep_best: bool = True
+    patience_steps: int = 3000  # stop when the val loss has not improved for this many steps (0: never)
     num_threads: int = 0  # 0: leave torch's default
 
     @classmethod
@@ -128,9 +129,9 @@ def train_model(
 ) -> TrainResult:
     """Returns the trained model after DSM training on `train_scenes`, validated on `val_scenes`.
 
-    Training stops after `steps` optimizer steps, `epochs` epochs or `max_minutes`, whichever
-    comes first. Every `val_every_steps` steps (at the end of an epoch) a round ends: one row of
-    the loss curve (mean train loss of the round, validation loss of the EMA weights on fixed
+    Training stops after `steps` optimizer steps, `epochs` epochs, `max_minutes`, or when the
+    validation loss has not improved for `patience_steps` (its plateau), whichever comes first.
+    Every `val_every_steps` steps (at the end of an epoch) a round ends: one row of the loss curve (mean train loss of the round, validation loss of the EMA weights on fixed
     noise). With `keep_best` the model keeps the EMA weights of the best validation loss (the
     small datasets overfit after ~7,000 steps). Checkpoints go to `out_path` (atomically) every
     `checkpoint_every_s` seconds and at the end; `resume` continues from the train_state there.
@@ -246,6 +247,8 @@ def train_model(
         val_loss = _validate(ema.module, val, loss_fn, val_noise) if val_noise is not None else None
         if val_loss is not None and val_loss < best_val:
             best_val, best_step, best_weights = val_loss, step, ema.state_dict()
+        if stopped is None and val_loss is not None and cfg.patience_steps and step - best_step >= cfg.patience_steps:
+            stopped = "plateau"
         row = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "step": step, "seconds": elapsed}
         history.append(row)
         if on_epoch is not None:
