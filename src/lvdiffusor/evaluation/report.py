@@ -326,8 +326,12 @@ def render_report(results: Sequence[DomainResults], params: Mapping) -> str:
                 _coverage_table(evaluated, "goal_distance")]
 
     if evaluated:
-        out += ["Time per goal (seconds; the diffusion models sample all test scenes in one batch, DALL-E-Bot-style "
-                "counts every image it tries):", "", _time_table(evaluated)]
+        vlm = (params.get("vlm") or {}).get("name", "n/a")
+        out += ["Time per goal (wall-clock seconds on the machine that ran the stage; the diffusion models sample all "
+                "test scenes in one batch, DALL-E-Bot-style counts every image it tries):", "", _time_table(evaluated),
+                f"The VLM backend here is `{vlm}`. The embedded procedural VLM draws an image in milliseconds; a real "
+                "text-to-image model takes seconds per image on a GPU, so DALL-E-Bot-style's time per goal then grows "
+                "with its images per goal (see its attempts below), while ours does not depend on the VLM at all.", ""]
 
     claims = check_claims(results) if evaluated else []
     out += ["## The paper's claims against our measurements", ""]
