@@ -91,7 +91,7 @@ def train_synthetic(params, domain: Domain, train_scenes, val_scenes, seconds: f
     cfg = dict(to_dict(params.train))
     cfg.update(max_minutes=seconds / 60.0, epochs=10**6)
     if steps:
-        cfg.update(max_minutes=10**6)
+        cfg.update(max_minutes=10**6, steps=steps, patience_steps=0)
     model_cfg = {**to_dict(params.model), **(model_overrides or {})}
     return train_model(train_scenes, val_scenes, domain=domain.name, categories=domain.categories,
                        workspace=domain.ws, max_objects=domain.max_objects, model_cfg=model_cfg,
