@@ -42,10 +42,20 @@ def _median_seconds(fn, repeats: int) -> float:
 
 
 def matmul_peak(n: int = 2048, repeats: int = 7) -> float:
-    """Returns this machine's fp32 matmul throughput in FLOP/s (median of `repeats`)."""
+    """Returns this machine's fp32 matmul throughput in FLOP/s: the best of `repeats`.
+
+    The best, not the median: a peak is what the machine can do, and on a shared machine the
+    median of a 0.1 s kernel drifts with the neighbours' load (it makes the fraction of peak
+    look better than it is).
+    """
     a, b = torch.randn(n, n), torch.randn(n, n)
     a @ b
-    return 2 * n**3 / _median_seconds(lambda: a @ b, repeats)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - t0)
+    return 2 * n**3 / min(times)
 
 
 def forward_fraction(model: GoalModel, peak: float, scenes: int = CHUNK_SCENES, objects: int = 8,
@@ -91,7 +101,8 @@ def train_synthetic(params, domain: Domain, train_scenes, val_scenes, seconds: f
     cfg = dict(to_dict(params.train))
     cfg.update(max_minutes=seconds / 60.0, epochs=10**6)
     if steps:
-        cfg.update(max_minutes=10**6, steps=steps, patience_steps=0)
+        # exactly `steps` steps, and the EMA weights after the last of them
+        cfg.update(max_minutes=10**6, steps=steps, patience_steps=0, keep_best=False)
     model_cfg = {**to_dict(params.model), **(model_overrides or {})}
     return train_model(train_scenes, val_scenes, domain=domain.name, categories=domain.categories,
                        workspace=domain.ws, max_objects=domain.max_objects, model_cfg=model_cfg,
@@ -146,6 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--dataset", default=None, help="with --model: dataset parquet whose val split to score")
     parser.add_argument("--sigma-study", default=None, metavar="S1,S2,..",
                         help="also train one model per sigma_max and compare coverage and rule keeping")
+    parser.add_argument("--plateau", action="store_true",
+                        help="also train with params.yaml's train config as is (as stage train does) and print the curve")
     parser.add_argument("--seed", type=int, default=None, help="override params.yaml seed (data, training, sampling)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args(argv)
@@ -162,6 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     val = synthetic_scenes(domain, args.val, seed + 1, "val")
     if not args.skip_bench:
         throughput(args, params, domain, train_scenes, val)
+    if args.plateau:
+        plateau(params, domain, train_scenes, synthetic_scenes(domain, domain.sizes.val, seed + 1, "val"))
     if args.sigma_study:
         sigma_study(args, params, domain, train_scenes, val, [float(v) for v in args.sigma_study.split(",")])
     return 0
@@ -171,7 +186,7 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
     """Prints matmul peak, training scenes/s, forward fraction of peak, and per-solver figures."""
     seed, bs = int(params.seed), int(params.train.batch_size)
     peak = matmul_peak()
-    print(f"matmul peak (fp32, 2048^3, median of 7): {peak / 1e9:.1f} GFLOP/s")
+    print(f"matmul peak (fp32, 2048^3, best of 7): {peak / 1e9:.1f} GFLOP/s")
     if args.model:
         model = load_model(args.model)
         if args.dataset:
@@ -189,8 +204,9 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
               f"{len(train_scenes)} synthetic scenes, val loss {result.metrics['val_loss']:.3f})")
         torch.set_num_threads(threads)  # sampling uses every thread again
     params_n = sum(p.numel() for p in model.score_net.parameters())
+    peak = max(peak, matmul_peak())  # again, next to the forward, at the same load
     rate, frac = forward_fraction(model, peak)
-    print(f"forward: {rate / 1e9:.1f} GFLOP/s = {100 * frac:.0f}% of matmul peak "
+    print(f"forward: {rate / 1e9:.1f} GFLOP/s (median of 9) = {100 * frac:.0f}% of matmul peak {peak / 1e9:.1f} GFLOP/s "
           f"({params_n} parameters, {CHUNK_SCENES} scenes x 8 objects per call, "
           f"{model.score_net.matmul_flops(8, 1) / 1e6:.2f} MFLOP per scene)")
 
@@ -216,6 +232,20 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
     for name, nfe, lps, cs in rows:
         print(f"  {name:8s} NFE {nfe:4d} ({ref[1] / nfe:5.1f}x fewer than {ref[0]})  {lps:8.0f} layouts/s  "
               f"coverage {cs:.4f} m^2 ({100 * (cs / ref[3] - 1):+.1f}% vs {ref[0]})")
+
+
+def plateau(params, domain: Domain, train_scenes, val) -> None:
+    """Prints the loss curve and stop of a model trained with params.yaml's train config as is."""
+    res = train_model(train_scenes, val, domain=domain.name, categories=domain.categories,
+                      workspace=domain.ws, max_objects=domain.max_objects, model_cfg=to_dict(params.model),
+                      train_cfg=to_dict(params.train), seed=int(params.seed))
+    m = res.metrics
+    print(f"plateau: {domain.name}, {m['train_scenes']} train / {m['val_scenes']} val synthetic scenes: "
+          f"stopped by {m['stopped_by']} after {m['steps']} steps in {m['seconds']:.1f} s "
+          f"({m['scenes_per_s']} scenes/s); best val loss {m['val_loss']:.3f} at step {m['best_step']}")
+    rows = res.history
+    for row in rows[:: max(1, len(rows) // 8)] + rows[-1:]:
+        print(f"  step {row['step']:6d}  {row['seconds']:6.1f} s  train {row['train_loss']:.3f}  val {row['val_loss']:.3f}")
 
 
 def sigma_study(args, params, domain: Domain, train_scenes, val, values: Sequence[float]) -> None:
