@@ -244,7 +244,8 @@ def plateau(params, domain: Domain, train_scenes, val) -> None:
           f"stopped by {m['stopped_by']} after {m['steps']} steps in {m['seconds']:.1f} s "
           f"({m['scenes_per_s']} scenes/s); best val loss {m['val_loss']:.3f} at step {m['best_step']}")
     rows = res.history
-    for row in rows[:: max(1, len(rows) // 8)] + rows[-1:]:
+    shown = rows[:: max(1, len(rows) // 8)]
+    for row in shown + ([rows[-1]] if rows and shown[-1] is not rows[-1] else []):
         print(f"  step {row['step']:6d}  {row['seconds']:6.1f} s  train {row['train_loss']:.3f}  val {row['val_loss']:.3f}")
 
 
