@@ -9,12 +9,13 @@ so the network predicts sigma(t) times the score (Song et al. 2021, the `margina
 The network knows sigma(t) only through the callable it is given (VESDE.sigma) and nothing of
 any solver.
 
-Speed. Theta [h_i, h_j - h_i] = (Theta_a - Theta_b) h_i + Theta_b h_j, so each EdgeConv costs two
-per-node matmuls (O(N)) and an O(N^2) broadcast add + relu + max/mean, not an O(N^2) matmul.
+Speed. Theta [h_i, h_j - h_i] = (Theta_a - Theta_b) h_i + Theta_b h_j, so each EdgeConv costs
+per-node matmuls (O(N)) and an O(N^2) broadcast add + relu + sum, not an O(N^2) matmul.
 `lin_ij` holds Theta_a - Theta_b and Theta_b stacked, so one matmul makes both: the same
-function class as the textbook EdgeConv (with a redundant bias of d_out values). Padded objects are shut out of the
-aggregation by a large negative bias on their messages (relu then gives exactly 0, which never
-wins the max over the non-negative real messages and adds nothing to the sum).
+function class as the textbook EdgeConv (with a redundant bias of d_out values). The max is
+O(N) as well: relu is monotone, so max_j relu(a_i + b_j) = relu(a_i + max_j b_j). Padded
+objects get a large negative bias on their b_j: they never win max_j b_j, and relu gives
+exactly 0 for their messages, which adds nothing to the sum.
 """
 
 from __future__ import annotations
@@ -112,7 +113,10 @@ class GraphScoreNet(nn.Module):
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, sizes: torch.Tensor,
                 categories: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """x, sizes: (B, N, 2) normalised; t: (B,); categories: (B, N) long; mask: (B, N) bool."""
+        """Returns the scores (B, N, 2), zero at padded objects.
+
+        x, sizes: (B, N, 2) normalised; t: (B,); categories: (B, N) long; mask: (B, N) bool.
+        """
         sigma = self.sigma(t)
         # Inputs of unit scale at every noise level (Karras et al. 2022, c_in); the data have
         # a spread of about sigma_data in normalised units.
