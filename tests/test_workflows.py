@@ -73,5 +73,5 @@ def test_queued_sweep_compared(smoke_repo):
     diff = run(["dvc", "exp", "diff", exps[0], exps[1]], smoke_repo).stdout
     assert "train.lr" in diff
     # queued runs executed in .dvc/tmp/exps logged to the main store, named by the experiment
-    names = {n for n, _ in mlflow_runs(smoke_repo, "train")}
-    assert any(n.startswith("train-") and n != "train" for n in names), names
+    names = {n for n, _ in mlflow_runs(smoke_repo, "train_full")}
+    assert any(n.startswith("train_full-") for n in names), names
