@@ -702,7 +702,7 @@ train:
   batch_size: 16
   steps: 24000
   epochs: 2000
-  max_minutes: 3.0
+  max_minutes: 15.0
   patience_steps: 3000
   warmup_steps: 200
   grad_clip: 1.0

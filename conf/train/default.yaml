@@ -3,7 +3,7 @@ lr: 2.0e-4
 batch_size: 16
 steps: 24000            # optimizer steps; the first of steps / epochs / max_minutes / plateau ends training
 epochs: 2000
-max_minutes: 3.0        # wall-clock cap (24,000 steps take about two minutes on 2 cores)
+max_minutes: 15.0       # a safety cap only: steps and the plateau end training, so runs do not depend on machine load
 patience_steps: 3000    # the plateau: stop when the val loss has not improved for this many steps (0: never)
 warmup_steps: 200       # linear learning-rate warm-up
 grad_clip: 1.0          # max global gradient norm
