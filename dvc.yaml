@@ -132,6 +132,7 @@ stages:
     deps:
       - stages/train.py
       - src/lvdiffusor/diffusion
+      - src/lvdiffusor/data.py
       - data/${item.domain}/dataset
     params:
       - seed
@@ -156,6 +157,11 @@ stages:
         - stages/evaluate.py
         - src/lvdiffusor/evaluation
         - src/lvdiffusor/diffusion
+        - src/lvdiffusor/vlm
+        - src/lvdiffusor/detect
+        - src/lvdiffusor/prompting.py
+        - src/lvdiffusor/render.py
+        - src/lvdiffusor/functional.py
         - data/${item}/dataset
         - models/${item}/full.pt
         - models/${item}/no_llm.pt
@@ -181,6 +187,7 @@ stages:
         - stages/execute.py
         - src/lvdiffusor/sim
         - src/lvdiffusor/diffusion
+        - src/lvdiffusor/llm/placement.py
         - data/${item}/dataset
         - models/${item}/full.pt
       params:
@@ -197,6 +204,11 @@ stages:
 
   report:
     cmd: python stages/report.py
+    params:
+      - eval
+      - sampler
+      - vlm
+      - domain_names
     deps:
       - stages/report.py
       - src/lvdiffusor/evaluation

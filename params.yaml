@@ -739,6 +739,7 @@ sim:
   max_speed: 10.0
   num_scenes: 10
   max_steps_per_action: 2400
+  repair_goals: true
   arm:
     scale: 1.2
     base_offset: 0.3

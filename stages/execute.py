@@ -18,6 +18,7 @@ from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.sim import load_sim_config, summarize
 from lvdiffusor.sim.execution import execute as run_scenes
 from lvdiffusor.sim.execution import prepare, write_images
+from lvdiffusor.sim.goal_repair import repair_goals
 from lvdiffusor.tracking import stage_run
 
 
@@ -36,9 +37,13 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
     model = load_model(paths.model("full"))
     goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
                                         solver_cfg=sampler, seed=seed)]
+    repaired = {}
+    if cfg.repair_goals:
+        goals, repaired = repair_goals(domain, scenes, goals)
     ready, rejected = prepare(objects_only, goals, domain, cfg, seed)
     results = run_scenes(ready, domain, cfg, seed, images=True, gif_scene=0)
     metrics = summarize(results, rejected)
+    metrics.update(repaired)
     metrics["rejected"] = rejected
     with atomic_dir(paths.reports / "execution") as tmp:
         write_images(results, tmp, cfg.render.gif_frame_steps * cfg.time_step)

@@ -9,6 +9,7 @@ knocked_over_tilt_deg: 30.0
 max_speed: 10.0                   # m/s; an object faster than this (or NaN) is a physics explosion
 num_scenes: 10                    # test scenes the `execute` stage runs per domain
 max_steps_per_action: 2400        # step bound of every wait loop (10 s of simulated time)
+repair_goals: true                # move a sampled goal's overlapping boxes apart before executing (sim/goal_repair.py)
 arm:
   # UR10 kinematics (the paper's arm), lengths scaled so that one fixed mount reaches the
   # whole office desk; the base stands on a pedestal behind the near (-y) edge.

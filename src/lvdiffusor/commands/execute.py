@@ -101,11 +101,14 @@ def run(args: argparse.Namespace) -> int:
     if not Path(model_path).exists():
         raise LvdError(f"{model_path}: no trained model; run `dvc repro train` or pass --model")
     from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.sim.goal_repair import repair_goals
 
     sampler = to_dict(params["sampler"])
     model = load_model(model_path)
     goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
                                         solver_cfg=sampler, seed=seed)]
+    if cfg.repair_goals:
+        goals, _ = repair_goals(domain, scenes, goals)
     ready, rejected = prepare(scenes, goals, domain, cfg, seed)
     if rejected:  # the user's own input: stop before anything runs, naming the first bad scene
         raise LvdError(next(iter(rejected.values())))

@@ -81,6 +81,7 @@ class SimConfig(_Strict):
     max_speed: float = Field(gt=0)
     num_scenes: int = Field(ge=1)
     max_steps_per_action: int = Field(ge=1)
+    repair_goals: bool = True
     arm: ArmConfig
     ik: IKConfig
     suction: SuctionConfig
