@@ -53,6 +53,14 @@ def make_repo(dest: Path, overrides: list[str] = ["profile=smoke"]) -> Path:
         target = dest / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src, target)
+    # Make the profile the default of conf/ too: `dvc exp run` composes conf/ (hydra.enabled),
+    # and a queued experiment must stay as small as params.yaml says.
+    for o in overrides:
+        if o.startswith("profile="):
+            config = dest / "conf" / "config.yaml"
+            text = config.read_text()
+            assert "  - profile: default\n" in text
+            config.write_text(text.replace("  - profile: default\n", f"  - profile: {o.split('=', 1)[1]}\n"))
     run(["git", "init", "-q"], dest)
     run([str(BIN / "lvd"), "params", "--write", *overrides], dest)
     run(["git", "add", "-A"], dest)

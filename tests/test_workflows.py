@@ -26,11 +26,11 @@ def mlflow_runs(repo, stage: str) -> list[tuple[str, str]]:
 
 
 def test_hydra_multirun_on_a_stage(smoke_repo):
-    before = len(mlflow_runs(smoke_repo, "prompts"))
+    assert not [n for n, _ in mlflow_runs(smoke_repo, "prompts") if "-job" in n]
     run(["python", "stages/prompts.py", "--domain", "office_vanilla", "-m", "seed=3,4",
          "profile=smoke"], smoke_repo, timeout=300)
-    names = [n for n, e in mlflow_runs(smoke_repo, "prompts")][before:]
-    assert sorted(names) == ["prompts-job0", "prompts-job1"]
+    jobs = [(n, e) for n, e in mlflow_runs(smoke_repo, "prompts") if "-job" in n]
+    assert sorted(jobs) == [("prompts-job0", "lvdiffusor-office_vanilla"), ("prompts-job1", "lvdiffusor-office_vanilla")]
     run(["git", "checkout", "--", "."], smoke_repo)
     run(["dvc", "checkout", "-f"], smoke_repo, timeout=300)
 
