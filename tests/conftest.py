@@ -68,3 +68,10 @@ def smoke_repo(tmp_path_factory):
     run(["git", "add", "-A"], repo)
     run(["git", "commit", "-qm", "smoke outputs"], repo)
     return repo
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_tracking_uri(monkeypatch):
+    """mlflow.set_tracking_uri exports MLFLOW_TRACKING_URI; an in-process stage run must not
+    steer the next test's store."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)

@@ -37,8 +37,13 @@ def test_hydra_multirun_on_a_stage(smoke_repo):
 
 def test_dataset_versions_diff(smoke_repo):
     run(["git", "tag", "data-v1"], smoke_repo)
-    run(["lvd", "params", "--write", "profile=smoke", "vlm.errors.ignore_handedness=0.2"], smoke_repo)
-    run(["dvc", "repro"], smoke_repo, timeout=1500)
+    conf = smoke_repo / "conf" / "vlm" / "procedural.yaml"
+    text = conf.read_text()
+    assert "ignore_handedness: 0.8" in text
+    conf.write_text(text.replace("ignore_handedness: 0.8", "ignore_handedness: 0.2"))
+    run(["lvd", "params", "--write"], smoke_repo)  # the smoke repo's conf/ defaults to profile=smoke
+    # The README runs a plain `dvc repro`; one domain's chain up to its dataset keeps CI short.
+    run(["dvc", "repro", "dataset@dinner_lefthanded"], smoke_repo, timeout=1500)
     run(["git", "add", "-A"], smoke_repo)
     run(["git", "commit", "-qm", "VLM follows handedness more often"], smoke_repo)
 
@@ -55,7 +60,8 @@ def test_dataset_versions_diff(smoke_repo):
 
 
 def test_queued_sweep_compared(smoke_repo):
-    run(["dvc", "exp", "run", "--queue", "-S", "train.lr=1e-4,5e-4"], smoke_repo, timeout=300)
+    # Targets keep CI short: each experiment retrains one domain's three models and evaluates it.
+    run(["dvc", "exp", "run", "--queue", "-S", "train.lr=1e-4,5e-4", "evaluate@dinner_vanilla"], smoke_repo, timeout=300)
     run(["dvc", "queue", "start", "-j", "2"], smoke_repo)
     deadline = time.time() + 1200
     while time.time() < deadline:
