@@ -82,3 +82,17 @@ def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     else:
         out[prefix[:-1]] = d
     return out
+
+
+def validate_block(model: Any, block: Any, where: str, error: type[Exception]) -> Any:
+    """Returns `block` (a dict or DictConfig) validated by the pydantic `model`; a bad value
+    raises `error` with one line naming params.yaml's key, e.g. "params.yaml sim.time_step: ..."."""
+    from pydantic import ValidationError
+
+    block = to_dict(block)
+    try:
+        return model.model_validate(block)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise error(f"params.yaml {where}.{loc}: {first['msg']}") from None

@@ -10,7 +10,7 @@ from lvdiffusor.errors import LvdError
 
 from typing import Literal, Mapping
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from lvdiffusor.scene import Workspace
 
@@ -153,14 +153,6 @@ def load_domain(params: Mapping, name: str) -> Domain:
     domains = params.get("domains") or {}
     if name not in domains:
         raise DomainError(f"unknown domain {name!r}; params.yaml has: {sorted(domains)}")
-    block = domains[name]
-    if hasattr(block, "_metadata"):  # an OmegaConf node
-        from omegaconf import OmegaConf
+    from lvdiffusor.config import validate_block
 
-        block = OmegaConf.to_container(block, resolve=True)
-    try:
-        return Domain.model_validate(block)
-    except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise DomainError(f"params.yaml domains.{name}.{loc}: {first['msg']}") from None
+    return validate_block(Domain, domains[name], f"domains.{name}", DomainError)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from typing import Literal, Mapping
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
+from lvdiffusor.config import validate_block
 from lvdiffusor.errors import LvdError
 
 
@@ -117,13 +118,4 @@ class SimConfig(_Strict):
 
 def load_sim_config(block: Mapping) -> SimConfig:
     """Returns the validated SimConfig of params.yaml's `sim` block (a dict or DictConfig)."""
-    if hasattr(block, "_metadata"):  # an OmegaConf node
-        from omegaconf import OmegaConf
-
-        block = OmegaConf.to_container(block, resolve=True)
-    try:
-        return SimConfig.model_validate(block)
-    except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise SimConfigError(f"params.yaml sim.{loc}: {first['msg']}") from None
+    return validate_block(SimConfig, block, "sim", SimConfigError)
