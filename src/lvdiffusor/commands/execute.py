@@ -8,8 +8,6 @@ and writes the measured result (--output) as JSON.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 from pathlib import Path
 
@@ -18,7 +16,8 @@ from lvdiffusor.domains import Domain, load_domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_json
 from lvdiffusor.pipeline import Paths
-from lvdiffusor.scene import Scene, SceneObject
+from lvdiffusor.scenefile import read_scenes as read_scene_file
+from lvdiffusor.scene import Scene
 
 NAME = "execute"
 HELP = "execute the model's goal layouts for your scenes in pybullet (Algorithm 1)"
@@ -39,46 +38,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def read_scenes(path: Path, domain: Domain) -> list[Scene]:
-    """Returns the scenes of a scene file; raises SceneFileError naming the scene and field."""
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SceneFileError(f"{path}: not found") from None
-    except (OSError, json.JSONDecodeError) as err:
-        raise SceneFileError(f"{path}: not valid JSON: {err}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("scenes"), list) or not doc["scenes"]:
-        raise SceneFileError(f"{path}: expected {{\"scenes\": [...]}} with at least one scene")
-    scenes = []
-    for s, raw in enumerate(doc["scenes"]):
-        sid = str(raw.get("id", f"#{s}")) if isinstance(raw, dict) else f"#{s}"
-        where = f"{path}: scene {sid}"
-        objs = raw.get("objects") if isinstance(raw, dict) else None
-        if not isinstance(objs, list) or not objs:
-            raise SceneFileError(f"{where}: 'objects' must be a non-empty list")
-        if len(objs) > domain.max_objects:
-            raise SceneFileError(f"{where}: {len(objs)} objects, at most {domain.max_objects} in {domain.name}")
-        parsed = []
-        for k, o in enumerate(objs):
-            if not isinstance(o, dict):
-                raise SceneFileError(f"{where}: object {k} is not an object")
-            cat = o.get("category")
-            if cat not in domain.vocabulary:
-                raise SceneFileError(f"{where}: object {k}: category {cat!r} is not in the vocabulary of {domain.name}")
-            values = {}
-            for field in ("width", "height", "x", "y"):
-                if field not in o:
-                    if field in ("width", "height"):
-                        raise SceneFileError(f"{where}: object {k} ({cat}): missing field {field!r}")
-                    values[field] = math.nan
-                    continue
-                v = o[field]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise SceneFileError(f"{where}: object {k} ({cat}): field {field!r} must be a finite number")
-                values[field] = float(v)
-            if values["width"] <= 0 or values["height"] <= 0:
-                raise SceneFileError(f"{where}: object {k} ({cat}): width and height must be positive")
-            parsed.append(SceneObject(cat, values["width"], values["height"], values["x"], values["y"]))
-        scenes.append(Scene(sid, parsed))
+    """Returns the scenes of a scene file (the reader of `lvd sample`, DESIGN.md section 5),
+    checked against the domain; raises an LvdError naming the scene and field."""
+    scenes = read_scene_file(Path(path))
+    for scene in scenes:
+        where = f"{path}: scene {scene.id}"
+        if len(scene) > domain.max_objects:
+            raise SceneFileError(f"{where}: {len(scene)} objects, at most {domain.max_objects} in {domain.name}")
+        for k, o in enumerate(scene.objects):
+            if o.category not in domain.vocabulary:
+                raise SceneFileError(f"{where}: object {k}: category {o.category!r} is not in the vocabulary of {domain.name}")
     return scenes
 
 
