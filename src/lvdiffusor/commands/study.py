@@ -2,9 +2,12 @@
 
     lvd study scaling [--multipliers 1,3,10] [--seed 0]
     lvd study error-rates [--rate ignore_handedness=0,0.4,0.8] [--rate sloppy=0.1,0.6] [--seed 0]
+                          [--domains dinner_lefthanded,office_lefthanded]
 
-Each point runs `dvc exp run --temp` (a temporary copy of the last commit, so the workspace is
-left alone; minutes to an hour per point on a 2-core CPU) and the results go to
+Each point runs `dvc exp run --temp` (a temporary copy of the last commit and the workspace's
+uncommitted changes, so the workspace is left alone; about 7 minutes per error-rate point on the
+two left-handed domains, an hour per scaling point, on a 2-core CPU; a point already run on this
+commit is read back, so a stopped study resumes) and the results go to
 reports/studies/<study>.json, which the report stage draws. Then `dvc repro report`.
 """
 
@@ -32,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", action="append", default=None, metavar="NAME=V1,V2,..",
                    help="error-rates: a vlm.errors rate and its values (repeatable; default "
                         "ignore_handedness=0,0.4,0.8 and sloppy=0.1,0.6)")
+    p.add_argument("--domains", default="dinner_lefthanded,office_lefthanded",
+                   help="error-rates: the domains each point runs (the left-handed gap needs a left-handed one)")
     p.add_argument("--seed", type=int, default=0, help="the one training and evaluation seed of every point")
 
 
@@ -54,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
             if not sep or not name:
                 raise LvdError(f"--rate {spec!r}: expected NAME=V1,V2,...")
             rates[name] = _floats(values)
-        result = studies.error_rates(root, rates, args.seed, commit)
+        result = studies.error_rates(root, rates, args.seed, commit,
+                                     [d.strip() for d in args.domains.split(",") if d.strip()])
         out = root / "reports" / "studies" / "error_rates.json"
     write_json(Path(out), result)
     print(f"lvd study {args.study}: wrote {out}; run `dvc repro report` to draw it")

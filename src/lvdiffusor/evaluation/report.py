@@ -397,13 +397,18 @@ def _drivers(params: Mapping, studies: Mapping[str, dict]) -> list[str]:
 
 
 def sweep_summary(sweep: Mapping) -> str:
-    """Returns one paragraph on how the left-handed gap responds to each swept rate."""
+    """Returns one paragraph on how the left-handed gap responds to each swept rate, on each test set."""
     parts = []
     for rate, rows in sweep.get("rates", {}).items():
-        pts = ", ".join(f"{r['value']:g}: {r['left_gap']:+.4f}" for r in rows if r.get("left_gap") is not None)
-        parts.append(f"`vlm.errors.{rate}` -> DALL-E-Bot-style minus ours, mean of the left-handed domains ({pts})")
+        for test_set in ("benchmark", "pipeline"):
+            pts = ", ".join(f"{r['value']:g}: {r['gaps'][test_set]['left_gap']:+.4f}" for r in rows
+                            if r["gaps"].get(test_set, {}).get("left_gap") is not None)
+            if pts:
+                parts.append(f"`vlm.errors.{rate}` on the {test_set} layouts ({pts})")
     return ("Measured by `lvd study error-rates` (one DVC experiment per value, seed "
-            f"{sweep.get('seed', 0)}, at commit {sweep.get('commit', 'n/a')[:10]}): " + "; ".join(parts) + ".")
+            f"{sweep.get('seed', 0)}, domains {', '.join(sweep.get('domains', []))}, at commit "
+            f"{sweep.get('commit', 'n/a')[:10]}), DALL-E-Bot-style minus ours in coverage (m², mean of the "
+            "left-handed domains; positive: ours is better): " + "; ".join(parts) + ".")
 
 
 def _scaling(studies: Mapping[str, dict]) -> list[str]:

@@ -3,18 +3,25 @@
 - `scaling`: the training sizes at 1x, 3x and 10x the paper's (969, 132, 165, 161), for every
   domain at once; ours' coverage, single-goal distance, functional accuracy and collision rate
   on the pipeline's test split, and the training time of the `full` model.
-- `error_rates`: the procedural VLM's error rates (`vlm.errors.<rate>`), one value at a time;
-  how the left-handed gap (DALL-E-Bot-style minus ours) and the ablations' gaps respond.
+- `error_rates`: the procedural VLM's error rates (`vlm.errors.<rate>`), one value at a time, on
+  the left-handed domains by default; how the left-handed gap (DALL-E-Bot-style minus ours) and the
+  ablations' gaps respond, on both test sets (the benchmark's layouts do not move with the rates,
+  the pipeline's split does).
 
 A point is `dvc exp run --temp --name NAME -S key=value ... [targets]`: DVC runs it in a
-temporary copy of the last commit, records it as an experiment, and leaves the workspace alone.
-Its files are read back from the experiment's git commit (`git show <ref>:<path>`). The study
+temporary copy of the last commit plus the workspace's uncommitted changes, records it as an
+experiment, and leaves the workspace alone. The stages import `lvdiffusor` from that copy
+(PYTHONPATH=src, relative to the copy where each stage runs), not from the editable install,
+so an edit made while a study runs does not leak into its points. Its files are read back from
+the experiment's git commit (`git show <ref>:<path>`). A point whose experiment already exists
+on the current commit is read back, not run again, so an interrupted study resumes. The study
 writes reports/studies/NAME.json (with the commit it ran at); the report stage draws it.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -37,16 +44,35 @@ def _git(root: Path, *args: str) -> str:
     return out.stdout
 
 
+def existing_experiment(root: Path, name: str) -> str | None:
+    """Returns the git ref of experiment `name` on the current commit (refs/exps/xx/rest-of-sha/NAME), or None."""
+    head = _git(root, "rev-parse", "HEAD").strip()
+    prefix = f"refs/exps/{head[:2]}/{head[2:]}/"
+    refs = _git(root, "for-each-ref", "--format=%(refname)", prefix).split()
+    return next((r for r in refs if r == prefix + name), None)
+
+
 def run_experiment(root: Path, name: str, overrides: Sequence[str], targets: Sequence[str] = ()) -> str:
-    """Returns the git ref of experiment `name` after running it with `dvc exp run --temp`."""
+    """Returns the git ref of experiment `name` on the current commit, running it with `dvc exp run --temp` first
+    unless it exists."""
+    ref = existing_experiment(root, name)
+    if ref:
+        print(f"experiment {name}: exists on this commit ({ref}), read back")
+        return ref
     cmd = ["dvc", "exp", "run", "--temp", "--name", name, *[a for o in overrides for a in ("-S", o)], *targets]
-    proc = subprocess.run(cmd, cwd=root, check=False)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(["src", *filter(None, [os.environ.get("PYTHONPATH")])])}
+    proc = subprocess.run(cmd, cwd=root, env=env, check=False)
     if proc.returncode != 0:
         raise StudyError(f"experiment {name}: `{' '.join(cmd)}` exited with {proc.returncode}")
-    refs = [r for r in _git(root, "for-each-ref", "--format=%(refname)", "refs/exps").split() if r.endswith(f"/{name}")]
-    if not refs:
-        raise StudyError(f"experiment {name}: ran, but no refs/exps/.../{name} was recorded")
-    return refs[-1]
+    ref = existing_experiment(root, name)
+    if not ref:
+        raise StudyError(f"experiment {name}: ran, but no refs/exps/.../{name} was recorded on this commit")
+    return ref
+
+
+def metrics_path(domain: str) -> str:
+    """Returns the repository path of a domain's compare output."""
+    return f"reports/domains/{domain}/metrics.json"
 
 
 def read_at(root: Path, ref: str, path: str) -> dict:
@@ -74,28 +100,35 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str) ->
             train = read_at(root, ref, f"reports/domains/{d}/train/full_seed{seed}.json")
             out["domains"][d].append({"multiplier": m, "train_scenes": train["train_scenes"], "requested": n,
                                       "train_seconds": train["seconds"], "steps": train["steps"],
-                                      **_ours(read_at(root, ref, f"reports/{d}/metrics.json"))})
+                                      **_ours(read_at(root, ref, metrics_path(d)))})
     return out
 
 
-def error_rates(root: Path, rates: Mapping[str, Sequence[float]], seed: int, commit: str) -> dict:
-    """Returns the error-rate sweep's results after running one experiment per rate and value."""
-    domains = list(PAPER_TRAIN_SIZES)
-    out: dict = {"seed": seed, "commit": commit, "rates": {}}
+def error_rates(root: Path, rates: Mapping[str, Sequence[float]], seed: int, commit: str,
+                domains: Sequence[str] = ("dinner_lefthanded", "office_lefthanded")) -> dict:
+    """Returns the error-rate sweep's results after running one experiment per rate and value on `domains`."""
+    domains = list(domains)
+    unknown = sorted(set(domains) - set(PAPER_TRAIN_SIZES))
+    if unknown or not domains:
+        raise StudyError(f"--domains: expected some of {sorted(PAPER_TRAIN_SIZES)}, got {domains}")
+    out: dict = {"seed": seed, "commit": commit, "domains": domains, "rates": {}}
     for rate, values in rates.items():
         rows = []
         for v in values:
             ref = run_experiment(root, f"errors-{rate}-{v:g}", [f"seeds=[{seed}]", f"vlm.errors.{rate}={v}"],
                                  [f"compare@{d}" for d in domains])
-            cov = {d: {k: m["coverage"]["mean"] for k, m in read_at(root, ref, f"reports/{d}/metrics.json")
-                       ["test_sets"]["pipeline"]["methods"].items()} for d in domains}
-            rows.append({"value": v, "coverage": cov, **gaps(cov)})
+            per_set: dict = {}
+            for d in domains:
+                for test_set, block in read_at(root, ref, metrics_path(d))["test_sets"].items():
+                    per_set.setdefault(test_set, {})[d] = {k: m["coverage"]["mean"] for k, m in block["methods"].items()}
+            rows.append({"value": v, "coverage": per_set, "gaps": {t: gaps(c) for t, c in per_set.items()}})
         out["rates"][rate] = rows
     return out
 
 
 def gaps(cov: Mapping[str, Mapping[str, float]]) -> dict:
-    """Returns the mean over the left-handed (and the vanilla) domains of each method minus ours."""
+    """Returns the mean over the left-handed (and the vanilla) domains of each method's coverage minus ours (None
+    where no such domain was run)."""
     def mean_gap(hand: str, other: str) -> float | None:
         v = [c[other] - c["ours"] for d, c in cov.items() if d.endswith(hand) and other in c and "ours" in c]
         return float(np.mean(v)) if v else None
@@ -140,17 +173,22 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
         written.append(_not_run(Path(folder) / "error_rates.png", "lvd study error-rates"))
     else:
         rates = list(e["rates"])
-        fig = _figure(4.2 * len(rates), 3.0)
+        fig = _figure(4.2 * len(rates), 3.2)
         for k, rate in enumerate(rates):
             ax = fig.add_subplot(1, len(rates), k + 1)
             rows = e["rates"][rate]
-            for key, name in (("left_gap", "DALL-E-Bot-style − ours (left-handed)"),
-                              ("vanilla_gap", "DALL-E-Bot-style − ours (vanilla)"),
-                              ("no_llm_gap", "w/o LLM − ours (left-handed)"), ("no_vlm_gap", "w/o VLM − ours (left-handed)")):
-                ax.plot([r["value"] for r in rows], [r[key] for r in rows], marker="o", label=name)
+            for (key, name), color in zip((("left_gap", "DALL-E-Bot-style − ours"), ("no_llm_gap", "w/o LLM − ours"),
+                                           ("no_vlm_gap", "w/o VLM − ours"), ("vanilla_gap", "DALL-E-Bot-style − ours (vanilla)")),
+                                          ("C0", "C1", "C2", "C3")):
+                for test_set, style in (("benchmark", "-"), ("pipeline", ":")):
+                    pts = [(r["value"], r["gaps"][test_set][key]) for r in rows
+                           if r["gaps"].get(test_set, {}).get(key) is not None]
+                    if pts:
+                        ax.plot(*zip(*pts), style, color=color, marker="o", ms=3,
+                                label=f"{name}, {test_set}" if k == 0 else None)
             ax.axhline(0.0, color="grey", lw=0.8)
             ax.set_xlabel(f"vlm.errors.{rate}", fontsize=8)
-            ax.set_ylabel("coverage difference (m²)", fontsize=8)
+            ax.set_ylabel("coverage difference (m²), left-handed", fontsize=8)
             ax.grid(alpha=0.3)
             if k == 0:
                 ax.legend(fontsize=6)

@@ -1,0 +1,137 @@
+"""The studies' experiment handling: a point runs `dvc exp run --temp` with the experiment copy's
+own src first on the path, is read back from its git ref, and is not run again once it exists on the
+commit; the gaps, the figure and the report's paragraph come from what the refs hold.
+
+`dvc` is replaced by a script on PATH that records its arguments and PYTHONPATH and commits a
+metrics.json under refs/exps/, as DVC does; the real DVC experiment path is exercised by running
+the study (README, reports/studies/README.md).
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from lvdiffusor.evaluation import studies
+from lvdiffusor.evaluation.report import sweep_summary
+
+DOMAINS = ["dinner_lefthanded", "office_lefthanded"]
+
+FAKE_DVC = r"""#!/usr/bin/env bash
+# Records the call, then commits reports/domains/D/metrics.json under refs/exps/<sha[:2]>/<sha[2:]>/NAME.
+set -euo pipefail
+echo "$* | PYTHONPATH=$PYTHONPATH" >> "$FAKE_DVC_LOG"
+name=""; value=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --name) name="$2"; shift 2;;
+    -S) case "$2" in vlm.errors.*) value="${2#*=}";; esac; shift 2;;
+    *) shift;;
+  esac
+done
+[ "${FAKE_DVC_FAIL:-0}" = 1 ] && exit 3
+head=$(git rev-parse HEAD)
+tree=$(mktemp -d); idx="$tree.index"
+GIT_INDEX_FILE=$idx git --work-tree="$tree" checkout HEAD -- .
+for d in dinner_lefthanded office_lefthanded; do
+  mkdir -p "$tree/reports/domains/$d"
+  python - "$tree/reports/domains/$d/metrics.json" "$value" "$d" <<'PY'
+import json, sys
+path, v, d = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+off = 0.01 if d.startswith("office") else 0.0
+def block(shift):
+    cov = {"ours": 0.02 + off, "dallebot": 0.02 + off + shift * v, "ours_no_llm": 0.03 + off, "ours_no_vlm": 0.025 + off}
+    return {"methods": {k: {"coverage": {"mean": c}} for k, c in cov.items()}}
+json.dump({"test_sets": {"benchmark": block(0.1), "pipeline": block(0.2)}}, open(path, "w"))
+PY
+done
+GIT_INDEX_FILE=$idx git --work-tree="$tree" add -A
+t=$(GIT_INDEX_FILE=$idx git write-tree)
+c=$(git commit-tree "$t" -p "$head" -m "exp $name")
+git update-ref "refs/exps/${head:0:2}/${head:2}/$name" "$c"
+"""
+
+
+@pytest.fixture
+def repo(tmp_path, monkeypatch):
+    root = tmp_path / "repo"
+    root.mkdir()
+    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    (root / "params.yaml").write_text("seeds: [0]\n")
+    subprocess.run(["git", "add", "-A"], cwd=root, check=True)
+    subprocess.run(["git", "commit", "-qm", "base"], cwd=root, check=True)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    dvc = bin_dir / "dvc"
+    dvc.write_text(FAKE_DVC)
+    dvc.chmod(dvc.stat().st_mode | stat.S_IXUSR)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("FAKE_DVC_LOG", str(tmp_path / "dvc.log"))
+    monkeypatch.delenv("PYTHONPATH", raising=False)
+    return root
+
+
+def _calls(repo: Path) -> list[str]:
+    log = repo.parent / "dvc.log"
+    return log.read_text().splitlines() if log.exists() else []
+
+
+def test_error_rates_runs_each_point_once_and_reads_the_gaps_back(repo, tmp_path):
+    result = studies.error_rates(repo, {"ignore_handedness": [0.0, 0.4, 0.8]}, 0, "abc", DOMAINS)
+    calls = _calls(repo)
+    assert len(calls) == 3
+    for call, v in zip(calls, ("0", "0.4", "0.8")):
+        args, _, pythonpath = call.partition(" | PYTHONPATH=")
+        assert pythonpath == "src"
+        assert f"--name errors-ignore_handedness-{v}" in args and f"-S vlm.errors.ignore_handedness={v}" in args
+        assert "-S seeds=[0]" in args and "compare@dinner_lefthanded compare@office_lefthanded" in args
+    rows = result["rates"]["ignore_handedness"]
+    assert [r["value"] for r in rows] == [0.0, 0.4, 0.8]
+    for r in rows:
+        assert r["gaps"]["benchmark"]["left_gap"] == pytest.approx(0.1 * r["value"])
+        assert r["gaps"]["pipeline"]["left_gap"] == pytest.approx(0.2 * r["value"])
+        assert r["gaps"]["benchmark"]["no_llm_gap"] == pytest.approx(0.01)
+        assert r["gaps"]["benchmark"]["no_vlm_gap"] == pytest.approx(0.005)
+        assert r["gaps"]["benchmark"]["vanilla_gap"] is None
+        assert r["coverage"]["benchmark"]["office_lefthanded"]["ours"] == pytest.approx(0.03)
+
+    again = studies.error_rates(repo, {"ignore_handedness": [0.0, 0.4, 0.8]}, 0, "abc", DOMAINS)
+    assert len(_calls(repo)) == 3, "points that exist on this commit must be read back, not run again"
+    assert again["rates"] == result["rates"]
+
+    text = sweep_summary(result)
+    assert "on the benchmark layouts (0: +0.0000, 0.4: +0.0400, 0.8: +0.0800)" in text
+    assert "on the pipeline layouts (0: +0.0000, 0.4: +0.0800, 0.8: +0.1600)" in text
+    pngs = studies.draw_studies({"error_rates": result}, tmp_path / "figs")
+    assert (tmp_path / "figs" / "error_rates.png").stat().st_size > 5000 and len(pngs) == 2
+
+
+def test_a_new_commit_runs_the_points_again(repo):
+    studies.error_rates(repo, {"sloppy": [0.1]}, 0, "abc", DOMAINS)
+    (repo / "params.yaml").write_text("seeds: [0, 1]\n")
+    subprocess.run(["git", "commit", "-qam", "next"], cwd=repo, check=True)
+    studies.error_rates(repo, {"sloppy": [0.1]}, 0, "def", DOMAINS)
+    assert len(_calls(repo)) == 2
+
+
+def test_a_failed_experiment_and_unknown_domains_are_named(repo, monkeypatch):
+    with pytest.raises(studies.StudyError, match="office_left"):
+        studies.error_rates(repo, {"sloppy": [0.1]}, 0, "abc", ["office_left"])
+    monkeypatch.setenv("FAKE_DVC_FAIL", "1")
+    with pytest.raises(studies.StudyError, match=r"experiment errors-sloppy-0.1: .*exited with 3"):
+        studies.error_rates(repo, {"sloppy": [0.1]}, 0, "abc", DOMAINS)
+
+
+def test_read_at_names_the_ref_and_path_of_bad_json(repo):
+    (repo / "bad.json").write_text("{not json")
+    subprocess.run(["git", "add", "bad.json"], cwd=repo, check=True)
+    subprocess.run(["git", "commit", "-qm", "bad"], cwd=repo, check=True)
+    with pytest.raises(studies.StudyError, match="HEAD:bad.json: not valid JSON"):
+        studies.read_at(repo, "HEAD", "bad.json")
