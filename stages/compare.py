@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from lvdiffusor.config import to_dict
 from lvdiffusor.data import GOALS_SCHEMA, read_table
 from lvdiffusor.datasets import VARIANTS
 from lvdiffusor.domains import Domain
@@ -82,8 +81,7 @@ def summary_line(metrics: dict) -> str:
 def main() -> None:
     def body(ctx: StageContext) -> None:
         assert ctx.domain is not None and ctx.paths is not None
-        logged = {"seeds": to_dict(ctx.params["seeds"]), "eval": to_dict(ctx.params["eval"])}
-        with stage_run("compare", ctx.domain.name, ctx.params, logged=logged) as run:
+        with stage_run("compare", ctx.domain.name, ctx.params) as run:
             metrics = compare(ctx.params, ctx.domain, ctx.paths)
             run.log_metrics({name: {k: {"coverage": m["coverage"]["mean"], "collision_rate": m["collision_rate"]["mean"],
                                         "functional_accuracy": m["functional_accuracy"]["mean"]}

@@ -10,7 +10,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lvdiffusor.config import to_dict
 from lvdiffusor.datasets import assemble, check_variants, dataset_statistics, read_sources, summary_line, write_dataset
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import atomic_dir, write_json
@@ -48,8 +47,7 @@ def main() -> None:
         assert ctx.domain is not None and ctx.paths is not None
         name = ctx.domain.name
         check_variants(ctx.params["variants"])
-        logged = {"domain": to_dict(ctx.params.domains[name])}
-        with stage_run("dataset", name, ctx.params, logged=logged) as run:
+        with stage_run("dataset", name, ctx.params) as run:
             stats, warnings = dataset(ctx.domain, ctx.paths)
             run.log_metrics(_mlflow_metrics(stats))
             run.log_artifact(ctx.paths.reports / "dataset.json")

@@ -127,8 +127,7 @@ def main() -> None:
             print(summary_line(ctx.domain, merge(ctx.params, ctx.domain, ctx.paths, ctx.args.merge)))
             return
         shard = Shard.parse(ctx.args.shard or ctx.params.get("shard"))
-        logged = {"detector": to_dict(ctx.params.detector), "vlm": {"name": ctx.params.vlm.name}, "shard": str(shard)}
-        with stage_run("detect", ctx.domain.name, ctx.params, logged=logged) as run:
+        with stage_run("detect", ctx.domain.name, ctx.params, extra={"shard": str(shard)}) as run:
             metrics = detect(ctx.params, ctx.domain, ctx.paths, shard)
             run.log_metrics(metrics)
             if not shard:

@@ -14,7 +14,6 @@ the work.
 
 from __future__ import annotations
 
-from lvdiffusor.config import to_dict
 from lvdiffusor.data import GOALS_SCHEMA, frame_to_scenes, write_table
 from lvdiffusor.datasets import VARIANTS, read_variant
 from lvdiffusor.domains import Domain
@@ -82,8 +81,7 @@ def main() -> None:
 
         def log(i: int, scores: dict) -> None:
             seed = seeds[i]
-            logged = {"seed": seed, **{k: to_dict(ctx.params[k]) for k in ("eval", "sampler", "vlm", "detector")}}
-            with stage_run("evaluate", ctx.domain.name, ctx.params, logged=logged) as run:
+            with stage_run("evaluate", ctx.domain.name, ctx.params, extra={"seed": seed}) as run:
                 run.log_metrics(logged_metrics(scores))
                 run.log_artifact(ctx.paths.eval_scores(seed))
             print(summary_line(scores), flush=True)

@@ -51,8 +51,7 @@ def summary_line(domain: str, m: dict) -> str:
 
 def body(ctx: StageContext) -> None:
     assert ctx.domain is not None and ctx.paths is not None
-    logged = {"seed": ctx.params["seed"], "sim": ctx.params["sim"], "sampler": ctx.params["sampler"]}
-    with stage_run("execute", ctx.domain.name, ctx.params, logged=logged) as run:
+    with stage_run("execute", ctx.domain.name, ctx.params) as run:
         metrics = execute(ctx.params, ctx.domain, ctx.paths)
         run.log_metrics({k: v for k, v in metrics.items() if k not in ("per_scene", "rejected")})
         run.log_artifact(ctx.paths.reports / "execution.json")

@@ -95,8 +95,7 @@ def main() -> None:
             return
         shard = Shard.parse(ctx.args.shard or ctx.params.get("shard"))
         cfg = to_dict(ctx.params.vlm)
-        logged = {"vlm": cfg, "domain": ctx.params.domains[ctx.domain.name], "shard": str(shard)}
-        with stage_run("imagine", ctx.domain.name, ctx.params, logged=logged) as run:
+        with stage_run("imagine", ctx.domain.name, ctx.params, extra={"shard": str(shard)}) as run:
             result = imagine(cfg, ctx.domain, ctx.paths, shard)
             run.log_metrics(result.metrics())
             if not shard:

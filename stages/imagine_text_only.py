@@ -32,8 +32,7 @@ def main() -> None:
     def body(ctx: StageContext) -> None:
         assert ctx.domain is not None and ctx.paths is not None
         llm_cfg = to_dict(ctx.params.llm)
-        logged = {"llm": llm_cfg, "domain": to_dict(ctx.params.domains[ctx.domain.name])}
-        with stage_run("imagine_text_only", ctx.domain.name, ctx.params, logged=logged) as run:
+        with stage_run("imagine_text_only", ctx.domain.name, ctx.params) as run:
             metrics = imagine_text_only(llm_cfg, ctx.domain, ctx.paths)
             run.log_metrics({k: v for k, v in metrics.items() if v is not None})
             run.log_artifact(ctx.paths.reports / "text_only.json")

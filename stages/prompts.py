@@ -45,8 +45,7 @@ def prompt_metrics(table: pd.DataFrame) -> dict:
 def main() -> None:
     def body(ctx: StageContext) -> None:
         assert ctx.domain is not None and ctx.paths is not None
-        logged = {"seed": ctx.params.seed, "domain": ctx.params.domains[ctx.domain.name]}
-        with stage_run("prompts", ctx.domain.name, ctx.params, logged=logged) as run:
+        with stage_run("prompts", ctx.domain.name, ctx.params) as run:
             metrics = prompts(int(ctx.params.seed), ctx.domain, ctx.paths)
             run.log_metrics(metrics)
         splits = ", ".join(f"{metrics[f'prompts_{s}']} {s}" for s in SPLITS)

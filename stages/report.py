@@ -33,8 +33,7 @@ def summary_line(claims) -> str:
 
 def main() -> None:
     def body(ctx: StageContext) -> None:
-        logged = {k: to_dict(ctx.params[k]) for k in ("domain_names", "seeds", "eval", "sampler")}
-        with stage_run("report", None, ctx.params, logged=logged) as run:
+        with stage_run("report", None, ctx.params) as run:
             claims = report(ctx.params)
             run.log_metrics({"claims_hold": sum(c.holds is True for c in claims),
                              "claims_fail": sum(c.holds is False for c in claims)})

@@ -39,7 +39,7 @@ def train(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: lis
 
     def log(i: int, result: SeedResult) -> None:
         t = tasks[i]
-        with stage_run(f"train_{t.variant}", domain.name, params, logged=logged_params(params, t.variant, t.seed)) as run:
+        with stage_run(f"train_{t.variant}", domain.name, params, logged=logged_params(params, domain.name, t.variant, t.seed)) as run:
             log_result(run, t, result)
         print(summary_line(domain.name, t.variant, result) + f" (seed {t.seed})", flush=True)
 

@@ -86,3 +86,16 @@ def _no_leaked_tracking_uri(monkeypatch):
     """mlflow.set_tracking_uri exports MLFLOW_TRACKING_URI; an in-process stage run must not
     steer the next test's store."""
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+
+
+# The suite runs in pytest-xdist workers (pyproject: -n auto --dist loadgroup). Each test file is
+# one group, so a module's fixtures are built once; the files that share the smoke repository
+# (test_pipeline, then test_workflows, which changes it) are one group, so it is built once.
+SMOKE_GROUP_FILES = {"test_pipeline.py", "test_workflows.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            name = item.path.name
+            item.add_marker(pytest.mark.xdist_group("smoke_repo" if name in SMOKE_GROUP_FILES else name))

@@ -71,6 +71,14 @@ def test_stage_writes_exactly_its_outputs_and_logs_to_mlflow(workspace):
     history = client.get_metric_history(run.info.run_id, "val_loss")
     assert sorted(m.step for m in history) == [1, 2, 3, 4]
     assert [a.path for a in client.list_artifacts(run.info.run_id, "model")] == ["model/seed0.pt"]
+    # The dataset it trained on is the run's input, with the md5 DVC records for that file as its digest.
+    from dvc_data.hashfile.hash import file_md5
+
+    (inp,) = client.get_run(run.info.run_id).inputs.dataset_inputs
+    dataset = workspace / "data" / "dinner_vanilla" / "dataset" / "full.parquet"
+    assert inp.dataset.name == "dinner_vanilla/full" and inp.dataset.digest == file_md5(str(dataset))
+    assert [t.value for t in inp.tags if t.key == "mlflow.data.context"] == ["training"]
+    assert json.loads(inp.dataset.source)["uri"].endswith("data/dinner_vanilla/dataset/full.parquet")
 
 
 def test_training_twice_gives_the_same_model_file_bytes(workspace, tmp_path, params, dinner):
@@ -154,4 +162,6 @@ def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace,
         assert sorted((r.data.params["variant"], r.data.params["train_seed"]) for r in runs) == [
             (v, s) for v in ("full", "no_llm", "no_vlm") for s in ("0", "1")]
         assert all(r.info.status == "FINISHED" for r in runs)
+        assert sorted((r.data.params["variant"], [i.dataset.name for i in client.get_run(r.info.run_id).inputs.dataset_inputs])
+                      for r in runs) == [(v, [f"dinner_vanilla/{v}"]) for v in ("full", "no_llm", "no_vlm") for _ in (0, 1)]
     assert models["1"] == models["2"]

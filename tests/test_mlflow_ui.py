@@ -35,7 +35,7 @@ def store(tmp_path, monkeypatch):
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     params = {"tracking": {"uri": str(tmp_path / "mlflow.db"), "artifacts": str(tmp_path / "art")}}
     for domain in ("dinner_lefthanded", "office_vanilla"):
-        with tracking.stage_run("evaluate", domain, params) as run:
+        with tracking.stage_run("evaluate", domain, params, logged={}) as run:
             run.log_metrics({"coverage_mean_ours": 0.0123})
     (tmp_path / "params.yaml").write_text(f"tracking:\n  uri: {tmp_path / 'mlflow.db'}\n  artifacts: {tmp_path / 'art'}\n")
     return tmp_path

@@ -58,7 +58,7 @@ def test_stage_run_logs_to_sqlite(tmp_path, monkeypatch):
     params = {"tracking": {"uri": "mlflow.db", "artifacts": "mlartifacts"}, "train": {"lr": 2e-4}}
     art = tmp_path / "fig.txt"
     art.write_text("x")
-    with tracking.stage_run("train", "dinner_vanilla", params) as run:
+    with tracking.stage_run("train_full", "dinner_vanilla", params) as run:  # not a dvc.yaml stage: all params
         run.log_metrics({"loss": 0.5, "nested": {"acc": 1}}, step=0)
         run.log_artifact(art)
     client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
@@ -66,9 +66,61 @@ def test_stage_run_logs_to_sqlite(tmp_path, monkeypatch):
     runs = client.search_runs([exp.experiment_id])
     assert len(runs) == 1
     r = runs[0]
-    assert r.info.run_name == "train-exp-1"
-    assert r.data.tags["stage"] == "train" and r.data.tags["dvc_exp_name"] == "exp-1"
+    assert r.info.run_name == "train_full-exp-1"
+    assert r.data.tags["stage"] == "train_full" and r.data.tags["dvc_exp_name"] == "exp-1"
     assert r.data.params["train.lr"] == "0.0002"
     assert r.data.metrics == {"loss": 0.5, "nested.acc": 1.0}
     assert [a.path for a in client.list_artifacts(r.info.run_id)] == ["fig.txt"]
     assert Path(tmp_path / "mlflow.db").exists()
+
+
+def test_every_stage_logs_exactly_what_dvc_yaml_declares(params):
+    """One declaration: the params of a stage's MLflow run are the keys dvc.yaml lists for it."""
+    import yaml
+
+    from lvdiffusor.config import declared_params, flatten, select_params
+
+    stages = yaml.safe_load((Path(__file__).resolve().parents[1] / "dvc.yaml").read_text())["stages"]
+    for stage in stages:
+        keys = declared_params(stage, "office_lefthanded")
+        assert keys and all("${" not in k for k in keys), stage
+        flat = flatten(select_params(params, keys))
+        for key in flat:
+            assert any(key == k or key.startswith(k + ".") for k in keys), (stage, key)
+        for k in keys:  # an empty mapping (office has no companions) has no leaf to log
+            empty = select_params(params, [k]) == _nest(k, {})
+            assert empty or any(f == k or f.startswith(k + ".") for f in flat), (stage, k)
+
+
+def test_stage_run_logs_the_declared_params_and_extras(tmp_path, monkeypatch, params):
+    mlflow = pytest.importorskip("mlflow")
+    from lvdiffusor.config import declared_params, flatten, select_params, to_dict
+
+    monkeypatch.setenv("LVD_TRACKING", "1")
+    monkeypatch.setenv("LVD_ROOT", str(tmp_path))
+    cfg = {**to_dict(params), "tracking": {"uri": "mlflow.db", "artifacts": "mlartifacts"}}
+    with tracking.stage_run("detect", "dinner_vanilla", cfg, extra={"shard": "1/2"}):
+        pass
+    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    (r,) = client.search_runs([client.get_experiment_by_name("lvdiffusor-dinner_vanilla").experiment_id])
+    expected = flatten(select_params(cfg, declared_params("detect", "dinner_vanilla")))
+    assert set(r.data.params) == set(expected) | {"shard"}
+    assert r.data.params["vlm.name"] == params.vlm.name and "vlm.errors.sloppy" not in r.data.params
+    assert r.data.params["shard"] == "1/2"
+    assert "domains.dinner_vanilla.kl_pairs" not in r.data.params  # detect does not read it
+
+
+def test_select_params_names_a_missing_key(params):
+    from lvdiffusor.config import ConfigError, select_params
+
+    assert select_params(params, ["eval.num_samples"]) == {"eval": {"num_samples": params.eval.num_samples}}
+    with pytest.raises(ConfigError, match="'eval.nope'"):
+        select_params(params, ["eval.nope"])
+    with pytest.raises(ConfigError, match="'train.lr.x'"):
+        select_params({"train": {"lr": 1e-3}}, ["train.lr.x"])
+
+
+def _nest(key: str, value):
+    for part in reversed(key.split(".")):
+        value = {part: value}
+    return value

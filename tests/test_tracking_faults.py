@@ -47,7 +47,7 @@ def test_a_store_error_is_one_line_without_sql():
 
 def test_an_interrupted_run_is_failed_and_a_dead_ones_run_too(params):
     with pytest.raises(KeyboardInterrupt):
-        with tracking.stage_run("evaluate", "dinner_vanilla", params):
+        with tracking.stage_run("evaluate", "dinner_vanilla", params, logged={}):
             os.kill(os.getpid(), signal.SIGTERM)  # handled as Ctrl-C while the run is open
             time.sleep(10)
     client, runs = _runs(params, "evaluate")
@@ -61,7 +61,7 @@ def test_an_interrupted_run_is_failed_and_a_dead_ones_run_too(params):
     gone = client.create_run(exp_id, tags=tags | {"lvd.pid": str(dead.pid)}).info.run_id
     alive = client.create_run(exp_id, tags=tags | {"lvd.pid": "1"}).info.run_id  # a parallel worker, say
     elsewhere = client.create_run(exp_id, tags=tags | {"lvd.pid": str(dead.pid), "lvd.host": "another-machine"}).info.run_id
-    with tracking.stage_run("evaluate", "dinner_vanilla", params):
+    with tracking.stage_run("evaluate", "dinner_vanilla", params, logged={}):
         pass
     assert client.get_run(gone).info.status == "FAILED"
     assert client.get_run(alive).info.status == "RUNNING"
@@ -78,7 +78,7 @@ def test_stopping_lvd_ui_ends_every_mlflow_process(params, tmp_path):
     """Ctrl-C (SIGINT, which the terminal sends to lvd ui but not to MLflow's own group);
     SIGTERM takes the same way."""
     psutil = pytest.importorskip("psutil")
-    with tracking.stage_run("evaluate", "dinner_vanilla", params) as run:
+    with tracking.stage_run("evaluate", "dinner_vanilla", params, logged={}) as run:
         run.log_metrics({"coverage_mean_ours": 0.0123})
     (tmp_path / "params.yaml").write_text(f"tracking:\n  uri: {tmp_path / 'mlflow.db'}\n  artifacts: {tmp_path / 'art'}\n")
     port = _free_port()

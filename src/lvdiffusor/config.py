@@ -151,3 +151,50 @@ def validate_choice(models: Mapping[str, type[StrictBlock]], block: Any, where: 
     if name not in models:
         raise error(f"params.yaml {where}.name: must be one of {list(models)}, got {name!r}")
     return validate_block(models[name], block, where, error)
+
+
+# The dvc.yaml of this code (src/lvdiffusor/config.py -> the checkout's root): a stage's declared
+# params belong to the code that reads them, not to the LVD_ROOT it runs on.
+CODE_DVC_YAML = Path(__file__).resolve().parents[2] / "dvc.yaml"
+
+
+def declared_params(stage: str, domain: str | None = None, dvc_yaml: Path | None = None) -> list[str] | None:
+    """Returns the params keys dvc.yaml declares for `stage` (a foreach stage's ${item} as `domain`),
+    or None where dvc.yaml or the stage is absent (a stage run outside a checkout)."""
+    import yaml
+
+    path = dvc_yaml or CODE_DVC_YAML
+    if not path.exists():
+        return None
+    stage_spec = (yaml.safe_load(path.read_text(encoding="utf-8")).get("stages") or {}).get(stage)
+    if stage_spec is None:
+        return None
+    body = stage_spec.get("do", stage_spec)
+    keys = [k for entry in body.get("params", []) for k in ([entry] if isinstance(entry, str) else [])]
+    return [k.replace("${item}", domain or "") for k in keys]
+
+
+def select_params(params: Any, keys: Sequence[str]) -> dict[str, Any]:
+    """Returns the nested mapping of `params` that holds exactly `keys` (dotted paths); a key that
+    params lacks raises ConfigError naming it."""
+    missing = object()
+    out: dict[str, Any] = {}
+    for key in keys:
+        value = OmegaConf.select(params, key, default=missing) if OmegaConf.is_config(params) else _select(params, key, missing)
+        if value is missing:
+            raise ConfigError(f"params: no key {key!r} (declared in dvc.yaml)")
+        node = out
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
+    return out
+
+
+def _select(params: Mapping, key: str, missing: Any) -> Any:
+    node: Any = params
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return missing
+        node = node[part]
+    return node

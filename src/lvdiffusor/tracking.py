@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, TypeVar
 
-from lvdiffusor.config import flatten, repo_root
+from lvdiffusor.config import declared_params, flatten, repo_root, select_params
 from lvdiffusor.errors import LvdError
 from lvdiffusor.redact import redact_text
 
@@ -118,6 +118,14 @@ def _retry(fn: Callable[[], T], attempts: int = 8) -> T:
     raise AssertionError("unreachable")
 
 
+def file_md5(path: str | Path) -> str:
+    """Returns the md5 of a file's bytes, as DVC 3 records it for a file in an output."""
+    import hashlib
+
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "md5").hexdigest()
+
+
 def git_commit(root: Path | None = None) -> str:
     try:
         out = subprocess.run(
@@ -172,6 +180,21 @@ class Run:
         clean = {k: redact_text(str(v)) for k, v in tags.items()}
         _retry(lambda: self._mlflow.set_tags(clean))
 
+    def log_dataset(self, path: str | Path, name: str, context: str = "training") -> None:
+        """Logs the parquet table at `path` as the run's input `name` (the UI's Dataset column), with
+        the file's md5 as its digest: the hash DVC records for the same file, so `dvc diff` and the
+        run name the same version. Its source is the path as given (relative to the repository)."""
+        import warnings
+
+        import mlflow.data
+        import pandas as pd
+
+        frame = pd.read_parquet(path)
+        with warnings.catch_warnings():  # MLflow's hints on local paths and integer columns
+            warnings.filterwarnings("ignore", message="(The specified dataset source|Hint: Inferred schema)")
+            dataset = mlflow.data.from_pandas(frame, source=str(path), name=name, digest=file_md5(path))
+        _retry(lambda: self._mlflow.log_input(dataset, context=context))
+
 
 class _NullRun(Run):
     """Used when tracking is switched off (LVD_TRACKING=0): every call does nothing."""
@@ -192,6 +215,9 @@ class _NullRun(Run):
         pass
 
     def set_tags(self, tags: Mapping[str, str]) -> None:
+        pass
+
+    def log_dataset(self, path: str | Path, name: str, context: str = "training") -> None:
         pass
 
 
@@ -261,14 +287,23 @@ def _signals_ignored() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping | None = None) -> Iterator[Run]:
-    """Opens one MLflow run for a stage execution and logs `logged` (default: all params).
+def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping | None = None,
+              extra: Mapping | None = None) -> Iterator[Run]:
+    """Opens one MLflow run for a stage execution and logs `logged` and `extra` as its params.
+
+    `logged` defaults to the params that dvc.yaml declares for `stage` (config.declared_params),
+    so the run's params and the stage's DVC dependencies are one declaration; all params where
+    dvc.yaml has no such stage.
 
     Switched off with LVD_TRACKING=0, for library use outside the pipeline.
     """
     if os.environ.get("LVD_TRACKING", "1") == "0":
         yield _NullRun()
         return
+    if logged is None:
+        keys = declared_params(stage, domain)
+        logged = select_params(params, keys) if keys is not None else params
+    logged = {**logged, **(extra or {})}
     import mlflow
 
     _quiet_store_errors()
@@ -309,7 +344,7 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
         _retry(lambda: mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags))
         try:
             run = Run(mlflow)
-            run.log_params(logged if logged is not None else params)
+            run.log_params(logged)
             yield run
             status = "FINISHED"
         finally:

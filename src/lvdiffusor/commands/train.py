@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     paths = Paths(repo_root(), args.domain)
     v = args.variant
     seed = args.seed if args.seed is not None else int(params["seeds"][0])
-    with stage_run(f"train_{v}", domain.name, params, logged=logged_params(params, v, seed)) as mlrun:
+    with stage_run(f"train_{v}", domain.name, params, logged=logged_params(params, domain.name, v, seed)) as mlrun:
         result = train_variant(params, domain, paths.dataset(v), paths.model(v, seed),
                                paths.train_metrics(v, seed), paths.loss_curve(v, seed),
                                v, seed, resume=args.resume, run=mlrun)

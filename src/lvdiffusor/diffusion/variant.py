@@ -32,11 +32,18 @@ class RunLog(Protocol):
 
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None: ...
 
+    def log_dataset(self, path: str | Path, name: str, context: str = "training") -> None: ...
 
-def logged_params(params: Mapping[str, Any], variant: str, seed: int) -> dict[str, Any]:
-    """Returns the params a training run logs: the training seed, variant, model and train blocks."""
-    return {"train_seed": int(seed), "variant": variant,
-            "model": to_dict(params["model"]), "train": to_dict(params["train"])}
+
+def logged_params(params: Mapping[str, Any], domain: str, variant: str, seed: int) -> dict[str, Any]:
+    """Returns the params a training run logs: what dvc.yaml declares for stage `train` (model, train
+    and the domain's keys; `seeds` replaced by this model's training seed) and the variant."""
+    from lvdiffusor.config import declared_params, select_params
+
+    keys = declared_params("train", domain)
+    declared = select_params(params, [k for k in keys if k != "seeds"]) if keys is not None else {
+        "model": to_dict(params["model"]), "train": to_dict(params["train"])}
+    return {"train_seed": int(seed), "variant": variant, **declared}
 
 
 class DatasetSplitError(LvdError, ValueError):
@@ -82,8 +89,7 @@ def train_variant(params: Mapping[str, Any], domain: Domain, dataset_path: Path,
 
     def on_round(row: Mapping[str, Any]) -> None:
         if run is not None:
-            losses = {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
-            run.log_metrics(losses, step=int(row["step"]))
+            run.log_metrics(_losses(row), step=int(row["step"]))
 
     result = train_model(
         train, val,
@@ -96,7 +102,18 @@ def train_variant(params: Mapping[str, Any], domain: Domain, dataset_path: Path,
     write_text(loss_path, loss_csv(result.history))
     if run is not None:
         log_final(run, result.metrics, result.timing, model_path, report_path, loss_path)
+        log_dataset(run, dataset_path, domain.name, variant)
     return result
+
+
+def _losses(row: Mapping[str, Any]) -> dict[str, float]:
+    """Returns the losses of one validation round (train_loss, and val_loss where there was one)."""
+    return {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
+
+
+def log_dataset(run: RunLog, dataset_path: Path, domain: str, variant: str) -> None:
+    """Logs the dataset a model trained on as the run's input, named D/V (e.g. dinner_vanilla/full)."""
+    run.log_dataset(dataset_path, name=f"{domain}/{variant}", context="training")
 
 
 def log_final(run: RunLog, metrics: Mapping[str, Any], timing: Mapping[str, Any],
@@ -141,11 +158,11 @@ def train_seed(task: SeedTask) -> SeedResult:
 
 
 def log_result(run: RunLog, task: SeedTask, result: SeedResult) -> None:
-    """Logs a model trained by `train_seed` to `run`: the loss of every round, then log_final."""
+    """Logs a model trained by `train_seed` to `run`: the loss of every round, log_final, and the dataset."""
     for row in result.history:
-        losses = {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
-        run.log_metrics(losses, step=int(row["step"]))
+        run.log_metrics(_losses(row), step=int(row["step"]))
     log_final(run, result.metrics, result.timing, task.model, task.report, task.loss)
+    log_dataset(run, task.dataset, task.domain.name, task.variant)
 
 
 def summary_line(domain: str, variant: str, result: TrainResult | SeedResult) -> str:
