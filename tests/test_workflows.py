@@ -25,6 +25,44 @@ def mlflow_runs(repo, stage: str) -> list[tuple[str, str]]:
     return rows
 
 
+def _changed(repo) -> set[str]:
+    return set(json.loads(run(["dvc", "status", "--json"], repo, timeout=300).stdout))
+
+
+def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
+    """Issue 10's promise: after a repro, an edit marks the stages that read what it changed, and no others."""
+    import yaml
+
+    from test_declarations import ROOT, _stages, import_closure
+
+    assert _changed(smoke_repo) == set(), "the smoke repro leaves nothing to rerun"
+    params = smoke_repo / "params.yaml"
+    original = params.read_text()
+    cfg = yaml.safe_load(original)
+    cfg["domains"]["dinner_vanilla"]["kl_pairs"] = cfg["domains"]["dinner_vanilla"]["kl_pairs"][:1]
+    params.write_text(yaml.safe_dump(cfg))
+    try:
+        assert _changed(smoke_repo) == {"compare@dinner_vanilla"}  # only compare computes the divergences
+    finally:
+        params.write_text(original)
+
+    domains = cfg["domain_names"]
+    spec = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
+    # scene.py, which every stage imports, and modules only some stages import
+    for module in ("scene.py", "sim/planner.py", "evaluation/lookup.py"):
+        path = smoke_repo / "src" / "lvdiffusor" / module
+        code = path.read_text()
+        readers = {name for name, script, _ in _stages() if ROOT / path.relative_to(smoke_repo) in import_closure(script)}
+        expected = {f"{n}@{d}" if "foreach" in spec[n] else n for n in readers for d in domains}
+        assert expected, module
+        path.write_text(code + "\n# an edit\n")
+        try:
+            assert _changed(smoke_repo) == expected, module
+        finally:
+            path.write_text(code)
+    assert _changed(smoke_repo) == set()
+
+
 def test_hydra_multirun_on_a_stage(smoke_repo):
     assert not [n for n, _ in mlflow_runs(smoke_repo, "prompts") if "-job" in n]
     run(["python", "stages/prompts.py", "--domain", "office_vanilla", "-m", "seed=3,4",

@@ -397,18 +397,31 @@ def _drivers(params: Mapping, studies: Mapping[str, dict]) -> list[str]:
 
 
 def sweep_summary(sweep: Mapping) -> str:
-    """Returns one paragraph on how the left-handed gap responds to each swept rate, on each test set."""
-    parts = []
+    """Returns one paragraph on how the left-handed gap responds to each swept rate, on each test set,
+    with ours' own coverage at every point (its spread is the noise of one seed per point)."""
+    parts, ours = [], []
     for rate, rows in sweep.get("rates", {}).items():
         for test_set in ("benchmark", "pipeline"):
             pts = ", ".join(f"{r['value']:g}: {r['gaps'][test_set]['left_gap']:+.4f}" for r in rows
                             if r["gaps"].get(test_set, {}).get("left_gap") is not None)
             if pts:
                 parts.append(f"`vlm.errors.{rate}` on the {test_set} layouts ({pts})")
-    return ("Measured by `lvd study error-rates` (one DVC experiment per value, seed "
+        for r in rows:
+            per = [c for c in r["coverage"].get("benchmark", {}).values() if "ours" in c and "dallebot" in c]
+            if per:
+                ours.append((rate, r["value"], sum(c["ours"] for c in per) / len(per),
+                             sum(c["dallebot"] for c in per) / len(per)))
+    text = ("Measured by `lvd study error-rates` (one DVC experiment per value, seed "
             f"{sweep.get('seed', 0)}, domains {', '.join(sweep.get('domains', []))}, at commit "
             f"{sweep.get('commit', 'n/a')[:10]}), DALL-E-Bot-style minus ours in coverage (m², mean of the "
             "left-handed domains; positive: ours is better): " + "; ".join(parts) + ".")
+    if ours:
+        values = [c for _, _, c, _ in ours]
+        text += (" The coverage itself on the benchmark layouts at each point, ours / DALL-E-Bot-style: "
+                 + ", ".join(f"{rate} {v:g}: {c:.4f} / {d:.4f}" for rate, v, c, d in ours)
+                 + f". Ours' spread ({min(values):.4f} to {max(values):.4f}) is what one seed per point leaves "
+                 "uncertain: a change of the gap smaller than that is not a response to the rate.")
+    return text
 
 
 def _scaling(studies: Mapping[str, dict]) -> list[str]:
