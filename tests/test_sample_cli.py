@@ -193,3 +193,10 @@ def test_another_solver_keeps_the_guidance_and_threads_of_params():
     assert name == "rk45" and options["rtol"] == OmegaConf.load(repo_root() / "conf" / "sampler" / "rk45.yaml").rtol
     assert options["guidance"] == OmegaConf.to_container(params.sampler.guidance)
     assert options["num_threads"] == params.sampler.num_threads == 1
+    # the sampler group composed alone gives what the whole config gives for it
+    from lvdiffusor.config import compose, to_dict
+
+    whole = to_dict(compose(["sampler=rk45"])["sampler"])
+    assert options == {k: v for k, v in whole.items() if k != "name"}
+    assert _solver(argparse.Namespace(solver="../sampler/heun", params=None))[1] == {
+        k: options[k] for k in ("num_threads", "guidance")}  # not a solver name: no file is read

@@ -60,14 +60,29 @@ def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     # Another solver: its own settings from conf/sampler/NAME.yaml, and params.yaml's settings that
     # every solver shares (the guidance, the threads). Dropping them made `--solver rk45` unguided,
     # and on torch's default threads it took 106 s under load against 39 s with one.
-    try:
-        from lvdiffusor.config import compose
-
-        options = {k: v for k, v in to_dict(compose([f"sampler={name}"])["sampler"]).items() if k != "name"}
-    except ConfigError:
-        options = {}  # no conf/ here (an installed package) or an unknown name, which the sampler names
+    options = {k: v for k, v in _sampler_group(name).items() if k != "name"}
     options.update({k: sampler[k] for k in ("num_threads", "guidance") if k in sampler})
     return name, options
+
+
+def _sampler_group(name: str) -> dict[str, Any]:
+    """Returns conf/sampler/NAME.yaml composed alone (with its own defaults, the threads), not the
+    whole config: a tenth of the time, which `lvd sample --solver` paid on every call. Empty where
+    there is no conf/ (an installed package) or no such solver, which the sampler then names."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from lvdiffusor.config import repo_root, to_dict
+
+    conf = repo_root() / "conf"
+    if not name.isidentifier() or not (conf / "sampler" / f"{name}.yaml").is_file():
+        return {}
+    try:
+        with initialize_config_dir(config_dir=str(conf.resolve()), version_base=None):
+            return to_dict(compose(config_name=None, overrides=[f"+sampler={name}"])["sampler"])
+    except (HydraException, OmegaConfBaseException):
+        return {}
 
 
 def _batch_seed(seed: int, batch: int) -> int:
