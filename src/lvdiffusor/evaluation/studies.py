@@ -173,7 +173,7 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
         written.append(_not_run(Path(folder) / "error_rates.png", "lvd study error-rates"))
     else:
         rates = list(e["rates"])
-        fig = _figure(4.2 * len(rates), 3.2)
+        fig = _figure(4.4 * len(rates), 3.6)
         for k, rate in enumerate(rates):
             ax = fig.add_subplot(1, len(rates), k + 1)
             rows = e["rates"][rate]
@@ -185,12 +185,13 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
                            if r["gaps"].get(test_set, {}).get(key) is not None]
                     if pts:
                         ax.plot(*zip(*pts), style, color=color, marker="o", ms=3,
-                                label=f"{name}, {test_set}" if k == 0 else None)
+                                label=f"{name}, {test_set} layouts" if k == 0 else None)
             ax.axhline(0.0, color="grey", lw=0.8)
             ax.set_xlabel(f"vlm.errors.{rate}", fontsize=8)
-            ax.set_ylabel("coverage difference (m²), left-handed", fontsize=8)
-            ax.grid(alpha=0.3)
             if k == 0:
-                ax.legend(fontsize=6)
+                ax.set_ylabel("coverage difference (m²), left-handed\n(above 0: ours is better)", fontsize=8)
+            ax.grid(alpha=0.3)
+        fig.legend(loc="lower center", ncol=3, fontsize=7, frameon=False)
+        fig.subplots_adjust(bottom=0.3, wspace=0.25)
         written.append(_save(fig, Path(folder) / "error_rates.png"))
     return written
