@@ -111,9 +111,22 @@ def _losses(row: Mapping[str, Any]) -> dict[str, float]:
     return {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
 
 
-def log_dataset(run: RunLog, dataset_path: Path, domain: str, variant: str) -> None:
-    """Logs the dataset a model trained on as the run's input, named D/V (e.g. dinner_vanilla/full)."""
-    run.log_dataset(dataset_path, name=f"{domain}/{variant}", context="training")
+def log_dataset(run: RunLog, dataset_path: Path, domain: str, variant: str, attempts: int = 4) -> None:
+    """Logs the dataset a model trained on as the run's input, named D/V (e.g. dinner_vanilla/full).
+
+    A queued sweep (`dvc queue start -j 2`) trains on the same dataset in two experiments at once:
+    both insert MLflow's (experiment, name, digest) dataset row, and the later insert fails on that
+    unique constraint. The row exists by then, so another try links this run to it."""
+    import time
+
+    for k in range(attempts):
+        try:
+            run.log_dataset(dataset_path, name=f"{domain}/{variant}", context="training")
+            return
+        except Exception as err:  # the store's error, wrapped by lvdiffusor.tracking
+            if "unique constraint failed: datasets" not in str(err).lower() or k == attempts - 1:
+                raise
+            time.sleep(0.1 * (k + 1))
 
 
 def log_final(run: RunLog, metrics: Mapping[str, Any], timing: Mapping[str, Any],
