@@ -11,7 +11,7 @@ import yaml
 
 from pipeline_repo import make_repo, run
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]  # a whole smoke chain: wide for a loaded machine
 
 NARROW = """\
 # A fifth domain on the dinner scenario: a narrower table for a right-handed user.

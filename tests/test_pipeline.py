@@ -12,7 +12,9 @@ from pipeline_repo import run
 
 DOMAINS = ["dinner_vanilla", "office_lefthanded"]  # the smoke profile's domain_names
 VARIANTS = ["full", "no_llm", "no_vlm"]
-pytestmark = pytest.mark.slow
+# The first test of the smoke group also carries the smoke repository's setup (one full smoke repro),
+# which pytest-timeout counts with it: a wide margin for a loaded machine.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 
 def test_repro_produces_every_output(smoke_repo):

@@ -11,7 +11,9 @@ import pytest
 
 from pipeline_repo import run
 
-pytestmark = pytest.mark.slow
+# The first test of the smoke group also carries the smoke repository's setup (one full smoke repro),
+# which pytest-timeout counts with it: a wide margin for a loaded machine.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 
 def mlflow_runs(repo, stage: str) -> list[tuple[str, str]]:
@@ -104,7 +106,8 @@ def test_queued_sweep_compared(smoke_repo):
         if "Queued" not in status and "Running" not in status:
             break
         time.sleep(5)
-    assert "Failed" not in status, run(["dvc", "queue", "logs", status.split()[-1]], smoke_repo, check=False).stdout
+    failed = [line.split()[0] for line in status.splitlines() if " Failed" in line]
+    assert not failed, "\n".join(run(["dvc", "queue", "logs", task], smoke_repo, check=False).stdout[-3000:] for task in failed)
     show = json.loads(run(["dvc", "exp", "show", "--json"], smoke_repo, timeout=300).stdout)
     text = json.dumps(show)
     assert "0.0001" in text and "0.0005" in text
