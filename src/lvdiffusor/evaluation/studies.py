@@ -47,9 +47,8 @@ def _git(root: Path, *args: str) -> str:
 def existing_experiment(root: Path, name: str) -> str | None:
     """Returns the git ref of experiment `name` on the current commit (refs/exps/xx/rest-of-sha/NAME), or None."""
     head = _git(root, "rev-parse", "HEAD").strip()
-    prefix = f"refs/exps/{head[:2]}/{head[2:]}/"
-    refs = _git(root, "for-each-ref", "--format=%(refname)", prefix).split()
-    return next((r for r in refs if r == prefix + name), None)
+    refs = _git(root, "for-each-ref", "--format=%(refname)", f"refs/exps/{head[:2]}/{head[2:]}/{name}").split()
+    return refs[0] if refs else None
 
 
 def run_experiment(root: Path, name: str, overrides: Sequence[str], targets: Sequence[str] = ()) -> str:
