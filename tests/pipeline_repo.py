@@ -31,6 +31,46 @@ def env_for(repo: Path) -> dict[str, str]:
     return env
 
 
+RECORDER = Path(__file__).resolve().parent / "read_recorder"
+
+
+def reads_dir(repo: Path) -> Path:
+    """The folder beside `repo` where its recorded repro wrote the params keys each process read."""
+    return repo.with_name(repo.name + "-reads")
+
+
+def recording_env(folder: Path) -> dict[str, str]:
+    """The environment additions that make every Python process record its params reads into `folder`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = os.environ.get("PYTHONPATH")
+    return {"LVD_RECORD_READS": str(folder), "PYTHONPATH": str(RECORDER) + (os.pathsep + path if path else "")}
+
+
+def recorded_reads(folder: Path) -> dict[tuple[str, ...], set[str]]:
+    """Returns {argv of a process that read params: the keys it and its descendants read}."""
+    import json
+
+    procs: dict[int, dict] = {}
+    for f in folder.glob("*.jsonl"):
+        lines = [json.loads(line) for line in f.read_text(encoding="utf-8").splitlines() if line]
+        for line in lines:
+            if isinstance(line, dict):
+                head = procs.setdefault(line["pid"], {"keys": set()})
+                head.update(ppid=line["ppid"], argv=tuple(line["argv"]))
+            else:
+                head["keys"].add(line)
+
+    def root(pid: int) -> int:
+        while procs[pid]["ppid"] in procs:
+            pid = procs[pid]["ppid"]
+        return pid
+
+    out: dict[tuple[str, ...], set[str]] = {}
+    for pid, proc in procs.items():
+        out.setdefault(procs[root(pid)]["argv"], set()).update(proc["keys"])
+    return out
+
+
 def run(cmd: list[str] | str, repo: Path, timeout: float = 900, check: bool = True,
         env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     """Runs a command in `repo` (with `env` added to the environment); on failure raises with its output."""
@@ -53,7 +93,10 @@ def make_repo(dest: Path, overrides: tuple[str, ...] = ("profile=smoke",),
     ).stdout.split()
     for rel in files:
         src = ROOT / rel
-        if not src.is_file():
+        # Not the project's dvc.lock: it records the default profile's runs, which a smoke copy
+        # reruns anyway, and DVC parses and rewrites the whole lock after every stage (on 350 kB
+        # that was most of a small stage's time).
+        if not src.is_file() or rel == "dvc.lock":
             continue
         target = dest / rel
         target.parent.mkdir(parents=True, exist_ok=True)
