@@ -62,6 +62,7 @@ stages:
       - data/${item}/prompts.parquet
       params:
       - vlm
+      - domains.${item}.name
       - domains.${item}.scenario
       - domains.${item}.vocabulary
       - domains.${item}.rules
@@ -255,6 +256,7 @@ stages:
       - data/${item}/refined.parquet
       - data/${item}/text_only.parquet
       params:
+      - variants
       - domains.${item}.name
       - domains.${item}.vocabulary
       - domains.${item}.max_objects
@@ -487,6 +489,7 @@ stages:
       - eval.gallery_scenes
       - eval.benchmark_scenes
       - domains.${item}.name
+      - domains.${item}.title
       - domains.${item}.kl_pairs
       - domains.${item}.workspace
       - domains.${item}.vocabulary
@@ -612,6 +615,7 @@ stages:
     - src/lvdiffusor/evaluation/aggregate.py
     - src/lvdiffusor/evaluation/baselines.py
     - src/lvdiffusor/evaluation/claims.py
+    - src/lvdiffusor/evaluation/config.py
     - src/lvdiffusor/evaluation/figures.py
     - src/lvdiffusor/evaluation/lookup.py
     - src/lvdiffusor/evaluation/methods.py

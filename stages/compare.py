@@ -46,20 +46,20 @@ def read_seed(paths: Paths, seed: int, sets: dict) -> tuple[dict, dict]:
 
 def compare(params, domain: Domain, paths: Paths) -> dict:
     """Returns metrics.json's content after writing it and the figures."""
-    ev = load_eval_config(params["eval"]).model_dump()
+    ev = load_eval_config(params["eval"])
     seeds = [int(s) for s in params["seeds"]]
-    kl_cfg = KLConfig.from_params(ev["kl"])
-    sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev["benchmark_scenes"])
+    kl_cfg = KLConfig.from_params(ev.kl.model_dump())
+    sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
     per_seed = {s: read_seed(paths, s, sets) for s in seeds}
     metrics = {
-        "domain": domain.name, "seeds": seeds, "num_samples": int(ev["num_samples"]),
+        "domain": domain.name, "title": domain.title, "seeds": seeds, "num_samples": ev.num_samples,
         "test_sets": {name: aggregate_test_set(scenes, domain, {s: per_seed[s][0][name] for s in seeds},
                                                {s: per_seed[s][1][name] for s in seeds}, kl_cfg)
                       for name, scenes in sets.items()},
     }
     with atomic_dir(paths.reports / "figures") as tmp:
         write_evaluation_figures(metrics, sets, {name: per_seed[seeds[0]][1][name] for name in sets}, domain,
-                                 kl_cfg, Path(tmp), int(ev["gallery_scenes"]))
+                                 kl_cfg, Path(tmp), ev.gallery_scenes)
     write_json(paths.reports / "metrics.json", metrics)
     return metrics
 

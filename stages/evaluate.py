@@ -29,15 +29,15 @@ from lvdiffusor.workers import map_tasks
 
 def evaluate(params, domain: Domain, paths: Paths, seed: int) -> dict:
     """Returns the seed's scores after writing them and every method's goals."""
-    ev = load_eval_config(params["eval"]).model_dump()
+    ev = load_eval_config(params["eval"])
     df = read_variant(paths.dataset("full"))
     train = frame_to_scenes(df[df["split"] == "train"])
     methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train)
-    runs = {name: run_methods(scenes, methods, domain, int(ev["num_samples"]), seed, desc=f"evaluate {domain.name} {name}")
-            for name, scenes in load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev["benchmark_scenes"]).items()}
+    runs = {name: run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
+            for name, scenes in load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes).items()}
     write_table(goals_frame(runs), paths.eval_goals(seed), GOALS_SCHEMA)
     scores = {
-        "domain": domain.name, "seed": seed, "num_samples": int(ev["num_samples"]),
+        "domain": domain.name, "seed": seed, "num_samples": ev.num_samples,
         "test_sets": {name: {"scene_ids": [s.id for s in run.scenes],
                              "methods": {k: sc.to_json() for k, sc in run.scores.items()}}
                       for name, run in runs.items()},

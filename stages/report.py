@@ -10,18 +10,23 @@ that no figure there is typed by hand.
 
 from __future__ import annotations
 
-from lvdiffusor.config import repo_root, to_dict
+from lvdiffusor.config import declared_params, repo_root, select_params, to_dict
 from lvdiffusor.evaluation.report import write_report
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
 
 
 def report(params) -> list:
-    """Returns the claims after writing the report, the headline metrics and the README's blocks."""
+    """Returns the claims after writing the report, the headline metrics and the README's blocks.
+
+    The report sees exactly the params that dvc.yaml declares for it (all of them outside a
+    checkout); everything else it shows comes from the domains' result files."""
     root = repo_root()
     domains = list(params["domain_names"])
     folders = {d: Paths(root, d).reports for d in domains}
-    return write_report(folders, Paths(root, domains[0]).reports_root, to_dict(params), readme=root / "README.md")
+    keys = declared_params("report")
+    shown = select_params(params, keys) if keys is not None else to_dict(params)
+    return write_report(folders, Paths(root, domains[0]).reports_root, shown, readme=root / "README.md")
 
 
 def summary_line(claims) -> str:

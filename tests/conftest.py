@@ -70,12 +70,14 @@ def office(domains):
 def smoke_repo(tmp_path_factory):
     """A temporary copy of the project, committed, with the whole smoke chain reproduced.
 
-    Shared by the pipeline and workflow tests (in that order: the workflow tests change it).
+    Shared by the pipeline and workflow tests (in that order: the workflow tests change it). The
+    repro records the params keys each stage process reads (tests/read_recorder) into the folder
+    `reads_dir(repo)`.
     """
-    from pipeline_repo import make_repo, run
+    from pipeline_repo import make_repo, reads_dir, recording_env, run
 
     repo = make_repo(tmp_path_factory.mktemp("smoke"))
-    run(["dvc", "repro"], repo, timeout=1500)
+    run(["dvc", "repro"], repo, timeout=1500, env=recording_env(reads_dir(repo)))
     run(["git", "add", "-A"], repo)
     run(["git", "commit", "-qm", "smoke outputs"], repo)
     return repo

@@ -82,3 +82,43 @@ def test_the_closure_follows_lazy_imports_and_package_inits():
     names = {str(f.relative_to(SRC)) for f in closure}
     assert {"lvdiffusor/__init__.py", "lvdiffusor/scene.py", "lvdiffusor/diffusion/__init__.py"} <= names
     assert "lvdiffusor/sim/world.py" not in names
+
+
+def test_the_read_recorder_records_config_model_and_worker_reads(tmp_path):
+    """tests/read_recorder, which the params half of this promise rests on (the smoke repro
+    records each stage's reads and test_pipeline compares them with dvc.yaml), records a key
+    exactly when a process resolves it: through the config, a validated model's fields (nested
+    ones too) or a model pickled to a spawned worker; validating a block records nothing."""
+    import subprocess
+    import sys
+
+    from pipeline_repo import recorded_reads, recording_env
+
+    script = tmp_path / "reader.py"
+    script.write_text(
+        "import multiprocessing, sys\n"
+        "from lvdiffusor.config import load_params, to_dict\n"
+        "from lvdiffusor.domains import load_domain\n"
+        "def field(domain):\n"
+        "    return domain.max_objects\n"
+        "if __name__ == '__main__':\n"
+        "    p = load_params(sys.argv[1])\n"
+        "    d = load_domain(p, 'dinner_vanilla')\n"
+        "    assert p.seed == 0 and list(p.seeds)[0] == 0\n"
+        "    to_dict(p.model)\n"
+        "    d.workspace.width\n"
+        "    d.kl_pairs\n"
+        "    with multiprocessing.get_context('spawn').Pool(1) as pool:\n"
+        "        assert pool.apply(field, (d,)) == d.__dict__['max_objects']\n"
+    )
+    folder = tmp_path / "reads"
+    env = {**__import__("os").environ, **recording_env(folder)}
+    proc = subprocess.run([sys.executable, str(script), str(ROOT / "params.yaml")], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    reads = recorded_reads(folder)
+    (argv,) = reads
+    assert argv[0] == str(script)
+    model_keys = {f"model.{k}" for k in yaml.safe_load((ROOT / "params.yaml").read_text())["model"]}
+    assert reads[argv] == {"seed", "seeds", *model_keys, "domains.dinner_vanilla.workspace.width",
+                           "domains.dinner_vanilla.kl_pairs", "domains.dinner_vanilla.max_objects"}

@@ -40,6 +40,41 @@ def test_repro_again_is_a_no_op(smoke_repo):
     assert "changed" not in out, out
 
 
+# Keys a stage reads that do not change its outputs, so dvc.yaml rightly leaves them out: where MLflow
+# logs the run, and the shard a process takes on outside `dvc repro` (null there; merged shards
+# give the unsharded bytes, tests/test_sharding.py).
+READ_NOT_DECLARED = ("tracking", "shard")
+
+
+def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
+    """dvc.yaml's params of each stage cover every key its processes (workers included) resolved
+    in the smoke repro, as tests/read_recorder recorded them: a key read but not declared is one
+    whose edit `dvc repro` would not rerun the stage for."""
+    from lvdiffusor.config import declared_params
+    from pipeline_repo import reads_dir, recorded_reads
+
+    reads = {}
+    for argv, keys in recorded_reads(reads_dir(smoke_repo)).items():
+        if argv and argv[0].startswith("stages/"):
+            stage = argv[0].removeprefix("stages/").removesuffix(".py")
+            domain = argv[argv.index("--domain") + 1] if "--domain" in argv else None
+            reads[f"{stage}@{domain}" if domain else stage] = (keys, domain)
+    stages = [f"{s}@{d}" for s in ("prompts", "imagine", "detect", "refine", "imagine_text_only", "dataset",
+                                   "train", "evaluate", "compare", "execute") for d in DOMAINS] + ["report"]
+    assert sorted(reads) == sorted(stages)
+    undeclared = {}
+    for name, (keys, domain) in reads.items():
+        declared = declared_params(name.split("@")[0], domain, dvc_yaml=smoke_repo / "dvc.yaml")
+        missed = sorted(k for k in keys if not any(k == d or k.startswith(d + ".") for d in (*declared, *READ_NOT_DECLARED)))
+        if missed:
+            undeclared[name] = missed
+    assert not undeclared, f"read but not declared in dvc.yaml: {undeclared}"
+    # The recorder sees reads through models (fields), through the config and in workers.
+    assert "train.lr" in reads["train@dinner_vanilla"][0]
+    assert "domains.dinner_vanilla.workspace.width" in reads["evaluate@dinner_vanilla"][0]
+    assert "domains.office_lefthanded.kl_pairs" in reads["compare@office_lefthanded"][0]
+
+
 def test_every_stage_logged_to_mlflow(smoke_repo):
     con = sqlite3.connect(smoke_repo / "mlflow.db")
     rows = con.execute(

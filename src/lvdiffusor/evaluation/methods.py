@@ -211,7 +211,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
     name, and the rest as the solver's settings (guidance included, except for ours_unguided).
     """
-    from lvdiffusor.config import to_dict
+    from lvdiffusor.evaluation.config import load_eval_config
     from lvdiffusor.detect import make_detector
     from lvdiffusor.diffusion import load_model, sample_goals
     from lvdiffusor.vlm import make_vlm
@@ -221,21 +221,21 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     sampler = load_sampler_config(params["sampler"]).model_dump()
     solver = sampler.pop("name")
     unguided = {k: v for k, v in sampler.items() if k != "guidance"}
-    ev = to_dict(params["eval"])
+    ev = load_eval_config(params["eval"])
     models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in DIFFUSION_METHODS.values())}
     methods: list[GoalMethod] = [
         DiffusionMethod(key, models[variant], solver, sampler if guided else unguided, sample_goals)
         for key, (variant, guided) in DIFFUSION_METHODS.items()
     ]
-    placer = RandNoColl(domain, **ev["rand_no_coll"])
+    placer = RandNoColl(domain, **ev.rand_no_coll.model_dump())
     bot = DalleBot(
         make_vlm(params["vlm"], domain),
         make_detector(params["detector"], domain),
         domain,
         dallebot_prompt(domain),
         fallback=placer,
-        max_attempts=int(ev["dallebot"]["max_attempts"]),
+        max_attempts=ev.dallebot.max_attempts,
     )
     methods += [LookupMethod(Lookup(domain, train_scenes, tries=placer.max_tries)),
-                DalleBotMethod(bot, workers=int(ev["workers"])), RandNoCollMethod(placer)]
+                DalleBotMethod(bot, workers=ev.workers), RandNoCollMethod(placer)]
     return methods

@@ -91,7 +91,8 @@ def _check_metrics(path: Path, metrics: dict) -> None:
 
 def load_results(folders: Mapping[str, Path], titles: Mapping[str, str] | None = None) -> list[DomainResults]:
     """Returns every domain's results (missing files noted). `folders` maps a domain to its
-    reports folder, `titles` to its title."""
+    reports folder; a domain's title is its metrics.json's (compare writes it from the domain
+    block), else `titles`', else its name."""
     out = []
     for name, folder in folders.items():
         folder = Path(folder)
@@ -99,6 +100,7 @@ def load_results(folders: Mapping[str, Path], titles: Mapping[str, str] | None =
         r.metrics = _read_json(folder / "metrics.json")
         if r.metrics is not None:
             _check_metrics(folder / "metrics.json", r.metrics)
+            r.title = str(r.metrics.get("title") or r.title)
         r.dataset = _read_json(folder / "dataset.json")
         r.detect = _read_json(folder / "detect.json")
         r.execution = _read_json(folder / "execution.json")
@@ -539,10 +541,9 @@ def read_studies(folder: Path) -> dict[str, dict]:
 
 
 def results_and_claims(folders: Mapping[str, Path], params: Mapping) -> tuple[list[DomainResults], list[Claim]]:
-    """Returns every domain's results (titled from params' domain blocks) and the claims checked on
+    """Returns every domain's results (titled by their metrics.json) and the claims checked on
     them: what the report, its figures and the README's blocks are rendered from."""
-    titles = {d: ((params.get("domains") or {}).get(d) or {}).get("title", d) for d in folders}
-    results = load_results(folders, titles)
+    results = load_results(folders)
     evaluated = _evaluated(results)
     if not evaluated:
         raise ReportError(f"no metrics.json for any of {list(folders)}; run the compare stage first")
