@@ -122,3 +122,18 @@ def test_the_read_recorder_records_config_model_and_worker_reads(tmp_path):
     model_keys = {f"model.{k}" for k in yaml.safe_load((ROOT / "params.yaml").read_text())["model"]}
     assert reads[argv] == {"seed", "seeds", *model_keys, "domains.dinner_vanilla.workspace.width",
                            "domains.dinner_vanilla.kl_pairs", "domains.dinner_vanilla.max_objects"}
+
+
+def test_dvc_lock_holds_only_stages_that_dvc_yaml_defines():
+    """DVC updates a stage's dvc.lock entry when the stage runs and never drops one: an entry of a
+    stage that dvc.yaml no longer defines attests an output the code does not make."""
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    defined = set()
+    for name, stage in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
+        if "foreach" in stage:
+            assert stage["foreach"] == "${domain_names}", name
+            defined |= {f"{name}@{d}" for d in params["domain_names"]}
+        else:
+            defined.add(name)
+    locked = set(yaml.load((ROOT / "dvc.lock").read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["stages"])
+    assert locked - defined == set()
