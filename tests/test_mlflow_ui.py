@@ -14,10 +14,10 @@ import pytest
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 DRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.skipif(
     not (Path(CHROMIUM).exists() and Path(DRIVER).exists()),
     reason="Debian's chromium and chromium-driver are not installed (.ci/run installs them)",
-)
+), pytest.mark.slow]  # the MLflow server and a browser: about a minute
 
 
 def free_port() -> int:

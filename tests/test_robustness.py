@@ -20,13 +20,17 @@ from faults import FULL, full_disk, read_only
 from pipeline_repo import env_for, make_repo, run
 
 DOMAIN = "office_vanilla"
+# Stages run untracked (MLflow's import and store cost seconds per process) except in the tests
+# of tracking itself, which switch it on.
+UNTRACKED = {"LVD_TRACKING": "0"}
+TRACKED = {"LVD_TRACKING": "1"}
 
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
     repo = make_repo(tmp_path_factory.mktemp("robust"))
     for stage in ("prompts", "imagine", "detect"):
-        run(["python", f"stages/{stage}.py", "--domain", DOMAIN], repo, timeout=300)
+        run(["python", f"stages/{stage}.py", "--domain", DOMAIN], repo, timeout=300, env=UNTRACKED)
     return repo
 
 
@@ -39,10 +43,9 @@ def dataset_repo(repo):
 
 
 def stage(repo, name, *args, check=False, preexec_fn=None, env=None):
-    if preexec_fn is None and env is None:
-        return run(["python", f"stages/{name}.py", "--domain", DOMAIN, *args], repo, timeout=300, check=check)
+    """Runs a stage script (untracked unless `env` says otherwise) and returns the process."""
     proc = subprocess.run(["python", f"stages/{name}.py", "--domain", DOMAIN, *args], cwd=repo, capture_output=True,
-                          text=True, timeout=300, env=env_for(repo) | (env or {}), preexec_fn=preexec_fn)
+                          text=True, timeout=300, env=env_for(repo) | UNTRACKED | (env or {}), preexec_fn=preexec_fn)
     assert not check or proc.returncode == 0, proc.stderr
     return proc
 
@@ -148,7 +151,7 @@ def test_full_disk_keeps_what_was_written(repo):
         f"sys.argv = ['stages/prompts.py', '--domain', '{DOMAIN}']\n"
         "runpy.run_path('stages/prompts.py', run_name='__main__')\n"
     )
-    proc = run([sys.executable, "-c", script], repo, check=False)
+    proc = run([sys.executable, "-c", script], repo, check=False, env=UNTRACKED)
     line = one_line(proc, "prompts: error: No space left on device")
     assert "prompts.parquet" in line
     assert sha(out) == before
@@ -160,7 +163,7 @@ def test_llm_server_down_is_one_line(repo):
     before = sha(refined) if refined.exists() else None
     proc = run(["python", "stages/refine.py", "--domain", DOMAIN, "llm=openai",
                 "llm.base_url=http://127.0.0.1:9/v1", "llm.timeout=2", "llm.max_retries=0", "profile=smoke"],
-               repo, check=False)
+               repo, check=False, env=UNTRACKED)
     line = one_line(proc, "refine: error:")
     assert "127.0.0.1:9" in line
     # what an earlier refine wrote (or its absence) is as it was, and no half-written file is left
@@ -189,7 +192,7 @@ def test_imagine_on_a_full_disk_fails_and_keeps_the_images(repo, tmp_path):
     data = repo / "data" / DOMAIN
     with full_disk(data, free=600_000, scratch=tmp_path) as (how, limit):
         before = tree_digest(data / "images"), sha(data / "vlm_truth.parquet")
-        proc = stage(repo, "imagine", preexec_fn=limit, env={"LVD_TRACKING": "0"} if limit else None)
+        proc = stage(repo, "imagine", preexec_fn=limit, env=UNTRACKED)
         line = one_line(proc, "imagine: error:")
         assert any(f"imagine: error: {reason}: {data / 'images'}/" in line for reason in FULL), (how, line)
         assert line.endswith(".png")
@@ -203,7 +206,7 @@ def test_train_on_a_full_disk_is_one_line_and_keeps_the_model(dataset_repo, tmp_
     (models / "seed0.pt").write_bytes(b"the previous model")
     with full_disk(models, free=100_000, scratch=tmp_path) as (how, limit):
         proc = stage(dataset_repo, "train", "--variant", "full", "--seed", "0", preexec_fn=limit,
-                     env={"LVD_TRACKING": "0"} if limit else None)
+                     env=UNTRACKED)
         line = one_line(proc, "train: error:")
         assert line in [f"train: error: {reason}: {models / 'seed0.pt'}" for reason in FULL], (how, line)
         assert (models / "seed0.pt").read_bytes() == b"the previous model"
@@ -222,11 +225,12 @@ def test_a_folder_that_cannot_be_written_is_named_not_the_temp_file(repo):
 
 def test_a_read_only_tracking_store_is_one_line_without_sql(repo):
     store = repo / "mlflow.db"
+    stage(repo, "prompts", check=True, env=TRACKED)  # makes the store
     assert store.exists()
     prompts = repo / "data" / DOMAIN / "prompts.parquet"
     before = sha(prompts)
     with read_only(store):
-        line = one_line(stage(repo, "prompts"), "prompts: error:")
+        line = one_line(stage(repo, "prompts", env=TRACKED), "prompts: error:")
     assert line == f"prompts: error: the MLflow store {store} cannot be used: attempt to write a readonly database"
     assert sha(prompts) == before
 

@@ -74,6 +74,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # starts the MLflow server (tens of seconds)
 def test_stopping_lvd_ui_ends_every_mlflow_process(params, tmp_path):
     """Ctrl-C (SIGINT, which the terminal sends to lvd ui but not to MLflow's own group);
     SIGTERM takes the same way."""
