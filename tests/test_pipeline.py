@@ -10,7 +10,7 @@ import pytest
 
 from pipeline_repo import run
 
-DOMAINS = ["dinner_vanilla", "office_lefthanded"]  # the smoke profile's domain_names
+DOMAINS = ["office_lefthanded"]  # the smoke profile's domain_names
 VARIANTS = ["full", "no_llm", "no_vlm"]
 # The first test of the smoke group also carries the smoke repository's setup (one full smoke repro),
 # which pytest-timeout counts with it: a wide margin for a loaded machine.
@@ -32,7 +32,7 @@ def test_repro_produces_every_output(smoke_repo):
         assert {"ours", "ours_unguided", "lookup", "dallebot", "rand_no_coll"} <= set(metrics["test_sets"]["benchmark"]["methods"])
     assert (smoke_repo / "reports" / "README.md").read_text().strip()
     headline = json.loads((smoke_repo / "reports" / "headline.json").read_text())
-    assert set(headline["cs"]) == {"dv", "ol"}
+    assert set(headline["cs"]) == {"ol"}
 
 
 def test_repro_again_is_a_no_op(smoke_repo):
@@ -70,8 +70,8 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
             undeclared[name] = missed
     assert not undeclared, f"read but not declared in dvc.yaml: {undeclared}"
     # The recorder sees reads through models (fields), through the config and in workers.
-    assert "train.lr" in reads["train@dinner_vanilla"][0]
-    assert "domains.dinner_vanilla.workspace.width" in reads["evaluate@dinner_vanilla"][0]
+    assert "train.lr" in reads["train@office_lefthanded"][0]
+    assert "domains.office_lefthanded.workspace.width" in reads["evaluate@office_lefthanded"][0]
     assert "domains.office_lefthanded.kl_pairs" in reads["compare@office_lefthanded"][0]
 
 

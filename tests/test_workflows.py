@@ -41,10 +41,10 @@ def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
     params = smoke_repo / "params.yaml"
     original = params.read_text()
     cfg = yaml.safe_load(original)
-    cfg["domains"]["dinner_vanilla"]["kl_pairs"] = cfg["domains"]["dinner_vanilla"]["kl_pairs"][:1]
+    cfg["domains"]["office_lefthanded"]["kl_pairs"] = cfg["domains"]["office_lefthanded"]["kl_pairs"][:1]
     params.write_text(yaml.safe_dump(cfg))
     try:
-        assert _changed(smoke_repo) == {"compare@dinner_vanilla"}  # only compare computes the divergences
+        assert _changed(smoke_repo) == {"compare@office_lefthanded"}  # only compare computes the divergences
     finally:
         params.write_text(original)
 
@@ -114,7 +114,7 @@ def test_queued_sweep_compared(smoke_repo):
     assert "headline.json" in text
     table = run(["dvc", "exp", "show", "--only-changed", "--drop", "^(data|models|reports)/", "--no-pager"], smoke_repo, timeout=300,
                 env={"COLUMNS": "200"}).stdout
-    assert "cs.dv" in table and "…" not in table, table  # every changed column fits, none cut
+    assert "cs.ol" in table and "…" not in table, table  # every changed column fits, none cut
     assert max(len(line) for line in table.splitlines()) <= 200, table
     exps = run(["dvc", "exp", "ls", "--name-only"], smoke_repo).stdout.split()
     assert len(exps) >= 2

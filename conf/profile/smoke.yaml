@@ -1,7 +1,10 @@
 # @package _global_
-# Shrinks every size so the whole chain runs in a few minutes (tests, CI): two domains (one per
-# scenario and hand), one seed, a dozen scenes, a few training steps.
-domain_names: [dinner_vanilla, office_lefthanded]
+# Shrinks every size so the whole chain runs in a few minutes (tests, CI): one domain (the office
+# scenario, left hand; tests/test_fifth_domain.py runs a right-handed dinner domain through the
+# same chain), one seed, a dozen scenes, a few training steps. Each stage process costs seconds
+# of imports, MLflow set-up and DVC lock rewriting whatever its size: a second domain doubled
+# the smoke repro (about 260 s against 130 s).
+domain_names: [office_lefthanded]
 seeds: [0]
 domains:
   dinner_vanilla: {sizes: {train: 12, val: 4, test: 4}}
