@@ -7,17 +7,19 @@ for `lvdiffusor.config` to be imported and then wraps two functions of it:
   `lvd_read` resolver, which returns the leaf's value and records its dotted key. A leaf is
   therefore recorded exactly when the stage resolves it: attribute or item access, `get`,
   `OmegaConf.select`, `to_container(resolve=True)` (a whole block read records all its keys).
-  A list counts as one leaf: reading any item records the list's key. Worker processes re-read the values from the file named in
-  `_LVD_RECORD_SOURCE`, because an unpickled config still holds the interpolations.
+  A list counts as one leaf: reading any item records the list's key. Worker processes re-read
+  the values from the file named in `_LVD_RECORD_SOURCE`, because an unpickled config still
+  holds the interpolations.
 - `validate_block` reads the block without recording (checking every key of a block is not
-  using it) and gives the pydantic model, and each model nested in it, its params path. A
-  field read through attribute access then records `path.field`; `model_dump` and iteration
-  record the whole model's path. A pickled model carries its path, so a spawned worker that
-  unpickles it goes on recording. A field whose value is itself such a model records nothing of its own:
-  the reads below it do.
+  using it) and gives the pydantic model, and each model nested in it, its params path. A field
+  read through attribute access then records `path.field`; `model_dump` and iteration record
+  the whole model's path. A field whose value is itself such a model records nothing of its
+  own: the reads below it do. A pickled model carries its path, so a spawned worker that
+  unpickles it goes on recording.
 
 Each process appends what it records to DIR/<pid>.jsonl: a header line (pid, parent pid, argv),
-then one key per line, the first time it reads it. Nothing here changes a value a stage sees.
+then one key per line, the first time it reads it. Every value a stage resolves is the one
+params.yaml holds; only an unresolved view (`str()` of a config node) shows the interpolations.
 """
 
 from __future__ import annotations
