@@ -7,6 +7,7 @@ import sqlite3
 
 import pandas as pd
 import pytest
+import yaml
 
 from pipeline_repo import run
 
@@ -59,9 +60,9 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
             stage = argv[0].removeprefix("stages/").removesuffix(".py")
             domain = argv[argv.index("--domain") + 1] if "--domain" in argv else None
             reads[f"{stage}@{domain}" if domain else stage] = (keys, domain)
-    stages = [f"{s}@{d}" for s in ("prompts", "imagine", "detect", "refine", "imagine_text_only", "dataset",
-                                   "train", "evaluate", "compare", "execute") for d in DOMAINS] + ["report"]
-    assert sorted(reads) == sorted(stages)
+    spec = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
+    stages = {f"{name}@{d}" if "foreach" in body else name for name, body in spec.items() for d in DOMAINS}
+    assert set(reads) == stages  # every stage ran and read params
     undeclared = {}
     for name, (keys, domain) in reads.items():
         declared = declared_params(name.split("@")[0], domain, dvc_yaml=smoke_repo / "dvc.yaml")

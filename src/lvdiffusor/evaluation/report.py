@@ -48,7 +48,7 @@ class DomainResults:
     """What the report reads for one domain; None where a file is missing."""
 
     name: str
-    title: str = ""  # the domain block's title (its name when none is given)
+    title: str = ""  # the domain block's title, from metrics.json (its name when none is given)
     metrics: dict | None = None
     dataset: dict | None = None
     detect: dict | None = None
@@ -89,14 +89,14 @@ def _check_metrics(path: Path, metrics: dict) -> None:
                 raise ReportError(f"{path}: test_sets.{name}.methods.{method}.coverage: needs 'mean' and 'ci95'")
 
 
-def load_results(folders: Mapping[str, Path], titles: Mapping[str, str] | None = None) -> list[DomainResults]:
+def load_results(folders: Mapping[str, Path]) -> list[DomainResults]:
     """Returns every domain's results (missing files noted). `folders` maps a domain to its
     reports folder; a domain's title is its metrics.json's (compare writes it from the domain
-    block), else `titles`', else its name."""
+    block), else its name."""
     out = []
     for name, folder in folders.items():
         folder = Path(folder)
-        r = DomainResults(name, (titles or {}).get(name, name))
+        r = DomainResults(name, name)
         r.metrics = _read_json(folder / "metrics.json")
         if r.metrics is not None:
             _check_metrics(folder / "metrics.json", r.metrics)
