@@ -71,6 +71,21 @@ def recorded_reads(folder: Path) -> dict[tuple[str, ...], set[str]]:
     return out
 
 
+def stage_names(repo: Path, domains) -> set[str]:
+    """Returns the stage names that `repo`'s dvc.yaml defines: a foreach stage (over
+    `${domain_names}`, the only loop dvc.yaml uses) once per domain, as stage@domain."""
+    import yaml
+
+    names = set()
+    for name, body in yaml.safe_load((repo / "dvc.yaml").read_text())["stages"].items():
+        if "foreach" in body:
+            assert body["foreach"] == "${domain_names}", name
+            names |= {f"{name}@{d}" for d in domains}
+        else:
+            names.add(name)
+    return names
+
+
 def run(cmd: list[str] | str, repo: Path, timeout: float = 900, check: bool = True,
         env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     """Runs a command in `repo` (with `env` added to the environment); on failure raises with its output."""

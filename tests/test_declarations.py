@@ -127,13 +127,8 @@ def test_the_read_recorder_records_config_model_and_worker_reads(tmp_path):
 def test_dvc_lock_holds_only_stages_that_dvc_yaml_defines():
     """DVC updates a stage's dvc.lock entry when the stage runs and never drops one: an entry of a
     stage that dvc.yaml no longer defines attests an output the code does not make."""
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    defined = set()
-    for name, stage in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
-        if "foreach" in stage:
-            assert stage["foreach"] == "${domain_names}", name
-            defined |= {f"{name}@{d}" for d in params["domain_names"]}
-        else:
-            defined.add(name)
+    from pipeline_repo import stage_names
+
+    defined = stage_names(ROOT, yaml.safe_load((ROOT / "params.yaml").read_text())["domain_names"])
     locked = set(yaml.load((ROOT / "dvc.lock").read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["stages"])
     assert locked - defined == set()

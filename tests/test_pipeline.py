@@ -7,7 +7,6 @@ import sqlite3
 
 import pandas as pd
 import pytest
-import yaml
 
 from pipeline_repo import run
 
@@ -52,7 +51,7 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
     in the smoke repro, as tests/read_recorder recorded them: a key read but not declared is one
     whose edit `dvc repro` would not rerun the stage for."""
     from lvdiffusor.config import declared_params
-    from pipeline_repo import reads_dir, recorded_reads
+    from pipeline_repo import reads_dir, recorded_reads, stage_names
 
     reads = {}
     for argv, keys in recorded_reads(reads_dir(smoke_repo)).items():
@@ -60,9 +59,7 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
             stage = argv[0].removeprefix("stages/").removesuffix(".py")
             domain = argv[argv.index("--domain") + 1] if "--domain" in argv else None
             reads[f"{stage}@{domain}" if domain else stage] = (keys, domain)
-    spec = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
-    stages = {f"{name}@{d}" if "foreach" in body else name for name, body in spec.items() for d in DOMAINS}
-    assert set(reads) == stages  # every stage ran and read params
+    assert set(reads) == stage_names(smoke_repo, DOMAINS)  # every stage ran and read params
     undeclared = {}
     for name, (keys, domain) in reads.items():
         declared = declared_params(name.split("@")[0], domain, dvc_yaml=smoke_repo / "dvc.yaml")

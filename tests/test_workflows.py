@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from pipeline_repo import run
+from pipeline_repo import run, stage_names
 
 # The first test of the smoke group also carries the smoke repository's setup (one full smoke repro),
 # which pytest-timeout counts with it: a wide margin for a loaded machine.
@@ -49,13 +49,12 @@ def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
         params.write_text(original)
 
     domains = cfg["domain_names"]
-    spec = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
     # scene.py, which every stage imports, and modules only some stages import
     for module in ("scene.py", "sim/planner.py"):
         path = smoke_repo / "src" / "lvdiffusor" / module
         code = path.read_text()
         readers = {name for name, script, _ in _stages() if ROOT / path.relative_to(smoke_repo) in import_closure(script)}
-        expected = {f"{n}@{d}" if "foreach" in spec[n] else n for n in readers for d in domains}
+        expected = {s for s in stage_names(smoke_repo, domains) if s.split("@")[0] in readers}
         assert expected, module
         path.write_text(code + "\n# an edit\n")
         try:
