@@ -9,12 +9,8 @@ import torch
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
-from lvdiffusor.diffusion.guidance import (
-    CollisionGuidance,
-    GuidanceConfig,
-    GuidanceConfigError,
-    stacking_matrix,
-)
+from lvdiffusor.diffusion.config import GuidanceConfig, GuidanceConfigError
+from lvdiffusor.diffusion.guidance import CollisionGuidance, stacking_matrix
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.functional import has_collision, out_of_workspace
 from lvdiffusor.scene import Scene, SceneObject, Workspace

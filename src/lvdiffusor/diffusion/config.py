@@ -4,12 +4,12 @@ bad value is one line naming it ("params.yaml model.hidden: Input should be grea
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
 from lvdiffusor.config import StrictBlock, validate_block, validate_choice
-from lvdiffusor.diffusion.guidance import GuidanceConfig
 from lvdiffusor.errors import LvdError
 
 
@@ -39,6 +39,36 @@ class ModelConfig(StrictBlock):
         if self.attention_heads and self.hidden % self.attention_heads:
             raise ValueError(f"hidden ({self.hidden}) must be a multiple of attention_heads ({self.attention_heads})")
         return self
+
+
+class GuidanceConfigError(LvdError, ValueError):
+    """The `sampler.guidance` block holds an unusable value."""
+
+
+class GuidanceConfig(StrictBlock):
+    """The `sampler.guidance` block (conf/sampler/guidance/*.yaml); weight 0 samples unguided
+    (lvdiffusor.diffusion.guidance says what each key does)."""
+
+    weight: float = Field(ge=0.0, le=2.0)
+    sigma_start: float = Field(gt=0.0)
+    sigma_full: float = Field(gt=0.0)
+    iterations: int = Field(ge=1, le=100)
+    clearance: float = Field(ge=0.0, le=0.05)
+    inset: float = Field(ge=0.0, le=0.05)
+
+    @model_validator(mode="after")
+    def _ramp(self) -> GuidanceConfig:
+        if self.sigma_full > self.sigma_start:
+            raise ValueError(f"sigma_full ({self.sigma_full}) must not exceed sigma_start ({self.sigma_start})")
+        return self
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> GuidanceConfig | None:
+        """Returns the validated block, or None for no block or weight 0 (unguided sampling)."""
+        if cfg is None:
+            return None
+        model = validate_block(cls, cfg, "sampler.guidance", GuidanceConfigError)
+        return model if model.weight > 0 else None
 
 
 class _Solver(StrictBlock):

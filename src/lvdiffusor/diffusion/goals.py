@@ -10,13 +10,8 @@ import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.guidance import (
-    DEFAULT_GUIDANCE,
-    CollisionGuidance,
-    GuidanceConfig,
-    guided_score,
-    stacking_matrix,
-)
+from lvdiffusor.diffusion.config import GuidanceConfig
+from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene

@@ -32,48 +32,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, model_validator
-
 from lvdiffusor.diffusion.batching import PaddedScenes
+from lvdiffusor.diffusion.config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
-from lvdiffusor.errors import LvdError
-
-
-class GuidanceConfigError(LvdError, ValueError):
-    """The `sampler.guidance` block holds an unusable value."""
-
-
-class GuidanceConfig(BaseModel):
-    """The `sampler.guidance` block (conf/sampler/guidance/*.yaml); weight 0 samples unguided."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    weight: float = Field(ge=0.0, le=2.0)
-    sigma_start: float = Field(gt=0.0)
-    sigma_full: float = Field(gt=0.0)
-    iterations: int = Field(ge=1, le=100)
-    clearance: float = Field(ge=0.0, le=0.05)
-    inset: float = Field(ge=0.0, le=0.05)
-
-    @model_validator(mode="after")
-    def _ramp(self) -> GuidanceConfig:
-        if self.sigma_full > self.sigma_start:
-            raise ValueError(f"sigma_full ({self.sigma_full}) must not exceed sigma_start ({self.sigma_start})")
-        return self
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> GuidanceConfig | None:
-        """Returns the validated block, or None for no block or weight 0 (unguided sampling)."""
-        if cfg is None:
-            return None
-        from lvdiffusor.config import validate_block
-
-        model = validate_block(cls, cfg, "sampler.guidance", GuidanceConfigError)
-        return model if model.weight > 0 else None
 
 
 # What the Python API samples with when it is given no sampler block: the default of
@@ -104,6 +68,12 @@ class CollisionGuidance:
         idx = torch.arange(n, device=dev)
         self.tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(batch.x.dtype)
         self.mask = mask[..., None].to(batch.x.dtype)
+        # Constant over the iterations: the centre distance below which a pair overlaps (per axis,
+        # clearance included) and how far a centre may go before its box leaves the workspace.
+        s = self.sizes
+        touch = (s[:, :, None, :] + s[:, None, :, :]) / 2.0 + cfg.clearance
+        self.touch = touch.movedim(-1, 0).contiguous()  # (2, B, N, N): x, then y
+        self.reach = self.half - s / 2.0 - cfg.inset
 
     def weight(self, sigma: torch.Tensor) -> torch.Tensor:
         """Returns the guidance weight at each sample's noise level: 0 above sigma_start."""
@@ -116,31 +86,52 @@ class CollisionGuidance:
         return c.weight * ramp
 
     def project(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-        """Returns the layouts x0 (normalised, (B, N, 2)) after `iterations` steps down the penalty."""
+        """Returns the layouts x0 (normalised, (B, N, 2)) after `iterations` steps down the penalty.
+
+        A scene whose push is zero (no overlap, every box inside) keeps that layout, and so a zero
+        push, for the iterations left: it leaves the computation, which then runs on the scenes
+        still in conflict only. The result is the same, to the bit, as stepping every scene.
+        """
         p = x0 * self.half
-        w = weight[:, None, None]
+        rows = None  # the scenes still in the computation (None: all of them)
+        q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
         for _ in range(self.cfg.iterations):
-            p = p + w * self._push(p)
+            push = self._push(q, touch, ok, reach, mask)
+            moving = push.ne(0).flatten(1).any(dim=1)
+            if not bool(moving.all()):
+                rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
+                p[rows[~moving]] = q[~moving]
+                rows, q, push, w, ok, reach, mask = (t[moving] for t in (rows, q, push, w, ok, reach, mask))
+                touch = touch[:, moving]
+                if rows.numel() == 0:
+                    break
+            q = q + w * push
+        if rows is None:
+            p = q
+        elif rows.numel():
+            p[rows] = q
         return p / self.half
 
-    def _push(self, p: torch.Tensor) -> torch.Tensor:
-        """Returns -1/4 of the penalty's gradient at p (metres): the step at weight 1."""
-        c = self.cfg
-        s = self.sizes
-        d = p[:, :, None, :] - p[:, None, :, :]  # (B, N, N, 2): from j to i
-        pen = (s[:, :, None, :] + s[:, None, :, :]) / 2.0 + c.clearance - d.abs()
-        active = (pen > 0).all(dim=-1) & self.pair_ok
-        along_x = pen[..., 0] <= pen[..., 1]
-        depth = torch.where(along_x, pen[..., 0], pen[..., 1]) * active
-        dx = torch.where(along_x, d[..., 0], d[..., 1])
-        sign = torch.where(dx > 0, 1.0, torch.where(dx < 0, -1.0, self.tie))
+    def _push(self, p: torch.Tensor, touch: torch.Tensor, pair_ok: torch.Tensor, reach: torch.Tensor,
+              mask: torch.Tensor) -> torch.Tensor:
+        """Returns -1/4 of the penalty's gradient at p (metres): the step at weight 1.
+
+        The other arguments are this batch's constants for the scenes of p: `touch` (2, B, N, N),
+        `pair_ok`, `reach` and `mask`. The x and y parts are computed apart, each contiguous.
+        """
+        dx = p[:, :, None, 0] - p[:, None, :, 0]  # (B, N, N): from j to i
+        dy = p[:, :, None, 1] - p[:, None, :, 1]
+        pen_x = touch[0] - dx.abs()
+        pen_y = touch[1] - dy.abs()
+        active = (pen_x > 0) & (pen_y > 0) & pair_ok
+        along_x = pen_x <= pen_y
+        depth = torch.where(along_x, pen_x, pen_y) * active
+        d = torch.where(along_x, dx, dy)
+        sign = torch.where(d > 0, 1.0, torch.where(d < 0, -1.0, self.tie))
         push = (depth * sign) / 2.0  # each box of the pair moves half the depth, apart
-        out = torch.zeros_like(p)
-        out[..., 0] = torch.where(along_x, push, 0.0).sum(dim=2)
-        out[..., 1] = torch.where(along_x, 0.0, push).sum(dim=2)
-        reach = self.half - s / 2.0 - c.inset
+        out = torch.stack([torch.where(along_x, push, 0.0).sum(dim=2), torch.where(along_x, 0.0, push).sum(dim=2)], dim=-1)
         out = out + (torch.relu(-reach - p) - torch.relu(p - reach))
-        return out * self.mask
+        return out * mask
 
 
 def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance) -> ScoreFn:
