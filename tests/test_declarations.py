@@ -23,6 +23,19 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
+def _lazy_exports(package: str) -> dict[str, str]:
+    """Returns a package's PEP 562 exports (`_EXPORTS` in its __init__: name -> module of the
+    package), which `from package import name` imports on first use; {} for other modules."""
+    f = _module_file(package)
+    if f is None or f.name != "__init__.py":
+        return {}
+    for node in ast.parse(f.read_text(encoding="utf-8")).body:
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        if any(isinstance(t, ast.Name) and t.id == "_EXPORTS" for t in targets):
+            return ast.literal_eval(node.value)
+    return {}
+
+
 def _imports(path: Path) -> set[str]:
     """Returns the lvdiffusor modules a file imports (names of modules, not of attributes)."""
     names: set[str] = set()
@@ -32,6 +45,8 @@ def _imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0 and node.module.split(".")[0] == "lvdiffusor":
             names.add(node.module)
             names |= {f"{node.module}.{a.name}" for a in node.names if _module_file(f"{node.module}.{a.name}")}
+            lazy = _lazy_exports(node.module)
+            names |= {f"{node.module}.{lazy[a.name]}" for a in node.names if a.name in lazy}
     return names
 
 
@@ -82,6 +97,26 @@ def test_the_closure_follows_lazy_imports_and_package_inits():
     names = {str(f.relative_to(SRC)) for f in closure}
     assert {"lvdiffusor/__init__.py", "lvdiffusor/scene.py", "lvdiffusor/diffusion/__init__.py"} <= names
     assert "lvdiffusor/sim/world.py" not in names
+    # The diffusion package's names load on first use: training's closure holds no solver.
+    assert "lvdiffusor/diffusion/samplers.py" not in names and "lvdiffusor/diffusion/guidance.py" not in names
+    assert "lvdiffusor/diffusion/model.py" in names
+
+
+def test_the_closure_follows_a_packages_lazy_exports(tmp_path):
+    """`from lvdiffusor.diffusion import load_model` runs diffusion/model.py (and what it imports)
+    although the package's __init__ imports nothing at its top: the walker reads `_EXPORTS`."""
+    script = tmp_path / "uses_api.py"
+    script.write_text("from lvdiffusor.diffusion import load_model, sample_goals\n")
+    names = {str(f.relative_to(SRC)) for f in import_closure(script)}
+    assert {"lvdiffusor/diffusion/model.py", "lvdiffusor/diffusion/goals.py", "lvdiffusor/diffusion/samplers.py",
+            "lvdiffusor/diffusion/guidance.py"} <= names
+    assert "lvdiffusor/diffusion/train.py" not in names
+    import importlib
+
+    import lvdiffusor.diffusion as pkg
+    for name, module in _lazy_exports("lvdiffusor.diffusion").items():
+        assert getattr(pkg, name) is getattr(importlib.import_module(f"lvdiffusor.diffusion.{module}"), name), name
+    assert set(pkg.__all__) == set(_lazy_exports("lvdiffusor.diffusion"))
 
 
 def test_the_read_recorder_records_config_model_and_worker_reads(tmp_path):

@@ -8,49 +8,42 @@ Public faces:
 - `train_model(...) -> TrainResult`, `TrainConfig`;
 - `VESDE`, `GraphScoreNet`, `DSMLoss`, `SOLVERS` / `get_solver`;
 - errors: `SceneInputError`, `ModelFileError`, `TrainingDiverged` (all LvdError).
+
+Each name is imported from its module when it is first used (PEP 562), not when the package is:
+`import lvdiffusor.diffusion.train` then runs the training modules only, not the solvers and the
+guidance. That keeps the `train` stage's code dependencies (dvc.yaml) to what training runs, so an
+edit to sampling does not retrain every model; tests/test_declarations.py reads `_EXPORTS`.
 """
 
-from lvdiffusor.diffusion.batching import PaddedScenes, SceneInputError, pad_scenes
-from lvdiffusor.diffusion.goals import GoalSamples, draw_goals, sample_goals
-from lvdiffusor.diffusion.loss import DSMLoss
-from lvdiffusor.diffusion.model import (
-    GoalModel,
-    ModelFileError,
-    load_model,
-    new_model,
-    save_model,
-)
-from lvdiffusor.diffusion.samplers import SOLVERS, get_solver
-from lvdiffusor.diffusion.score_net import GraphScoreNet
-from lvdiffusor.diffusion.sde import VESDE
-from lvdiffusor.diffusion.synthetic import synthetic_scenes
-from lvdiffusor.diffusion.train import (
-    TrainConfig,
-    TrainingDiverged,
-    TrainResult,
-    train_model,
-)
+from __future__ import annotations
 
-__all__ = [
-    "SOLVERS",
-    "VESDE",
-    "DSMLoss",
-    "GoalModel",
-    "GoalSamples",
-    "GraphScoreNet",
-    "ModelFileError",
-    "PaddedScenes",
-    "SceneInputError",
-    "TrainConfig",
-    "TrainResult",
-    "TrainingDiverged",
-    "draw_goals",
-    "get_solver",
-    "load_model",
-    "new_model",
-    "pad_scenes",
-    "sample_goals",
-    "save_model",
-    "synthetic_scenes",
-    "train_model",
-]
+import importlib
+from typing import Any
+
+# Each public name and the module of this package that defines it.
+_EXPORTS = {
+    "PaddedScenes": "batching", "SceneInputError": "batching", "pad_scenes": "batching",
+    "GoalSamples": "goals", "draw_goals": "goals", "sample_goals": "goals",
+    "DSMLoss": "loss",
+    "GoalModel": "model", "ModelFileError": "model", "load_model": "model", "new_model": "model", "save_model": "model",
+    "SOLVERS": "samplers", "get_solver": "samplers",
+    "GraphScoreNet": "score_net",
+    "VESDE": "sde",
+    "synthetic_scenes": "synthetic",
+    "TrainConfig": "train", "TrainingDiverged": "train", "TrainResult": "train", "train_model": "train",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # the next lookup is an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
