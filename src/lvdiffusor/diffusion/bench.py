@@ -5,8 +5,9 @@ Prints, on this machine and in one run (medians; ratios are what compare across 
   fraction of it (FLOPs per forward from the layer shapes, GraphScoreNet.matmul_flops);
 - training throughput in scenes/s at the default batch size (the real training loop);
 - per solver, unguided and with params.yaml's collision guidance: layouts/s for 1,000 scenes of
-  6 to 8 objects (and guidance's cost as a ratio to unguided in the same run), NFE, and on a val
-  split the coverage score (with its ratio to RK45's), the collision rate and functional accuracy.
+  6 to 8 objects (the median of `--repeats` runs, unguided and guided in turn, and guidance's cost
+  as a ratio to unguided), NFE, and on a val split the coverage score (with its ratio to RK45's),
+  the collision rate and functional accuracy.
 
 Data: rule-keeping synthetic layouts of the domain (lvdiffusor.diffusion.synthetic), or with
 `--model PATH --dataset PATH` a trained model and its dataset's val split.
@@ -141,6 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenes", type=int, default=1000, help="scenes of 6-8 objects for solver throughput")
     parser.add_argument("--val", type=int, default=60, help="val scenes for the coverage score")
     parser.add_argument("--k", type=int, default=10, help="samples per val scene for the coverage score")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per solver setting (the median is printed)")
     parser.add_argument("--solvers", default="rk45,euler,heun,dpm2",
                         help="comma-separated NAME or NAME:STEPS, e.g. rk45,heun:12")
     parser.add_argument("--model", default=None, help="a trained model file instead of training one")
@@ -219,14 +221,20 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
         base = {k: v for k, v in base.items() if k not in ("name", "guidance")}
         if steps:
             base["steps"] = int(steps)
+        runs = {False: [], True: []}
+        for _ in range(args.repeats):  # unguided and guided in turn, so that both see the same load
+            for guided in (False, True):
+                options = {**base, **({"guidance": guidance} if guided else {})}
+                t0 = time.perf_counter()
+                goals = draw_goals(model, bench_scenes, 1, name, options, seed)
+                runs[guided].append((time.perf_counter() - t0, goals.nfe))
         for guided in (False, True):
             options = {**base, **({"guidance": guidance} if guided else {})}
-            t0 = time.perf_counter()
-            goals = draw_goals(model, bench_scenes, 1, name, options, seed)
-            sec = time.perf_counter() - t0
-            rows.append((spec, guided, goals.nfe, len(bench_scenes) / sec, *val_scores(model, val, domain, args.k, name, options, seed)))
+            sec = statistics.median(t for t, _ in runs[guided])
+            rows.append((spec, guided, runs[guided][0][1], len(bench_scenes) / sec,
+                         *val_scores(model, val, domain, args.k, name, options, seed)))
     ref = next((r for r in rows if r[0] == "rk45" and not r[1]), rows[0])
-    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each; coverage, collision and functional "
+    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each, median of {args.repeats} runs; coverage, collision and functional "
           f"accuracy: {len(val)} val scenes, K={args.k}; guidance: params.yaml's sampler.guidance):")
     for (spec, guided, nfe, lps, cs, coll, func), prev in zip(rows, [None] + rows[:-1]):
         cost = f", {prev[3] / lps:.2f}x the unguided time" if guided and prev is not None and prev[0] == spec else ""
