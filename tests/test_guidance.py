@@ -62,6 +62,33 @@ def test_a_box_past_the_edge_comes_back_inside():
     assert xy[0] == pytest.approx([0.45 - 0.13 - 0.001, -0.3 + 0.13 + 0.001], abs=1e-5)
 
 
+def test_a_batch_projects_each_scene_as_if_alone_while_settled_ones_leave_the_loop():
+    """Scenes that settle early (apart, inside) leave the iterations; the others go on. Each
+    scene's result equals projecting it alone, and one step at a time, `iterations` times."""
+    rng = np.random.default_rng(3)
+    scenes = [Scene("apart", [SceneObject("plate", 0.26, 0.26, -0.2, 0.0), SceneObject("fork", 0.03, 0.18, 0.2, 0.0)])]
+    for k in range(6):  # overlapping piles, some past the edge
+        scenes.append(Scene(f"pile{k}", [SceneObject(c, 0.05 + 0.2 * rng.random(), 0.05 + 0.2 * rng.random(),
+                                                     *(rng.normal(0, 0.04, 2) + [0.3 * (k % 2), 0])) for c in CATEGORIES]))
+    cfg = GuidanceConfig(**{**CFG.model_dump(), "iterations": 12})
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True)
+    g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, {}))
+    together = g.project(batch.x.clone(), torch.full((len(scenes),), 0.7)).numpy() * np.array(HALF)
+    one = GuidanceConfig(**{**cfg.model_dump(), "iterations": 1, "weight": 0.7})
+    still_moving = 0
+    for i, scene in enumerate(scenes):
+        alone = _project(scene, GuidanceConfig(**{**cfg.model_dump(), "weight": 0.7}))
+        n = len(scene.objects)
+        assert together[i, :n] == pytest.approx(alone, abs=1e-9), scene.id
+        stepped = [scene.positions()]
+        for _ in range(cfg.iterations):
+            stepped.append(_project(scene.with_positions(stepped[-1]), one))
+        assert together[i, :n] == pytest.approx(stepped[-1], abs=1e-5), scene.id
+        still_moving += bool(np.abs(stepped[-1] - stepped[-2]).max() > 0)
+    assert together[0, :2] == pytest.approx(scenes[0].positions())  # apart and inside: unmoved from the first step
+    assert still_moving >= 1  # and some scene was still moving at the last step
+
+
 def test_the_weight_ramps_from_sigma_start_to_sigma_full():
     g = CollisionGuidance(CFG, _batch(Scene("s", [SceneObject("plate", 0.26, 0.26, 0, 0)])), HALF,
                           stacking_matrix(CATEGORIES, {}))
