@@ -10,7 +10,7 @@ that no figure there is typed by hand.
 
 from __future__ import annotations
 
-from lvdiffusor.config import declared_params, repo_root, select_params, to_dict
+from lvdiffusor.config import repo_root, stage_params
 from lvdiffusor.evaluation.report import write_report
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
@@ -24,9 +24,8 @@ def report(params) -> list:
     root = repo_root()
     domains = list(params["domain_names"])
     folders = {d: Paths(root, d).reports for d in domains}
-    keys = declared_params("report")
-    shown = select_params(params, keys) if keys is not None else to_dict(params)
-    return write_report(folders, Paths(root, domains[0]).reports_root, shown, readme=root / "README.md")
+    return write_report(folders, Paths(root, domains[0]).reports_root, stage_params(params, "report"),
+                        readme=root / "README.md")
 
 
 def summary_line(claims) -> str:

@@ -61,3 +61,32 @@ def test_rule_outside_vocabulary_is_rejected(params):
     bad["domains"]["dinner_vanilla"]["rules"].append({"kind": "behind", "object": "teapot", "anchor": "plate"})
     with pytest.raises(DomainError, match="teapot"):
         load_domain(bad, "dinner_vanilla")
+
+
+def test_stage_params_are_the_declared_keys_or_all_outside_a_checkout(params, monkeypatch):
+    from lvdiffusor import config
+
+    got = config.stage_params(params, "train", "dinner_vanilla", drop=("seeds",))
+    assert set(got) == {"model", "train", "domains"} and set(got["domains"]) == {"dinner_vanilla"}
+    assert config.stage_params(params, "no_such_stage") == to_dict(params)
+    monkeypatch.setattr(config, "CODE_DVC_YAML", config.CODE_DVC_YAML.parent / "no-dvc.yaml")
+    assert config.stage_params(params, "train", "dinner_vanilla") == to_dict(params)
+
+
+def test_params_read_with_omegaconfs_yaml_rules_on_the_c_parser(tmp_path):
+    """load_params parses with libyaml, keeping OmegaConf's rules: its float forms, no timestamps,
+    a duplicate key an error, and the result equal to OmegaConf.load's."""
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.config import ConfigError, repo_root
+
+    assert load_params() == OmegaConf.load(repo_root() / "params.yaml")
+    f = tmp_path / "p.yaml"
+    f.write_text("a: 1e-3\nb: 2001-01-01\nc: .5\nd: 1_000\n")
+    assert to_dict(load_params(f)) == {"a": 0.001, "b": "2001-01-01", "c": 0.5, "d": 1000} == to_dict(OmegaConf.load(f))
+    f.write_text("seed: 1\nseed: 2\n")
+    with pytest.raises(ConfigError, match=r"p.yaml: not valid YAML: found duplicate key seed at line 2"):
+        load_params(f)
+    f.write_text("- 1\n")
+    with pytest.raises(ConfigError, match="expected a mapping at the top level"):
+        load_params(f)

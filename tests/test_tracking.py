@@ -131,6 +131,7 @@ def test_a_dataset_logged_by_two_runs_at_once_links_both(tmp_path, monkeypatch):
     later insert fails on MLflow's unique constraint; another try links the run to the row."""
     mlflow = pytest.importorskip("mlflow")
     import pandas as pd
+    from mlflow.exceptions import MlflowException
 
     from lvdiffusor.diffusion.variant import log_dataset
 
@@ -141,24 +142,27 @@ def test_a_dataset_logged_by_two_runs_at_once_links_both(tmp_path, monkeypatch):
     pd.DataFrame({"scene_id": ["a"], "x": [0.1]}).to_parquet(data)
     with tracking.stage_run("train_full", "dinner_vanilla", params, logged={}) as first:
         log_dataset(first, data, "dinner_vanilla", "full")
-    real = tracking.Run.log_dataset
+    real = mlflow.log_input
     calls = []
 
-    def racing(self, *args, **kwargs):  # the other worker's insert landed first
+    def racing(*args, **kwargs):  # the other worker's insert landed first
         calls.append(1)
         if len(calls) == 1:
-            raise tracking.TrackingError("the MLflow store mlflow.db cannot be used: UNIQUE constraint failed: "
-                                         "datasets.experiment_id, datasets.name, datasets.digest")
-        return real(self, *args, **kwargs)
+            raise MlflowException("(sqlite3.IntegrityError) UNIQUE constraint failed: "
+                                  "datasets.experiment_id, datasets.name, datasets.digest")
+        return real(*args, **kwargs)
 
-    monkeypatch.setattr(tracking.Run, "log_dataset", racing)
+    monkeypatch.setattr(mlflow, "log_input", racing)
     with tracking.stage_run("train_full", "dinner_vanilla", params, logged={}) as second:
         log_dataset(second, data, "dinner_vanilla", "full")
     assert len(calls) == 2
     client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
     runs = client.search_runs([client.get_experiment_by_name("lvdiffusor-dinner_vanilla").experiment_id])
     assert [[i.dataset.name for i in r.inputs.dataset_inputs] for r in runs] == [["dinner_vanilla/full"]] * 2
-    monkeypatch.setattr(tracking.Run, "log_dataset", lambda self, *a, **k: (_ for _ in ()).throw(
-        tracking.TrackingError("cannot be used: disk I/O error")))
+    calls.clear()
+    monkeypatch.setattr(mlflow, "log_input", lambda *a, **k: calls.append(1) or (_ for _ in ()).throw(
+        MlflowException("(sqlite3.OperationalError) disk I/O error")))
     with pytest.raises(tracking.TrackingError, match="disk I/O"):  # any other store error is not retried
-        log_dataset(second, data, "dinner_vanilla", "full")
+        with tracking.stage_run("train_full", "dinner_vanilla", params, logged={}) as third:
+            log_dataset(third, data, "dinner_vanilla", "full")
+    assert len(calls) == 1

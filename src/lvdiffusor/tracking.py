@@ -21,9 +21,10 @@ import subprocess
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, TypeVar
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any, TypeVar
 
-from lvdiffusor.config import declared_params, flatten, repo_root, select_params
+from lvdiffusor.config import flatten, repo_root, stage_params
 from lvdiffusor.errors import LvdError
 from lvdiffusor.redact import redact_text
 
@@ -104,12 +105,24 @@ def _quiet_store_errors() -> None:
         store_log.addFilter(_StoreErrorsRaised())
 
 
-def _retry(fn: Callable[[], T], attempts: int = 8) -> T:
+# The store errors that another try gets past: SQLite's lock, held by another process for a moment.
+_LOCKED = ("locked",)
+# And, for a dataset input: a queued sweep (`dvc queue start -j 2`) trains on the same dataset in
+# two experiments at once; both insert MLflow's (experiment, name, digest) dataset row, and the
+# later insert fails on that unique constraint. The row exists by then, so another try links the
+# run to it.
+_DATASET_RACE = (*_LOCKED, "unique constraint failed: datasets")
+
+
+def _retry(fn: Callable[[], T], attempts: int = 8, transient: Sequence[str] = _LOCKED) -> T:
+    """Returns fn(), tried again (with a growing, jittered pause) while it fails with an error whose
+    text holds one of `transient` (lower case); a store error is then one TrackingError line."""
     for k in range(attempts):
         try:
             return fn()
         except Exception as err:  # mlflow wraps sqlite errors in its own classes
-            if "locked" in str(err).lower() and k < attempts - 1:
+            text = str(err).lower()
+            if any(marker in text for marker in transient) and k < attempts - 1:
                 time.sleep(min(0.2 * 2**k, 5.0) * (1 + random.random()))
                 continue
             if _is_store_error(err):
@@ -193,7 +206,7 @@ class Run:
         with warnings.catch_warnings():  # MLflow's hints on local paths and integer columns
             warnings.filterwarnings("ignore", message="(The specified dataset source|Hint: Inferred schema)")
             dataset = mlflow.data.from_pandas(frame, source=str(path), name=name, digest=file_md5(path))
-        _retry(lambda: self._mlflow.log_input(dataset, context=context))
+        _retry(lambda: self._mlflow.log_input(dataset, context=context), transient=_DATASET_RACE)
 
 
 class _NullRun(Run):
@@ -300,10 +313,7 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
     if os.environ.get("LVD_TRACKING", "1") == "0":
         yield _NullRun()
         return
-    if logged is None:
-        keys = declared_params(stage, domain)
-        logged = select_params(params, keys) if keys is not None else params
-    logged = {**logged, **(extra or {})}
+    logged = {**(stage_params(params, stage, domain) if logged is None else logged), **(extra or {})}
     import mlflow
 
     _quiet_store_errors()

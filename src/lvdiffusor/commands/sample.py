@@ -69,19 +69,14 @@ def _sampler_group(name: str) -> dict[str, Any]:
     """Returns conf/sampler/NAME.yaml composed alone (with its own defaults, the threads), not the
     whole config: a tenth of the time, which `lvd sample --solver` paid on every call. Empty where
     there is no conf/ (an installed package) or no such solver, which the sampler then names."""
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    from lvdiffusor.config import repo_root, to_dict
+    from lvdiffusor.config import ConfigError, compose, repo_root, to_dict
 
     conf = repo_root() / "conf"
     if not name.isidentifier() or not (conf / "sampler" / f"{name}.yaml").is_file():
         return {}
     try:
-        with initialize_config_dir(config_dir=str(conf.resolve()), version_base=None):
-            return to_dict(compose(config_name=None, overrides=[f"+sampler={name}"])["sampler"])
-    except (HydraException, OmegaConfBaseException):
+        return to_dict(compose([f"+sampler={name}"], conf, config_name=None)["sampler"])
+    except ConfigError:
         return {}
 
 

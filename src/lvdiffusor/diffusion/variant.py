@@ -38,12 +38,9 @@ class RunLog(Protocol):
 def logged_params(params: Mapping[str, Any], domain: str, variant: str, seed: int) -> dict[str, Any]:
     """Returns the params a training run logs: what dvc.yaml declares for stage `train` (model, train
     and the domain's keys; `seeds` replaced by this model's training seed) and the variant."""
-    from lvdiffusor.config import declared_params, select_params
+    from lvdiffusor.config import stage_params
 
-    keys = declared_params("train", domain)
-    declared = select_params(params, [k for k in keys if k != "seeds"]) if keys is not None else {
-        "model": to_dict(params["model"]), "train": to_dict(params["train"])}
-    return {"train_seed": int(seed), "variant": variant, **declared}
+    return {"train_seed": int(seed), "variant": variant, **stage_params(params, "train", domain, drop=("seeds",))}
 
 
 class DatasetSplitError(LvdError, ValueError):
@@ -111,22 +108,9 @@ def _losses(row: Mapping[str, Any]) -> dict[str, float]:
     return {k: row[k] for k in ("train_loss", "val_loss") if row.get(k) is not None}
 
 
-def log_dataset(run: RunLog, dataset_path: Path, domain: str, variant: str, attempts: int = 4) -> None:
-    """Logs the dataset a model trained on as the run's input, named D/V (e.g. dinner_vanilla/full).
-
-    A queued sweep (`dvc queue start -j 2`) trains on the same dataset in two experiments at once:
-    both insert MLflow's (experiment, name, digest) dataset row, and the later insert fails on that
-    unique constraint. The row exists by then, so another try links this run to it."""
-    import time
-
-    for k in range(attempts):
-        try:
-            run.log_dataset(dataset_path, name=f"{domain}/{variant}", context="training")
-            return
-        except Exception as err:  # the store's error, wrapped by lvdiffusor.tracking
-            if "unique constraint failed: datasets" not in str(err).lower() or k == attempts - 1:
-                raise
-            time.sleep(0.1 * (k + 1))
+def log_dataset(run: RunLog, dataset_path: Path, domain: str, variant: str) -> None:
+    """Logs the dataset a model trained on as the run's input, named D/V (e.g. dinner_vanilla/full)."""
+    run.log_dataset(dataset_path, name=f"{domain}/{variant}", context="training")
 
 
 def log_final(run: RunLog, metrics: Mapping[str, Any], timing: Mapping[str, Any],
