@@ -73,12 +73,27 @@ def model_path(tmp_path_factory, dinner):
     return path
 
 
-def _sample(src, out, model_path, capsys, *extra):
+@pytest.fixture(scope="module")
+def sampler_params(tmp_path_factory):
+    """A params file holding only the `sampler` block (what `lvd sample` reads): Euler with few
+    steps. The fuzz is of the input and model files; the project's params.yaml would cost each
+    example a parse of every block, and its 200 Euler steps, for nothing the fuzz checks."""
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE
+
+    path = tmp_path_factory.mktemp("fuzz-params") / "params.yaml"
+    OmegaConf.save({"sampler": {"name": "euler", "steps": 8, "denoise": True, "num_threads": 1,
+                                "guidance": DEFAULT_GUIDANCE}}, path)
+    return path
+
+
+def _sample(src, out, model_path, capsys, params, *extra):
     """Returns (exit code, stderr lines) of `lvd sample` on src; a failure must have written nothing."""
     out.unlink(missing_ok=True)
     # main() returning (not raising) is the "no traceback" contract: the CLI catches only LvdError
     rc = main(["sample", "--domain", "dinner_vanilla", "--input", str(src), "--num-samples", "2",
-               "--output", str(out), "--model", str(model_path), "--solver", "euler", *extra])
+               "--output", str(out), "--model", str(model_path), "--params", str(params), *extra])
     lines = capsys.readouterr().err.strip().splitlines()
     if rc != 0:
         assert rc == 2
@@ -94,11 +109,11 @@ def _fits(doc, dinner) -> bool:
 
 @settings(max_examples=_examples(150), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=document)
-def test_no_traceback_and_one_line_per_bad_input(doc, model_path, tmp_path, capsys, dinner):
+def test_no_traceback_and_one_line_per_bad_input(doc, model_path, sampler_params, tmp_path, capsys, dinner):
     src = tmp_path / "in.json"
     src.write_text(json.dumps(doc))
     out = tmp_path / "out.json"
-    rc, lines = _sample(src, out, model_path, capsys)
+    rc, lines = _sample(src, out, model_path, capsys, sampler_params)
     if rc == 0:
         result = json.loads(out.read_text())
         assert len(result["scenes"]) == len(doc["scenes"])
@@ -109,11 +124,11 @@ def test_no_traceback_and_one_line_per_bad_input(doc, model_path, tmp_path, caps
 
 @settings(max_examples=_examples(30), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(depth=st.integers(min_value=900, max_value=200_000), opener=st.sampled_from(["[", '{"a":', '{"scenes":[']))
-def test_deep_nesting_is_one_line(depth, opener, model_path, tmp_path, capsys):
+def test_deep_nesting_is_one_line(depth, opener, model_path, sampler_params, tmp_path, capsys):
     closer = {"[": "]", '{"a":': "}", '{"scenes":[': "]}"}[opener]
     src = tmp_path / "deep.json"
     src.write_text(opener * depth + "0" + closer * depth)
-    rc, lines = _sample(src, tmp_path / "out.json", model_path, capsys)  # one line, exit 2 (checked there)
+    rc, lines = _sample(src, tmp_path / "out.json", model_path, capsys, sampler_params)  # one line, exit 2 (checked there)
     assert rc == 2
     if depth >= 50_000:  # far beyond any recursion limit
         assert lines[0].endswith(f"{src}: not valid JSON: nested too deeply"), lines
@@ -131,7 +146,7 @@ PLACES = [("", "workspace"), ("", "max_objects"), ("", "categories"), ("", "doma
 
 @settings(max_examples=_examples(80), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(place=st.sampled_from(PLACES), value=st.one_of(st.none(), bad_value), poison=st.sampled_from([None, math.nan, math.inf]))
-def test_bad_model_files_are_one_line_naming_the_file(place, value, poison, model_path, tmp_path, capsys):
+def test_bad_model_files_are_one_line_naming_the_file(place, value, poison, model_path, sampler_params, tmp_path, capsys):
     rec = torch.load(model_path, weights_only=True)
     where, key = place
     target = rec[where] if where else rec
@@ -147,7 +162,7 @@ def test_bad_model_files_are_one_line_naming_the_file(place, value, poison, mode
     torch.save(rec, bad)
     src = tmp_path / "in.json"
     src.write_text(json.dumps(GOOD_SCENES))
-    rc, lines = _sample(src, tmp_path / "out.json", bad, capsys)
+    rc, lines = _sample(src, tmp_path / "out.json", bad, capsys, sampler_params)
     if rc == 2:
         # the file and its field are named; a smaller but valid max_objects refuses the scene instead
         assert str(bad) in lines[0] or (key == "max_objects" and "the model takes at most" in lines[0]), lines
