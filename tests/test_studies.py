@@ -22,14 +22,16 @@ from lvdiffusor.evaluation.report import sweep_summary
 DOMAINS = ["dinner_lefthanded", "office_lefthanded"]
 
 FAKE_DVC = r"""#!/usr/bin/env bash
-# Records the call, then commits reports/domains/D/metrics.json under refs/exps/<sha[:2]>/<sha[2:]>/NAME.
+# Records the call, then commits reports/domains/D/metrics.json (and train/full_seed0.json, with the
+# -S domains.D.sizes.train size) for each compare@D target under refs/exps/<sha[:2]>/<sha[2:]>/NAME.
 set -euo pipefail
 echo "$* | PYTHONPATH=$PYTHONPATH" >> "$FAKE_DVC_LOG"
-name=""; value=""
+name=""; value="0"; sizes=""; domains=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --name) name="$2"; shift 2;;
-    -S) case "$2" in vlm.errors.*) value="${2#*=}";; esac; shift 2;;
+    -S) case "$2" in vlm.errors.*) value="${2#*=}";; domains.*.sizes.train=*) sizes="$sizes $2";; esac; shift 2;;
+    compare@*) domains="$domains ${1#compare@}"; shift;;
     *) shift;;
   esac
 done
@@ -37,16 +39,19 @@ done
 head=$(git rev-parse HEAD)
 tree=$(mktemp -d); idx="$tree.index"
 GIT_INDEX_FILE=$idx git --work-tree="$tree" checkout HEAD -- .
-for d in dinner_lefthanded office_lefthanded; do
-  mkdir -p "$tree/reports/domains/$d"
-  python - "$tree/reports/domains/$d/metrics.json" "$value" "$d" <<'PY'
+for d in $domains; do
+  mkdir -p "$tree/reports/domains/$d/train"
+  python - "$tree/reports/domains/$d" "$value" "$d" "$sizes" <<'PY'
 import json, sys
-path, v, d = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+folder, v, d, sizes = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
+n = int(dict(s.split("=") for s in sizes.split()).get(f"domains.{d}.sizes.train", 0))
 off = 0.01 if d.startswith("office") else 0.0
 def block(shift):
-    cov = {"ours": 0.02 + off, "dallebot": 0.02 + off + shift * v, "ours_no_llm": 0.03 + off, "ours_no_vlm": 0.025 + off}
-    return {"methods": {k: {"coverage": {"mean": c}} for k, c in cov.items()}}
-json.dump({"test_sets": {"benchmark": block(0.1), "pipeline": block(0.2)}}, open(path, "w"))
+    cov = {"ours": 0.02 + off + (1.0 / n if n else 0.0), "dallebot": 0.02 + off + shift * v, "ours_no_llm": 0.03 + off, "ours_no_vlm": 0.025 + off}
+    return {"methods": {k: {"coverage": {"mean": c}, "goal_distance": {"mean": 2 * c}, "functional_accuracy": {"mean": 0.9},
+                            "collision_rate": {"mean": 0.0}} for k, c in cov.items()}}
+json.dump({"test_sets": {"benchmark": block(0.1), "pipeline": block(0.2)}}, open(f"{folder}/metrics.json", "w"))
+json.dump({"train_scenes": n, "seconds": 40.0, "steps": 2500}, open(f"{folder}/train/full_seed0.json", "w"))
 PY
 done
 GIT_INDEX_FILE=$idx git --work-tree="$tree" add -A
@@ -127,6 +132,32 @@ def test_a_failed_experiment_and_unknown_domains_are_named(repo, monkeypatch):
     monkeypatch.setenv("FAKE_DVC_FAIL", "1")
     with pytest.raises(studies.StudyError, match=r"experiment errors-sloppy-0.1: .*exited with 3"):
         studies.error_rates(repo, {"sloppy": [0.1]}, 0, "abc", DOMAINS)
+
+
+def test_scaling_runs_each_multiplier_on_the_chosen_domains_and_reads_ours_and_dallebot_back(repo, tmp_path):
+    from lvdiffusor.evaluation.report import _scaling
+
+    result = studies.scaling(repo, [1, 3], 0, "abc", ["office_vanilla"])
+    calls = _calls(repo)
+    assert len(calls) == 2
+    for call, m, n in zip(calls, ("1", "3"), (165, 495)):
+        args = call.partition(" | PYTHONPATH=")[0]
+        assert f"--name scaling-{m}x-office_vanilla" in args and f"-S domains.office_vanilla.sizes.train={n}" in args
+        assert "-S seeds=[0]" in args and args.endswith("compare@office_vanilla")
+        assert "dinner" not in args
+    rows = result["domains"]["office_vanilla"]
+    assert list(result["domains"]) == ["office_vanilla"]
+    assert [(r["multiplier"], r["train_scenes"], r["requested"]) for r in rows] == [(1, 165, 165), (3, 495, 495)]
+    assert rows[0]["coverage"] == pytest.approx(0.03 + 1 / 165) and rows[1]["dallebot_coverage"] == pytest.approx(0.03)
+    assert rows[0]["goal_distance"] == pytest.approx(2 * rows[0]["coverage"]) and rows[0]["train_seconds"] == 40.0
+    studies.scaling(repo, [1, 3], 0, "abc", ["office_vanilla"])
+    assert len(_calls(repo)) == 2, "points that exist on this commit must be read back, not run again"
+    lines = "\n".join(_scaling({"scaling": result}))
+    assert "| office_vanilla | 3x | 495 |" in lines and "DALL-E-Bot" in lines
+    studies.draw_studies({"scaling": result}, tmp_path / "figs")
+    assert (tmp_path / "figs" / "scaling.png").stat().st_size > 5000
+    with pytest.raises(studies.StudyError, match="office_left"):
+        studies.scaling(repo, [1], 0, "abc", ["office_left"])
 
 
 def test_read_at_names_the_ref_and_path_of_bad_json(repo):

@@ -1,6 +1,6 @@
 """`lvd study scaling|error-rates`: studies of many pipeline runs, one DVC experiment each.
 
-    lvd study scaling [--multipliers 1,3,10] [--seed 0]
+    lvd study scaling [--multipliers 1,3,10] [--seed 0] [--domains office_vanilla]
     lvd study error-rates [--rate ignore_handedness=0,0.4,0.8] [--rate sloppy=0.1,0.6] [--seed 0]
                           [--domains dinner_lefthanded,office_lefthanded]
 
@@ -29,14 +29,19 @@ def _floats(text: str) -> list[float]:
         raise LvdError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _names(text: str | None) -> list[str] | None:
+    return [d.strip() for d in text.split(",") if d.strip()] if text is not None else None
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", choices=("scaling", "error-rates"))
     p.add_argument("--multipliers", default="1,3,10", help="scaling: multiples of the paper's training sizes")
     p.add_argument("--rate", action="append", default=None, metavar="NAME=V1,V2,..",
                    help="error-rates: a vlm.errors rate and its values (repeatable; default "
                         "ignore_handedness=0,0.4,0.8 and sloppy=0.1,0.6)")
-    p.add_argument("--domains", default="dinner_lefthanded,office_lefthanded",
-                   help="error-rates: the domains each point runs (the left-handed gap needs a left-handed one)")
+    p.add_argument("--domains", default=None,
+                   help="the domains each point runs: scaling's default is all four; error-rates' is "
+                        "dinner_lefthanded,office_lefthanded (the left-handed gap needs a left-handed one)")
     p.add_argument("--seed", type=int, default=0, help="the one training and evaluation seed of every point")
 
 
@@ -50,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     root = repo_root()
     commit = git_commit(root)
     if args.study == "scaling":
-        result = studies.scaling(root, _floats(args.multipliers), args.seed, commit)
+        result = studies.scaling(root, _floats(args.multipliers), args.seed, commit, _names(args.domains))
         out = root / "reports" / "studies" / "scaling.json"
     else:
         rates = {}
@@ -60,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
                 raise LvdError(f"--rate {spec!r}: expected NAME=V1,V2,...")
             rates[name] = _floats(values)
         result = studies.error_rates(root, rates, args.seed, commit,
-                                     [d.strip() for d in args.domains.split(",") if d.strip()])
+                                     _names(args.domains or "dinner_lefthanded,office_lefthanded"))
         out = root / "reports" / "studies" / "error_rates.json"
     write_json(Path(out), result)
     print(f"lvd study {args.study}: wrote {out}; run `dvc repro report` to draw it")

@@ -431,15 +431,18 @@ def _scaling(studies: Mapping[str, dict]) -> list[str]:
     out = ["## Data scaling", ""]
     if not s:
         return out + ["The data-scaling study has not been run here (`lvd study scaling`, reports/studies/README.md).", ""]
-    rows = [[d, f"{r['multiplier']:g}x", str(r["train_scenes"]), _fmt(r.get("coverage"), 4), _fmt(r.get("goal_distance"), 4),
+    rows = [[d, f"{r['multiplier']:g}x", str(r["train_scenes"]), _fmt(r.get("coverage"), 4),
+             _fmt(r.get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
              _fmt(r.get("functional_accuracy"), 3), _fmt(r.get("collision_rate"), 3), _fmt(r.get("train_seconds"), 0)]
             for d, per in s["domains"].items() for r in per]
+    run = ", ".join(s["domains"])
     return out + ["![data scaling](scaling.png)", "",
-                  f"Ours on the pipeline's test split with 1x, 3x and 10x the paper's training sizes (`lvd study scaling`, "
-                  f"seed {s.get('seed', 0)}, at commit {s.get('commit', 'n/a')[:10]}); training seconds on the machine "
-                  "that ran it:", "",
-                  markdown_table(["domain", "train data", "scenes", "coverage (m²)", "single-goal distance", "functional",
-                                  "collision", "train s"], rows)]
+                  f"Ours on the pipeline's test split with {', '.join(f'{m:g}x' for m in s.get('multipliers', []))} "
+                  f"the paper's training sizes (`lvd study scaling`, seed {s.get('seed', 0)}, at commit "
+                  f"{s.get('commit', 'n/a')[:10]}; domains run: {run}), with DALL-E-Bot-style's coverage on the same "
+                  "scenes; training seconds on the machine that ran it:", "",
+                  markdown_table(["domain", "train data", "scenes", "coverage (m²)", "DALL-E-Bot-style coverage",
+                                  "single-goal distance", "functional", "collision", "train s"], rows)]
 
 
 def _training_table(results: Sequence[DomainResults]) -> str:

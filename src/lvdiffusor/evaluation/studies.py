@@ -1,8 +1,9 @@
 """Studies that take many pipeline runs: each point is one DVC experiment, and the figures.
 
 - `scaling`: the training sizes at 1x, 3x and 10x the paper's (969, 132, 165, 161), for every
-  domain at once; ours' coverage, single-goal distance, functional accuracy and collision rate
-  on the pipeline's test split, and the training time of the `full` model.
+  domain at once or the ones chosen; ours' coverage, single-goal distance, functional accuracy
+  and collision rate on the pipeline's test split (with DALL-E-Bot-style's coverage there), and
+  the training time of the `full` model.
 - `error_rates`: the procedural VLM's error rates (`vlm.errors.<rate>`), one value at a time, on
   the left-handed domains by default; how the left-handed gap (DALL-E-Bot-style minus ours) and the
   ablations' gaps respond, on both test sets (the benchmark's layouts do not move with the rates,
@@ -87,29 +88,40 @@ def _ours(metrics: Mapping, test_set: str = "pipeline") -> dict:
     return {k: m[k]["mean"] for k in ("coverage", "goal_distance", "functional_accuracy", "collision_rate")}
 
 
-def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str) -> dict:
-    """Returns the scaling study's results after running one experiment per multiplier."""
-    out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in PAPER_TRAIN_SIZES}}
+def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
+            domains: Sequence[str] | None = None) -> dict:
+    """Returns the scaling study's results after running one experiment per multiplier on `domains`
+    (default: all four); DALL-E-Bot-style's coverage on the same test split comes with each point."""
+    domains = list(domains) if domains is not None else list(PAPER_TRAIN_SIZES)
+    _check_domains(domains)
+    out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in domains}}
+    suffix = "" if set(domains) == set(PAPER_TRAIN_SIZES) else "-" + "-".join(domains)
     for m in multipliers:
-        sizes = {d: int(round(n * m)) for d, n in PAPER_TRAIN_SIZES.items()}
-        name = f"scaling-{m:g}x"
-        ref = run_experiment(root, name, [f"seeds=[{seed}]"] + [f"domains.{d}.sizes.train={n}" for d, n in sizes.items()],
+        sizes = {d: int(round(PAPER_TRAIN_SIZES[d] * m)) for d in domains}
+        ref = run_experiment(root, f"scaling-{m:g}x{suffix}",
+                             [f"seeds=[{seed}]"] + [f"domains.{d}.sizes.train={n}" for d, n in sizes.items()],
                              [f"compare@{d}" for d in sizes])
         for d, n in sizes.items():
             train = read_at(root, ref, f"reports/domains/{d}/train/full_seed{seed}.json")
+            metrics = read_at(root, ref, metrics_path(d))
+            dallebot = metrics["test_sets"]["pipeline"]["methods"].get("dallebot", {}).get("coverage", {}).get("mean")
             out["domains"][d].append({"multiplier": m, "train_scenes": train["train_scenes"], "requested": n,
                                       "train_seconds": train["seconds"], "steps": train["steps"],
-                                      **_ours(read_at(root, ref, metrics_path(d)))})
+                                      **_ours(metrics), "dallebot_coverage": dallebot})
     return out
+
+
+def _check_domains(domains: Sequence[str]) -> None:
+    unknown = sorted(set(domains) - set(PAPER_TRAIN_SIZES))
+    if unknown or not domains:
+        raise StudyError(f"--domains: expected some of {sorted(PAPER_TRAIN_SIZES)}, got {list(domains)}")
 
 
 def error_rates(root: Path, rates: Mapping[str, Sequence[float]], seed: int, commit: str,
                 domains: Sequence[str] = ("dinner_lefthanded", "office_lefthanded")) -> dict:
     """Returns the error-rate sweep's results after running one experiment per rate and value on `domains`."""
     domains = list(domains)
-    unknown = sorted(set(domains) - set(PAPER_TRAIN_SIZES))
-    if unknown or not domains:
-        raise StudyError(f"--domains: expected some of {sorted(PAPER_TRAIN_SIZES)}, got {domains}")
+    _check_domains(domains)
     out: dict = {"seed": seed, "commit": commit, "domains": domains, "rates": {}}
     for rate, values in rates.items():
         rows = []
@@ -158,8 +170,12 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
         for k, (key, title) in enumerate([("coverage", "coverage (m²)"), ("goal_distance", "single-goal distance (m²)"),
                                           ("functional_accuracy", "functional accuracy"), ("collision_rate", "collision rate")]):
             ax = fig.add_subplot(1, 4, k + 1)
-            for d, rows in s["domains"].items():
-                ax.plot([r["train_scenes"] for r in rows], [r[key] for r in rows], marker="o", label=titles.get(d, d))
+            for (d, rows), color in zip(s["domains"].items(), ("C0", "C1", "C2", "C3")):
+                scenes = [r["train_scenes"] for r in rows]
+                ax.plot(scenes, [r[key] for r in rows], marker="o", color=color, label=titles.get(d, d))
+                dallebot = [r.get("dallebot_coverage") for r in rows]
+                if key == "coverage" and None not in dallebot:
+                    ax.plot(scenes, dallebot, "--", color=color, lw=1, label=f"DALL-E-Bot-style, {titles.get(d, d)}")
             ax.set_xscale("log")
             ax.set_xlabel("training scenes", fontsize=8)
             ax.set_title(title, fontsize=9)
