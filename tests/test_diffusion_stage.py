@@ -132,7 +132,8 @@ def test_lvd_train_resumes_and_lvd_sample_finds_the_model(workspace, monkeypatch
 
 def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace, tmp_path):
     """The whole stage (3 variants x 2 seeds) in 2 worker processes writes the same model files
-    as in this process, and logs one MLflow run per model."""
+    as in this process, and logs one MLflow run per model (checked in the workers' run, where
+    runs are logged from the parent as results come in; the in-process run is untracked)."""
     import shutil
 
     import mlflow
@@ -144,7 +145,8 @@ def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace,
         root = tmp_path / f"w{workers}"
         shutil.copytree(workspace / "data", root / "data")
         (root / "params.yaml").write_text(OmegaConf.to_yaml(cfg))
-        env = dict(os.environ, LVD_ROOT=str(root), LVD_TRACKING="1", LVD_WORKERS=workers,
+        tracked = workers == "2"
+        env = dict(os.environ, LVD_ROOT=str(root), LVD_TRACKING="1" if tracked else "0", LVD_WORKERS=workers,
                    MLFLOW_TRACKING_URI=f"sqlite:///{root / 'mlflow.db'}")
         proc = subprocess.run([sys.executable, os.path.join(ROOT_DIR, "stages", "train.py"), "--domain", "dinner_vanilla",
                                "--params", str(root / "params.yaml")],
@@ -156,6 +158,9 @@ def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace,
             f"dinner_vanilla/{v}/seed{s}.pt" for v in ("full", "no_llm", "no_vlm") for s in (0, 1)]
         models[workers] = {f.relative_to(root).as_posix(): f.read_bytes() for f in files}
         assert len(list((root / "reports" / "domains" / "dinner_vanilla" / "loss").glob("*.csv"))) == 6
+        if not tracked:
+            assert not (root / "mlflow.db").exists()
+            continue
         mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
         client = mlflow.MlflowClient()
         runs = client.search_runs([client.get_experiment_by_name("lvdiffusor-dinner_vanilla").experiment_id])

@@ -3,6 +3,7 @@ on fake methods (the ground truth plus noise of known size)."""
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -112,14 +113,26 @@ def test_interval_and_paired_test_edge_cases():
     assert few["wins"] == 3 and not few["significant"]
 
 
+_BLOCKS: dict[tuple, dict] = {}
+
+
+def _test_set_block(dinner, scale: tuple) -> dict:
+    """Returns the aggregated test set of fake methods with noise `scale` ((method, noise) pairs),
+    computed once per scale in this module: the domains and tests that share a scale share it."""
+    if scale not in _BLOCKS:
+        scenes = hand_scenes(12)
+        methods = methods_for(scenes, dinner, dict(scale))
+        runs = {s: run_methods(scenes, methods, dinner, 3, s) for s in (0, 1)}
+        _BLOCKS[scale] = aggregate_test_set(scenes, dinner, {s: r.scores for s, r in runs.items()},
+                                            {s: r.goals for s, r in runs.items()}, KL)
+    return copy.deepcopy(_BLOCKS[scale])
+
+
 def write_domain_metrics(root: Path, dinner, scale: dict[str, dict[str, float]]) -> dict[str, Path]:
     """Writes each domain's metrics.json from fake methods whose noise is `scale[domain][method]`."""
-    scenes = hand_scenes(12)
     folders = {}
     for d in DOMAINS:
-        methods = methods_for(scenes, dinner, scale[d])
-        runs = {s: run_methods(scenes, methods, dinner, 3, s) for s in (0, 1)}
-        t = aggregate_test_set(scenes, dinner, {s: r.scores for s, r in runs.items()}, {s: r.goals for s, r in runs.items()}, KL)
+        t = _test_set_block(dinner, tuple(sorted(scale[d].items())))
         folders[d] = root / d
         write_json(folders[d] / "metrics.json", {"domain": d, "seeds": [0, 1], "num_samples": 3,
                                                   "test_sets": {"pipeline": t, "benchmark": t}})
