@@ -150,10 +150,17 @@ def test_scaling_runs_each_multiplier_on_the_chosen_domains_and_reads_ours_and_d
     assert [(r["multiplier"], r["train_scenes"], r["requested"]) for r in rows] == [(1, 165, 165), (3, 495, 495)]
     assert rows[0]["coverage"] == pytest.approx(0.03 + 1 / 165) and rows[1]["dallebot_coverage"] == pytest.approx(0.03)
     assert rows[0]["goal_distance"] == pytest.approx(2 * rows[0]["coverage"]) and rows[0]["train_seconds"] == 40.0
+    assert rows[1]["benchmark"]["coverage"] == pytest.approx(0.03 + 1 / 495)
+    assert rows[1]["benchmark"]["dallebot_coverage"] == pytest.approx(0.03)
     studies.scaling(repo, [1, 3], 0, "abc", ["office_vanilla"])
     assert len(_calls(repo)) == 2, "points that exist on this commit must be read back, not run again"
     lines = "\n".join(_scaling({"scaling": result}))
-    assert "| office_vanilla | 3x | 495 |" in lines and "DALL-E-Bot" in lines
+    assert "| office_vanilla | 3x | 495 | 0.0320 | 0.0300 | 0.0320 | 0.0300 |" in lines and "benchmark" in lines
+    # the fake's ours: 0.03 + 1/n against DALL-E-Bot-style's 0.03, so it wins at no size
+    assert "- office_vanilla: ours beats DALL-E-Bot-style on the pipeline split at no size tried, and on the " \
+           "benchmark's layouts at no size tried." in lines
+    result["domains"]["office_vanilla"][0]["benchmark"]["dallebot_coverage"] = 0.5
+    assert "benchmark's layouts at 1x." in "\n".join(_scaling({"scaling": result}))
     studies.draw_studies({"scaling": result}, tmp_path / "figs")
     assert (tmp_path / "figs" / "scaling.png").stat().st_size > 5000
     with pytest.raises(studies.StudyError, match="office_left"):

@@ -432,17 +432,34 @@ def _scaling(studies: Mapping[str, dict]) -> list[str]:
     if not s:
         return out + ["The data-scaling study has not been run here (`lvd study scaling`, reports/studies/README.md).", ""]
     rows = [[d, f"{r['multiplier']:g}x", str(r["train_scenes"]), _fmt(r.get("coverage"), 4),
-             _fmt(r.get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
+             _fmt(r.get("dallebot_coverage"), 4), _fmt(r.get("benchmark", {}).get("coverage"), 4),
+             _fmt(r.get("benchmark", {}).get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
              _fmt(r.get("functional_accuracy"), 3), _fmt(r.get("collision_rate"), 3), _fmt(r.get("train_seconds"), 0)]
             for d, per in s["domains"].items() for r in per]
     run = ", ".join(s["domains"])
     return out + ["![data scaling](scaling.png)", "",
-                  f"Ours on the pipeline's test split with {', '.join(f'{m:g}x' for m in s.get('multipliers', []))} "
-                  f"the paper's training sizes (`lvd study scaling`, seed {s.get('seed', 0)}, at commit "
-                  f"{s.get('commit', 'n/a')[:10]}; domains run: {run}), with DALL-E-Bot-style's coverage on the same "
-                  "scenes; training seconds on the machine that ran it:", "",
-                  markdown_table(["domain", "train data", "scenes", "coverage (m²)", "DALL-E-Bot-style coverage",
-                                  "single-goal distance", "functional", "collision", "train s"], rows)]
+                  f"Ours with {', '.join(f'{m:g}x' for m in s.get('multipliers', []))} the paper's training sizes "
+                  f"(`lvd study scaling`, seed {s.get('seed', 0)}, at commit {s.get('commit', 'n/a')[:10]}; domains "
+                  f"run: {run}), on the pipeline's test split and on the benchmark's layouts, each beside "
+                  "DALL-E-Bot-style's coverage on the same scenes (lower is better); single-goal distance, functional "
+                  "accuracy and collision rate on the pipeline split; training seconds on the machine that ran it:", "",
+                  markdown_table(["domain", "train data", "scenes", "coverage (m²)", "DALL-E-Bot-style",
+                                  "benchmark coverage", "DALL-E-Bot-style, benchmark", "single-goal distance",
+                                  "functional", "collision", "train s"], rows), *_scaling_verdicts(s), ""]
+
+
+def _scaling_verdicts(s: Mapping) -> list[str]:
+    """Returns one line per domain: at which sizes ours beats DALL-E-Bot-style, on each test set."""
+    def sizes(per: Sequence[Mapping], block) -> str:
+        won = [f"{r['multiplier']:g}x" for r in per if block(r) and block(r).get("dallebot_coverage") is not None
+               and block(r)["coverage"] < block(r)["dallebot_coverage"]]
+        tried = [r for r in per if block(r) and block(r).get("dallebot_coverage") is not None]
+        if not tried:
+            return "not measured"
+        return f"at {', '.join(won)}" if won else "at no size tried"
+
+    return [f"- {d}: ours beats DALL-E-Bot-style on the pipeline split {sizes(per, lambda r: r)}, and on the "
+            f"benchmark's layouts {sizes(per, lambda r: r.get('benchmark'))}." for d, per in s["domains"].items()]
 
 
 def _training_table(results: Sequence[DomainResults]) -> str:

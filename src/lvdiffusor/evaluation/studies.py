@@ -88,10 +88,15 @@ def _ours(metrics: Mapping, test_set: str = "pipeline") -> dict:
     return {k: m[k]["mean"] for k in ("coverage", "goal_distance", "functional_accuracy", "collision_rate")}
 
 
+def _dallebot_coverage(metrics: Mapping, test_set: str) -> float | None:
+    return metrics["test_sets"][test_set]["methods"].get("dallebot", {}).get("coverage", {}).get("mean")
+
+
 def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
             domains: Sequence[str] | None = None) -> dict:
     """Returns the scaling study's results after running one experiment per multiplier on `domains`
-    (default: all four); DALL-E-Bot-style's coverage on the same test split comes with each point."""
+    (default: all four): ours on the pipeline's test split, and under "benchmark" on the benchmark's
+    layouts, each with DALL-E-Bot-style's coverage on the same scenes."""
     domains = list(domains) if domains is not None else list(PAPER_TRAIN_SIZES)
     _check_domains(domains)
     out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in domains}}
@@ -104,10 +109,12 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
         for d, n in sizes.items():
             train = read_at(root, ref, f"reports/domains/{d}/train/full_seed{seed}.json")
             metrics = read_at(root, ref, metrics_path(d))
-            dallebot = metrics["test_sets"]["pipeline"]["methods"].get("dallebot", {}).get("coverage", {}).get("mean")
-            out["domains"][d].append({"multiplier": m, "train_scenes": train["train_scenes"], "requested": n,
-                                      "train_seconds": train["seconds"], "steps": train["steps"],
-                                      **_ours(metrics), "dallebot_coverage": dallebot})
+            row = {"multiplier": m, "train_scenes": train["train_scenes"], "requested": n,
+                   "train_seconds": train["seconds"], "steps": train["steps"], **_ours(metrics),
+                   "dallebot_coverage": _dallebot_coverage(metrics, "pipeline")}
+            if "benchmark" in metrics["test_sets"]:  # the layouts no generator made: the same at every size
+                row["benchmark"] = {**_ours(metrics, "benchmark"), "dallebot_coverage": _dallebot_coverage(metrics, "benchmark")}
+            out["domains"][d].append(row)
     return out
 
 
@@ -158,6 +165,8 @@ def _not_run(path: Path, command: str) -> Path:
 
 def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str, str] | None = None) -> list[Path]:
     """Returns scaling.png and error_rates.png drawn into `folder` (a line saying how to run a study that is missing)."""
+    from matplotlib.ticker import NullFormatter
+
     from lvdiffusor.evaluation.figures import _figure, _save
 
     titles = titles or {}
@@ -166,22 +175,33 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
     if not s:
         written.append(_not_run(Path(folder) / "scaling.png", "lvd study scaling"))
     else:
-        fig = _figure(11.0, 2.8)
-        for k, (key, title) in enumerate([("coverage", "coverage (m²)"), ("goal_distance", "single-goal distance (m²)"),
-                                          ("functional_accuracy", "functional accuracy"), ("collision_rate", "collision rate")]):
-            ax = fig.add_subplot(1, 4, k + 1)
+        panels = [(None, "coverage", "coverage (m²), pipeline split"), ("benchmark", "coverage", "coverage (m²), benchmark"),
+                  (None, "goal_distance", "single-goal distance (m²)"), (None, "functional_accuracy", "functional accuracy"),
+                  (None, "collision_rate", "collision rate")]
+        fig = _figure(13.5, 2.8)
+        for k, (test_set, key, title) in enumerate(panels):
+            ax = fig.add_subplot(1, len(panels), k + 1)
             for (d, rows), color in zip(s["domains"].items(), ("C0", "C1", "C2", "C3")):
-                scenes = [r["train_scenes"] for r in rows]
-                ax.plot(scenes, [r[key] for r in rows], marker="o", color=color, label=titles.get(d, d))
-                dallebot = [r.get("dallebot_coverage") for r in rows]
+                pts = [(r["train_scenes"], r[test_set] if test_set else r) for r in rows if not test_set or test_set in r]
+                if not pts:
+                    continue
+                scenes = [n for n, _ in pts]
+                ax.plot(scenes, [v[key] for _, v in pts], marker="o", color=color, label=titles.get(d, d))
+                dallebot = [v.get("dallebot_coverage") for _, v in pts]
                 if key == "coverage" and None not in dallebot:
                     ax.plot(scenes, dallebot, "--", color=color, lw=1, label=f"DALL-E-Bot-style, {titles.get(d, d)}")
             ax.set_xscale("log")
+            ticks = sorted({r["train_scenes"] for rows in s["domains"].values() for r in rows})
+            ax.set_xticks(ticks, [str(t) for t in ticks], fontsize=7)
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.tick_params(axis="y", labelsize=7)
             ax.set_xlabel("training scenes", fontsize=8)
             ax.set_title(title, fontsize=9)
             ax.grid(alpha=0.3)
             if k == 0:
-                ax.legend(fontsize=6)
+                handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+        fig.subplots_adjust(bottom=0.3, wspace=0.35)
         written.append(_save(fig, Path(folder) / "scaling.png"))
     e = studies.get("error_rates")
     if not e:
