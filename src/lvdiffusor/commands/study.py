@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                 raise LvdError(f"--rate {spec!r}: expected NAME=V1,V2,...")
             rates[name] = _floats(values)
         result = studies.error_rates(root, rates, args.seed, commit,
-                                     _names(args.domains or "dinner_lefthanded,office_lefthanded"))
+                                     _names(args.domains) if args.domains is not None
+                                     else ["dinner_lefthanded", "office_lefthanded"])
         out = root / "reports" / "studies" / "error_rates.json"
     write_json(Path(out), result)
     print(f"lvd study {args.study}: wrote {out}; run `dvc repro report` to draw it")

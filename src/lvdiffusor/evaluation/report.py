@@ -450,16 +450,16 @@ def _scaling(studies: Mapping[str, dict]) -> list[str]:
 
 def _scaling_verdicts(s: Mapping) -> list[str]:
     """Returns one line per domain: at which sizes ours beats DALL-E-Bot-style, on each test set."""
-    def sizes(per: Sequence[Mapping], block) -> str:
-        won = [f"{r['multiplier']:g}x" for r in per if block(r) and block(r).get("dallebot_coverage") is not None
-               and block(r)["coverage"] < block(r)["dallebot_coverage"]]
-        tried = [r for r in per if block(r) and block(r).get("dallebot_coverage") is not None]
+    def sizes(points: Sequence[tuple[float, Mapping | None]]) -> str:
+        tried = [(m, b) for m, b in points if b and b.get("dallebot_coverage") is not None]
+        won = [f"{m:g}x" for m, b in tried if b["coverage"] < b["dallebot_coverage"]]
         if not tried:
             return "not measured"
         return f"at {', '.join(won)}" if won else "at no size tried"
 
-    return [f"- {d}: ours beats DALL-E-Bot-style on the pipeline split {sizes(per, lambda r: r)}, and on the "
-            f"benchmark's layouts {sizes(per, lambda r: r.get('benchmark'))}." for d, per in s["domains"].items()]
+    return [f"- {d}: ours beats DALL-E-Bot-style on the pipeline split {sizes([(r['multiplier'], r) for r in per])}, "
+            f"and on the benchmark's layouts {sizes([(r['multiplier'], r.get('benchmark')) for r in per])}."
+            for d, per in s["domains"].items()]
 
 
 def _training_table(results: Sequence[DomainResults]) -> str:

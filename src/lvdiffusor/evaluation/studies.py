@@ -2,8 +2,8 @@
 
 - `scaling`: the training sizes at 1x, 3x and 10x the paper's (969, 132, 165, 161), for every
   domain at once or the ones chosen; ours' coverage, single-goal distance, functional accuracy
-  and collision rate on the pipeline's test split (with DALL-E-Bot-style's coverage there), and
-  the training time of the `full` model.
+  and collision rate on the pipeline's test split and on the benchmark's layouts (each with
+  DALL-E-Bot-style's coverage on the same scenes), and the training time of the `full` model.
 - `error_rates`: the procedural VLM's error rates (`vlm.errors.<rate>`), one value at a time, on
   the left-handed domains by default; how the left-handed gap (DALL-E-Bot-style minus ours) and the
   ablations' gaps respond, on both test sets (the benchmark's layouts do not move with the rates,
