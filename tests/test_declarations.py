@@ -5,6 +5,7 @@ dependency, and no other module is."""
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,7 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
+@functools.cache
 def _lazy_exports(package: str) -> dict[str, str]:
     """Returns a package's PEP 562 exports (`_EXPORTS` in its __init__: name -> module of the
     package), which `from package import name` imports on first use; {} for other modules."""
