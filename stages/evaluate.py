@@ -6,9 +6,10 @@ and the hand-made benchmark layouts (benchmarks/D.json), which no generator prod
 Ours (unguided), Ours w/o LLM and Ours w/o VLM sample from the models trained with this seed;
 Lookup, DALL-E-Bot-style and Rand-No-Coll draw with it. Each gives eval.num_samples goals per test
 configuration. Writes data/D/eval/goals_seedS.parquet (every goal) and reports/domains/D/eval/seedS.json
-(the per-scene scores) for each seed S; stage `compare` puts the seeds together. The seeds run in
-eval.workers processes (each file is a function of its seed alone; with one seed, DALL-E-Bot-style
-uses the processes instead), and each seed is logged to MLflow as its own run. `--seed` restricts
+(the per-scene scores) for each seed S; stage `compare` puts the seeds together. Each (seed, test
+set) runs as its own task in eval.workers processes (the goals are a function of the seed and the
+scene alone; with a single task, DALL-E-Bot-style uses the processes instead), and each seed is
+written and logged to MLflow as its own run once both its test sets are done. `--seed` restricts
 the work.
 """
 
@@ -18,7 +19,7 @@ from lvdiffusor.data import GOALS_SCHEMA, frame_to_scenes, write_table
 from lvdiffusor.datasets import VARIANTS, read_variant
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import make_methods, run_methods
-from lvdiffusor.evaluation.scoring import goals_frame
+from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
 from lvdiffusor.evaluation.config import load_eval_config
 from lvdiffusor.evaluation.testset import load_test_sets
 from lvdiffusor.io import write_json
@@ -27,14 +28,28 @@ from lvdiffusor.tracking import stage_run
 from lvdiffusor.workers import map_tasks
 
 
-def evaluate(params, domain: Domain, paths: Paths, seed: int) -> dict:
-    """Returns the seed's scores after writing them and every method's goals."""
+def _test_sets(params, domain: Domain, paths: Paths) -> dict:
+    ev = load_eval_config(params["eval"])
+    return load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
+
+
+def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str) -> TestSetRun:
+    """Returns every method's goals and scores on test set `name` with `seed` (writes nothing).
+
+    Each method seeds its goals by the seed and the scene's index alone, so a test set gives the
+    same goals whether it runs alone, after the other one, or in another process.
+    """
     ev = load_eval_config(params["eval"])
     df = read_variant(paths.dataset("full"))
     train = frame_to_scenes(df[df["split"] == "train"])
     methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train)
-    runs = {name: run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
-            for name, scenes in load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes).items()}
+    scenes = _test_sets(params, domain, paths)[name]
+    return run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
+
+
+def write_seed(params, domain: Domain, paths: Paths, seed: int, runs: dict[str, TestSetRun]) -> dict:
+    """Returns the seed's scores after writing them and every method's goals on the test sets `runs`."""
+    ev = load_eval_config(params["eval"])
     write_table(goals_frame(runs), paths.eval_goals(seed), GOALS_SCHEMA)
     scores = {
         "domain": domain.name, "seed": seed, "num_samples": ev.num_samples,
@@ -55,9 +70,9 @@ def summary_line(scores: dict) -> str:
     return f"evaluate {scores['domain']} seed {scores['seed']}: coverage (m^2) " + "; ".join(parts)
 
 
-def _evaluate_seed(task: tuple) -> dict:
-    """evaluate() of one seed, in a worker process."""
-    return evaluate(*task)
+def _evaluate_task(task: tuple) -> TestSetRun:
+    """evaluate_test_set() of one (seed, test set), in a worker process."""
+    return evaluate_test_set(*task)
 
 
 def logged_metrics(scores: dict) -> dict:
@@ -79,15 +94,26 @@ def main() -> None:
         seeds = ctx.args.seed or [int(s) for s in ctx.params["seeds"]]
         workers = load_eval_config(ctx.params["eval"]).workers
 
-        def log(i: int, scores: dict) -> None:
-            seed = seeds[i]
-            with stage_run("evaluate", ctx.domain.name, ctx.params, extra={"seed": seed}) as run:
-                run.log_metrics(logged_metrics(scores))
-                run.log_artifact(ctx.paths.eval_scores(seed))
+        names = list(_test_sets(ctx.params, ctx.domain, ctx.paths))
+        # One task per (seed, test set), the larger test set (the benchmark's, when there is one)
+        # first: 3 seeds x 2 sets on 2 cores keep both busy, where 3 seeds on 2 cores left one idle
+        # for a third of the stage. Each seed is written and logged as soon as its sets are done.
+        order = sorted(names, key=lambda n: n != "benchmark")
+        tasks = [(ctx.params, ctx.domain, ctx.paths, s, name) for name in order for s in seeds]
+        done: dict[int, dict[str, TestSetRun]] = {s: {} for s in seeds}
+
+        def log(i: int, run: TestSetRun) -> None:
+            seed, name = tasks[i][3], tasks[i][4]
+            done[seed][name] = run
+            if len(done[seed]) < len(names):
+                return
+            scores = write_seed(ctx.params, ctx.domain, ctx.paths, seed, {n: done[seed].pop(n) for n in names})
+            with stage_run("evaluate", ctx.domain.name, ctx.params, extra={"seed": seed}) as mlrun:
+                mlrun.log_metrics(logged_metrics(scores))
+                mlrun.log_artifact(ctx.paths.eval_scores(seed))
             print(summary_line(scores), flush=True)
 
-        tasks = [(ctx.params, ctx.domain, ctx.paths, s) for s in seeds]
-        map_tasks(_evaluate_seed, tasks, workers if len(seeds) > 1 else 1, desc=f"evaluate {ctx.domain.name}", on_result=log)
+        map_tasks(_evaluate_task, tasks, workers if len(tasks) > 1 else 1, desc=f"evaluate {ctx.domain.name}", on_result=log)
 
     stage_main("evaluate", body, add_arguments=add_arguments)
 
