@@ -159,6 +159,29 @@ def test_grid_spans_every_offset_and_probabilities_sum_to_one(dinner):
     assert p.min() > 0  # the floor
 
 
+def test_a_density_is_computed_once_and_is_the_same_as_computed_afresh(dinner, monkeypatch):
+    from lvdiffusor.evaluation import metrics
+
+    grid = relative_grid(dinner, 32)
+    first = kde_on_grid(cloud(), grid, CFG)
+    calls = []
+    real = metrics._RegularisedKDE.__call__
+    monkeypatch.setattr(metrics._RegularisedKDE, "__call__", lambda self, pts: calls.append(1) or real(self, pts))
+    again = kde_on_grid(cloud().copy(), grid, CFG)  # equal offsets in another array: from the cache
+    assert calls == [] and np.array_equal(first, again)
+    raw = kde_on_grid(cloud(), grid, KLConfig(CFG.grid_size, CFG.bandwidth, CFG.min_std, 0.0))  # floor apart: cached too
+    assert calls == [] and raw.min() < first.min()
+    moved = cloud() + 1e-9  # other offsets: computed
+    kde_on_grid(moved, grid, CFG)
+    assert calls == [1]
+    metrics._DENSITIES.clear()
+    fresh = kde_on_grid(cloud(), grid, CFG)
+    assert np.array_equal(first, fresh)
+    cached = metrics._grid_density(cloud(), grid, CFG.bandwidth, CFG.min_std)
+    with pytest.raises(ValueError):
+        cached[0] = 1.0  # read-only: a caller cannot change what the next one gets
+
+
 def test_relative_positions_take_every_instance_against_the_first_anchor():
     offsets = relative_positions([two_forks(), setting(plate=(0.1, 0.05))], "plate", "fork")
     expected = [[-0.2, 0.0], [-0.3, 0.0], [-0.3, -0.05]]

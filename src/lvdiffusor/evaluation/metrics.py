@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
@@ -181,12 +182,36 @@ def kde_on_grid(offsets: np.ndarray, grid: np.ndarray, cfg: KLConfig) -> np.ndar
     grid's spacing, all between its points): then it has no value on this grid."""
     if len(offsets) < 3:
         raise MetricError(f"a 2D KDE needs at least 3 offsets, got {len(offsets)}")
-    kde = _RegularisedKDE(np.asarray(offsets, dtype=np.float64).T, cfg.bandwidth, cfg.min_std)
-    density = kde(grid)
+    density = _grid_density(np.asarray(offsets, dtype=np.float64), np.asarray(grid, dtype=np.float64),
+                            cfg.bandwidth, cfg.min_std)
+    return None if density is None else _floored(density, cfg.floor)
+
+
+_DENSITIES: OrderedDict[tuple, np.ndarray | None] = OrderedDict()
+_DENSITIES_KEPT = 64  # 128 KiB each at the default 128 x 128 grid
+
+
+def _grid_density(offsets: np.ndarray, grid: np.ndarray, bandwidth, min_std: float) -> np.ndarray | None:
+    """Returns the KDE of `offsets` over `grid` normalised to sum 1 (None when it vanishes there).
+
+    A stage scores the same offsets several times (the test set's against every method and seed,
+    the pooled ones in the sensitivity table and again in the figures): each density is computed
+    once and the last few are kept, keyed by the bytes of the inputs. The array is read-only.
+    """
+    key = (offsets.shape, offsets.tobytes(), grid.shape, hash(grid.tobytes()), str(bandwidth), float(min_std))
+    if key in _DENSITIES:
+        _DENSITIES.move_to_end(key)
+        return _DENSITIES[key]
+    density = _RegularisedKDE(offsets.T, bandwidth, min_std)(grid)
     total = float(density.sum())
-    if not (np.isfinite(total) and total > 0):
-        return None
-    return _floored(density / total, cfg.floor)
+    out = None
+    if np.isfinite(total) and total > 0:
+        out = density / total
+        out.setflags(write=False)
+    _DENSITIES[key] = out
+    if len(_DENSITIES) > _DENSITIES_KEPT:
+        _DENSITIES.popitem(last=False)
+    return out
 
 
 def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
