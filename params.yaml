@@ -709,6 +709,7 @@ model:
 train:
   lr: 0.0016
   batch_size: 64
+  batching: random
   steps: 2500
   epochs: 2000
   patience_steps: 0

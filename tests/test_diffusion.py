@@ -255,11 +255,13 @@ def test_model_file_round_trip_with_weights_only(tmp_path, dinner):
         load_model(tmp_path / "other.pt")
 
 
-def test_resume_equals_straight_training(tmp_path, dinner, train_block):
+@pytest.mark.parametrize("batching", ["random", "by_size"])
+def test_resume_equals_straight_training(tmp_path, dinner, train_block, batching):
     scenes, val = synthetic_scenes(dinner, 40, 0), synthetic_scenes(dinner, 8, 1, "v")
     common = {"domain": dinner.name, "categories": dinner.categories, "workspace": dinner.ws,
               "max_objects": dinner.max_objects, "model_cfg": SMALL, "seed": 3, "device": "cpu"}
-    cfg = train_block(batch_size=16, warmup_steps=5, num_threads=1, val_every_steps=1, patience_steps=0, steps=10**6)
+    cfg = train_block(batch_size=16, warmup_steps=5, num_threads=1, val_every_steps=1, patience_steps=0, steps=10**6,
+                      batching=batching)
     straight = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "a.pt", **common)
     train_model(scenes, val, train_cfg={**cfg, "epochs": 2}, out_path=tmp_path / "b.pt", **common)
     resumed = train_model(scenes, val, train_cfg={**cfg, "epochs": 4}, out_path=tmp_path / "b.pt",
@@ -272,6 +274,39 @@ def test_resume_equals_straight_training(tmp_path, dinner, train_block):
         assert torch.allclose(v, resumed.model.score_net.state_dict()[k], atol=1e-6), k
     with pytest.raises(ModelFileError, match="nothing to resume"):
         train_model(scenes, val, train_cfg=cfg, out_path=tmp_path / "c.pt", resume=True, **common)
+
+
+def test_batching_by_size_sees_every_scene_once_per_epoch_in_batches_of_one_size(tmp_path, dinner, train_block):
+    from lvdiffusor.diffusion.train import TrainConfig, TrainingRun
+
+    scenes = synthetic_scenes(dinner, 150, 0)
+    counts = np.array([len(s) for s in scenes])
+    assert len(set(counts)) >= 4  # the test means something only with several sizes
+    model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu")
+    cfg = TrainConfig.from_mapping(train_block(batch_size=16, batching="by_size"))
+    run = TrainingRun(model, scenes, [], cfg, seed=5)
+    orders = [run._epoch_order() for _ in range(3)]
+    for order in orders:
+        assert sorted(order) == list(range(len(scenes)))  # every scene once
+        sizes = [counts[order[k:k + 16]] for k in range(0, len(order), 16)]
+        # batches pad to their own largest count; sorted, a full batch mixes at most two counts
+        # (one wraps from the largest to the smallest), where random batches nearly always hold the largest
+        mixed = sum(len(set(b)) > 2 for b in sizes[:-1])
+        assert mixed <= 1 and len(sizes[-1]) == len(scenes) % 16
+        padded = sum(b.max() ** 2 * len(b) for b in sizes)
+        assert padded < 0.75 * len(scenes) * counts.max() ** 2
+    assert not np.array_equal(orders[0], orders[1])  # a new order every epoch
+    random_cfg = TrainConfig.from_mapping(train_block(batch_size=16, batching="random"))
+    first = TrainingRun(model, scenes, [], random_cfg, seed=5)._epoch_order()
+    assert np.array_equal(first, torch.randperm(len(scenes), generator=torch.Generator().manual_seed(5)).numpy())
+    # a checkpoint of one batching does not resume with the other
+    common = {"domain": dinner.name, "categories": dinner.categories, "workspace": dinner.ws,
+              "max_objects": dinner.max_objects, "model_cfg": SMALL, "seed": 3, "device": "cpu"}
+    small = train_block(batch_size=16, num_threads=1, val_every_steps=1, steps=2, batching="random")
+    train_model(scenes[:40], [], train_cfg=small, out_path=tmp_path / "r.pt", **common)
+    with pytest.raises(ModelFileError, match="batching"):
+        train_model(scenes[:40], [], train_cfg={**small, "batching": "by_size", "steps": 4}, out_path=tmp_path / "r.pt",
+                    resume=True, **common)
 
 
 def test_nan_guard_stops_with_a_clear_message(dinner, train_block):

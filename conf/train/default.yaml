@@ -4,6 +4,7 @@
 # Training stops on the first of steps / epochs / plateau; nothing depends on the wall clock.
 lr: 1.6e-3
 batch_size: 64
+batching: random      # random batches, or by_size: scenes of one object count per batch (less padding, ~1.5x faster steps)
 steps: 2500             # optimizer steps: the budget, the same for every model (training time does not grow with the data)
 epochs: 2000
 patience_steps: 0       # the plateau: stop when the val loss has not improved for this many steps (0: never)

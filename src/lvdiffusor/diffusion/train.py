@@ -52,6 +52,9 @@ class TrainConfig(BaseModel):
 
     lr: float = Field(gt=0.0, le=1.0)
     batch_size: int = Field(ge=1, le=1 << 16)
+    # random: each epoch a random permutation cut into batches; by_size: the permutation sorted by
+    # object count, so a batch holds scenes of (nearly) one size and pads little (see _epoch_order)
+    batching: Literal["random", "by_size"]
     steps: int = Field(ge=1)  # optimizer steps: the budget
     epochs: int = Field(ge=1)
     patience_steps: int = Field(ge=0)  # the plateau: no better val loss for this many steps (0: never)
@@ -151,11 +154,32 @@ class TrainingRun:
         gen = torch.Generator(device=self.val.x.device).manual_seed(self.seed + 7919)
         return [self.loss.draw(self.val, gen) for _ in range(self.cfg.val_repeats)]
 
+    def _epoch_order(self) -> np.ndarray:
+        """Returns the scene indices of a new epoch in batch order: batch k is order[kB:(k+1)B].
+
+        `random`: a random permutation. `by_size`: the permutation stably sorted by object count
+        (random within a count), rotated by a random offset, cut into full batches whose order is
+        shuffled, and the remainder last. Every scene is seen once per epoch either way, so the
+        expected gradient is the same; a batch of one size pads to its own count rather than to the
+        largest in the batch, which costs about 1.5x fewer FLOPs per step (the messages are O(N^2)).
+        The rotation puts a random window of sizes into the short batch, not always the largest.
+        """
+        n = len(self.train)
+        perm = torch.randperm(n, generator=self.perm_gen).numpy()
+        if self.cfg.batching == "random":
+            return perm
+        order = perm[np.argsort(self.train.counts[perm], kind="stable")]
+        order = np.roll(order, -int(torch.randint(n, (1,), generator=self.perm_gen)))
+        b = self.batch_size
+        full = n // b * b
+        batches = order[:full].reshape(-1, b)[torch.randperm(full // b, generator=self.perm_gen).numpy()]
+        return np.concatenate([batches.reshape(-1), order[full:]])
+
     def _next_batch(self) -> PaddedScenes:
-        """Returns the next batch of this epoch's permutation (the last one may be short)."""
+        """Returns the next batch of this epoch's order (the last one may be short)."""
         n = len(self.train)
         if self.order is None:
-            self.order = torch.randperm(n, generator=self.perm_gen).numpy()
+            self.order = self._epoch_order()
             self.cursor = 0
         idx = self.order[self.cursor:self.cursor + self.batch_size]
         self.cursor += self.batch_size
@@ -262,8 +286,10 @@ class TrainingRun:
 
     def load_state(self, state: Mapping[str, Any], source: str) -> None:
         """Continues from a checkpoint's training state; ModelFileError names `source` when it does not fit."""
-        if state.get("train_config", {}).get("batch_size") != self.cfg.batch_size or int(state.get("seed", -1)) != self.seed:
-            raise ModelFileError(f"{source}: was trained with another batch size or seed; resume needs the same")
+        saved = state.get("train_config", {})
+        if (saved.get("batch_size") != self.cfg.batch_size or saved.get("batching", "random") != self.cfg.batching
+                or int(state.get("seed", -1)) != self.seed):
+            raise ModelFileError(f"{source}: was trained with another batch size, batching or seed; resume needs the same")
         self.model.score_net.load_state_dict(state["net"])
         self.ema.load_state_dict(state["ema"])
         self.opt.load_state_dict(state["optimizer"])
