@@ -735,6 +735,7 @@ sampler:
     iterations: 16
     clearance: 0.002
     inset: 0.001
+    support: true
 eval:
   num_samples: 10
   kl:

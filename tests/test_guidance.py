@@ -10,7 +10,7 @@ from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
 from lvdiffusor.diffusion.config import GuidanceConfig, GuidanceConfigError
-from lvdiffusor.diffusion.guidance import CollisionGuidance, stacking_matrix
+from lvdiffusor.diffusion.guidance import CollisionGuidance, stacking_matrix, support_matrix
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.functional import has_collision, out_of_workspace
 from lvdiffusor.scene import Scene, SceneObject, Workspace
@@ -18,7 +18,7 @@ from lvdiffusor.scene import Scene, SceneObject, Workspace
 CATEGORIES = ["plate", "fork", "cup", "saucer"]
 WS = Workspace(0.9, 0.6)
 HALF = [0.45, 0.3]
-CFG = GuidanceConfig(weight=1.0, sigma_start=0.3, sigma_full=0.05, iterations=4, clearance=0.002, inset=0.001)
+CFG = GuidanceConfig(weight=1.0, sigma_start=0.3, sigma_full=0.05, iterations=4, clearance=0.002, inset=0.001, support=False)
 
 
 def _batch(scene: Scene):
@@ -27,7 +27,8 @@ def _batch(scene: Scene):
 
 def _project(scene: Scene, cfg: GuidanceConfig = CFG, stacking: dict | None = None) -> np.ndarray:
     batch = _batch(scene)
-    g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, stacking or {}))
+    g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, stacking or {}),
+                          support_matrix(CATEGORIES, stacking or {}))
     out = g.project(batch.x, torch.tensor([cfg.weight]))
     return out[0].numpy() * np.array(HALF)
 
@@ -48,6 +49,35 @@ def test_stacking_pairs_are_left_on_each_other():
     assert _project(scene, stacking={"cup": "saucer"}) == pytest.approx(scene.positions())
     moved = _project(scene)  # not a stacking pair: pushed apart
     assert np.abs(moved - scene.positions()).max() > 0.05
+
+
+SUPPORT = GuidanceConfig(**{**CFG.model_dump(), "support": True, "iterations": 1})
+
+
+def test_a_cup_on_the_saucers_rim_is_pulled_onto_it_and_one_beside_it_is_left_alone():
+    # saucer 0.14 wide at the origin: its centre region (less the 2 mm clearance) is |x| <= 0.068.
+    # The cup (0.11 x 0.08) at x = 0.1 overlaps the saucer, its centre 3.2 cm past that region.
+    rim = Scene("rim", [SceneObject("cup", 0.11, 0.08, 0.1, 0.0), SceneObject("saucer", 0.14, 0.14, 0.0, 0.0)])
+    xy = _project(rim, SUPPORT, stacking={"cup": "saucer"})
+    assert xy[0, 0] - xy[1, 0] == pytest.approx(0.068, abs=1e-6)  # one step at weight 1: exactly on the edge of the region
+    assert xy[0, 0] == pytest.approx(0.1 - 0.016, abs=1e-6) and xy[1, 0] == pytest.approx(0.016, abs=1e-6)  # half each
+    assert xy[:, 1] == pytest.approx([0.0, 0.0])
+    # without the support term the pair is exempt and nothing moves
+    assert _project(rim, stacking={"cup": "saucer"}) == pytest.approx(rim.positions())
+    # a cup beside the saucer, not touching it (gap 1 cm), stays where it is
+    beside = Scene("beside", [SceneObject("cup", 0.11, 0.08, 0.135, 0.0), SceneObject("saucer", 0.14, 0.14, 0.0, 0.0)])
+    assert _project(beside, SUPPORT, stacking={"cup": "saucer"}) == pytest.approx(beside.positions())
+    # the saucer does not stand on the cup: with the pair reversed in `stacking`, the saucer's centre is pulled into the cup's box
+    cup_on = _project(rim, SUPPORT, stacking={"saucer": "cup"})
+    assert cup_on[1, 0] - cup_on[0, 0] == pytest.approx(-(0.055 - 0.002), abs=1e-6)
+
+
+def test_with_two_saucers_the_cup_goes_onto_the_nearest_one_it_touches():
+    scene = Scene("two", [SceneObject("cup", 0.11, 0.08, 0.09, 0.0), SceneObject("saucer", 0.14, 0.14, 0.0, 0.0),
+                          SceneObject("saucer", 0.14, 0.14, 0.2, 0.0)])
+    xy = _project(scene, GuidanceConfig(**{**SUPPORT.model_dump(), "iterations": 8}), stacking={"cup": "saucer"})
+    on_first = abs(xy[0, 0] - xy[1, 0]) <= 0.068 + 1e-6 and abs(xy[0, 1] - xy[1, 1]) <= 0.068 + 1e-6
+    assert on_first and abs(xy[0, 0] - xy[2, 0]) > 0.07
 
 
 def test_coincident_boxes_are_pushed_apart_not_together():

@@ -9,3 +9,4 @@ sigma_full: 0.2
 iterations: 16
 clearance: 0.002   # metres
 inset: 0.001       # metres
+support: true      # a cup touching its saucer must stand on it (a stacking pair overlaps only as a support)

@@ -5,3 +5,4 @@ sigma_full: 0.2
 iterations: 1
 clearance: 0.0
 inset: 0.0
+support: false

@@ -261,7 +261,8 @@ GUIDANCE_STUDY = (  # (weight, sigma_start, sigma_full, iterations): the docs/di
 
 def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence[Scene]) -> None:
     """Prints coverage, collision and functional accuracy of the configured solver unguided and
-    with each guidance setting of GUIDANCE_STUDY, on the same val scenes and seed."""
+    with each guidance setting of GUIDANCE_STUDY and, where the domain stacks objects, the configured
+    guidance with its support term off and on, on the same val scenes and seed."""
     seed = int(params.seed)
     sampler = to_dict(params.sampler)
     name, base = sampler.pop("name"), sampler.pop("guidance")
@@ -273,6 +274,12 @@ def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence
         cs, coll, func = val_scores(model, val, domain, args.k, name, {**sampler, "guidance": g}, seed)
         print(f"  weight {w}, sigma {start} -> {full}, {it:2d} iterations   collision {coll:.3f}  coverage {cs:.4f}  "
               f"functional {func:.3f}", flush=True)
+    if model.stacking:  # the support term matters only where something stands on something
+        for support in (False, True):
+            cs, coll, func = val_scores(model, val, domain, args.k, name,
+                                        {**sampler, "guidance": {**base, "support": support}}, seed)
+            label = f"configured, support {'on' if support else 'off'}"
+            print(f"  {label:43s} collision {coll:.3f}  coverage {cs:.4f}  functional {func:.3f}", flush=True)
 
 
 def plateau(params, domain: Domain, train_scenes, val) -> None:

@@ -55,6 +55,7 @@ class GuidanceConfig(StrictBlock):
     iterations: int = Field(ge=1, le=100)
     clearance: float = Field(ge=0.0, le=0.05)
     inset: float = Field(ge=0.0, le=0.05)
+    support: bool  # a stacked object touching its support must stand on it (guidance.py)
 
     @model_validator(mode="after")
     def _ramp(self) -> GuidanceConfig:

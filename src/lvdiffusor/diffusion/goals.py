@@ -11,7 +11,8 @@ import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.config import GuidanceConfig
-from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix
+from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
+                                          support_matrix)
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene
@@ -83,7 +84,8 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
     score = score_function(model, batch)
     if guidance is not None:
         stacked = stacking_matrix(model.categories, model.stacking)
-        score = guided_score(score, model.sde, CollisionGuidance(guidance, batch, model.half_extent, stacked))
+        supports = support_matrix(model.categories, model.stacking)
+        score = guided_score(score, model.sde, CollisionGuidance(guidance, batch, model.half_extent, stacked, supports))
     with torch_threads(threads):
         x0, nfe = solve(score, x, model.sde, model.eps, disable=disable, **options)
     xy = (x0.detach().cpu().double().numpy() * np.asarray(model.half_extent))
