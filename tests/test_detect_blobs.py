@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
-from lvdiffusor.detect.blobs import Piece, fill_holes, geometric_cuts, valley_cut
+from lvdiffusor.detect.blobs import Piece, dilate3, erode3, fill_holes, geometric_cuts, valley_cut
 
 
 def disc_and_bar() -> np.ndarray:
@@ -50,3 +51,23 @@ def test_piece_union_and_crop():
     u = Piece.union([a, b])
     assert u.box == (21, 11, 24, 19)
     assert int(u.mask.sum()) == 6 + 8 and set(u.sources) == set(a.sources) | set(b.sources)
+
+
+def test_erode3_and_dilate3_are_ndimage_min_and_max_filters():
+    # Every shape down to one pixel wide, including the borders ("reflect" mode).
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        h, w = rng.integers(1, 12, size=2)
+        mask = rng.random((h, w)) < rng.random()
+        assert np.array_equal(erode3(mask), ndimage.minimum_filter(mask, size=3))
+        assert np.array_equal(dilate3(mask), ndimage.maximum_filter(mask, size=3))
+
+
+def test_fill_holes_is_isin_of_the_border_labels():
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        mask = rng.random(tuple(rng.integers(1, 14, size=2))) < 0.6
+        back, n = ndimage.label(~mask)
+        border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
+        expected = mask if n == 0 else mask | ~np.isin(back, border)
+        assert np.array_equal(fill_holes(mask), expected)

@@ -10,6 +10,39 @@ import numpy as np
 from scipy import ndimage
 
 _SERIAL = itertools.count()
+# ndimage.label's default structure (4-connectivity), built once: label() would build it anew
+# on every call, which costs as much as labelling a small blob.
+CROSS = ndimage.generate_binary_structure(2, 1)
+
+
+def label(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Returns ndimage.label(mask) with its default (4-connected) structure."""
+    return ndimage.label(mask, structure=CROSS)
+
+
+def _min_or_max3(mask: np.ndarray, op) -> np.ndarray:
+    """Returns the 3 x 3 box minimum (op: logical_and) or maximum (logical_or) of a boolean
+    mask, bordered as ndimage's min/max filters' default mode "reflect" does (a pixel outside
+    the mask repeats the edge pixel beside it, so an edge pixel's window is its in-image
+    neighbours and itself). Exactly ndimage.minimum_filter / maximum_filter(mask, size=3) on
+    booleans, with a few whole-array logical operations instead of a filter pass per line."""
+    out = mask.copy()
+    op(out[1:], mask[:-1], out=out[1:])
+    op(out[:-1], mask[1:], out=out[:-1])
+    rows = out.copy()
+    op(out[:, 1:], rows[:, :-1], out=out[:, 1:])
+    op(out[:, :-1], rows[:, 1:], out=out[:, :-1])
+    return out
+
+
+def erode3(mask: np.ndarray) -> np.ndarray:
+    """Returns ndimage.minimum_filter(mask, size=3) of a 2-D boolean mask."""
+    return _min_or_max3(np.asarray(mask, dtype=bool), np.logical_and)
+
+
+def dilate3(mask: np.ndarray) -> np.ndarray:
+    """Returns ndimage.maximum_filter(mask, size=3) of a 2-D boolean mask."""
+    return _min_or_max3(np.asarray(mask, dtype=bool), np.logical_or)
 
 
 @dataclass(frozen=True)
@@ -51,11 +84,15 @@ class Piece:
 
 def fill_holes(mask: np.ndarray) -> np.ndarray:
     """Returns the mask with its holes filled: what is not connected to its box's border."""
-    back, n = ndimage.label(~mask)
+    back, n = label(~mask)
     if n == 0:
         return mask
-    border = np.unique(np.concatenate([back[0], back[-1], back[:, 0], back[:, -1]]))
-    return mask | ~np.isin(back, border)
+    # A lookup table of the labels on the border (0, the mask's own, included when the mask
+    # touches it): the same as np.isin(back, border labels), in one gather.
+    border = np.zeros(n + 1, dtype=bool)
+    for edge in (back[0], back[-1], back[:, 0], back[:, -1]):
+        border[edge] = True
+    return mask | ~border[back]
 
 
 def valley_cut(mask: np.ndarray, axis: int) -> list[np.ndarray]:
@@ -104,7 +141,10 @@ def geometric_cuts(mask: np.ndarray) -> Iterator[list[np.ndarray]]:
     # One distance transform gives every erosion (and, with a second, every opening).
     depth = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
     for r in (2.5, 4.5, 7.5):
-        seeds, n = ndimage.label(depth > r)
+        inner = depth > r
+        if not inner.any():
+            break  # no seeds at this depth, nor at any greater one
+        seeds, n = label(inner)
         if n >= 2:
             _, (iv, iu) = ndimage.distance_transform_edt(seeds == 0, return_indices=True)
             owner = np.where(mask, seeds[iv, iu], 0)
@@ -115,9 +155,8 @@ def geometric_cuts(mask: np.ndarray) -> Iterator[list[np.ndarray]]:
         if not core.any():
             break
         body = mask & (ndimage.distance_transform_edt(~core) <= r)
-        rest = ndimage.minimum_filter(mask & ~body, size=3)
-        rest = ndimage.maximum_filter(rest, size=3) & mask & ~body
-        lab_b, nb = ndimage.label(body)
-        lab_r, nr = ndimage.label(rest)
+        rest = dilate3(erode3(mask & ~body)) & mask & ~body
+        lab_b, nb = label(body)
+        lab_r, nr = label(rest)
         if nb + nr >= 2:
             yield [lab_b == j for j in range(1, nb + 1)] + [lab_r == j for j in range(1, nr + 1)]

@@ -26,6 +26,7 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +37,9 @@ from PIL import Image
 from scipy import ndimage
 
 from lvdiffusor.detect.base import DetectorError
-from lvdiffusor.detect.blobs import Piece, fill_holes, geometric_cuts
+from lvdiffusor.detect.blobs import Piece, dilate3, erode3, fill_holes, geometric_cuts, label
 from lvdiffusor.detect.config import PixelsConfig, load_detector_config
-from lvdiffusor.detect.sizes import size_misfit
+from lvdiffusor.detect.sizes import log_size_ranges, size_misfit
 from lvdiffusor.domains import Domain
 from lvdiffusor.scene import PixelFrame, SceneObject
 
@@ -104,39 +105,58 @@ class PixelDetector:
         self.edge_px = float(protos.get("edge_px", {}).get(domain.scenario, 0.0))
         self.mean = np.array([table[c]["mean"] for c in domain.categories], dtype=np.float64)
         self.std = np.array([table[c]["std"] for c in domain.categories], dtype=np.float64)
+        self._log_ranges = log_size_ranges(domain)  # size_misfit's, computed once
+        self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # --- segmentation -----------------------------------------------------------------------
 
     def segment(self, image: Image.Image) -> Segmentation:
         """Returns the labelled foreground of an image."""
-        rgb8 = np.asarray(image.convert("RGB"))
+        rgb8 = np.asarray(image if image.mode == "RGB" else image.convert("RGB"))
         rgb = rgb8.astype(np.float32) * np.float32(1 / 255)
         # Channel planes, contiguous: reductions over a trailing axis of 3 are slow in numpy.
         planes = [np.ascontiguousarray(rgb[..., c]) for c in range(3)]
         # No smoothing: it would bridge the one-pixel gaps between objects laid side by side;
-        # the opening below removes the isolated noisy pixels instead.
-        logs = [np.log(c + np.float32(0.02)) for c in planes]
-        bright = (logs[0] + logs[1] + logs[2]) * np.float32(1 / 3)
-        chroma = [lc - bright for lc in logs]
+        # the opening below removes the isolated noisy pixels instead. The arrays are updated
+        # in place (the same float32 operations, in the same order, with fewer passes over
+        # fresh memory): log(c + 0.02), then its chroma, then its distance to the table's.
+        chroma = [c + np.float32(0.02) for c in planes]
+        for lc in chroma:
+            np.log(lc, out=lc)
+        bright = chroma[0] + chroma[1]
+        bright += chroma[2]
+        bright *= np.float32(1 / 3)
+        for lc in chroma:
+            np.subtract(lc, bright, out=lc)
         table_chroma = [np.float32(np.median(c[::3, ::3])) for c in chroma]
-        dist2 = sum((c - t) ** 2 for c, t in zip(chroma, table_chroma))
+        for c, t in zip(chroma, table_chroma):
+            np.square(np.subtract(c, t, out=c), out=c)
+        dist2 = chroma[0]
+        dist2 += chroma[1]
+        dist2 += chroma[2]
         table = dist2 < np.float32(self.chroma_threshold**2)
         rel = bright - self._table_brightness(bright, table)
-        fg = (~table) | (rel > self.bright_threshold) | (rel < -self.dark_threshold)
-        # A 3 x 3 opening (min then max filter: separable, fast on uint8).
-        fg = ndimage.maximum_filter(ndimage.minimum_filter(fg.view(np.uint8), size=3), size=3).astype(bool)
-        labels, count = ndimage.label(fg)
-        top = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
-        low = np.minimum(np.minimum(planes[0], planes[1]), planes[2])
-        gray = (planes[0] + planes[1] + planes[2]) * np.float32(1 / 3)
-        saturation = (top - low) / (top + np.float32(1e-3))
-        return Segmentation(labels.astype(np.int32), int(count), rgb, fg, gray, saturation)
+        fg = ~table
+        fg |= rel > self.bright_threshold
+        fg |= rel < -self.dark_threshold
+        # A 3 x 3 opening (min then max filter; see blobs.erode3).
+        fg = dilate3(erode3(fg))
+        labels, count = label(fg)
+        top = np.maximum(planes[0], planes[1])
+        np.maximum(top, planes[2], out=top)
+        low = np.minimum(planes[0], planes[1])
+        np.minimum(low, planes[2], out=low)
+        gray = planes[0] + planes[1]
+        gray += planes[2]
+        gray *= np.float32(1 / 3)
+        saturation = np.subtract(top, low, out=low)
+        saturation /= np.add(top, np.float32(1e-3), out=top)
+        return Segmentation(labels.astype(np.int32, copy=False), int(count), rgb, fg, gray, saturation)
 
     def _table_brightness(self, bright: np.ndarray, table: np.ndarray) -> np.ndarray:
         """Returns the table's log brightness at every pixel: light surface plus row offsets."""
         h, w = bright.shape
-        v, u = np.mgrid[0:h:4, 0:w:4]
-        basis = _quadratic_basis((u / w - 0.5).ravel(), (v / h - 0.5).ravel())
+        basis, gu, gv = self._light_grid(h, w)
         samples = bright[::4, ::4].ravel()
         keep = table[::4, ::4].ravel()
         coef = np.zeros(6)
@@ -148,19 +168,30 @@ class PixelDetector:
             resid = samples - basis @ coef
             scale = 1.4826 * np.median(np.abs(resid[keep])) + 1e-3
             keep = keep & (np.abs(resid) < 3.0 * scale)
-        gu = (np.arange(w) / w - 0.5).astype(np.float32)
-        gv = (np.arange(h) / h - 0.5).astype(np.float32)
         c = coef.astype(np.float32)
         light = (c[0] + c[1] * gu + c[3] * gu * gu)[None, :] + (c[2] * gv + c[5] * gv * gv)[:, None]
         light += (c[4] * gv)[:, None] * gu[None, :]
         # Planks and seams run along the rows: one offset per row, from its table pixels
         # (clipped, so grain and noise cannot drag it; rows hidden by objects keep 0).
-        resid = np.clip(bright - light, np.float32(-0.3), np.float32(0.3))
+        resid = np.subtract(bright, light)
+        np.clip(resid, np.float32(-0.3), np.float32(0.3), out=resid)
         resid[~table] = 0
         n = np.count_nonzero(table, axis=1)
         rows = np.where(n >= 8, resid.sum(axis=1) / np.maximum(n, 1), 0.0).astype(np.float32)
         light += rows[:, None]
         return light
+
+    def _light_grid(self, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Returns the light model's sample basis and its float32 image coordinates gu, gv
+        for an h x w image: the same for every image of one size, so computed once."""
+        grid = self._grids.get((h, w))
+        if grid is None:
+            v, u = np.mgrid[0:h:4, 0:w:4]
+            basis = _quadratic_basis((u / w - 0.5).ravel(), (v / h - 0.5).ravel())
+            gu = (np.arange(w) / w - 0.5).astype(np.float32)
+            gv = (np.arange(h) / h - 0.5).astype(np.float32)
+            grid = self._grids[(h, w)] = (basis, gu, gv)
+        return grid
 
     # --- components -------------------------------------------------------------------------
 
@@ -170,21 +201,32 @@ class PixelDetector:
         ppm = seg.labels.shape[1] / self.domain.ws.width
         min_area = self.min_area_m2 * ppm * ppm
         gray = seg.gray
+        # Every blob's area from one pass over the labels, instead of a mask per label.
+        areas = np.bincount(seg.labels.ravel(), minlength=seg.count + 1)
         blobs: list[Piece] = []
         for k, sl in enumerate(ndimage.find_objects(seg.labels), start=1):
-            if sl is not None and np.count_nonzero(seg.labels[sl] == k) >= min_area:
+            if sl is not None and areas[k] >= min_area:
                 blobs.append(Piece(sl[0].start, sl[1].start, fill_holes(seg.labels[sl] == k)))
         pieces = list(blobs)
+        # The merge of the current pieces, kept until a cut changes them (it is what each
+        # blob's "before" is judged on), and the features of the blobs computed on the way.
+        merged_now = self._merge_fragments(pieces, ppm)
+        comps: dict[tuple[int, ...], Component] = {}
         for blob in blobs:
-            if blob.mask.sum() < 2 * min_area:
+            if np.count_nonzero(blob.mask) < 2 * min_area:
                 continue  # too small to hold two objects
-            cuts = [self._split(blob, seg, min_area)]
-            if self._atypical(self._component(blob, seg, gray)) or self._may_carry(blob, ppm):
-                cuts.extend(self._colour_split(blob, seg, min_area, k) for k in (2, 3))
+            split = self._split(blob, seg, min_area)
+            comp = comps[blob.sources] = self._component(blob, seg, gray)
+            colours = (2, 3) if self._atypical(comp) or self._may_carry(blob, ppm) else ()
+            # The colour cuts are made only when judged: once a cut fits perfectly (a misfit
+            # is >= 0, so `after < best_after` cannot hold again) no later cut can replace it.
+            cuts = itertools.chain([split], (self._colour_split(blob, seg, min_area, k) for k in colours))
             i = next(j for j, p in enumerate(pieces) if p is blob)
-            before = self._worst_fit(self._merge_fragments(pieces, ppm), [blob], ppm)
-            best, best_after = None, np.inf
+            before = self._worst_fit(merged_now, [blob], ppm)
+            best, best_after, best_merged = None, np.inf, merged_now
             for parts in cuts:
+                if best_after == 0.0:
+                    break
                 if not parts:
                     continue
                 # Judge a cut by how its pieces fit once fragments are merged: the head of a
@@ -196,10 +238,10 @@ class PixelDetector:
                     continue  # a rim around its own centre is one object, not two
                 after = self._worst_fit(merged, parts, ppm)
                 if (after < before or (after <= self.good_fit and before <= self.split_misfit)) and after < best_after:
-                    best, best_after = trial, after
+                    best, best_after, best_merged = trial, after, merged
             if best is not None:
-                pieces = best
-        return [self._component(p, seg, gray) for p in self._merge_fragments(pieces, ppm)]
+                pieces, merged_now = best, best_merged
+        return [comps.get(p.sources) or self._component(p, seg, gray) for p in merged_now]
 
     def _nested(self, pieces: list[Piece], ppm: float) -> bool:
         """Returns whether one piece's box lies mostly inside another's, unless the two fit
@@ -216,57 +258,69 @@ class PixelDetector:
     def _may_carry(self, blob: Piece, ppm: float) -> bool:
         """Returns whether a blob fits a category something may stand on (a saucer)."""
         size = (np.array(blob.box[2:], float) - blob.box[:2] - 2 * self.edge_px) / ppm
-        misfit = size_misfit(size, self.domain)[0]
+        misfit = self._size_misfit(size)[0]
         cats = self.domain.categories
         return any(misfit[cats.index(b)] <= self.good_fit for b in set(self.domain.stacking.values()))
 
     def _stacked(self, top: Piece, base: Piece, ppm: float) -> bool:
         """Returns whether `top` fits a category that the domain lets stand on one `base` fits."""
         sizes = np.array([top.box[2:], base.box[2:]], float) - np.array([top.box[:2], base.box[:2]], float)
-        misfit = size_misfit((sizes - 2 * self.edge_px) / ppm, self.domain)
+        misfit = self._size_misfit((sizes - 2 * self.edge_px) / ppm)
         cats = self.domain.categories
         return any(
             misfit[0, cats.index(t)] <= self.good_fit and misfit[1, cats.index(b)] <= self.good_fit
             for t, b in self.domain.stacking.items()
         )
 
+    def _size_misfit(self, sizes: np.ndarray) -> np.ndarray:
+        """Returns size_misfit(sizes, domain), with the ranges' logs computed once."""
+        return size_misfit(sizes, self.domain, self._log_ranges)
+
     def _worst_fit(self, merged: list[Piece], members: list[Piece], ppm: float) -> float:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
         ids = {i for m in members for i in m.sources}
         width_px = round(ppm * self.domain.ws.width)
-        return max((self._box_misfit(p.box, width_px) for p in merged if ids & set(p.sources)), default=0.0)
+        return self._boxes_misfit([p.box for p in merged if ids & set(p.sources)], width_px)
 
-    def _box_misfit(self, box: tuple[int, int, int, int], width_px: int) -> float:
-        """Returns the best size misfit over the vocabulary of a pixel box."""
+    def _boxes_misfit(self, boxes: list[tuple[int, int, int, int]], width_px: int) -> float:
+        """Returns the worst over pixel boxes of each box's best size misfit over the
+        vocabulary (0 for no box), all boxes scored in one array."""
+        if not boxes:
+            return 0.0
         ppm = width_px / self.domain.ws.width
-        size = (np.array(box[2:], float) - box[:2] - 2 * self.edge_px) / ppm
-        return float(size_misfit(size, self.domain).min())
+        b = np.array(boxes, dtype=float)
+        size = (b[:, 2:] - b[:, :2] - 2 * self.edge_px) / ppm
+        return float(self._size_misfit(size).min(axis=1).max())
 
     def _merge_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
         """Returns the pieces with those of one object drawn apart joined: stacked in a
         column, a few pixels apart, and together of a size that fits the vocabulary better
         than either alone."""
-        if len(pieces) < 2:
+        n = len(pieces)
+        if n < 2:
             return pieces
         boxes = np.array([p.box for p in pieces], dtype=float)
-        mis = size_misfit((boxes[:, 2:] - boxes[:, :2]) / ppm, self.domain).min(axis=1)
+        mis = self._size_misfit((boxes[:, 2:] - boxes[:, :2]) / ppm).min(axis=1)
         gap = self.gap_m * ppm
-        group = list(range(len(pieces)))
-        for a in range(len(pieces)):
-            for b in range(len(pieces)):
-                ua, va, ua1, va1 = boxes[a]
-                ub, vb, ub1, vb1 = boxes[b]
-                if a == b or not (va1 <= vb + 1 and vb - va1 <= gap):
-                    continue  # b must start just below a
-                if min(ua1, ub1) - max(ua, ub) < 0.6 * min(ua1 - ua, ub1 - ub):
-                    continue
-                union = np.array([[max(ua1, ub1) - min(ua, ub), vb1 - va]]) / ppm
-                if size_misfit(union, self.domain).min() < min(mis[a], mis[b]):
-                    ga, gb = group[a], group[b]
-                    group = [ga if g == gb else g for g in group]
+        # The pairs (a, b) to consider, as (n, n) arrays, a the row: b starts just below a
+        # and the two overlap enough in u. np.nonzero lists them in the (a, b) loop order.
+        u0, v0, u1, v1 = boxes.T
+        below = (v1[:, None] <= v0[None, :] + 1) & (v0[None, :] - v1[:, None] <= gap)
+        overlap = np.minimum(u1[:, None], u1[None, :]) - np.maximum(u0[:, None], u0[None, :])
+        width = u1 - u0
+        wide = ~(overlap < 0.6 * np.minimum(width[:, None], width[None, :]))
+        np.fill_diagonal(below, False)
+        pa, pb = np.nonzero(below & wide)
+        group = list(range(n))
+        if len(pa):
+            union = np.stack([np.maximum(u1[pa], u1[pb]) - np.minimum(u0[pa], u0[pb]), v1[pb] - v0[pa]], axis=1) / ppm
+            better = self._size_misfit(union).min(axis=1) < np.minimum(mis[pa], mis[pb])
+            for a, b in zip(pa[better].tolist(), pb[better].tolist()):
+                ga, gb = group[a], group[b]
+                group = [ga if g == gb else g for g in group]
         out = []
         for g in dict.fromkeys(group):
-            members = [pieces[i] for i in range(len(pieces)) if group[i] == g]
+            members = [pieces[i] for i in range(n) if group[i] == g]
             out.append(members[0] if len(members) == 1 else Piece.union(members))
         return out
 
@@ -277,22 +331,26 @@ class PixelDetector:
         v0, u0 = piece.v0, piece.u0
         g = gray[v0 : v0 + h, u0 : u0 + w][m]
         sat = seg.saturation[v0 : v0 + h, u0 : u0 + w][m]
-        k90 = int(0.9 * (len(g) - 1))
+        area = len(g)
+        k90 = int(0.9 * (area - 1))
         p90 = float(np.partition(g, k90)[k90]) + 1e-3
+        # The fractions of a boolean mask are counts over sizes: what .mean() computes
+        # (an exact float64 count divided once), without its float pass.
+        count = np.count_nonzero
         feats = np.array(
             [
-                m.mean(),
-                m[:qh].mean(),
-                m[-qh:].mean(),
-                m[:, :qw].mean(),
-                m[:, -qw:].mean(),
+                area / m.size,
+                count(m[:qh]) / (qh * w),
+                count(m[-qh:]) / (qh * w),
+                count(m[:, :qw]) / (h * qw),
+                count(m[:, -qw:]) / (h * qw),
                 float(g.mean()),
-                float((g < 0.75 * p90).mean()),
+                count(g < 0.75 * p90) / area,
                 float(sat.mean()),
-                float(seg.solid[v0 : v0 + h, u0 : u0 + w][m].mean()),
+                count(seg.solid[v0 : v0 + h, u0 : u0 + w] & m) / area,
             ]
         )
-        return Component(piece.box, int(m.sum()), feats)
+        return Component(piece.box, area, feats)
 
     def _split(self, blob: Piece, seg: Segmentation, min_area: float) -> list[Piece]:
         """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
@@ -304,12 +362,14 @@ class PixelDetector:
         """
         best, best_fit = [], np.inf
         for cut in geometric_cuts(blob.mask):
-            parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if q.sum() >= min_area]
+            parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if np.count_nonzero(q) >= min_area]
             if len(parts) < 2:
                 continue
-            fit = max(self._box_misfit(p.box, seg.labels.shape[1]) for p in parts)
+            fit = self._boxes_misfit([p.box for p in parts], seg.labels.shape[1])
             if fit < best_fit:
                 best, best_fit = parts, fit
+                if fit == 0.0:
+                    break  # a perfect fit (misfits are >= 0): no later cut can beat it
         return best
 
     def _atypical(self, comp: Component) -> bool:
@@ -323,20 +383,25 @@ class PixelDetector:
         from scipy.cluster.vq import kmeans2
 
         h, w = blob.mask.shape
-        pix = seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w][blob.mask]
+        pix = seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w][blob.mask].astype(np.float64)
         step = max(len(pix) // 1500, 1)
-        centres, _ = kmeans2(pix[::step].astype(np.float64), k, minit="++", seed=0)
-        dist = ((seg.rgb[blob.v0 : blob.v0 + h, blob.u0 : blob.u0 + w, None, :] - centres[None, None]) ** 2).sum(-1)
-        owner = np.where(blob.mask, dist.argmin(axis=-1) + 1, 0)
+        # check_finite=False: colours in [0, 1] are finite, so the check could only pass.
+        centres, _ = kmeans2(np.ascontiguousarray(pix[::step]), k, minit="++", seed=0, check_finite=False)
+        # Each blob pixel goes to its nearest centre (pixels outside the blob own nothing):
+        # its squared distance to each centre, one (N, 3) array at a time (cache-sized).
+        dist = np.stack([((pix - c) ** 2).sum(-1) for c in centres], axis=-1)
+        owner = np.zeros((h, w), dtype=np.intp)
+        owner[blob.mask] = dist.argmin(axis=-1) + 1
         pieces = []
         for j in range(1, k + 1):
-            part = ndimage.minimum_filter(owner == j, size=3)
-            part = ndimage.maximum_filter(part, size=3) & (owner == j)
-            lab, n = ndimage.label(part)
-            for k in range(1, n + 1):
-                q = lab == k
-                if q.sum() >= min_area:
-                    pieces.append(Piece.crop(blob.v0, blob.u0, q))
+            mine = owner == j
+            part = dilate3(erode3(mine)) & mine
+            lab, n = label(part)
+            # Each piece cropped to its label's box: what Piece.crop(lab == i) gives.
+            sizes = np.bincount(lab.ravel(), minlength=n + 1)
+            for i, sl in enumerate(ndimage.find_objects(lab), start=1):
+                if sizes[i] >= min_area:
+                    pieces.append(Piece(blob.v0 + sl[0].start, blob.u0 + sl[1].start, lab[sl] == i))
         return pieces if len(pieces) >= 2 else []
 
     # --- classification ---------------------------------------------------------------------
@@ -348,19 +413,23 @@ class PixelDetector:
 
     def misfit(self, comp: Component, ppm: float) -> np.ndarray:
         """Returns the (C,) size misfit of a component against each category's range."""
-        return size_misfit(self.measured_size(comp, ppm), self.domain)[0]
+        return self._size_misfit(self.measured_size(comp, ppm))[0]
 
     def scores(self, comp: Component, ppm: float) -> np.ndarray:
         """Returns the (C,) log-score of each category: size fit plus feature likelihood."""
+        return self._scores(comp, self.misfit(comp, ppm))
+
+    def _scores(self, comp: Component, misfit: np.ndarray) -> np.ndarray:
+        """Returns scores(comp, ppm) given the component's misfit(comp, ppm)."""
         z = (comp.features[None, :] - self.mean) / self.std
         shape = -0.5 * (z**2).sum(axis=1) - np.log(self.std).sum(axis=1)
-        size = -((self.misfit(comp, ppm) / self.size_scale) ** 2)
+        size = -((misfit / self.size_scale) ** 2)
         return size + shape
 
     def classify(self, comp: Component, ppm: float) -> tuple[str, float] | None:
         """Returns (category, confidence) of a component, or None when it is no object."""
         misfit = self.misfit(comp, ppm)
-        s = self.scores(comp, ppm)
+        s = self._scores(comp, misfit)  # the misfit once, not again inside scores()
         best = int(np.argmax(s))
         if misfit[best] > self.max_misfit:
             return None

@@ -14,15 +14,24 @@ def size_ranges(domain: Domain) -> np.ndarray:
     )
 
 
-def size_misfit(sizes: np.ndarray, domain: Domain) -> np.ndarray:
+def log_size_ranges(domain: Domain) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the (1, C, 2) logs of the ranges' minima and maxima, as size_misfit uses them
+    (a caller that scores many boxes of one domain computes them once)."""
+    ranges = size_ranges(domain)[None]  # (1, C, 2, 2)
+    return np.log(ranges[..., 0]), np.log(ranges[..., 1])
+
+
+def size_misfit(
+    sizes: np.ndarray, domain: Domain, log_ranges: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
     """Returns the (N, C) misfit of N (width, height) boxes against each category's range.
 
     The misfit is the log-ratio by which the width and the height fall outside the range
-    (0 inside it), summed over the two axes: a box twice too wide scores log 2.
+    (0 inside it), summed over the two axes: a box twice too wide scores log 2. `log_ranges`
+    is log_size_ranges(domain), when the caller has it already.
     """
     sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 1, 2)
-    ranges = size_ranges(domain)[None]  # (1, C, 2, 2)
-    lo, hi = np.log(ranges[..., 0]), np.log(ranges[..., 1])
+    lo, hi = log_ranges if log_ranges is not None else log_size_ranges(domain)
     log_size = np.log(np.clip(sizes, 1e-6, None))
     outside = np.clip(lo - log_size, 0, None) + np.clip(log_size - hi, 0, None)
     return outside.sum(axis=-1)
