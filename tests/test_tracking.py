@@ -166,3 +166,23 @@ def test_a_dataset_logged_by_two_runs_at_once_links_both(tmp_path, monkeypatch):
         with tracking.stage_run("train_full", "dinner_vanilla", params, logged={}) as third:
             log_dataset(third, data, "dinner_vanilla", "full")
     assert len(calls) == 1
+
+
+def test_logging_a_dataset_with_integer_columns_prints_no_schema_hint(tmp_path, monkeypatch):
+    """MLflow infers the schema when the input is logged and warns about integer columns once per
+    stage; the dataset tables have them (counts, indices), so the hint was noise in every repro."""
+    pytest.importorskip("mlflow")
+    import warnings
+
+    import pandas as pd
+
+    monkeypatch.setenv("LVD_TRACKING", "1")
+    monkeypatch.setenv("LVD_ROOT", str(tmp_path))
+    params = {"tracking": {"uri": "mlflow.db", "artifacts": "mlartifacts"}}
+    data = tmp_path / "full.parquet"
+    pd.DataFrame({"scene_id": ["a", "b"], "object_index": [0, 1], "x": [0.1, 0.2]}).to_parquet(data)
+    with tracking.stage_run("dataset", "dinner_vanilla", params, logged={}) as run:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            run.log_dataset(data, "dinner_vanilla/full")
+    assert not [w for w in seen if "Inferred schema" in str(w.message)]

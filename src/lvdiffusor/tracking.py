@@ -203,10 +203,12 @@ class Run:
         import pandas as pd
 
         frame = pd.read_parquet(path)
-        with warnings.catch_warnings():  # MLflow's hints on local paths and integer columns
+        # MLflow's hints on local paths and integer columns; the schema is inferred when the input
+        # is logged, not when the dataset is made, so the filter covers both.
+        with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="(The specified dataset source|Hint: Inferred schema)")
             dataset = mlflow.data.from_pandas(frame, source=str(path), name=name, digest=file_md5(path))
-        _retry(lambda: self._mlflow.log_input(dataset, context=context), transient=_DATASET_RACE)
+            _retry(lambda: self._mlflow.log_input(dataset, context=context), transient=_DATASET_RACE)
 
 
 class _NullRun(Run):
