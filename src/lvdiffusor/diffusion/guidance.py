@@ -24,10 +24,12 @@ whose box overlaps one of its supports (a cup touching a saucer) must stand on i
 
 with over_ij how far the object's centre lies past the support's edge less `clearance` (per
 axis; the nearest overlapping support when there are several). A cup half on the saucer's rim
-would tip over; a cup beside its saucer, not touching it, is left alone. A step of 1/4 of the gradient separates an isolated pair exactly (each
-box moves half the depth) and brings a box back inside: `weight` scales that step. The weight
-ramps from 0 at `sigma_start` to `weight` at `sigma_full` (linear in log sigma, so that RK45's
-step control sees a continuous drift) and stays there to the end. The guided score is
+would tip over; a cup beside its saucer, not touching it, is left alone.
+
+A step of 1/4 of the gradient separates an isolated pair exactly (each box moves half the
+depth) and brings a box back inside: `weight` scales that step. The weight ramps from 0 at
+`sigma_start` to `weight` at `sigma_full` (linear in log sigma, so that RK45's step control sees
+a continuous drift) and stays there to the end. The guided score is
 (D~ - x) / sigma^2: every solver sees an ordinary score function, RK45 included, and the
 network, the SDE and the solvers know nothing of guidance.
 
@@ -199,11 +201,7 @@ def support_matrix(categories: Sequence[str], stacking: Mapping[str, str]) -> to
 
 
 def stacking_matrix(categories: Sequence[str], stacking: Mapping[str, str]) -> torch.Tensor:
-    """Returns the (C, C) bool matrix of category pairs allowed to overlap (object on its support)."""
-    index = {c: k for k, c in enumerate(categories)}
-    m = torch.zeros(len(categories), len(categories), dtype=torch.bool)
-    for obj, support in stacking.items():
-        if obj in index and support in index:
-            m[index[obj], index[support]] = True
-            m[index[support], index[obj]] = True
-    return m
+    """Returns the (C, C) bool matrix of category pairs allowed to overlap (object on its support),
+    symmetric: support_matrix either way round."""
+    m = support_matrix(categories, stacking)
+    return m | m.T
