@@ -29,6 +29,7 @@ from lvdiffusor.workers import map_tasks
 
 
 def _test_sets(params, domain: Domain, paths: Paths) -> dict:
+    """Returns {test set name: scenes}: the pipeline's test split, then the benchmark's (if any)."""
     ev = load_eval_config(params["eval"])
     return load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
 
