@@ -43,6 +43,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import torch
+
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
