@@ -119,6 +119,30 @@ def test_a_batch_projects_each_scene_as_if_alone_while_settled_ones_leave_the_lo
     assert still_moving >= 1  # and some scene was still moving at the last step
 
 
+def test_with_support_a_batch_of_scenes_with_and_without_a_cup_projects_each_as_if_alone():
+    """The support term is computed only for the scenes that hold an (object, support) pair; the
+    others, and the scenes that settle early, must come out as they would alone."""
+    rng = np.random.default_rng(7)
+    scenes = []
+    for k in range(8):
+        objs = [SceneObject("plate", 0.26, 0.26, *rng.normal(0, 0.05, 2)), SceneObject("fork", 0.03, 0.18, *rng.normal(-0.12, 0.03, 2))]
+        if k % 3 != 2:  # most with a cup near (on the rim of, or off) its saucer
+            sx, sy = rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2)
+            objs += [SceneObject("saucer", 0.14, 0.14, sx, sy), SceneObject("cup", 0.11, 0.08, sx + rng.normal(0, 0.07), sy)]
+        scenes.append(Scene(f"s{k}", objs))
+    stacking = {"cup": "saucer"}
+    cfg = GuidanceConfig(**{**SUPPORT.model_dump(), "iterations": 10})
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True)
+    g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, stacking), support_matrix(CATEGORIES, stacking))
+    together = g.project(batch.x.clone(), torch.full((len(scenes),), 1.0)).numpy() * np.array(HALF)
+    pulled = 0
+    for i, scene in enumerate(scenes):
+        alone = _project(scene, cfg, stacking=stacking)
+        assert together[i, :len(scene)] == pytest.approx(alone, abs=1e-9), scene.id
+        pulled += len(scene) == 4 and bool(np.abs(alone[3] - scene.positions()[3]).max() > 1e-4)
+    assert pulled >= 2  # the term acted in some scenes
+
+
 def test_the_weight_ramps_from_sigma_start_to_sigma_full():
     g = CollisionGuidance(CFG, _batch(Scene("s", [SceneObject("plate", 0.26, 0.26, 0, 0)])), HALF,
                           stacking_matrix(CATEGORIES, {}))

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import torch
 
@@ -85,14 +86,13 @@ class CollisionGuidance:
         touch = (s[:, :, None, :] + s[:, None, :, :]) / 2.0 + cfg.clearance
         self.touch = touch.movedim(-1, 0).contiguous()  # (2, B, N, N): x, then y
         self.reach = self.half - s / 2.0 - cfg.inset
-        # Support: on[b, i, j] when object i stands on j's category; i's centre must stay `clearance`
-        # inside j's box (hold, (2, B, 1, N)) whenever their boxes overlap. None: no such pair.
-        self.on = self.hold = None
+        # Support: the (object, support) pairs of the batch, as a list (there are few: a cup and
+        # its saucer in some scenes), so the term costs O(pairs), not O(N^2) per scene.
+        self.supports = None
         if cfg.support and supports is not None:
             on = supports.to(dev)[cats[:, :, None], cats[:, None, :]] & mask[:, :, None] & mask[:, None, :] & ~eye
             if bool(on.any()):
-                self.on = on
-                self.hold = (s / 2.0 - cfg.clearance).clamp(min=0.0).movedim(-1, 0)[:, :, None, :].contiguous()
+                self.supports = _SupportPairs.of(on, self.touch, s, cfg.clearance)
 
     def weight(self, sigma: torch.Tensor) -> torch.Tensor:
         """Returns the guidance weight at each sample's noise level: 0 above sigma_start."""
@@ -114,17 +114,17 @@ class CollisionGuidance:
         p = x0 * self.half
         rows = None  # the scenes still in the computation (None: all of them)
         q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
-        on, hold = self.on, self.hold
+        sup = self.supports
         for _ in range(self.cfg.iterations):
-            push = self._push(q, touch, ok, reach, mask, on, hold)
+            push = self._push(q, touch, ok, reach, mask, sup)
             moving = push.ne(0).flatten(1).any(dim=1)
             if not bool(moving.all()):
                 rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
                 p[rows[~moving]] = q[~moving]
                 rows, q, push, w, ok, reach, mask = (t[moving] for t in (rows, q, push, w, ok, reach, mask))
                 touch = touch[:, moving]
-                if on is not None:
-                    on, hold = on[moving], hold[:, moving]
+                if sup is not None:
+                    sup = sup.of_scenes(moving)
                 if rows.numel() == 0:
                     break
             q = q + w * push
@@ -135,12 +135,12 @@ class CollisionGuidance:
         return p / self.half
 
     def _push(self, p: torch.Tensor, touch: torch.Tensor, pair_ok: torch.Tensor, reach: torch.Tensor,
-              mask: torch.Tensor, on: torch.Tensor | None = None, hold: torch.Tensor | None = None) -> torch.Tensor:
+              mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
         """Returns -1/4 of the penalty's gradient at p (metres): the step at weight 1.
 
         The other arguments are this batch's constants for the scenes of p: `touch` (2, B, N, N),
-        `pair_ok`, `reach`, `mask`, and the support pairs `on` and `hold` (None: none). The x and y
-        parts are computed apart, each contiguous.
+        `pair_ok`, `reach`, `mask`, and the support pairs (None: none). The x and y parts are
+        computed apart, each contiguous.
         """
         dx = p[:, :, None, 0] - p[:, None, :, 0]  # (B, N, N): from j to i
         dy = p[:, :, None, 1] - p[:, None, :, 1]
@@ -154,25 +154,63 @@ class CollisionGuidance:
         push = (depth * sign) / 2.0  # each box of the pair moves half the depth, apart
         out = torch.stack([torch.where(along_x, push, 0.0).sum(dim=2), torch.where(along_x, 0.0, push).sum(dim=2)], dim=-1)
         out = out + (torch.relu(-reach - p) - torch.relu(p - reach))
-        if on is not None:
-            out = out + self._support_pull(dx, dy, pen_x, pen_y, on, hold)
+        if supports is not None and supports.b.numel():
+            out = supports.pull(p, out)
         return out * mask
 
-    def _support_pull(self, dx: torch.Tensor, dy: torch.Tensor, pen_x: torch.Tensor, pen_y: torch.Tensor,
-                      on: torch.Tensor, hold: torch.Tensor) -> torch.Tensor:
-        """Returns the support term's step (B, N, 2): an object whose box overlaps a support moves
-        half of how far its centre lies past that support's `hold` towards it, the support the
-        other half (the nearest overlapping support, when there are several)."""
-        c = self.cfg.clearance
-        touching = on & (pen_x > c) & (pen_y > c)  # pen includes the clearance: this is a true overlap
-        dist = torch.where(touching, dx * dx + dy * dy, torch.inf)
-        nearest = torch.zeros_like(touching).scatter_(2, dist.argmin(dim=2, keepdim=True), True)
-        sel = touching & nearest
-        over_x = torch.relu(dx.abs() - hold[0]) * sel  # dx from support j to object i
-        over_y = torch.relu(dy.abs() - hold[1]) * sel
-        half_x, half_y = torch.sign(dx) * over_x / 2.0, torch.sign(dy) * over_y / 2.0
-        # object i moves by -half (towards j), support j by +half (towards i)
-        return torch.stack([half_x.sum(dim=1) - half_x.sum(dim=2), half_y.sum(dim=1) - half_y.sum(dim=2)], dim=-1)
+
+@dataclass(frozen=True)
+class _SupportPairs:
+    """The (object, support) pairs of a batch: scene b, object i standing on j, in (b, i, j) order.
+
+    `touch` (P, 2) is the centre distance below which the two overlap, plus the clearance (as
+    CollisionGuidance.touch); `hold` (P, 2) how far the object's centre may lie from the support's,
+    `clearance` inside its edge; `obj` numbers the objects, so that one standing on several
+    supports goes onto the nearest one it overlaps.
+    """
+
+    b: torch.Tensor
+    i: torch.Tensor
+    j: torch.Tensor
+    touch: torch.Tensor
+    hold: torch.Tensor
+    obj: torch.Tensor
+    objects: int  # obj < objects
+    clearance: float
+
+    @classmethod
+    def of(cls, on: torch.Tensor, touch: torch.Tensor, sizes: torch.Tensor, clearance: float) -> _SupportPairs:
+        """`on` (B, N, N): object i stands on j; `touch` (2, B, N, N); `sizes` (B, N, 2) metres."""
+        b, i, j = on.nonzero(as_tuple=True)
+        obj = torch.unique_consecutive(b * on.shape[1] + i, return_inverse=True)[1]
+        hold = (sizes[b, j] / 2.0 - clearance).clamp(min=0.0)
+        return cls(b, i, j, touch[:, b, i, j].T.contiguous(), hold, obj, int(obj.max()) + 1, float(clearance))
+
+    def of_scenes(self, keep: torch.Tensor) -> _SupportPairs:
+        """Returns the pairs of the scenes where `keep` (B,) is true, renumbered as keep's rows."""
+        k = keep[self.b]
+        row = torch.cumsum(keep, 0) - 1
+        return _SupportPairs(row[self.b[k]], self.i[k], self.j[k], self.touch[k], self.hold[k], self.obj[k],
+                             self.objects, self.clearance)
+
+    def pull(self, p: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+        """Returns `out` plus the support term's step at p (B, N, 2): an object whose box overlaps a
+        support moves half of how far its centre lies past `hold` towards it, the support the other
+        half (the nearest overlapping support, the first of equals, when there are several)."""
+        d = p[self.b, self.i] - p[self.b, self.j]  # (P, 2): from support j to object i
+        touching = ((self.touch - d.abs()) > self.clearance).all(dim=1)  # the touch has the clearance in it
+        dist = torch.where(touching, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1], torch.inf)
+        n = self.objects
+        nearest = torch.full((n,), torch.inf, dtype=dist.dtype, device=dist.device).scatter_reduce(
+            0, self.obj, dist, "amin")
+        index = torch.arange(dist.numel(), device=dist.device)
+        candidate = touching & (dist == nearest[self.obj])
+        first = torch.full((n,), dist.numel(), dtype=index.dtype, device=index.device).scatter_reduce(
+            0, self.obj, torch.where(candidate, index, dist.numel()), "amin")
+        sel = candidate & (index == first[self.obj])
+        half = torch.sign(d) * (torch.relu(d.abs() - self.hold) * sel[:, None]) / 2.0
+        out = out.index_put((self.b, self.j), half, accumulate=True)  # the support, towards the object
+        return out.index_put((self.b, self.i), -half, accumulate=True)  # the object, towards the support
 
 
 def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance) -> ScoreFn:
