@@ -19,7 +19,7 @@ from lvdiffusor.datasets import VARIANTS
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import KLConfig, aggregate_test_set
 from lvdiffusor.evaluation.aggregate import beats
-from lvdiffusor.evaluation.figures import write_evaluation_figures
+from lvdiffusor.evaluation.figures import write_test_set_figures, write_time_chart
 from lvdiffusor.evaluation.metrics import MetricError
 from lvdiffusor.evaluation.scoring import MethodScores, goals_from_frame
 from lvdiffusor.evaluation.config import load_eval_config
@@ -27,6 +27,7 @@ from lvdiffusor.evaluation.testset import load_test_sets
 from lvdiffusor.io import atomic_dir, write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
+from lvdiffusor.workers import map_tasks
 
 
 
@@ -44,22 +45,49 @@ def read_seed(paths: Paths, seed: int, sets: dict) -> tuple[dict, dict]:
     return scores, goals
 
 
-def compare(params, domain: Domain, paths: Paths) -> dict:
-    """Returns metrics.json's content after writing it and the figures."""
+def _inputs(params, domain: Domain, paths: Paths) -> tuple[list[int], KLConfig, dict, dict]:
+    """Returns (seeds, KL config, {test set: scenes}, {seed: read_seed()})."""
     ev = load_eval_config(params["eval"])
     seeds = [int(s) for s in params["seeds"]]
-    kl_cfg = KLConfig.from_params(ev.kl.model_dump())
     sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
-    per_seed = {s: read_seed(paths, s, sets) for s in seeds}
-    metrics = {
-        "domain": domain.name, "title": domain.title, "seeds": seeds, "num_samples": ev.num_samples,
-        "test_sets": {name: aggregate_test_set(scenes, domain, {s: per_seed[s][0][name] for s in seeds},
-                                               {s: per_seed[s][1][name] for s in seeds}, kl_cfg)
-                      for name, scenes in sets.items()},
-    }
+    return seeds, KLConfig.from_params(ev.kl.model_dump()), sets, {s: read_seed(paths, s, sets) for s in seeds}
+
+
+def compare_test_set(params, domain: Domain, paths: Paths, name: str, folder: Path) -> dict:
+    """Returns test set `name`'s metrics over the seeds after writing its figures into `folder`.
+
+    Its figures are drawn in the same process, so the heat maps reuse the aggregate's KDEs."""
+    ev = load_eval_config(params["eval"])
+    seeds, kl_cfg, sets, per_seed = _inputs(params, domain, paths)
+    metrics = aggregate_test_set(sets[name], domain, {s: per_seed[s][0][name] for s in seeds},
+                                 {s: per_seed[s][1][name] for s in seeds}, kl_cfg)
+    write_test_set_figures(name, metrics, sets[name], per_seed[seeds[0]][1][name], domain, kl_cfg, folder,
+                           ev.gallery_scenes)
+    return metrics
+
+
+def _compare_task(task: tuple) -> dict:
+    """compare_test_set() of one test set, in a worker process."""
+    return compare_test_set(*task)
+
+
+def compare(params, domain: Domain, paths: Paths) -> dict:
+    """Returns metrics.json's content after writing it and the figures.
+
+    The test sets are independent: each is aggregated, and its figures drawn, as its own task in
+    eval.workers processes, the largest first (the same files with any number of them)."""
+    ev = load_eval_config(params["eval"])
+    seeds = [int(s) for s in params["seeds"]]
+    sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
+    names = sorted(sets, key=lambda n: -len(sets[n]))
     with atomic_dir(paths.reports / "figures") as tmp:
-        write_evaluation_figures(metrics, sets, {name: per_seed[seeds[0]][1][name] for name in sets}, domain,
-                                 kl_cfg, Path(tmp), ev.gallery_scenes)
+        done = map_tasks(_compare_task, [(params, domain, paths, n, Path(tmp)) for n in names], ev.workers,
+                         desc=f"compare {domain.name}")
+        metrics = {
+            "domain": domain.name, "title": domain.title, "seeds": seeds, "num_samples": ev.num_samples,
+            "test_sets": {n: done[names.index(n)] for n in sets},
+        }
+        write_time_chart(metrics, domain, Path(tmp))
     write_json(paths.reports / "metrics.json", metrics)
     return metrics
 

@@ -213,34 +213,45 @@ def write_evaluation_figures(metrics: Mapping, test_sets: Mapping[str, Sequence[
     """Returns the files written into `folder` for one domain: per test set (file names prefixed
     by it) the KDE heat maps and the gallery of one seed's goals (`goals`), the divergence tables
     and the per-scene coverage; and the time per goal of every method."""
+    written = []
+    for name, scenes in test_sets.items():
+        written += write_test_set_figures(name, metrics["test_sets"][name], scenes, goals[name], domain, cfg,
+                                          folder, gallery_scenes)
+    return written + [write_time_chart(metrics, domain, folder)]
+
+
+def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]],
+                           domain: Domain, cfg: KLConfig, folder: str | Path, gallery_scenes: int) -> list[Path]:
+    """Returns the files of test set `name` written into `folder` (each name prefixed by it): the KDE
+    heat maps and the gallery of one seed's `goals`, the divergence tables of its metrics `t` and
+    the per-scene coverage."""
     import csv
 
     from lvdiffusor.evaluation.metrics import goal_scenes
 
     folder = Path(folder)
-    title = domain.title
-    written = []
-    for name, scenes in test_sets.items():
-        t = metrics["test_sets"][name]
-        layouts = {k: [[g for g in goal_scenes(s, xy)] for s, xy in zip(scenes, per_scene)]
-                   for k, per_scene in goals[name].items()}
-        flat = {k: [g for per in v for g in per] for k, v in layouts.items()}
-        kl = {k: {p: (v or {}).get("mean") for p, v in m["kl"].items()} for k, m in t["methods"].items()}
-        written += [
-            kde_heatmaps(scenes, flat, domain, cfg, kl, folder / f"{name}_kde_relative_positions.png"),
-            gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes),
-            *write_divergence_tables(t["methods"], domain, folder, f"{name}_"),
-        ]
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["scene_id", "method", "coverage", "goal_distance"])
-        for key in method_order(list(t["per_scene"])):
-            per = t["per_scene"][key]
-            for sid, cov, dist in zip(t["scene_ids"], per["coverage"], per["goal_distance"]):
-                writer.writerow([sid, key, repr(float(cov)), repr(float(dist))])
-        write_text(folder / f"{name}_coverage_per_scene.csv", buf.getvalue())
-        written.append(folder / f"{name}_coverage_per_scene.csv")
+    layouts = {k: [[g for g in goal_scenes(s, xy)] for s, xy in zip(scenes, per_scene)]
+               for k, per_scene in goals.items()}
+    flat = {k: [g for per in v for g in per] for k, v in layouts.items()}
+    kl = {k: {p: (v or {}).get("mean") for p, v in m["kl"].items()} for k, m in t["methods"].items()}
+    written = [
+        kde_heatmaps(scenes, flat, domain, cfg, kl, folder / f"{name}_kde_relative_positions.png"),
+        gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes),
+        *write_divergence_tables(t["methods"], domain, folder, f"{name}_"),
+    ]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["scene_id", "method", "coverage", "goal_distance"])
+    for key in method_order(list(t["per_scene"])):
+        per = t["per_scene"][key]
+        for sid, cov, dist in zip(t["scene_ids"], per["coverage"], per["goal_distance"]):
+            writer.writerow([sid, key, repr(float(cov)), repr(float(dist))])
+    write_text(folder / f"{name}_coverage_per_scene.csv", buf.getvalue())
+    return written + [folder / f"{name}_coverage_per_scene.csv"]
+
+
+def write_time_chart(metrics: Mapping, domain: Domain, folder: str | Path) -> Path:
+    """Returns time_per_goal.png in `folder`: every method's time per goal on the first test set."""
     first = next(iter(metrics["test_sets"].values()))
-    written.append(time_chart({k: m["time_per_goal_s"] for k, m in first["methods"].items()},
-                              folder / "time_per_goal.png", title))
-    return written
+    return time_chart({k: m["time_per_goal_s"] for k, m in first["methods"].items()},
+                      Path(folder) / "time_per_goal.png", domain.title)
