@@ -167,6 +167,27 @@ def test_scaling_runs_each_multiplier_on_the_chosen_domains_and_reads_ours_and_d
         studies.scaling(repo, [1], 0, "abc", ["office_left"])
 
 
+def test_scaling_studies_of_one_domain_each_add_up_with_the_commit_each_ran_at():
+    from lvdiffusor.evaluation.report import _scaling
+
+    row = {"multiplier": 1, "train_scenes": 165, "coverage": 0.04, "dallebot_coverage": 0.03}
+    old = {"seed": 0, "commit": "aaaaaaaaaaaa", "multipliers": [1, 3], "domains": {"office_vanilla": [row]}}
+    new = {"seed": 0, "commit": "bbbbbbbbbbbb", "multipliers": [1, 3], "commits": {"dinner_lefthanded": "bbbbbbbbbbbb"},
+           "domains": {"dinner_lefthanded": [{**row, "train_scenes": 132}]}}
+    merged = studies.merge_scaling(old, new)
+    assert list(merged["domains"]) == ["office_vanilla", "dinner_lefthanded"]
+    assert merged["commits"] == {"office_vanilla": "aaaaaaaaaaaa", "dinner_lefthanded": "bbbbbbbbbbbb"}
+    text = "\n".join(_scaling({"scaling": merged}))
+    assert "domains run at commit office_vanilla aaaaaaaaaa, dinner_lefthanded bbbbbbbbbb" in text
+    assert "| office_vanilla | 1x | 165 |" in text and "| dinner_lefthanded | 1x | 132 |" in text
+    # a rerun of a domain replaces its rows; another seed or other multipliers are another figure
+    again = studies.merge_scaling(merged, {**new, "domains": {"office_vanilla": [row]}, "commits": {"office_vanilla": "c" * 12}})
+    assert again["commits"]["office_vanilla"] == "c" * 12 and len(again["domains"]["office_vanilla"]) == 1
+    assert list(studies.merge_scaling(old, {**new, "seed": 1})["domains"]) == ["dinner_lefthanded"]
+    assert list(studies.merge_scaling(old, {**new, "multipliers": [1]})["domains"]) == ["dinner_lefthanded"]
+    assert "at commit bbbbbbbbbb; domains run: dinner_lefthanded" in "\n".join(_scaling({"scaling": new}))
+
+
 def test_read_at_names_the_ref_and_path_of_bad_json(repo):
     (repo / "bad.json").write_text("{not json")
     subprocess.run(["git", "add", "bad.json"], cwd=repo, check=True)

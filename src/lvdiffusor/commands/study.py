@@ -14,6 +14,7 @@ reports/studies/<study>.json, which the report stage draws. Then `dvc repro repo
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 NAME = "study"
@@ -55,8 +56,10 @@ def run(args: argparse.Namespace) -> int:
     root = repo_root()
     commit = git_commit(root)
     if args.study == "scaling":
-        result = studies.scaling(root, _floats(args.multipliers), args.seed, commit, _names(args.domains))
         out = root / "reports" / "studies" / "scaling.json"
+        previous = json.loads(out.read_text(encoding="utf-8")) if out.exists() else None
+        result = studies.merge_scaling(previous, studies.scaling(root, _floats(args.multipliers), args.seed, commit,
+                                                                 _names(args.domains)))
     else:
         rates = {}
         for spec in args.rate or ["ignore_handedness=0,0.4,0.8", "sloppy=0.1,0.6"]:

@@ -436,11 +436,14 @@ def _scaling(studies: Mapping[str, dict]) -> list[str]:
              _fmt(r.get("benchmark", {}).get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
              _fmt(r.get("functional_accuracy"), 3), _fmt(r.get("collision_rate"), 3), _fmt(r.get("train_seconds"), 0)]
             for d, per in s["domains"].items() for r in per]
-    run = ", ".join(s["domains"])
+    commits = s.get("commits") or {d: s.get("commit") for d in s["domains"]}
+    if len(set(commits.values())) == 1:
+        run = f"at commit {(next(iter(commits.values())) or 'n/a')[:10]}; domains run: {', '.join(s['domains'])}"
+    else:
+        run = "domains run at commit " + ", ".join(f"{d} {(commits.get(d) or 'n/a')[:10]}" for d in s["domains"])
     return out + ["![data scaling](scaling.png)", "",
                   f"Ours with {', '.join(f'{m:g}x' for m in s.get('multipliers', []))} the paper's training sizes "
-                  f"(`lvd study scaling`, seed {s.get('seed', 0)}, at commit {s.get('commit', 'n/a')[:10]}; domains "
-                  f"run: {run}), on the pipeline's test split and on the benchmark's layouts, each beside "
+                  f"(`lvd study scaling`, seed {s.get('seed', 0)}, {run}), on the pipeline's test split and on the benchmark's layouts, each beside "
                   "DALL-E-Bot-style's coverage on the same scenes (lower is better); single-goal distance, functional "
                   "accuracy and collision rate on the pipeline split; training seconds on the machine that ran it:", "",
                   markdown_table(["domain", "train data", "scenes", "coverage (m²)", "DALL-E-Bot-style",

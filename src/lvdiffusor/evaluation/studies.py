@@ -99,7 +99,8 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
     layouts, each with DALL-E-Bot-style's coverage on the same scenes."""
     domains = list(domains) if domains is not None else list(PAPER_TRAIN_SIZES)
     _check_domains(domains)
-    out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in domains}}
+    out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in domains},
+                 "commits": {d: commit for d in domains}}
     suffix = "" if set(domains) == set(PAPER_TRAIN_SIZES) else "-" + "-".join(domains)
     for m in multipliers:
         sizes = {d: int(round(PAPER_TRAIN_SIZES[d] * m)) for d in domains}
@@ -116,6 +117,19 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
                 row["benchmark"] = {**_ours(metrics, "benchmark"), "dallebot_coverage": _dallebot_coverage(metrics, "benchmark")}
             out["domains"][d].append(row)
     return out
+
+
+def merge_scaling(previous: Mapping | None, new: Mapping) -> dict:
+    """Returns `new` with the domains of `previous` that `new` did not run kept, each with the commit it
+    ran at (`commits`), so that studies run one domain at a time add up in reports/studies/scaling.json.
+
+    Kept only when both used the same seed and multipliers (the same figure); otherwise `new` alone."""
+    if not previous or previous.get("seed") != new["seed"] or list(previous.get("multipliers", [])) != list(new["multipliers"]):
+        return dict(new)
+    old_commits = previous.get("commits") or {d: previous.get("commit") for d in previous.get("domains", {})}
+    domains = {d: rows for d, rows in previous.get("domains", {}).items() if d not in new["domains"]}
+    commits = {d: old_commits.get(d) for d in domains}
+    return {**new, "domains": {**domains, **new["domains"]}, "commits": {**commits, **new["commits"]}}
 
 
 def _check_domains(domains: Sequence[str]) -> None:
