@@ -320,6 +320,80 @@ stages:
           y: val_loss
 
 
+  baselines:
+    foreach: ${domain_names}
+    do:
+      cmd: python stages/baselines.py --domain ${item}
+      deps:
+      - stages/baselines.py
+      - src/lvdiffusor/__init__.py
+      - src/lvdiffusor/config.py
+      - src/lvdiffusor/data.py
+      - src/lvdiffusor/datasets.py
+      - src/lvdiffusor/detect/__init__.py
+      - src/lvdiffusor/detect/base.py
+      - src/lvdiffusor/detect/blobs.py
+      - src/lvdiffusor/detect/config.py
+      - src/lvdiffusor/detect/grounding_dino.py
+      - src/lvdiffusor/detect/labels.py
+      - src/lvdiffusor/detect/metrics.py
+      - src/lvdiffusor/detect/nms.py
+      - src/lvdiffusor/detect/overlay.py
+      - src/lvdiffusor/detect/pixels.py
+      - src/lvdiffusor/detect/sizes.py
+      - src/lvdiffusor/domains.py
+      - src/lvdiffusor/errors.py
+      - src/lvdiffusor/evaluation/__init__.py
+      - src/lvdiffusor/evaluation/baselines.py
+      - src/lvdiffusor/evaluation/benchmark.py
+      - src/lvdiffusor/evaluation/config.py
+      - src/lvdiffusor/evaluation/lookup.py
+      - src/lvdiffusor/evaluation/methods.py
+      - src/lvdiffusor/evaluation/metrics.py
+      - src/lvdiffusor/evaluation/scoring.py
+      - src/lvdiffusor/evaluation/stored.py
+      - src/lvdiffusor/evaluation/testset.py
+      - src/lvdiffusor/functional.py
+      - src/lvdiffusor/io.py
+      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/prompting.py
+      - src/lvdiffusor/redact.py
+      - src/lvdiffusor/scene.py
+      - src/lvdiffusor/scenefile.py
+      - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/vlm/__init__.py
+      - src/lvdiffusor/vlm/base.py
+      - src/lvdiffusor/vlm/config.py
+      - src/lvdiffusor/vlm/draw.py
+      - src/lvdiffusor/vlm/layout_prior.py
+      - src/lvdiffusor/vlm/procedural.py
+      - src/lvdiffusor/vlm/runner.py
+      - src/lvdiffusor/vlm/sdxl.py
+      - src/lvdiffusor/workers.py
+      - benchmarks
+      - data/${item}/dataset
+      params:
+      - eval.num_samples
+      - eval.dallebot
+      - eval.rand_no_coll
+      - eval.workers
+      - eval.benchmark_scenes
+      - vlm
+      - detector
+      - domains.${item}.name
+      - domains.${item}.scenario
+      - domains.${item}.handedness
+      - domains.${item}.vocabulary
+      - domains.${item}.workspace
+      - domains.${item}.max_objects
+      - domains.${item}.rules
+      - domains.${item}.stacking
+      - domains.${item}.prompt
+      - seeds
+      outs:
+      - data/${item}/baselines
+
+
   evaluate:
     foreach: ${domain_names}
     do:
@@ -353,14 +427,15 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/evaluation/__init__.py
-      - src/lvdiffusor/evaluation/aggregate.py
       - src/lvdiffusor/evaluation/baselines.py
       - src/lvdiffusor/evaluation/benchmark.py
+      - src/lvdiffusor/evaluation/comparison.py
       - src/lvdiffusor/evaluation/config.py
       - src/lvdiffusor/evaluation/lookup.py
       - src/lvdiffusor/evaluation/methods.py
       - src/lvdiffusor/evaluation/metrics.py
       - src/lvdiffusor/evaluation/scoring.py
+      - src/lvdiffusor/evaluation/stored.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
@@ -382,15 +457,13 @@ stages:
       - benchmarks
       - data/${item}/dataset
       - models/${item}
+      - data/${item}/baselines
       params:
       - eval.num_samples
-      - eval.dallebot
       - eval.rand_no_coll
       - eval.workers
       - eval.benchmark_scenes
       - sampler
-      - vlm
-      - detector
       - domains.${item}.name
       - domains.${item}.scenario
       - domains.${item}.handedness
@@ -428,15 +501,6 @@ stages:
       - src/lvdiffusor/detect/overlay.py
       - src/lvdiffusor/detect/pixels.py
       - src/lvdiffusor/detect/sizes.py
-      - src/lvdiffusor/diffusion/__init__.py
-      - src/lvdiffusor/diffusion/batching.py
-      - src/lvdiffusor/diffusion/config.py
-      - src/lvdiffusor/diffusion/goals.py
-      - src/lvdiffusor/diffusion/guidance.py
-      - src/lvdiffusor/diffusion/model.py
-      - src/lvdiffusor/diffusion/samplers.py
-      - src/lvdiffusor/diffusion/score_net.py
-      - src/lvdiffusor/diffusion/sde.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/evaluation/__init__.py
@@ -584,15 +648,6 @@ stages:
     - src/lvdiffusor/detect/overlay.py
     - src/lvdiffusor/detect/pixels.py
     - src/lvdiffusor/detect/sizes.py
-    - src/lvdiffusor/diffusion/__init__.py
-    - src/lvdiffusor/diffusion/batching.py
-    - src/lvdiffusor/diffusion/config.py
-    - src/lvdiffusor/diffusion/goals.py
-    - src/lvdiffusor/diffusion/guidance.py
-    - src/lvdiffusor/diffusion/model.py
-    - src/lvdiffusor/diffusion/samplers.py
-    - src/lvdiffusor/diffusion/score_net.py
-    - src/lvdiffusor/diffusion/sde.py
     - src/lvdiffusor/domains.py
     - src/lvdiffusor/errors.py
     - src/lvdiffusor/evaluation/__init__.py

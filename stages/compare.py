@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 
 from lvdiffusor.data import GOALS_SCHEMA, read_table
-from lvdiffusor.datasets import VARIANTS
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import KLConfig, aggregate_test_set
 from lvdiffusor.evaluation.aggregate import beats
@@ -23,7 +22,7 @@ from lvdiffusor.evaluation.figures import write_test_set_figures, write_time_cha
 from lvdiffusor.evaluation.metrics import MetricError
 from lvdiffusor.evaluation.scoring import MethodScores, goals_from_frame
 from lvdiffusor.evaluation.config import load_eval_config
-from lvdiffusor.evaluation.testset import load_test_sets
+from lvdiffusor.evaluation.testset import stage_test_sets
 from lvdiffusor.io import atomic_dir, write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
@@ -49,7 +48,7 @@ def _inputs(params, domain: Domain, paths: Paths) -> tuple[list[int], KLConfig, 
     """Returns (seeds, KL config, {test set: scenes}, {seed: read_seed()})."""
     ev = load_eval_config(params["eval"])
     seeds = [int(s) for s in params["seeds"]]
-    sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
+    sets = stage_test_sets(params, domain, paths)
     return seeds, KLConfig.from_params(ev.kl.model_dump()), sets, {s: read_seed(paths, s, sets) for s in seeds}
 
 
@@ -78,7 +77,7 @@ def compare(params, domain: Domain, paths: Paths) -> dict:
     eval.workers processes, the largest first (the same files with any number of them)."""
     ev = load_eval_config(params["eval"])
     seeds = [int(s) for s in params["seeds"]]
-    sets = load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
+    sets = stage_test_sets(params, domain, paths)
     names = sorted(sets, key=lambda n: -len(sets[n]))
     with atomic_dir(paths.reports / "figures") as tmp:
         done = map_tasks(_compare_task, [(params, domain, paths, n, Path(tmp)) for n in names], ev.workers,

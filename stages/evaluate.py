@@ -4,34 +4,30 @@ sets of a domain.
 The test sets are the `full` pipeline's test split (the same scenes in every dataset variant)
 and the hand-made benchmark layouts (benchmarks/D.json), which no generator produced. Ours,
 Ours (unguided), Ours w/o LLM and Ours w/o VLM sample from the models trained with this seed;
-Lookup, DALL-E-Bot-style and Rand-No-Coll draw with it. Each gives eval.num_samples goals per test
-configuration. Writes data/D/eval/goals_seedS.parquet (every goal) and reports/domains/D/eval/seedS.json
-(the per-scene scores) for each seed S; stage `compare` puts the seeds together. Each (seed, test
-set) runs as its own task in eval.workers processes (the goals are a function of the seed and the
-scene alone; with a single task, DALL-E-Bot-style uses the processes instead), and each seed is
-written and logged to MLflow as its own run once both its test sets are done. `--seed` restricts
-the work.
+Lookup draws with it; DALL-E-Bot-style and Rand-No-Coll, which need no model, are read from stage
+`baselines` (data/D/baselines), which drew them with the same seed. Each gives eval.num_samples
+goals per test configuration, and every method is scored here the same way. Writes
+data/D/eval/goals_seedS.parquet (every goal) and reports/domains/D/eval/seedS.json (the per-scene
+scores) for each seed S; stage `compare` puts the seeds together. Each (seed, test set) runs as its
+own task in eval.workers processes (the goals are a function of the seed and the scene alone), and
+each seed is written and logged to MLflow as its own run once both its test sets are done.
+`--seed` restricts the work.
 """
 
 from __future__ import annotations
 
 from lvdiffusor.data import GOALS_SCHEMA, frame_to_scenes, write_table
-from lvdiffusor.datasets import VARIANTS, read_variant
+from lvdiffusor.datasets import read_variant
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import make_methods, run_methods
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
 from lvdiffusor.evaluation.config import load_eval_config
-from lvdiffusor.evaluation.testset import load_test_sets
+from lvdiffusor.evaluation.stored import read_stored
+from lvdiffusor.evaluation.testset import stage_test_sets
 from lvdiffusor.io import write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
 from lvdiffusor.workers import map_tasks
-
-
-def _test_sets(params, domain: Domain, paths: Paths) -> dict:
-    """Returns {test set name: scenes}: the pipeline's test split, then the benchmark's (if any)."""
-    ev = load_eval_config(params["eval"])
-    return load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
 
 
 def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str) -> TestSetRun:
@@ -43,8 +39,9 @@ def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str
     ev = load_eval_config(params["eval"])
     df = read_variant(paths.dataset("full"))
     train = frame_to_scenes(df[df["split"] == "train"])
-    methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train)
-    scenes = _test_sets(params, domain, paths)[name]
+    scenes = stage_test_sets(params, domain, paths)[name]
+    stored = read_stored(paths.data, seed, name, scenes)
+    methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train, stored=stored)
     return run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
 
 
@@ -95,7 +92,7 @@ def main() -> None:
         seeds = ctx.args.seed or [int(s) for s in ctx.params["seeds"]]
         workers = load_eval_config(ctx.params["eval"]).workers
 
-        names = list(_test_sets(ctx.params, ctx.domain, ctx.paths))
+        names = list(stage_test_sets(ctx.params, ctx.domain, ctx.paths))
         # One task per (seed, test set), the larger test set (the benchmark's, when there is one)
         # first: 3 seeds x 2 sets on 2 cores keep both busy, where 3 seeds on 2 cores left one idle
         # for a third of the stage. Each seed is written and logged as soon as its sets are done.

@@ -214,3 +214,48 @@ def test_baselines_are_configured_by_params(params, dinner):
     placer = RandNoColl(dinner, **ev["rand_no_coll"])
     assert placer.layout(place_setting(), np.random.default_rng(0)).shape == (5, 2)
     assert ev["dallebot"]["max_attempts"] == 10
+
+
+# ---------------------------------------------------------------- stored baselines (stage baselines -> evaluate)
+
+
+def test_stored_baselines_give_back_the_goals_seconds_and_counters_that_were_drawn(tmp_path, dinner):
+    from lvdiffusor.evaluation.metrics import MetricError
+    from lvdiffusor.evaluation.stored import read_stored, runs_path, write_seed
+
+    method = RandNoCollMethod(RandNoColl(dinner))
+    sets = {"pipeline": [place_setting(), Scene("other", place_setting().objects[:3])], "benchmark": [place_setting()]}
+    drawn = {name: {"rand_no_coll": method.generate(scenes, 3, seed=4)} for name, scenes in sets.items()}
+    drawn["pipeline"]["rand_no_coll"].extras["attempts_mean"] = 1.25
+    write_seed(tmp_path, 4, sets, drawn, 3)
+    for name, scenes in sets.items():
+        stored = read_stored(tmp_path, 4, name, scenes)["rand_no_coll"]
+        back, original = stored.generate(scenes, 3, seed=4), drawn[name]["rand_no_coll"]
+        assert back.seconds == original.seconds and back.extras == original.extras
+        for a, b in zip(back.goals, original.goals):
+            np.testing.assert_array_equal(a, b)  # float64 centres: scored exactly as drawn
+    stored = read_stored(tmp_path, 4, "pipeline", sets["pipeline"])["rand_no_coll"]
+    with pytest.raises(MetricError, match="another K"):
+        stored.generate(sets["pipeline"], 2, seed=4)
+    with pytest.raises(MetricError, match="other test scenes"):
+        stored.generate(sets["pipeline"][:1], 3, seed=4)
+    with pytest.raises(MetricError, match="drawn for other scenes; rerun stage baselines"):
+        read_stored(tmp_path, 4, "pipeline", sets["benchmark"])
+    with pytest.raises(MetricError, match=r"seed1\.json: no baseline goals for seed 1"):
+        read_stored(tmp_path, 1, "pipeline", sets["pipeline"])
+    assert runs_path(tmp_path, 4).parent.name == "baselines"
+
+
+def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path, dinner, params, monkeypatch):
+    from lvdiffusor.evaluation import comparison
+    from lvdiffusor.evaluation.methods import LABELS, MODEL_FREE
+    from lvdiffusor.evaluation.metrics import MetricError
+
+    monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: path)
+    stored = {k: RandNoCollMethod(RandNoColl(dinner)) for k in MODEL_FREE}
+    methods = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], stored=stored)
+    assert [m.key for m in methods[:-2]] + list(MODEL_FREE) == list(LABELS)
+    assert methods[-2:] == [stored[k] for k in MODEL_FREE]
+    assert methods[0].model == "model-full"
+    with pytest.raises(MetricError, match="lack"):
+        comparison.make_methods(params, dinner, lambda v: v, [place_setting()], stored={"dallebot": stored["dallebot"]})

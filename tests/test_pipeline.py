@@ -83,7 +83,7 @@ def test_every_stage_logged_to_mlflow(smoke_repo):
     seen = {(e, s) for e, s in rows}
     for d in DOMAINS:
         for stage in ("prompts", "imagine", "detect", "refine", "imagine_text_only", "dataset",
-                      "train_full", "train_no_llm", "train_no_vlm", "evaluate", "compare", "execute"):
+                      "train_full", "train_no_llm", "train_no_vlm", "baselines", "evaluate", "compare", "execute"):
             assert (f"lvdiffusor-{d}", stage) in seen, (d, stage)
 
 

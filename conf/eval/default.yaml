@@ -12,7 +12,7 @@ kl:
   floor: 1.0e-06         # probability added to every grid cell of both distributions, then renormalised
 dallebot:
   max_attempts: 10       # images per goal before the attempt counts as failed (then a Rand-No-Coll goal is scored)
-workers: 0               # processes (0: one per core): evaluate runs one (seed, test set) each, or with a single task DALL-E-Bot-style's images and detections; compare one test set each; the same files with any number
+workers: 0               # processes (0: one per core): baselines and evaluate run one (seed, test set) each (baselines, with a single task, DALL-E-Bot-style's images and detections); compare one test set each; the same files with any number
 rand_no_coll:
   max_tries: 200         # draws per object before the layout restarts
   max_restarts: 100      # layouts restarted before the scene is reported as unplaceable

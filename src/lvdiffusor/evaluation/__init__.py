@@ -6,42 +6,48 @@ Public faces:
   collision_rate, out_of_workspace_rate, relative_positions, pair_name
 - baselines: RandNoColl, DalleBot, filter_detections, match_detections; lookup: Lookup
 - methods: GoalMethod, MethodResult, DiffusionMethod, RandNoCollMethod, DalleBotMethod,
-  LookupMethod, make_methods, LABELS
+  LookupMethod, make_baselines, LABELS, MODEL_FREE; comparison: make_methods (the models too)
 - scoring: run_methods, TestSetRun, MethodScores (one seed); aggregate: aggregate_test_set
   (the seeds together: intervals, paired tests, divergences and their sensitivity)
+
+Each name is imported from its module when it is first used (PEP 562), not when the package is, as
+in lvdiffusor.diffusion: stage `baselines` then runs the model-free baselines without the diffusion
+package that make_methods needs, and its code dependencies (dvc.yaml) stay what it runs;
+tests/test_declarations.py reads `_EXPORTS`.
 """
 
-from lvdiffusor.evaluation.baselines import BaselineError, DalleBot, RandNoColl, filter_detections, match_detections
-from lvdiffusor.evaluation.methods import (
-    LABELS,
-    DalleBotMethod,
-    LookupMethod,
-    DiffusionMethod,
-    GoalMethod,
-    MethodResult,
-    RandNoCollMethod,
-    make_methods,
-)
-from lvdiffusor.evaluation.metrics import (
-    KLConfig,
-    MetricError,
-    collision_rate,
-    coverage_score,
-    functional_accuracy,
-    marginal_kl,
-    matching_distance,
-    out_of_workspace_rate,
-    pair_name,
-    relative_positions,
-)
-from lvdiffusor.evaluation.aggregate import aggregate_test_set
-from lvdiffusor.evaluation.lookup import Lookup
-from lvdiffusor.evaluation.scoring import MethodScores, TestSetRun, run_methods
+from __future__ import annotations
 
-__all__ = [
-    "BaselineError", "DalleBot", "RandNoColl", "filter_detections", "match_detections",
-    "LABELS", "DalleBotMethod", "DiffusionMethod", "LookupMethod", "Lookup", "GoalMethod", "MethodResult", "RandNoCollMethod",
-    "make_methods", "KLConfig", "MetricError", "collision_rate", "coverage_score",
-    "functional_accuracy", "marginal_kl", "matching_distance", "out_of_workspace_rate",
-    "pair_name", "relative_positions", "MethodScores", "TestSetRun", "run_methods", "aggregate_test_set",
-]
+import importlib
+from typing import Any
+
+# Each public name and the module of this package that defines it.
+_EXPORTS = {
+    "BaselineError": "baselines", "DalleBot": "baselines", "RandNoColl": "baselines",
+    "filter_detections": "baselines", "match_detections": "baselines",
+    "LABELS": "methods", "MODEL_FREE": "methods", "DalleBotMethod": "methods", "DiffusionMethod": "methods",
+    "GoalMethod": "methods", "LookupMethod": "methods", "MethodResult": "methods", "RandNoCollMethod": "methods",
+    "make_baselines": "methods",
+    "make_methods": "comparison",
+    "KLConfig": "metrics", "MetricError": "metrics", "collision_rate": "metrics", "coverage_score": "metrics",
+    "functional_accuracy": "metrics", "marginal_kl": "metrics", "matching_distance": "metrics",
+    "out_of_workspace_rate": "metrics", "pair_name": "metrics", "relative_positions": "metrics",
+    "aggregate_test_set": "aggregate",
+    "Lookup": "lookup",
+    "MethodScores": "scoring", "TestSetRun": "scoring", "run_methods": "scoring",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # the next lookup is an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

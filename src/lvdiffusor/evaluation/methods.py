@@ -5,7 +5,8 @@ no_vlm datasets, sampled with params `sampler` (collision guidance included); Ou
 the full model sampled without guidance. Rand-No-Coll and DALL-E-Bot-style are the paper's
 baselines; Lookup (lvdiffusor.evaluation.lookup) copies the nearest training layouts. A method is
 given the test configuration only (categories and sizes, poses removed), so no method can see the
-ground truth it is scored against.
+ground truth it is scored against. `make_baselines` builds the two that need no model (MODEL_FREE,
+drawn by stage `baselines`); lvdiffusor.evaluation.comparison.make_methods builds them all.
 """
 
 from __future__ import annotations
@@ -137,7 +138,7 @@ class DalleBotMethod:
         results = []
         from lvdiffusor.workers import resolve_workers
 
-        workers = resolve_workers(self.workers, len(tasks))  # 1 inside a worker process of stage evaluate
+        workers = resolve_workers(self.workers, len(tasks))  # 1 inside a worker process of stage baselines
         if workers == 1 or len(tasks) < 2 * workers:
             for config, goal_seed in tasks:
                 results.append(self.bot.goal(config, goal_seed))
@@ -203,30 +204,19 @@ def dallebot_prompt(domain: Domain) -> Callable[[Scene], str]:
     return DalleBotPrompt(domain)
 
 
-def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], Any],
-                 train_scenes: Sequence[Scene]) -> list[GoalMethod]:
-    """Returns every method of the comparison (LABELS' order), built from params.yaml.
+# The baselines that need no model: stage `baselines` draws them once per seed (lvdiffusor.evaluation.stored),
+# so that a change of the sampler, the network or the training does not draw them again.
+MODEL_FREE = ("dallebot", "rand_no_coll")
 
-    `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
-    `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
-    name, and the rest as the solver's settings (guidance included, except for ours_unguided).
-    """
-    from lvdiffusor.evaluation.config import load_eval_config
+
+def make_baselines(params: Mapping, domain: Domain) -> list[GoalMethod]:
+    """Returns the model-free baselines (MODEL_FREE's order): DALL-E-Bot-style, with the VLM and the
+    detector of params.yaml, and Rand-No-Coll."""
     from lvdiffusor.detect import make_detector
-    from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.evaluation.config import load_eval_config
     from lvdiffusor.vlm import make_vlm
 
-    from lvdiffusor.diffusion.config import load_sampler_config
-
-    sampler = load_sampler_config(params["sampler"]).model_dump()
-    solver = sampler.pop("name")
-    unguided = {k: v for k, v in sampler.items() if k != "guidance"}
     ev = load_eval_config(params["eval"])
-    models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in DIFFUSION_METHODS.values())}
-    methods: list[GoalMethod] = [
-        DiffusionMethod(key, models[variant], solver, sampler if guided else unguided, sample_goals)
-        for key, (variant, guided) in DIFFUSION_METHODS.items()
-    ]
     placer = RandNoColl(domain, **ev.rand_no_coll.model_dump())
     bot = DalleBot(
         make_vlm(params["vlm"], domain),
@@ -236,6 +226,4 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
         fallback=placer,
         max_attempts=ev.dallebot.max_attempts,
     )
-    methods += [LookupMethod(Lookup(domain, train_scenes, tries=placer.max_tries)),
-                DalleBotMethod(bot, workers=ev.workers), RandNoCollMethod(placer)]
-    return methods
+    return [DalleBotMethod(bot, workers=ev.workers), RandNoCollMethod(placer)]

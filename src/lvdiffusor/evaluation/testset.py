@@ -57,3 +57,13 @@ def load_test_sets(domain, dataset_paths: Mapping[str, str | Path], benchmark: s
     if Path(benchmark).exists():
         sets["benchmark"] = load_benchmark(benchmark, domain)[:benchmark_scenes]
     return sets
+
+
+def stage_test_sets(params, domain, paths) -> dict[str, list[Scene]]:
+    """Returns load_test_sets() of a stage: the dataset variants and benchmark of `paths` (a
+    pipeline.Paths), with params `eval.benchmark_scenes`."""
+    from lvdiffusor.datasets import VARIANTS
+    from lvdiffusor.evaluation.config import load_eval_config
+
+    ev = load_eval_config(params["eval"])
+    return load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)

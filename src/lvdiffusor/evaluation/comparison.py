@@ -1,0 +1,59 @@
+"""The line-up of the comparison: every method of LABELS built from params.yaml, the models included.
+
+Kept apart from lvdiffusor.evaluation.methods, which needs no model: stage `baselines` imports the
+model-free baselines from there without the diffusion package, so that an edit to sampling does not
+rerun it (dvc.yaml's code deps are each stage's import closure).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from lvdiffusor.domains import Domain
+from lvdiffusor.evaluation.lookup import Lookup
+from lvdiffusor.evaluation.methods import (
+    DIFFUSION_METHODS,
+    MODEL_FREE,
+    DiffusionMethod,
+    GoalMethod,
+    LookupMethod,
+    make_baselines,
+)
+from lvdiffusor.evaluation.metrics import MetricError
+from lvdiffusor.scene import Scene
+
+
+def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], Any],
+                 train_scenes: Sequence[Scene], stored: Mapping[str, GoalMethod] | None = None) -> list[GoalMethod]:
+    """Returns every method of the comparison (LABELS' order), built from params.yaml.
+
+    `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
+    `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
+    name, and the rest as the solver's settings (guidance included, except for ours_unguided).
+    `stored` gives the MODEL_FREE baselines as stage `baselines` drew them (StoredMethod); without
+    it they are built from params.yaml (make_baselines) and draw their goals here.
+    """
+    from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.diffusion.config import load_sampler_config
+    from lvdiffusor.evaluation.config import load_eval_config
+
+    sampler = load_sampler_config(params["sampler"]).model_dump()
+    solver = sampler.pop("name")
+    unguided = {k: v for k, v in sampler.items() if k != "guidance"}
+    ev = load_eval_config(params["eval"])
+    models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in DIFFUSION_METHODS.values())}
+    methods: list[GoalMethod] = [
+        DiffusionMethod(key, models[variant], solver, sampler if guided else unguided, sample_goals)
+        for key, (variant, guided) in DIFFUSION_METHODS.items()
+    ]
+    if stored is None:
+        free = {m.key: m for m in make_baselines(params, domain)}
+    else:
+        missing = [k for k in MODEL_FREE if k not in stored]
+        if missing:
+            raise MetricError(f"the stored baselines lack {missing}; rerun stage baselines (dvc repro)")
+        free = dict(stored)
+    # Lookup's fallback draws as many tries per object as Rand-No-Coll (eval.rand_no_coll.max_tries)
+    methods += [LookupMethod(Lookup(domain, train_scenes, tries=ev.rand_no_coll.max_tries))]
+    return methods + [free[k] for k in MODEL_FREE]
