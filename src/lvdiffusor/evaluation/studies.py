@@ -196,20 +196,22 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
         for k, (test_set, key, title) in enumerate(panels):
             ax = fig.add_subplot(1, len(panels), k + 1)
             for (d, rows), color in zip(s["domains"].items(), ("C0", "C1", "C2", "C3")):
-                pts = [(r["train_scenes"], r[test_set] if test_set else r) for r in rows if not test_set or test_set in r]
+                # x: the multiple of the paper's size, which the domains share (their scene counts,
+                # in the table, differ and would crowd one axis)
+                pts = [(r["multiplier"], r[test_set] if test_set else r) for r in rows if not test_set or test_set in r]
                 if not pts:
                     continue
-                scenes = [n for n, _ in pts]
-                ax.plot(scenes, [v[key] for _, v in pts], marker="o", color=color, label=titles.get(d, d))
+                xs = [m for m, _ in pts]
+                ax.plot(xs, [v[key] for _, v in pts], marker="o", color=color, label=titles.get(d, d))
                 dallebot = [v.get("dallebot_coverage") for _, v in pts]
                 if key == "coverage" and None not in dallebot:
-                    ax.plot(scenes, dallebot, "--", color=color, lw=1, label=f"DALL-E-Bot-style, {titles.get(d, d)}")
+                    ax.plot(xs, dallebot, "--", color=color, lw=1, label=f"DALL-E-Bot-style, {titles.get(d, d)}")
             ax.set_xscale("log")
-            ticks = sorted({r["train_scenes"] for rows in s["domains"].values() for r in rows})
-            ax.set_xticks(ticks, [str(t) for t in ticks], fontsize=7)
+            ticks = sorted({r["multiplier"] for rows in s["domains"].values() for r in rows})
+            ax.set_xticks(ticks, [f"{t:g}x" for t in ticks], fontsize=7)
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.tick_params(axis="y", labelsize=7)
-            ax.set_xlabel("training scenes", fontsize=8)
+            ax.set_xlabel("training data (x the paper's size)", fontsize=8)
             ax.set_title(title, fontsize=9)
             ax.grid(alpha=0.3)
             if k == 0:
