@@ -539,6 +539,7 @@ stages:
       params:
       - seeds
       - eval.num_samples
+      - eval.workers
       - eval.kl
       - eval.gallery_scenes
       - eval.benchmark_scenes

@@ -146,6 +146,10 @@ domains:
       object: saucer
       anchor: plate
       side: dominant
+    - kind: side
+      object: cup
+      anchor: plate
+      side: dominant
     - kind: stacked
       object: cup
       anchor: saucer
@@ -308,6 +312,10 @@ domains:
       anchor: plate
     - kind: side
       object: saucer
+      anchor: plate
+      side: dominant
+    - kind: side
+      object: cup
       anchor: plate
       side: dominant
     - kind: stacked

@@ -43,6 +43,7 @@ rules:
   - {kind: side, object: napkin, anchor: fork, side: non_dominant}
   - {kind: behind, object: bowl, anchor: plate}
   - {kind: side, object: saucer, anchor: plate, side: dominant}
+  - {kind: side, object: cup, anchor: plate, side: dominant}      # with or without its saucer: the drinking side
   - {kind: stacked, object: cup, anchor: saucer}
 # Pairs whose relative positions the marginal KL compares (paper, Table I).
 kl_pairs: [[plate, fork], [plate, knife], [plate, spoon]]
