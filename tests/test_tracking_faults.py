@@ -85,8 +85,11 @@ def test_stopping_lvd_ui_ends_every_mlflow_process(params, tmp_path):
     port = _free_port()
     lvd = Path(sys.executable).with_name("lvd")
     env = dict(os.environ, LVD_ROOT=str(tmp_path), MLFLOW_DISABLE_TELEMETRY="true")
+    # A shell without job control starts background commands with SIGINT ignored, and Python then
+    # keeps it ignored: lvd ui gets Ctrl-C's default, whatever the runner of the tests inherited.
     ui = subprocess.Popen([str(lvd), "ui", "--port", str(port)], env=env, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True)
+                          stderr=subprocess.PIPE, text=True,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         for _ in range(600):  # bounded wait for the server
             try:
