@@ -18,10 +18,9 @@ from lvdiffusor.evaluation.config import load_eval_config
 from lvdiffusor.evaluation.methods import MethodResult, make_baselines
 from lvdiffusor.evaluation.scoring import check_goals
 from lvdiffusor.evaluation.stored import write_seed
-from lvdiffusor.evaluation.testset import stage_test_sets
+from lvdiffusor.evaluation.testset import map_seeds_and_test_sets, stage_test_sets
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
-from lvdiffusor.workers import map_tasks
 
 
 def draw_test_set(params, domain: Domain, paths: Paths, seed: int, name: str) -> dict[str, MethodResult]:
@@ -67,25 +66,15 @@ def main() -> None:
         ev = load_eval_config(ctx.params["eval"])
         seeds = ctx.args.seed or [int(s) for s in ctx.params["seeds"]]
         sets = stage_test_sets(ctx.params, ctx.domain, ctx.paths)
-        names = list(sets)
-        # The larger test set (the benchmark's, when there is one) first, as in stage evaluate.
-        order = sorted(names, key=lambda n: n != "benchmark")
-        tasks = [(ctx.params, ctx.domain, ctx.paths, s, name) for name in order for s in seeds]
-        done: dict[int, dict[str, dict[str, MethodResult]]] = {s: {} for s in seeds}
 
-        def finish(i: int, results: dict[str, MethodResult]) -> None:
-            seed, name = tasks[i][3], tasks[i][4]
-            done[seed][name] = results
-            if len(done[seed]) < len(names):
-                return
-            per_set = {n: done[seed].pop(n) for n in names}
+        def finish(seed: int, per_set: dict[str, dict[str, MethodResult]]) -> None:
             write_seed(ctx.paths.data, seed, sets, per_set, ev.num_samples)
             with stage_run("baselines", ctx.domain.name, ctx.params, extra={"seed": seed}) as run:
                 run.log_metrics(logged_metrics(per_set))
             print(summary_line(ctx.domain, seed, per_set), flush=True)
 
-        map_tasks(_draw_task, tasks, ev.workers if len(tasks) > 1 else 1, desc=f"baselines {ctx.domain.name}",
-                  on_result=finish)
+        map_seeds_and_test_sets(_draw_task, (ctx.params, ctx.domain, ctx.paths), seeds, list(sets), ev.workers,
+                                f"baselines {ctx.domain.name}", finish)
 
     stage_main("baselines", body, add_arguments=add_arguments)
 

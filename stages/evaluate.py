@@ -23,11 +23,10 @@ from lvdiffusor.evaluation import make_methods, run_methods
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
 from lvdiffusor.evaluation.config import load_eval_config
 from lvdiffusor.evaluation.stored import read_stored
-from lvdiffusor.evaluation.testset import stage_test_sets
+from lvdiffusor.evaluation.testset import map_seeds_and_test_sets, stage_test_sets
 from lvdiffusor.io import write_json
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
-from lvdiffusor.workers import map_tasks
 
 
 def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str) -> TestSetRun:
@@ -93,25 +92,19 @@ def main() -> None:
         workers = load_eval_config(ctx.params["eval"]).workers
 
         names = list(stage_test_sets(ctx.params, ctx.domain, ctx.paths))
-        # One task per (seed, test set), the larger test set (the benchmark's, when there is one)
-        # first: 3 seeds x 2 sets on 2 cores keep both busy, where 3 seeds on 2 cores left one idle
-        # for a third of the stage. Each seed is written and logged as soon as its sets are done.
-        order = sorted(names, key=lambda n: n != "benchmark")
-        tasks = [(ctx.params, ctx.domain, ctx.paths, s, name) for name in order for s in seeds]
-        done: dict[int, dict[str, TestSetRun]] = {s: {} for s in seeds}
+        # One task per (seed, test set): 3 seeds x 2 sets on 2 cores keep both busy, where 3 seeds
+        # on 2 cores left one idle for a third of the stage. Each seed is written and logged as soon
+        # as its sets are done.
 
-        def log(i: int, run: TestSetRun) -> None:
-            seed, name = tasks[i][3], tasks[i][4]
-            done[seed][name] = run
-            if len(done[seed]) < len(names):
-                return
-            scores = write_seed(ctx.params, ctx.domain, ctx.paths, seed, {n: done[seed].pop(n) for n in names})
+        def finish(seed: int, runs: dict[str, TestSetRun]) -> None:
+            scores = write_seed(ctx.params, ctx.domain, ctx.paths, seed, runs)
             with stage_run("evaluate", ctx.domain.name, ctx.params, extra={"seed": seed}) as mlrun:
                 mlrun.log_metrics(logged_metrics(scores))
                 mlrun.log_artifact(ctx.paths.eval_scores(seed))
             print(summary_line(scores), flush=True)
 
-        map_tasks(_evaluate_task, tasks, workers if len(tasks) > 1 else 1, desc=f"evaluate {ctx.domain.name}", on_result=log)
+        map_seeds_and_test_sets(_evaluate_task, (ctx.params, ctx.domain, ctx.paths), seeds, names, workers,
+                                f"evaluate {ctx.domain.name}", finish)
 
     stage_main("evaluate", body, add_arguments=add_arguments)
 

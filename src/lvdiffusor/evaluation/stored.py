@@ -22,17 +22,15 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from lvdiffusor.data import read_table, write_table
+from lvdiffusor.data import GOALS_SCHEMA, read_table, write_table
 from lvdiffusor.evaluation.methods import MethodResult
 from lvdiffusor.evaluation.metrics import MetricError
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame, goals_from_frame
 from lvdiffusor.io import write_json
 from lvdiffusor.scene import Scene
 
-STORED_GOALS_SCHEMA: dict[str, pa.DataType] = {
-    "test_set": pa.string(), "method": pa.string(), "scene_id": pa.string(), "sample": pa.int16(),
-    "object_index": pa.int16(), "x": pa.float64(), "y": pa.float64(),
-}
+# The goals table's columns, with float64 centres
+STORED_GOALS_SCHEMA: dict[str, pa.DataType] = {**GOALS_SCHEMA, "x": pa.float64(), "y": pa.float64()}
 
 
 def folder(data: Path) -> Path:
