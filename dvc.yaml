@@ -18,6 +18,7 @@ stages:
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/workers.py
       params:
       - seed
       - domains.${item}.name
@@ -154,6 +155,7 @@ stages:
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/workers.py
       - conf/llm/examples
       - data/${item}/detections.parquet
       params:
@@ -209,6 +211,7 @@ stages:
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/workers.py
       - conf/llm/examples
       - data/${item}/prompts.parquet
       params:
@@ -251,6 +254,7 @@ stages:
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/workers.py
       - data/${item}/prompts.parquet
       - data/${item}/detections.parquet
       - data/${item}/refined.parquet
@@ -599,6 +603,7 @@ stages:
       - src/lvdiffusor/sim/suction.py
       - src/lvdiffusor/sim/world.py
       - src/lvdiffusor/tracking.py
+      - src/lvdiffusor/workers.py
       - data/${item}/dataset
       - models/${item}/full
       params:

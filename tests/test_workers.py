@@ -72,3 +72,25 @@ def test_imagine_and_detect_are_the_same_with_two_workers(tmp_path, monkeypatch,
     assert runs["1"].mistakes == runs["2"].mistakes and runs["1"].failures == runs["2"].failures
     assert [s.id for s in runs["1"].truth] == [s.id for s in runs["2"].truth]
     assert list(found["1"]) == list(found["2"]) and found["1"] == found["2"]
+
+
+def test_a_stage_process_skips_the_garbage_collection_at_exit():
+    # An atexit probe registered before stage_main runs after the handlers stage_main registers
+    # (atexit is last in, first out), so it sees what Python's exit will do: with the objects
+    # frozen, the final collection has nothing to walk (it took 1.5-3 s with MLflow's store loaded).
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import atexit, gc, sys\n"
+        "atexit.register(lambda: print('frozen at exit:', gc.get_freeze_count() > 0, flush=True))\n"
+        "from lvdiffusor.pipeline import stage_main\n"
+        "sys.argv = ['stages/probe.py']\n"
+        "stage_main('probe', lambda ctx: print('frozen in the body:', gc.get_freeze_count() > 0, flush=True),"
+        " per_domain=False)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == ["frozen in the body: False", "frozen at exit: True"]

@@ -14,6 +14,7 @@ from typing import Sequence
 
 from lvdiffusor import __version__, commands
 from lvdiffusor.errors import LvdError
+from lvdiffusor.workers import freeze_at_exit
 
 
 def _command_modules():
@@ -36,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if argv is None:  # the `lvd` process itself, not a call from Python
+        freeze_at_exit()
     try:
         return int(args._run(args) or 0)
     except LvdError as err:

@@ -18,6 +18,7 @@ from lvdiffusor.config import load_params, repo_root
 from lvdiffusor.domains import Domain, load_domain
 from lvdiffusor.errors import LvdError, os_error_line
 from lvdiffusor.redact import install_log_redaction
+from lvdiffusor.workers import freeze_at_exit
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,7 @@ def stage_main(
     with one line on stderr and exit code 2. URLs in log lines (Hydra's, httpx's) are redacted.
     """
     install_log_redaction()
+    freeze_at_exit()
     parser = argparse.ArgumentParser(
         prog=f"stages/{name}.py", epilog="Other arguments are Hydra overrides (e.g. -m train.lr=1e-4,2e-4)."
     )

@@ -37,8 +37,23 @@ def resolve_workers(configured: int, tasks: int) -> int:
     return max(1, min(n, tasks))
 
 
+def freeze_at_exit() -> None:
+    """Makes this process skip the garbage collection that Python runs as it exits.
+
+    That last collection walks every object the imports made, and MLflow's SQLAlchemy store alone
+    makes it take 1.5-3 s, in every stage and every worker process. At exit the outputs are
+    written and closed, and atexit handlers (registered after this one, so run before it) have
+    flushed the logs; the objects it would free go back to the system with the process.
+    """
+    import atexit
+    import gc
+
+    atexit.register(gc.freeze)
+
+
 def _start_worker() -> None:
     os.environ[ENV] = "1"
+    freeze_at_exit()
 
 
 def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], workers: int, desc: str | None = None,
