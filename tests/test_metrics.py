@@ -165,8 +165,8 @@ def test_a_density_is_computed_once_and_is_the_same_as_computed_afresh(dinner, m
     grid = relative_grid(dinner, 32)
     first = kde_on_grid(cloud(), grid, CFG)
     calls = []
-    real = metrics._RegularisedKDE.__call__
-    monkeypatch.setattr(metrics._RegularisedKDE, "__call__", lambda self, pts: calls.append(1) or real(self, pts))
+    real = metrics._RegularisedKDE.__init__  # one KDE made per density computed
+    monkeypatch.setattr(metrics._RegularisedKDE, "__init__", lambda self, *a: calls.append(1) or real(self, *a))
     again = kde_on_grid(cloud().copy(), grid, CFG)  # equal offsets in another array: from the cache
     assert calls == [] and np.array_equal(first, again)
     raw = kde_on_grid(cloud(), grid, KLConfig(CFG.grid_size, CFG.bandwidth, CFG.min_std, 0.0))  # floor apart: cached too
@@ -226,3 +226,55 @@ def test_kl_config_comes_from_params(params):
     cfg = KLConfig.from_params(to_dict(params.eval.kl))
     assert cfg.grid_size >= 64 and cfg.min_std > 0 and 0 < cfg.floor < 1e-3
     assert cfg.bandwidth in ("scott", "silverman") or float(cfg.bandwidth) > 0
+
+
+def _grid(g: int = 128) -> np.ndarray:
+    xx, yy = np.meshgrid(np.linspace(-0.9, 0.9, g), np.linspace(-0.6, 0.6, g), indexing="xy")
+    return np.vstack([xx.ravel(), yy.ravel()])
+
+
+_KDE_CASES = {
+    "cluster": lambda rng: rng.normal([0.2, 0.05], [0.03, 0.02], size=(900, 2)),
+    "correlated": lambda rng: rng.multivariate_normal([0.0, 0.0], [[1.0, 0.99], [0.99, 1.0]], size=1500) * 0.03,
+    "on a line": lambda rng: np.c_[np.linspace(0.1, 0.3, 300), np.linspace(0.05, 0.15, 300)],
+    "one point": lambda rng: np.tile([0.1, -0.07], (40, 1)),
+    "at the edge": lambda rng: rng.normal([0.88, -0.59], 0.02, size=(400, 2)),
+    "beyond the grid": lambda rng: rng.normal([0.95, 0.65], 0.03, size=(300, 2)),
+}
+
+
+@pytest.mark.parametrize("min_std", [0.002, 0.005, 0.01])
+@pytest.mark.parametrize("case", sorted(_KDE_CASES))
+def test_the_windowed_kde_gives_scipys_density(case, min_std):
+    # Summing each kernel over its window only must give what scipy gives summing every pair.
+    from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
+
+    data = _KDE_CASES[case](np.random.default_rng(7))
+    kde = _RegularisedKDE(data.T, "scott", min_std)
+    grid = _grid()
+    got = _windowed_density(kde, grid)
+    assert got is not None, "these kernels are narrow against the workspace: windows must be used"
+    ref = kde(grid)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * ref.max())
+    np.testing.assert_allclose(got.sum(), ref.sum(), rtol=1e-12)
+
+
+def test_the_kde_falls_back_to_every_pair_where_windows_are_not_sure():
+    from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
+
+    grid = _grid()
+    # kernels as wide as the grid: the windows would cover all of it
+    wide = _RegularisedKDE(np.random.default_rng(1).uniform(-0.6, 0.6, size=(500, 2)).T, "scott", 0.005)
+    # a kernel far narrower than the spacing (14 x 9 mm), midway between grid points: its nearest is far
+    narrow = _RegularisedKDE(np.zeros((2, 30)), "scott", 0.0005)
+    # a grid that relative_grid does not make
+    shuffled = grid[:, np.random.default_rng(2).permutation(grid.shape[1])]
+    cluster = _RegularisedKDE(np.random.default_rng(3).normal(0.1, 0.02, size=(200, 2)).T, "scott", 0.005)
+    assert _windowed_density(wide, grid) is None
+    assert _windowed_density(narrow, grid) is None
+    assert _windowed_density(cluster, shuffled) is None
+    assert _windowed_density(cluster, grid) is not None
+    # and kde_on_grid still gives scipy's density there
+    cfg = KLConfig(grid_size=128, bandwidth="scott", min_std=0.0005, floor=0.0)
+    ref = narrow(grid)
+    np.testing.assert_allclose(kde_on_grid(np.zeros((30, 2)), grid, cfg), ref / ref.sum(), rtol=1e-12)

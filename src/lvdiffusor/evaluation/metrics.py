@@ -202,7 +202,10 @@ def _grid_density(offsets: np.ndarray, grid: np.ndarray, bandwidth, min_std: flo
     if key in _DENSITIES:
         _DENSITIES.move_to_end(key)
         return _DENSITIES[key]
-    density = _RegularisedKDE(offsets.T, bandwidth, min_std)(grid)
+    kde = _RegularisedKDE(offsets.T, bandwidth, min_std)
+    density = _windowed_density(kde, grid)
+    if density is None:  # no regular grid, or kernels too narrow or too wide for windows to pay
+        density = kde(grid)
     total = float(density.sum())
     out = None
     if np.isfinite(total) and total > 0:
@@ -212,6 +215,75 @@ def _grid_density(offsets: np.ndarray, grid: np.ndarray, bandwidth, min_std: flo
     if len(_DENSITIES) > _DENSITIES_KEPT:
         _DENSITIES.popitem(last=False)
     return out
+
+
+_REACH = 10.0  # kernel stds of a window: a grid point outside it gets under exp(-50) of the kernel's peak
+_NEAR_Q = 20.0  # the fallback: a kernel whose nearest grid point is this far (q = d' C^-1 d) or farther
+_POINTS_PER_BLOCK = 256  # kernels summed at a time: a few MiB of temporaries
+
+
+def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Returns the axes (gx, gy) of a grid made as relative_grid makes it, or None for any other grid."""
+    g = int(round(np.sqrt(grid.shape[1])))
+    if grid.ndim != 2 or grid.shape[0] != 2 or g < 2 or g * g != grid.shape[1]:
+        return None
+    gx, gy = grid[0, :g], grid[1, ::g]
+    xx, yy = np.meshgrid(gx, gy, indexing="xy")
+    if not (np.array_equal(xx.ravel(), grid[0]) and np.array_equal(yy.ravel(), grid[1])):
+        return None
+    return gx, gy
+
+
+def _windowed_density(kde: gaussian_kde, grid: np.ndarray) -> np.ndarray | None:
+    """Returns kde(grid), summing each kernel only over the grid points of its window, or None
+    where that is not sure to give the same values (the caller then evaluates every pair).
+
+    A kernel's window is the box of +-_REACH of its stds (and one cell) around its centre: a
+    grid point outside it has q = d' C^-1 d > _REACH^2 (q is at least dx^2 / C_xx), so each
+    term left out is below exp(-50) of the kernel's peak. None when a kernel's nearest grid point
+    has q >= _NEAR_Q (kernels narrow against the grid's spacing), so every kernel keeps a term
+    above exp(-10) and what is left out is below 1e-17 of the density's total; and None when
+    the windows would cover the whole grid (wide kernels), where they save nothing. scipy sums
+    every (grid point, kernel) pair; the values agree to rounding (tests/test_metrics.py).
+    """
+    axes = _grid_axes(grid)
+    if axes is None or kde.d != 2:
+        return None
+    gx, gy = axes
+    dxs, dys = (gx[-1] - gx[0]) / (len(gx) - 1), (gy[-1] - gy[0]) / (len(gy) - 1)
+    cov = kde.covariance
+    hx = int(np.ceil(_REACH * np.sqrt(cov[0, 0]) / dxs)) + 1
+    hy = int(np.ceil(_REACH * np.sqrt(cov[1, 1]) / dys)) + 1
+    if (2 * hx + 1) * (2 * hy + 1) * 4 > len(gx) * len(gy):
+        return None
+    prec = np.linalg.inv(cov)
+    # the axes padded by the half windows, with the grid's own values inside
+    ex = np.concatenate([gx[0] - dxs * np.arange(hx, 0, -1), gx, gx[-1] + dxs * np.arange(1, hx + 1)])
+    ey = np.concatenate([gy[0] - dys * np.arange(hy, 0, -1), gy, gy[-1] + dys * np.arange(1, hy + 1)])
+    x, y = kde.dataset
+    cx = np.clip(np.rint((x - gx[0]) / dxs).astype(np.int64), -hx, len(gx) - 1 + hx) + hx  # nearest column
+    cy = np.clip(np.rint((y - gy[0]) / dys).astype(np.int64), -hy, len(gy) - 1 + hy) + hy
+    acc = np.zeros(len(ey) * len(ex) + 1)
+    wx, wy = np.arange(-hx, hx + 1), np.arange(-hy, hy + 1)
+    for s in range(0, len(x), _POINTS_PER_BLOCK):
+        cols = np.clip(cx[s:s + _POINTS_PER_BLOCK, None] + wx, 0, len(ex) - 1)
+        rows = np.clip(cy[s:s + _POINTS_PER_BLOCK, None] + wy, 0, len(ey) - 1)
+        dx = ex[cols] - x[s:s + _POINTS_PER_BLOCK, None]  # (b, wx)
+        dy = ey[rows] - y[s:s + _POINTS_PER_BLOCK, None]  # (b, wy)
+        q = (prec[0, 0] * dx * dx)[:, None, :] + (2.0 * prec[0, 1] * dx)[:, None, :] * dy[:, :, None] \
+            + (prec[1, 1] * dy * dy)[:, :, None]
+        if float(q.min(axis=(1, 2)).max()) >= _NEAR_Q:
+            return None
+        flat = rows[:, :, None] * len(ex) + cols[:, None, :]
+        # a clipped window repeats the edge: those cells go to the spare last slot, not the grid
+        inside = ((cols == cx[s:s + _POINTS_PER_BLOCK, None] + wx)[:, None, :]
+                  & (rows == cy[s:s + _POINTS_PER_BLOCK, None] + wy)[:, :, None])
+        flat = np.where(inside, flat, len(acc) - 1)
+        terms = np.exp(-0.5 * q) * kde.weights[s:s + _POINTS_PER_BLOCK, None, None]
+        acc += np.bincount(flat.ravel(), weights=terms.ravel(), minlength=len(acc))
+    inner = acc[:-1].reshape(len(ey), len(ex))[hy:hy + len(gy), hx:hx + len(gx)]
+    # scipy's normalisation: (2 pi)^(-d/2) / sqrt(det C)
+    return inner.ravel() / (2.0 * np.pi * np.sqrt(np.linalg.det(cov)))
 
 
 def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
