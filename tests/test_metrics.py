@@ -278,3 +278,19 @@ def test_the_kde_falls_back_to_every_pair_where_windows_are_not_sure():
     cfg = KLConfig(grid_size=128, bandwidth="scott", min_std=0.0005, floor=0.0)
     ref = narrow(grid)
     np.testing.assert_allclose(kde_on_grid(np.zeros((30, 2)), grid, cfg), ref / ref.sum(), rtol=1e-12)
+
+
+def test_bench_kde_prints_both_timings_and_their_agreement(capsys):
+    # a smoke test of `lvd bench kde` (one round, not a timing): every case either uses the
+    # windows, with a difference from scipy at rounding, or says it does not
+    import re
+
+    from lvdiffusor.cli import main
+
+    assert main(["bench", "kde", "--rounds", "1", "--grid-size", "64"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "KDE on a 64x64 grid, median of 1 rounds each" and len(lines) == 13
+    windowed = [float(m.group(1)) for line in lines[1:] if (m := re.search(r"largest difference (\S+) of the peak", line))]
+    # the 2 mm kernels of near-constant offsets are narrow against this coarser grid's 29 mm spacing
+    assert sum(line.endswith("windows not used") for line in lines[1:]) == 12 - len(windowed) <= 2
+    assert max(windowed) < 1e-12

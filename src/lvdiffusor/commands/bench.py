@@ -1,7 +1,7 @@
 """`lvd bench TARGET [options]`: prints speed figures measured on this machine, in one run.
 
 Targets: images (imagine + detect images/s), diffusion (training scenes/s, solver layouts/s,
-NFE, fraction of matmul peak), sim (episodes per minute). Each target is a module with
+NFE, fraction of matmul peak), sim (episodes per minute), kde (seconds per density). Each target is a module with
 main(argv) -> exit code, imported only when chosen; `lvd bench TARGET --help` lists its options.
 """
 
@@ -11,7 +11,7 @@ import argparse
 import importlib
 
 NAME = "bench"
-HELP = "benchmarks: images, diffusion, capacity, sim, llm"
+HELP = "benchmarks: images, diffusion, capacity, sim, llm, kde"
 
 TARGETS = {
     "images": ("lvdiffusor.detect.bench", "imagine + detect throughput (images/s)"),
@@ -19,6 +19,7 @@ TARGETS = {
     "capacity": ("lvdiffusor.diffusion.capacity", "network and training settings scored on a val split, with their training time"),
     "sim": ("lvdiffusor.sim.bench", "pybullet rearrangement episodes per minute"),
     "llm": ("lvdiffusor.llm.bench", "refinement and text-only layouts per scene, embedded and over HTTP"),
+    "kde": ("lvdiffusor.evaluation.bench", "KDE densities on the grid: windowed against every pair (scipy)"),
 }
 
 
