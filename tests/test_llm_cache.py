@@ -112,3 +112,29 @@ def test_a_corrupt_entry_is_named(tmp_path, dinner_left):
 def test_unknown_mode_is_refused(tmp_path):
     with pytest.raises(CacheError, match="llm.cache must be one of"):
         AnswerCache(tmp_path, "sometimes")
+
+
+def test_a_changed_rule_misses_the_embedded_reasoners_cache(tmp_path, dinner_left):
+    # The rules reasoner reads the domain's rules from params, which the messages do not carry: a
+    # stale answer laid out a cup by the old rules after a cup rule was added (dvc.lock of a34f269
+    # to ac77554 held such text-only layouts). A changed rule must miss; a changed size must not.
+    from lvdiffusor.domains import Rule
+    from lvdiffusor.llm import RulesBackend
+
+    cup_rule = Rule(kind="side", object="cup", anchor="plate", side="dominant")
+    without = dinner_left.model_copy(update={"rules": [r for r in dinner_left.rules if r != cup_rule]})
+    assert len(without.rules) == len(dinner_left.rules) - 1
+    resized = dinner_left.model_copy(update={"sizes": dinner_left.sizes.model_copy(update={"train": 7})})
+    objects = [O("plate", 0.26, 0.26), O("fork", 0.03, 0.18), O("knife", 0.02, 0.21), O("cup", 0.11, 0.08)]
+
+    def ask(domain):
+        r = Refiner(RulesBackend([domain], temperature=0.7, seed=0), domain, cache_root=tmp_path)
+        out = r.layout_from_objects("t0", objects)
+        return r.caches["layout"], out.scene
+
+    cache, old = ask(without)
+    assert cache.misses == 1
+    cache, new = ask(dinner_left)
+    assert cache.misses == 1 and cache.hits == 0  # asked afresh under the new rule
+    cache, again = ask(resized)
+    assert cache.hits == 1 and again.positions().tolist() == new.positions().tolist()

@@ -194,17 +194,24 @@ class RulesReasoner:
         return dump_answer(self.answer(messages, temperature, seed))
 
 
-def source_digest() -> str:
-    """Returns a short SHA-256 of the reasoner's code, so a changed reasoner misses the cache."""
+def source_digest(domains: Sequence[Domain] = ()) -> str:
+    """Returns a short SHA-256 of the reasoner's code and of the domains it answers for, so that
+    a changed reasoner, or a changed rule, vocabulary or workspace, misses the cache.
+
+    Everything the answers depend on beyond the request itself (which the cache key holds): the
+    reasoner reads each domain's rules, vocabulary, counts and workspace from params, none of
+    which the messages carry. A domain's sizes (how many scenes per split) change no answer.
+    """
     from pathlib import Path
 
-    from lvdiffusor import domains, functional, prompting
+    from lvdiffusor import domains as domains_module, functional, prompting
 
-    # Everything the answers depend on beyond the request itself (which the cache key holds).
     h = hashlib.sha256()
-    for module in (placement, domains, functional, prompting):
+    for module in (placement, domains_module, functional, prompting):
         h.update(Path(module.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
+    for d in sorted(domains, key=lambda d: d.name):
+        h.update(json.dumps(d.model_dump(mode="json", exclude={"sizes"}), sort_keys=True).encode("utf-8"))
     return h.hexdigest()[:12]
 
 
@@ -216,7 +223,7 @@ class RulesBackend:
 
     def __init__(self, domains: Sequence[Domain], *, temperature: float, seed: int):
         self._reasoner = RulesReasoner(domains)
-        self.model = f"lvd-rules-{VERSION}-{source_digest()}"
+        self.model = f"lvd-rules-{VERSION}-{source_digest(domains)}"
         self.label = "rules"
         self.temperature = float(temperature)
         self.seed = int(seed)
