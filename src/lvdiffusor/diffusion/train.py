@@ -5,10 +5,12 @@ the saved model), a seeded generator for every random draw, a validation loss on
 a NaN guard, atomic checkpoints and resume. A `TrainingRun` holds the state; `train_model` runs
 one to its end.
 
-Training is a pure function of its inputs: the data, the `model` and `train` blocks and the seed
-give the same model file, byte for byte, on any machine and at any load. Nothing in the file or
-in the decision to stop depends on the wall clock; the seconds a run took are reported beside it
-(`TrainResult.seconds`, the stage's metrics JSON), never inside it.
+Training is a pure function of its inputs: on one machine (its CPU and torch build), the data,
+the `model` and `train` blocks and the seed give the same model file, byte for byte, at any load
+and with any number of worker processes. Another CPU rounds differently (torch picks its kernels
+by the CPU: an AMD EPYC and an Intel Xeon gave different models of the same data), and the
+trajectories part. Nothing in the file or in the decision to stop depends on the wall clock; the
+seconds a run took are reported beside it (`TrainResult.seconds`, the stage's metrics JSON).
 
 Speed: the whole training set is padded once into tensors on the device; a batch is an index
 into them, cut to its largest object count (known on the host, so no step syncs with the
@@ -67,7 +69,7 @@ class TrainConfig(BaseModel):
     keep_best: bool
     checkpoint_every_s: float = Field(gt=0.0)
     num_threads: int = Field(ge=0, le=1024)  # 0: leave torch's default
-    workers: int = Field(ge=0, le=1024)  # stage train's processes, each training one model (0: one per core)
+    workers: int = Field(ge=0, le=1024)  # stage train's processes, each training one model (0: lvdiffusor.workers.balanced_workers)
 
     @classmethod
     def from_mapping(cls, cfg: TrainConfig | Mapping[str, Any]) -> TrainConfig:
