@@ -298,6 +298,7 @@ stages:
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/lazy.py
       - src/lvdiffusor/pipeline.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
@@ -359,6 +360,7 @@ stages:
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/lazy.py
       - src/lvdiffusor/pipeline.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
@@ -443,6 +445,7 @@ stages:
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/lazy.py
       - src/lvdiffusor/pipeline.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
@@ -520,6 +523,7 @@ stages:
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/lazy.py
       - src/lvdiffusor/pipeline.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
@@ -586,6 +590,7 @@ stages:
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/lazy.py
       - src/lvdiffusor/pipeline.py
       - src/lvdiffusor/placement.py
       - src/lvdiffusor/redact.py
@@ -670,6 +675,7 @@ stages:
     - src/lvdiffusor/evaluation/studies.py
     - src/lvdiffusor/functional.py
     - src/lvdiffusor/io.py
+    - src/lvdiffusor/lazy.py
     - src/lvdiffusor/pipeline.py
     - src/lvdiffusor/prompting.py
     - src/lvdiffusor/redact.py

@@ -18,8 +18,7 @@ tests/test_declarations.py reads `_EXPORTS`.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from lvdiffusor.lazy import lazy_exports
 
 # Each public name and the module of this package that defines it.
 _EXPORTS = {
@@ -39,15 +38,4 @@ _EXPORTS = {
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value  # the next lookup is an ordinary attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
