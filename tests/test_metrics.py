@@ -238,8 +238,8 @@ _KDE_CASES = {
     "correlated": lambda rng: rng.multivariate_normal([0.0, 0.0], [[1.0, 0.99], [0.99, 1.0]], size=1500) * 0.03,
     "on a line": lambda rng: np.c_[np.linspace(0.1, 0.3, 300), np.linspace(0.05, 0.15, 300)],
     "one point": lambda rng: np.tile([0.1, -0.07], (40, 1)),
-    "at the edge": lambda rng: rng.normal([0.88, -0.59], 0.02, size=(400, 2)),
-    "beyond the grid": lambda rng: rng.normal([0.95, 0.65], 0.03, size=(300, 2)),
+    # offsets of two objects in one workspace never leave the grid
+    "at the edge": lambda rng: np.clip(rng.normal([0.88, -0.59], 0.02, size=(400, 2)), [-0.9, -0.6], [0.9, 0.6]),
 }
 
 
@@ -294,3 +294,11 @@ def test_bench_kde_prints_both_timings_and_their_agreement(capsys):
     # the 2 mm kernels of near-constant offsets are narrow against this coarser grid's 29 mm spacing
     assert sum(line.endswith("windows not used") for line in lines[1:]) == 12 - len(windowed) <= 2
     assert max(windowed) < 1e-12
+
+
+def test_a_kernel_beyond_the_grids_edge_is_summed_over_every_pair():
+    # Its window's padding lies near it, but the grid itself is far: the windows are not sure there
+    from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
+
+    far = _RegularisedKDE(np.random.default_rng(4).normal([0.99, 0.0], 0.004, size=(100, 2)).T, "scott", 0.002)
+    assert _windowed_density(far, _grid()) is None

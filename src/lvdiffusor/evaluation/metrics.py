@@ -241,8 +241,9 @@ def _windowed_density(kde: gaussian_kde, grid: np.ndarray) -> np.ndarray | None:
     A kernel's window is the box of +-_REACH of its stds (and one cell) around its centre: a
     grid point outside it has q = d' C^-1 d > _REACH^2 (q is at least dx^2 / C_xx), so each
     term left out is below exp(-50) of the kernel's peak. None when a kernel's nearest grid point
-    has q >= _NEAR_Q (kernels narrow against the grid's spacing), so every kernel keeps a term
-    above exp(-10) and what is left out is below 1e-17 of the density's total; and None when
+    has q >= _NEAR_Q (kernels narrow against the grid's spacing, or beyond its edge), so every
+    kernel keeps a term above exp(-10) on the grid and what is left out is below 1e-17 of the
+    density's total; and None when
     the windows would cover the whole grid (wide kernels), where they save nothing. scipy sums
     every (grid point, kernel) pair; the values agree to rounding (tests/test_metrics.py).
     """
@@ -272,7 +273,12 @@ def _windowed_density(kde: gaussian_kde, grid: np.ndarray) -> np.ndarray | None:
         dy = ey[rows] - y[s:s + _POINTS_PER_BLOCK, None]  # (b, wy)
         q = (prec[0, 0] * dx * dx)[:, None, :] + (2.0 * prec[0, 1] * dx)[:, None, :] * dy[:, :, None] \
             + (prec[1, 1] * dy * dy)[:, :, None]
-        if float(q.min(axis=(1, 2)).max()) >= _NEAR_Q:
+        # the nearest point of the grid itself (not of the padding): far for every kernel beyond
+        # the grid's edge too, where its window's padding may be near
+        on_x = (cols >= hx) & (cols < hx + len(gx))
+        on_y = (rows >= hy) & (rows < hy + len(gy))
+        nearest = np.where(on_y[:, :, None] & on_x[:, None, :], q, np.inf).min(axis=(1, 2))
+        if float(nearest.max()) >= _NEAR_Q:
             return None
         flat = rows[:, :, None] * len(ex) + cols[:, None, :]
         # a clipped window repeats the edge: those cells go to the spare last slot, not the grid
