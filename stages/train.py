@@ -5,8 +5,8 @@ Reads data/D/dataset/V.parquet (split train; val for the validation loss) of eve
 writes models/D/V/seedS.pt (the self-describing model file, a pure function of data, params and
 seed), reports/domains/D/train/V_seedS.json (metrics, with the wall-clock figures) and
 reports/domains/D/loss/V_seedS.csv (the loss curve, a DVC plot) for every variant V and seed S of
-params `seeds`. The models train in train.workers processes (0: as many as share the cores evenly,
-lvdiffusor.workers.balanced_workers; the same files with any number); each is logged to MLflow as its own run (params, the loss of every round, the files)
+params `seeds`. The models train in train.workers processes (0: one per core; the same files with
+any number); each is logged to MLflow as its own run (params, the loss of every round, the files)
 when it finishes. `--variant` and `--seed` restrict the work; `lvd train` does one model by hand.
 """
 
@@ -22,7 +22,7 @@ from lvdiffusor.diffusion.variant import SeedResult, SeedTask, log_result, logge
 from lvdiffusor.domains import Domain
 from lvdiffusor.pipeline import Paths, StageContext, stage_main
 from lvdiffusor.tracking import stage_run
-from lvdiffusor.workers import balanced_workers, map_tasks
+from lvdiffusor.workers import map_tasks
 
 
 def tasks_of(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: list[str], seeds: list[int]) -> list[SeedTask]:
@@ -35,7 +35,7 @@ def tasks_of(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: 
 def train(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: list[str], seeds: list[int]) -> list[str]:
     """Returns one summary line per model after training and logging every (variant, seed) model."""
     tasks = tasks_of(params, domain, paths, variants, seeds)
-    workers = TrainConfig.from_mapping(params["train"]).workers or balanced_workers(len(tasks))
+    workers = TrainConfig.from_mapping(params["train"]).workers
 
     def log(i: int, result: SeedResult) -> None:
         t = tasks[i]

@@ -94,13 +94,3 @@ def test_a_stage_process_skips_the_garbage_collection_at_exit():
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines() == ["frozen in the body: False", "frozen at exit: True"]
-
-
-def test_balanced_workers_share_the_tasks_evenly_between_the_cores(monkeypatch):
-    from lvdiffusor import workers
-
-    monkeypatch.setattr(workers, "cores", lambda: 2)
-    # 9 models on 2 cores: 3 processes (3 rounds of 3, every core busy to the end), not 2 (5 rounds, the last alone)
-    assert [workers.balanced_workers(t) for t in (1, 2, 6, 8, 9, 15, 7)] == [1, 2, 2, 2, 3, 3, 2]
-    monkeypatch.setattr(workers, "cores", lambda: 16)
-    assert [workers.balanced_workers(t) for t in (9, 36, 17, 37)] == [9, 18, 17, 16]

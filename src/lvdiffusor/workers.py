@@ -33,28 +33,8 @@ def resolve_workers(configured: int, tasks: int) -> int:
     env = os.environ.get(ENV, "").strip()
     n = int(env) if env.isdigit() else int(configured)
     if n <= 0:
-        n = cores()
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, min(n, tasks))
-
-
-def cores() -> int:
-    """Returns the CPU cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
-def balanced_workers(tasks: int) -> int:
-    """Returns how many processes keep every core busy to the end on `tasks` single-threaded tasks
-    of about one length: the fewest from one per core to two per core that share the tasks evenly,
-    else one per core.
-
-    9 models on 2 cores in 2 processes take 5 models' time, the last one alone on a core; in 3
-    processes the cores share 3 rounds of 3, 4.5 models' time (stage train of office_vanilla:
-    272.6 s with 2 processes, 226.6 s with 3, the same model files).
-    """
-    n = cores()
-    if tasks <= n:
-        return max(1, tasks)
-    return next((k for k in range(n, 2 * n + 1) if tasks % k == 0), n)
 
 
 def freeze_at_exit() -> None:

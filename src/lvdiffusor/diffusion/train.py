@@ -69,7 +69,7 @@ class TrainConfig(BaseModel):
     keep_best: bool
     checkpoint_every_s: float = Field(gt=0.0)
     num_threads: int = Field(ge=0, le=1024)  # 0: leave torch's default
-    workers: int = Field(ge=0, le=1024)  # stage train's processes, each training one model (0: lvdiffusor.workers.balanced_workers)
+    workers: int = Field(ge=0, le=1024)  # stage train's processes, each training one model (0: one per core)
 
     @classmethod
     def from_mapping(cls, cfg: TrainConfig | Mapping[str, Any]) -> TrainConfig:
