@@ -194,15 +194,23 @@ class RulesReasoner:
         return dump_answer(self.answer(messages, temperature, seed))
 
 
+# The fields of a domain that the reasoner's answers depend on.
+_READ = {"name", "scenario", "handedness", "vocabulary", "workspace", "required", "optional", "companions",
+         "max_objects", "rules", "stacking"}
+
+
 def source_digest(domains: Sequence[Domain] = ()) -> str:
     """Returns a short SHA-256 of the reasoner's code and of the domains it answers for, so that
     a changed reasoner, or a changed rule, vocabulary or workspace, misses the cache.
 
     Everything the answers depend on beyond the request itself (which the cache key holds): the
     reasoner reads each domain's rules, vocabulary, counts and workspace from params, none of
-    which the messages carry. A domain's sizes (how many scenes per split) change no answer.
+    which the messages carry: the keys of _READ, which dvc.yaml declares for refine and
+    imagine_text_only. A domain's sizes (how many scenes per split) change no answer.
     """
     from pathlib import Path
+
+    from pydantic_core import to_jsonable_python
 
     from lvdiffusor import domains as domains_module, functional, prompting
 
@@ -211,7 +219,8 @@ def source_digest(domains: Sequence[Domain] = ()) -> str:
         h.update(Path(module.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     for d in sorted(domains, key=lambda d: d.name):
-        h.update(json.dumps(d.model_dump(mode="json", exclude={"sizes"}), sort_keys=True).encode("utf-8"))
+        fields = {f: to_jsonable_python(getattr(d, f)) for f in sorted(_READ)}
+        h.update(json.dumps(fields, sort_keys=True).encode("utf-8"))
     return h.hexdigest()[:12]
 
 
