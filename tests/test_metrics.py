@@ -228,9 +228,6 @@ def test_kl_config_comes_from_params(params):
     assert cfg.bandwidth in ("scott", "silverman") or float(cfg.bandwidth) > 0
 
 
-def _grid(g: int = 128) -> np.ndarray:
-    xx, yy = np.meshgrid(np.linspace(-0.9, 0.9, g), np.linspace(-0.6, 0.6, g), indexing="xy")
-    return np.vstack([xx.ravel(), yy.ravel()])
 
 
 _KDE_CASES = {
@@ -245,13 +242,13 @@ _KDE_CASES = {
 
 @pytest.mark.parametrize("min_std", [0.002, 0.005, 0.01])
 @pytest.mark.parametrize("case", sorted(_KDE_CASES))
-def test_the_windowed_kde_gives_scipys_density(case, min_std):
+def test_the_windowed_kde_gives_scipys_density(case, min_std, dinner):
     # Summing each kernel over its window only must give what scipy gives summing every pair.
     from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
 
     data = _KDE_CASES[case](np.random.default_rng(7))
     kde = _RegularisedKDE(data.T, "scott", min_std)
-    grid = _grid()
+    grid = relative_grid(dinner, 128)
     got = _windowed_density(kde, grid)
     assert got is not None, "these kernels are narrow against the workspace: windows must be used"
     ref = kde(grid)
@@ -259,10 +256,10 @@ def test_the_windowed_kde_gives_scipys_density(case, min_std):
     np.testing.assert_allclose(got.sum(), ref.sum(), rtol=1e-12)
 
 
-def test_the_kde_falls_back_to_every_pair_where_windows_are_not_sure():
+def test_the_kde_falls_back_to_every_pair_where_windows_are_not_sure(dinner):
     from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
 
-    grid = _grid()
+    grid = relative_grid(dinner, 128)
     # kernels as wide as the grid: the windows would cover all of it
     wide = _RegularisedKDE(np.random.default_rng(1).uniform(-0.6, 0.6, size=(500, 2)).T, "scott", 0.005)
     # a kernel far narrower than the spacing (14 x 9 mm), midway between grid points: its nearest is far
@@ -296,9 +293,9 @@ def test_bench_kde_prints_both_timings_and_their_agreement(capsys):
     assert max(windowed) < 1e-12
 
 
-def test_a_kernel_beyond_the_grids_edge_is_summed_over_every_pair():
+def test_a_kernel_beyond_the_grids_edge_is_summed_over_every_pair(dinner):
     # Its window's padding lies near it, but the grid itself is far: the windows are not sure there
     from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
 
     far = _RegularisedKDE(np.random.default_rng(4).normal([0.99, 0.0], 0.004, size=(100, 2)).T, "scott", 0.002)
-    assert _windowed_density(far, _grid()) is None
+    assert _windowed_density(far, relative_grid(dinner, 128)) is None

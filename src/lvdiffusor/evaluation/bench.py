@@ -15,8 +15,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from lvdiffusor.config import load_params
+from lvdiffusor.domains import load_domain
 from lvdiffusor.evaluation.aggregate import SENSITIVITY_MIN_STDS
-from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density
+from lvdiffusor.evaluation.metrics import _RegularisedKDE, _windowed_density, relative_grid
 
 
 def _cases(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -41,10 +43,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="lvd bench kde", description=__doc__)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--grid-size", type=int, default=128)
+    parser.add_argument("--domain", default="dinner_vanilla", help="whose workspace spans the grid")
     args = parser.parse_args(argv)
     g = args.grid_size
-    xx, yy = np.meshgrid(np.linspace(-0.9, 0.9, g), np.linspace(-0.6, 0.6, g), indexing="xy")
-    grid = np.vstack([xx.ravel(), yy.ravel()])  # relative_grid of a 0.9 x 0.6 m workspace
+    grid = relative_grid(load_domain(load_params(), args.domain), g)
     print(f"KDE on a {g}x{g} grid, median of {args.rounds} rounds each")
     for min_std in SENSITIVITY_MIN_STDS:
         for name, offsets in _cases(np.random.default_rng(0)).items():
