@@ -224,8 +224,10 @@ _POINTS_PER_BLOCK = 256  # kernels summed at a time: a few MiB of temporaries
 
 def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Returns the axes (gx, gy) of a grid made as relative_grid makes it, or None for any other grid."""
+    if grid.ndim != 2 or grid.shape[0] != 2:
+        return None
     g = int(round(np.sqrt(grid.shape[1])))
-    if grid.ndim != 2 or grid.shape[0] != 2 or g < 2 or g * g != grid.shape[1]:
+    if g < 2 or g * g != grid.shape[1]:
         return None
     gx, gy = grid[0, :g], grid[1, ::g]
     xx, yy = np.meshgrid(gx, gy, indexing="xy")
@@ -244,7 +246,7 @@ def _windowed_density(kde: gaussian_kde, grid: np.ndarray) -> np.ndarray | None:
     has q >= _NEAR_Q (kernels narrow against the grid's spacing, or beyond its edge), so every
     kernel keeps a term above exp(-10) on the grid and what is left out is below 1e-17 of the
     density's total; and None when
-    the windows would cover the whole grid (wide kernels), where they save nothing. scipy sums
+    the windows would cover a quarter of the grid or more (wide kernels), where they save little. scipy sums
     every (grid point, kernel) pair; the values agree to rounding (tests/test_metrics.py).
     """
     axes = _grid_axes(grid)
