@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import statistics
+import time
+from collections.abc import Callable
 
 NAME = "bench"
 HELP = "benchmarks: images, diffusion, capacity, sim, llm, kde"
@@ -31,3 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     module = importlib.import_module(TARGETS[args.target][0])
     return int(module.main(list(args.options)) or 0)
+
+
+def median_seconds(fn: Callable[[], object], repeats: int) -> float:
+    """Returns the median wall-clock seconds of `repeats` calls of fn() (the targets' timer)."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)

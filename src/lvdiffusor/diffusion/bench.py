@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from lvdiffusor.commands.bench import median_seconds
 from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
 from lvdiffusor.diffusion.model import GoalModel, load_model
@@ -34,15 +35,6 @@ from lvdiffusor.domains import Domain, load_domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.functional import is_functional
 from lvdiffusor.scene import Scene
-
-
-def _median_seconds(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def matmul_peak(n: int = 2048, repeats: int = 7) -> float:
@@ -75,7 +67,7 @@ def forward_fraction(model: GoalModel, peak: float, scenes: int = CHUNK_SCENES, 
     net = model.score_net
     with torch.inference_mode():
         net(x, t, sizes, cats, mask)
-        sec = _median_seconds(lambda: net(x, t, sizes, cats, mask), repeats)
+        sec = median_seconds(lambda: net(x, t, sizes, cats, mask), repeats)
     rate = net.matmul_flops(scenes * objects, scenes) / sec
     return rate, rate / peak
 

@@ -9,12 +9,11 @@ near-constant offsets, at each kernel std floor of the sensitivity table.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
+from lvdiffusor.commands.bench import median_seconds
 from lvdiffusor.config import load_params
 from lvdiffusor.domains import load_domain
 from lvdiffusor.evaluation.aggregate import SENSITIVITY_MIN_STDS
@@ -30,15 +29,6 @@ def _cases(rng: np.random.Generator) -> dict[str, np.ndarray]:
     }
 
 
-def _median_seconds(fn: Callable[[], object], rounds: int) -> float:
-    times = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="lvd bench kde", description=__doc__)
     parser.add_argument("--rounds", type=int, default=5)
@@ -52,12 +42,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, offsets in _cases(np.random.default_rng(0)).items():
             kde = _RegularisedKDE(offsets.T, "scott", min_std)
             windowed = _windowed_density(kde, grid)
-            every = _median_seconds(lambda: kde(grid), args.rounds)
+            every = median_seconds(lambda: kde(grid), args.rounds)
             if windowed is None:
                 print(f"min_std {min_std:.3f} {name:18s} every pair {every * 1e3:7.1f} ms; windows not used")
                 continue
             ref = kde(grid)
-            fast = _median_seconds(lambda: _windowed_density(kde, grid), args.rounds)
+            fast = median_seconds(lambda: _windowed_density(kde, grid), args.rounds)
             diff = float(np.max(np.abs(windowed - ref)) / ref.max())
             print(f"min_std {min_std:.3f} {name:18s} every pair {every * 1e3:7.1f} ms, windows {fast * 1e3:6.1f} ms: "
                   f"{every / fast:5.1f}x, largest difference {diff:.1e} of the peak")
