@@ -314,6 +314,7 @@ stages:
       - domains.${item}.stacking
       - domains.${item}.workspace
       - seeds
+      - ablation_seed_count
       outs:
       - models/${item}
       - reports/domains/${item}/train:
@@ -481,6 +482,7 @@ stages:
       - domains.${item}.stacking
       - domains.${item}.prompt
       - seeds
+      - ablation_seed_count
       outs:
       - data/${item}/eval
       - reports/domains/${item}/eval:

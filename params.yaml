@@ -1006,6 +1006,7 @@ seeds:
 - 0
 - 1
 - 2
+ablation_seed_count: 1
 shard: null
 tracking:
   uri: mlflow.db

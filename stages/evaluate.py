@@ -1,5 +1,5 @@
 """Stage `evaluate`: every method of the comparison, with every seed of params `seeds`, on both test
-sets of a domain.
+sets of a domain (the ablations with the seeds they were trained with, lvdiffusor.config.variant_seeds).
 
 The test sets are the `full` pipeline's test split (the same scenes in every dataset variant)
 and the hand-made benchmark layouts (benchmarks/D.json), which no generator produced. Ours,
@@ -16,8 +16,9 @@ each seed is written and logged to MLflow as its own run once both its test sets
 
 from __future__ import annotations
 
+from lvdiffusor.config import variant_seeds
 from lvdiffusor.data import GOALS_SCHEMA, frame_to_scenes, write_table
-from lvdiffusor.datasets import read_variant
+from lvdiffusor.datasets import VARIANTS, read_variant
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import make_methods, run_methods
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
@@ -40,7 +41,9 @@ def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str
     train = frame_to_scenes(df[df["split"] == "train"])
     scenes = stage_test_sets(params, domain, paths)[name]
     stored = read_stored(paths.data, seed, name, scenes)
-    methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train, stored=stored)
+    variants = [v for v in VARIANTS if seed in variant_seeds(params, v)]
+    methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train, stored=stored,
+                           variants=variants)
     return run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
 
 

@@ -257,5 +257,11 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     assert [m.key for m in methods[:-2]] + list(MODEL_FREE) == list(LABELS)
     assert methods[-2:] == [stored[k] for k in MODEL_FREE]
     assert methods[0].model == "model-full"
+    loaded = []
+    monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: loaded.append(path) or path)
+    only_full = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], stored=stored,
+                                        variants=["full"])
+    assert [m.key for m in only_full[:-2]] == ["ours", "ours_unguided", "lookup"]
+    assert loaded == ["model-full"]  # an ablation's model is not even read
     with pytest.raises(MetricError, match="lack"):
         comparison.make_methods(params, dinner, lambda v: v, [place_setting()], stored={"dallebot": stored["dallebot"]})

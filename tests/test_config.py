@@ -63,10 +63,25 @@ def test_rule_outside_vocabulary_is_rejected(params):
         load_domain(bad, "dinner_vanilla")
 
 
+def test_the_ablations_have_the_first_ablation_seed_count_seeds():
+    from lvdiffusor.config import ConfigError, variant_seeds
+
+    params = {"seeds": [4, 2, 7], "ablation_seed_count": 2}
+    assert variant_seeds(params, "full") == [4, 2, 7]
+    assert variant_seeds(params, "no_llm") == variant_seeds(params, "no_vlm") == [4, 2]
+    assert variant_seeds({"seeds": [4, 2, 7]}, "no_vlm") == [4, 2, 7]  # absent: all of them
+    with pytest.raises(ConfigError, match=r"ablation_seed_count is 4, but seeds has only 3"):
+        variant_seeds({"seeds": [4, 2, 7], "ablation_seed_count": 4}, "no_llm")
+    with pytest.raises(ConfigError, match="ablation_seed_count"):
+        variant_seeds({"seeds": [0], "ablation_seed_count": 0}, "no_llm")
+    with pytest.raises(ConfigError, match="seeds is missing"):
+        variant_seeds({"ablation_seed_count": 1}, "full")
+
+
 def test_stage_params_are_the_declared_keys_or_all_outside_a_checkout(params, monkeypatch):
     from lvdiffusor import config
 
-    got = config.stage_params(params, "train", "dinner_vanilla", drop=("seeds",))
+    got = config.stage_params(params, "train", "dinner_vanilla", drop=("seeds", "ablation_seed_count"))
     assert set(got) == {"model", "train", "domains"} and set(got["domains"]) == {"dinner_vanilla"}
     assert config.stage_params(params, "no_such_stage") == to_dict(params)
     monkeypatch.setattr(config, "CODE_DVC_YAML", config.CODE_DVC_YAML.parent / "no-dvc.yaml")

@@ -131,15 +131,18 @@ def test_lvd_train_resumes_and_lvd_sample_finds_the_model(workspace, monkeypatch
 
 
 def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace, tmp_path):
-    """The whole stage (3 variants x 2 seeds) in 2 worker processes writes the same model files
-    as in this process, and logs one MLflow run per model (checked in the workers' run, where
-    runs are logged from the parent as results come in; the in-process run is untracked)."""
+    """The whole stage (full with 2 seeds, each ablation with the first: ablation_seed_count 1) in
+    2 worker processes writes the same model files as in this process, and logs one MLflow run per
+    model (checked in the workers' run, where runs are logged from the parent as results come in;
+    the in-process run is untracked)."""
     import shutil
 
     import mlflow
 
     cfg = OmegaConf.load(workspace / "params.yaml")
     cfg.seeds = [0, 1]
+    cfg.ablation_seed_count = 1
+    trained = [("full", 0), ("full", 1), ("no_llm", 0), ("no_vlm", 0)]
     models = {}
     for workers in ("1", "2"):
         root = tmp_path / f"w{workers}"
@@ -152,12 +155,13 @@ def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace,
                                "--params", str(root / "params.yaml")],
                               check=False, capture_output=True, text=True, env=env, cwd=root, timeout=600)
         assert proc.returncode == 0, proc.stderr
-        assert proc.stdout.strip().splitlines()[-1] == "train dinner_vanilla: 6 models"
+        assert proc.stdout.strip().splitlines()[-1] == "train dinner_vanilla: 4 models"
         files = sorted((root / "models" / "dinner_vanilla").rglob("*.pt"))
         assert [f.relative_to(root / "models").as_posix() for f in files] == [
-            f"dinner_vanilla/{v}/seed{s}.pt" for v in ("full", "no_llm", "no_vlm") for s in (0, 1)]
+            f"dinner_vanilla/{v}/seed{s}.pt" for v, s in trained]
         models[workers] = {f.relative_to(root).as_posix(): f.read_bytes() for f in files}
-        assert len(list((root / "reports" / "domains" / "dinner_vanilla" / "loss").glob("*.csv"))) == 6
+        assert sorted(p.name for p in (root / "reports" / "domains" / "dinner_vanilla" / "loss").glob("*.csv")) == [
+            f"{v}_seed{s}.csv" for v, s in trained]
         if not tracked:
             assert not (root / "mlflow.db").exists()
             continue
@@ -165,8 +169,8 @@ def test_every_variant_and_seed_in_workers_gives_the_in_process_bytes(workspace,
         client = mlflow.MlflowClient()
         runs = client.search_runs([client.get_experiment_by_name("lvdiffusor-dinner_vanilla").experiment_id])
         assert sorted((r.data.params["variant"], r.data.params["train_seed"]) for r in runs) == [
-            (v, s) for v in ("full", "no_llm", "no_vlm") for s in ("0", "1")]
+            (v, str(s)) for v, s in trained]
         assert all(r.info.status == "FINISHED" for r in runs)
         assert sorted((r.data.params["variant"], [i.dataset.name for i in client.get_run(r.info.run_id).inputs.dataset_inputs])
-                      for r in runs) == [(v, [f"dinner_vanilla/{v}"]) for v in ("full", "no_llm", "no_vlm") for _ in (0, 1)]
+                      for r in runs) == [(v, [f"dinner_vanilla/{v}"]) for v, _ in trained]
     assert models["1"] == models["2"]

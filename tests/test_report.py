@@ -105,6 +105,40 @@ def test_intervals_paired_tests_and_the_divergence_sensitivity(dinner, seeds_run
     assert t["reference"]["functional_accuracy"] == 1.0
 
 
+def test_a_method_of_fewer_seeds_is_aggregated_over_its_own(dinner, seeds_run):
+    """An ablation evaluated with the first seed only (ablation_seed_count 1): its scores are that
+    seed's, without an interval, while ours keeps all three; the paired test uses each one's own."""
+    scenes, runs = seeds_run
+    scores = {s: dict(r.scores) for s, r in runs.items()}
+    goals = {s: dict(r.goals) for s, r in runs.items()}
+    for s in (1, 2):
+        del scores[s]["ours_no_llm"], goals[s]["ours_no_llm"]
+    t = aggregate_test_set(scenes, dinner, scores, goals, KL)
+    abl, ours = t["methods"]["ours_no_llm"], t["methods"]["ours"]
+    assert abl["seeds"] == [0] and ours["seeds"] == [0, 1, 2]
+    assert abl["coverage"] == {"mean": pytest.approx(float(np.mean(runs[0].scores["ours_no_llm"].coverage))),
+                               "ci95": None, "seeds": [pytest.approx(float(np.mean(runs[0].scores["ours_no_llm"].coverage)))],
+                               "scene_std": pytest.approx(float(np.std(runs[0].scores["ours_no_llm"].coverage)))}
+    assert ours["coverage"]["ci95"] is not None
+    np.testing.assert_allclose(t["per_scene"]["ours_no_llm"]["coverage"], runs[0].scores["ours_no_llm"].coverage)
+    np.testing.assert_allclose(t["per_scene"]["ours"]["coverage"],
+                               np.mean([runs[s].scores["ours"].coverage for s in (0, 1, 2)], axis=0))
+    assert ours["vs"]["ours_no_llm"]["coverage"]["wins"] + ours["vs"]["ours_no_llm"]["coverage"]["losses"] > 0
+    assert list(t["methods"]) == ["ours", "ours_no_llm", "rand_no_coll"]
+
+
+def test_the_set_up_names_the_ablations_seeds_where_they_have_fewer():
+    from lvdiffusor.evaluation.report import _seeds_line
+
+    def metrics(ablation_seeds):
+        return {"seeds": [0, 1, 2], "test_sets": {"pipeline": {"methods": {
+            "ours": {"seeds": [0, 1, 2]}, "ours_no_llm": {"seeds": ablation_seeds}, "ours_no_vlm": {"seeds": ablation_seeds}}}}}
+
+    assert "except the ablations (w/o LLM, w/o VLM): trained and evaluated with seeds [0] only" in _seeds_line(metrics([0]))
+    assert "except" not in _seeds_line(metrics([0, 1, 2]))
+    assert _seeds_line(metrics([0, 1, 2])).startswith("- Seeds [0, 1, 2]: one model of each dataset variant per seed")
+
+
 def test_interval_and_paired_test_edge_cases():
     assert interval([0.5]) == {"mean": 0.5, "ci95": None, "seeds": [0.5]}
     tie = paired_test([1.0, 2.0], [1.0, 2.0])

@@ -97,6 +97,7 @@ class TopLevel(BaseModel):
 
     seed: int | None = Field(default=None, ge=0, lt=2**63)
     seeds: list[Annotated[int, Field(ge=0, lt=2**31)]] | None = Field(default=None, min_length=1, max_length=100)
+    ablation_seed_count: int | None = Field(default=None, ge=1, le=100)
     domain_names: list[str] | None = Field(default=None, min_length=1)
     variants: list[Literal["full", "no_llm", "no_vlm"]] | None = Field(default=None, min_length=1)
     shard: str | None = None
@@ -108,12 +109,30 @@ class TopLevel(BaseModel):
             values = getattr(self, name)
             if values is not None and len(set(values)) != len(values):
                 raise ValueError(f"{name} repeats a value: {values}")
+        if self.seeds is not None and self.ablation_seed_count is not None and self.ablation_seed_count > len(self.seeds):
+            raise ValueError(f"ablation_seed_count is {self.ablation_seed_count}, but seeds has only "
+                             f"{len(self.seeds)}: {self.seeds}")
         return self
 
 
 def check_top_level(cfg: Any) -> TopLevel:
     """Returns params' top-level keys validated; a bad value raises ConfigError naming the key."""
     return validate_block(TopLevel, cfg, "", ConfigError)
+
+
+def variant_seeds(params: Mapping[str, Any], variant: str) -> list[int]:
+    """Returns the seeds that dataset variant `variant` is trained and evaluated with.
+
+    `full` (ours) has every seed of params `seeds`; the ablations (no_llm, no_vlm) have the first
+    `ablation_seed_count` of them (all of them where the key is absent). A bad value raises
+    ConfigError naming the key.
+    """
+    top = check_top_level({k: params[k] for k in ("seeds", "ablation_seed_count") if k in params})
+    if top.seeds is None:
+        raise ConfigError("params.yaml: seeds is missing")
+    if variant == "full" or top.ablation_seed_count is None:
+        return list(top.seeds)
+    return list(top.seeds[:top.ablation_seed_count])
 
 
 def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None,

@@ -40,7 +40,7 @@ def logged_params(params: Mapping[str, Any], domain: str, variant: str, seed: in
     and the domain's keys; `seeds` replaced by this model's training seed) and the variant."""
     from lvdiffusor.config import stage_params
 
-    return {"train_seed": int(seed), "variant": variant, **stage_params(params, "train", domain, drop=("seeds",))}
+    return {"train_seed": int(seed), "variant": variant, **stage_params(params, "train", domain, drop=("seeds", "ablation_seed_count"))}
 
 
 class DatasetSplitError(LvdError, ValueError):

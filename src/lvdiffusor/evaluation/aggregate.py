@@ -128,18 +128,25 @@ def robust_ranking(table: Mapping[str, Mapping[str, Mapping[str, float | None]]]
 
 def aggregate_test_set(scenes: Sequence[Scene], domain: Domain, scores: Mapping[int, Mapping[str, MethodScores]],
                        goals: Mapping[int, Goals], kl_cfg: KLConfig) -> dict:
-    """Returns the metrics of one test set over the seeds (the keys of `scores` and `goals`)."""
-    seeds = sorted(scores)
-    methods = list(scores[seeds[0]])
+    """Returns the metrics of one test set over the seeds (the keys of `scores` and `goals`).
+
+    A method is aggregated over the seeds it was evaluated with (the ablations may have fewer,
+    lvdiffusor.config.variant_seeds); `seeds` names them. The paired tests compare per-scene means
+    over each method's own seeds."""
+    all_seeds = sorted(scores)
+    methods = list(dict.fromkeys(k for s in all_seeds for k in scores[s]))
+    seeds_of = {key: [s for s in all_seeds if key in scores[s]] for key in methods}
     test_offsets = _pair_offsets(scenes, domain)
     per_method, pooled = {}, {}
     for key in methods:
+        seeds = seeds_of[key]
         runs = [scores[s][key] for s in seeds]
         layouts = {s: _layouts(scenes, goals[s][key]) for s in seeds}
         per_seed_div = [{pair: marginal_divergences(test_offsets[pair], o, domain, kl_cfg)
                          for pair, o in _pair_offsets(layouts[s], domain).items()} for s in seeds]
         pooled[key] = _pair_offsets([g for s in seeds for g in layouts[s]], domain)
         m = {
+            "seeds": seeds,
             "coverage": {**interval([np.mean(r.coverage) for r in runs]),
                          "scene_std": float(np.std(np.mean([r.coverage for r in runs], axis=0)))},
             "goal_distance": {**interval([np.mean(r.goal_distance) for r in runs]),
@@ -155,7 +162,7 @@ def aggregate_test_set(scenes: Sequence[Scene], domain: Domain, scores: Mapping[
                 values = [d[pair][div] for d in per_seed_div]
                 m[div][pair] = None if any(v is None for v in values) else interval(values)
         per_method[key] = m
-    per_scene = {key: {f: np.mean([getattr(scores[s][key], f) for s in seeds], axis=0)
+    per_scene = {key: {f: np.mean([getattr(scores[s][key], f) for s in seeds_of[key]], axis=0)
                        for f in ("coverage", "goal_distance")} for key in methods}
     for key in methods:  # every ordered pair: `vs[other]` tests key against other (key lower = a win)
         per_method[key]["vs"] = {other: {f: paired_test(per_scene[key][f], per_scene[other][f]) for f in per_scene[key]}

@@ -7,7 +7,7 @@ rerun it (dvc.yaml's code deps are each stage's import closure).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 from lvdiffusor.domains import Domain
@@ -25,9 +25,12 @@ from lvdiffusor.scene import Scene
 
 
 def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], Any],
-                 train_scenes: Sequence[Scene], stored: Mapping[str, GoalMethod] | None = None) -> list[GoalMethod]:
+                 train_scenes: Sequence[Scene], stored: Mapping[str, GoalMethod] | None = None,
+                 variants: Collection[str] | None = None) -> list[GoalMethod]:
     """Returns every method of the comparison (LABELS' order), built from params.yaml.
 
+    `variants` restricts the diffusion methods to those whose model is of one of these dataset
+    variants (default: all of them); stage `evaluate` passes the variants trained with its seed.
     `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
     `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
     name, and the rest as the solver's settings (guidance included, except for ours_unguided).
@@ -42,10 +45,12 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     solver = sampler.pop("name")
     unguided = {k: v for k, v in sampler.items() if k != "guidance"}
     ev = load_eval_config(params["eval"])
-    models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in DIFFUSION_METHODS.values())}
+    wanted = {key: (variant, guided) for key, (variant, guided) in DIFFUSION_METHODS.items()
+              if variants is None or variant in variants}
+    models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in wanted.values())}
     methods: list[GoalMethod] = [
         DiffusionMethod(key, models[variant], solver, sampler if guided else unguided, sample_goals)
-        for key, (variant, guided) in DIFFUSION_METHODS.items()
+        for key, (variant, guided) in wanted.items()
     ]
     if stored is None:
         free = {m.key: m for m in make_baselines(params, domain)}

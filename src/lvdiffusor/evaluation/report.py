@@ -349,6 +349,19 @@ def headline(results: Sequence[DomainResults]) -> dict:
 # ------------------------------------------------------------------------------ the report
 
 
+def _seeds_line(metrics: Mapping) -> str:
+    """Returns the set-up's line on seeds: ours' and the ablations' (metrics.json's methods.K.seeds)."""
+    methods = next(iter(metrics["test_sets"].values()))["methods"]
+    ablations = sorted({tuple(methods[k].get("seeds", metrics["seeds"])) for k in ("ours_no_llm", "ours_no_vlm")
+                        if k in methods})
+    line = f"- Seeds {metrics['seeds']}: one model of each dataset variant per seed, and every method evaluated with each seed"
+    if ablations and ablations != [tuple(metrics["seeds"])]:
+        line += (f", except the ablations (w/o LLM, w/o VLM): trained and evaluated with seeds "
+                 f"{' and '.join(str(list(a)) for a in ablations)} only (`ablation_seed_count`)")
+    return line + (". A score is the mean over the method's seeds ± the half-width of its 95% Student-t interval "
+                   "(none with one seed).")
+
+
 def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     ev = dict(params.get("eval") or {})
     sampler = dict(params.get("sampler") or {})
@@ -363,8 +376,7 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
         "objects, copied onto them); **DALL-E-Bot-style** (the same VLM backend and detector, at most "
         f"{ev.get('dallebot', {}).get('max_attempts', 'n/a')} images per goal, a goal whose images all fail the "
         "filter scored as a Rand-No-Coll layout); **Rand-No-Coll** (random, collision-free, inside the workspace).",
-        f"- Seeds {first['seeds']}: one model per seed and variant, and every method evaluated with each seed. "
-        "A score is the mean over the seeds ± the half-width of its 95% Student-t interval (none with one seed).",
+        _seeds_line(first),
         f"- Two test sets per domain: {TEST_SETS['pipeline']} ({sizes.get('pipeline', 'n/a')} configurations in the "
         "first domain; from the same generator as the training data, so ours is scored in-distribution) and "
         f"{TEST_SETS['benchmark']} ({sizes.get('benchmark', 'n/a')} layouts written by hand from table-setting and "
