@@ -139,6 +139,23 @@ def test_the_set_up_names_the_ablations_seeds_where_they_have_fewer():
     assert _seeds_line(metrics([0, 1, 2])).startswith("- Seeds [0, 1, 2]: one model of each dataset variant per seed")
 
 
+def test_a_table_row_names_the_seeds_of_a_method_that_has_fewer():
+    from types import SimpleNamespace
+
+    from lvdiffusor.evaluation.report import row_label
+
+    def domain(ablation_seeds):
+        return SimpleNamespace(metrics={"seeds": [0, 1, 2], "test_sets": {"pipeline": {"methods": {
+            "ours": {"seeds": [0, 1, 2]}, "ours_no_llm": {"seeds": ablation_seeds}}}}})
+
+    assert row_label([domain([0])], "pipeline", "ours_no_llm") == "Ours w/o LLM (seed 0)"
+    assert row_label([domain([0, 1])], "pipeline", "ours_no_llm") == "Ours w/o LLM (seeds 0, 1)"
+    assert row_label([domain([0]), domain([0, 1])], "pipeline", "ours_no_llm") == "Ours w/o LLM (seeds 0 / 0, 1)"
+    assert row_label([domain([0, 1, 2])], "pipeline", "ours_no_llm") == "Ours w/o LLM"
+    assert row_label([domain([0])], "pipeline", "ours") == "Ours"
+    assert row_label([domain([0])], "pipeline", "dallebot") == "DALL-E-Bot-style"  # not evaluated here
+
+
 def test_interval_and_paired_test_edge_cases():
     assert interval([0.5]) == {"mean": 0.5, "ci95": None, "seeds": [0.5]}
     tie = paired_test([1.0, 2.0], [1.0, 2.0])

@@ -131,13 +131,23 @@ def _title(r: DomainResults) -> str:
 # ------------------------------------------------------------------------------ tables
 
 
+def row_label(evaluated: Sequence[DomainResults], test_set: str, key: str) -> str:
+    """Returns a table row's method name, with its seeds where it has fewer than the run (the ablations)."""
+    few = sorted({tuple(m["seeds"]) for r in evaluated
+                  if (m := r.metrics["test_sets"][test_set]["methods"].get(key)) is not None
+                  and "seeds" in m and len(m["seeds"]) < len(r.metrics["seeds"])})
+    if not few:
+        return label(key)
+    return f"{label(key)} (seed{'s' if max(len(f) for f in few) > 1 else ''} {' / '.join(', '.join(map(str, f)) for f in few)})"
+
+
 def score_table(results: Sequence[DomainResults], test_set: str, field_name: str = "coverage") -> str:
     """Returns methods x domains of one score: mean ± 95% interval over seeds, and ours' paired test."""
     evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
     keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
     rows = []
     for key in keys:
-        row = [label(key)]
+        row = [row_label(evaluated, test_set, key)]
         for r in evaluated:
             m = r.metrics["test_sets"][test_set]["methods"].get(key)
             if m is None:
@@ -162,7 +172,7 @@ def layout_table(results: Sequence[DomainResults], test_set: str) -> str:
     keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
     rows = []
     for key in keys + ["(test layouts)"]:
-        row = [label(key)]
+        row = [row_label(evaluated, test_set, key) if key != "(test layouts)" else key]
         for r in evaluated:
             t = r.metrics["test_sets"][test_set]
             if key == "(test layouts)":
