@@ -15,7 +15,7 @@ from lvdiffusor.evaluation import KLConfig, aggregate_test_set, run_methods
 from lvdiffusor.evaluation.aggregate import interval, paired_test, robust_ranking
 from lvdiffusor.evaluation.baselines import RandNoColl
 from lvdiffusor.evaluation.claims import check_claims
-from lvdiffusor.evaluation.figures import write_evaluation_figures
+from lvdiffusor.evaluation.figures import write_test_set_figures, write_time_chart
 from lvdiffusor.evaluation.methods import DiffusionMethod, RandNoCollMethod
 from lvdiffusor.evaluation.report import (
     ReportError,
@@ -268,8 +268,9 @@ def test_figures_of_one_domain(tmp_path, dinner, seeds_run):
     scenes, runs = seeds_run
     t = aggregate_test_set(scenes, dinner, {s: r.scores for s, r in runs.items()}, {s: r.goals for s, r in runs.items()}, KL)
     metrics = {"test_sets": {"pipeline": t}}
-    written = write_evaluation_figures(metrics, {"pipeline": scenes}, {"pipeline": runs[0].goals}, dinner, KL,
-                                       tmp_path, gallery_scenes=2)
+    # What stage compare draws: each test set's figures, then the time per goal of the domain.
+    written = write_test_set_figures("pipeline", t, scenes, runs[0].goals, dinner, KL, tmp_path, gallery_scenes=2)
+    written.append(write_time_chart(metrics, dinner, tmp_path))
     names = {p.name for p in written}
     assert {"pipeline_kde_relative_positions.png", "pipeline_gallery.png", "pipeline_divergences.md",
             "pipeline_divergences.csv", "pipeline_coverage_per_scene.csv", "time_per_goal.png"} == names

@@ -207,19 +207,6 @@ def time_chart(seconds_per_goal: Mapping[str, float], path: str | Path, title: s
     return _save(fig, path)
 
 
-def write_evaluation_figures(metrics: Mapping, test_sets: Mapping[str, Sequence[Scene]],
-                             goals: Mapping[str, Mapping[str, Sequence[np.ndarray]]], domain: Domain,
-                             cfg: KLConfig, folder: str | Path, gallery_scenes: int) -> list[Path]:
-    """Returns the files written into `folder` for one domain: per test set (file names prefixed
-    by it) the KDE heat maps and the gallery of one seed's goals (`goals`), the divergence tables
-    and the per-scene coverage; and the time per goal of every method."""
-    written = []
-    for name, scenes in test_sets.items():
-        written += write_test_set_figures(name, metrics["test_sets"][name], scenes, goals[name], domain, cfg,
-                                          folder, gallery_scenes)
-    return written + [write_time_chart(metrics, domain, folder)]
-
-
 def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]],
                            domain: Domain, cfg: KLConfig, folder: str | Path, gallery_scenes: int) -> list[Path]:
     """Returns the files of test set `name` written into `folder` (each name prefixed by it): the KDE
