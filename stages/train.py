@@ -6,9 +6,10 @@ writes models/D/V/seedS.pt (the self-describing model file, a pure function of d
 seed), reports/domains/D/train/V_seedS.json (metrics, with the wall-clock figures) and
 reports/domains/D/loss/V_seedS.csv (the loss curve, a DVC plot) for every variant V and each of its
 seeds: every seed of params `seeds` for `full`, the first `ablation_seed_count` for the ablations
-(lvdiffusor.config.variant_seeds). The models train in train.workers processes (0: one per core; the same files with
-any number); each is logged to MLflow as its own run (params, the loss of every round, the files)
-when it finishes. `--variant` and `--seed` restrict the work; `lvd train` does one model by hand.
+(lvdiffusor.config.variant_seeds). The models train in train.workers processes (0: one per core;
+the same files with any number); each is logged to MLflow as its own run (params, the loss of
+every round, the files) when it finishes. `--variant` and `--seed` restrict the work; `lvd train`
+does one model by hand.
 """
 
 from __future__ import annotations

@@ -37,10 +37,12 @@ class RunLog(Protocol):
 
 def logged_params(params: Mapping[str, Any], domain: str, variant: str, seed: int) -> dict[str, Any]:
     """Returns the params a training run logs: what dvc.yaml declares for stage `train` (model, train
-    and the domain's keys; `seeds` replaced by this model's training seed) and the variant."""
+    and the domain's keys; `seeds` and `ablation_seed_count` replaced by this model's training seed)
+    and the variant."""
     from lvdiffusor.config import stage_params
 
-    return {"train_seed": int(seed), "variant": variant, **stage_params(params, "train", domain, drop=("seeds", "ablation_seed_count"))}
+    return {"train_seed": int(seed), "variant": variant,
+            **stage_params(params, "train", domain, drop=("seeds", "ablation_seed_count"))}
 
 
 class DatasetSplitError(LvdError, ValueError):
