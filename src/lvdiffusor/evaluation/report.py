@@ -131,11 +131,18 @@ def _title(r: DomainResults) -> str:
 # ------------------------------------------------------------------------------ tables
 
 
+def fewer_seeds(metrics: Mapping, test_set: str, key: str) -> tuple[int, ...] | None:
+    """Returns the seeds of method `key` where it was evaluated with fewer than the run (the
+    ablations, `ablation_seed_count`); None where it has all of them or is absent."""
+    m = metrics["test_sets"][test_set]["methods"].get(key)
+    if m is None or len(m.get("seeds", metrics["seeds"])) >= len(metrics["seeds"]):
+        return None
+    return tuple(m["seeds"])
+
+
 def row_label(evaluated: Sequence[DomainResults], test_set: str, key: str) -> str:
     """Returns a table row's method name, with its seeds where it has fewer than the run (the ablations)."""
-    few = sorted({tuple(m["seeds"]) for r in evaluated
-                  if (m := r.metrics["test_sets"][test_set]["methods"].get(key)) is not None
-                  and "seeds" in m and len(m["seeds"]) < len(r.metrics["seeds"])})
+    few = sorted({f for r in evaluated if (f := fewer_seeds(r.metrics, test_set, key)) is not None})
     if not few:
         return label(key)
     return f"{label(key)} (seed{'s' if max(len(f) for f in few) > 1 else ''} {' / '.join(', '.join(map(str, f)) for f in few)})"
@@ -361,11 +368,10 @@ def headline(results: Sequence[DomainResults]) -> dict:
 
 def _seeds_line(metrics: Mapping) -> str:
     """Returns the set-up's line on seeds: ours' and the ablations' (metrics.json's methods.K.seeds)."""
-    methods = next(iter(metrics["test_sets"].values()))["methods"]
-    ablations = sorted({tuple(methods[k].get("seeds", metrics["seeds"])) for k in ("ours_no_llm", "ours_no_vlm")
-                        if k in methods})
+    first = next(iter(metrics["test_sets"]))
+    ablations = sorted({f for k in ("ours_no_llm", "ours_no_vlm") if (f := fewer_seeds(metrics, first, k)) is not None})
     line = f"- Seeds {metrics['seeds']}: one model of each dataset variant per seed, and every method evaluated with each seed"
-    if ablations and ablations != [tuple(metrics["seeds"])]:
+    if ablations:
         line += (f", except the ablations (w/o LLM, w/o VLM): trained and evaluated with seeds "
                  f"{' and '.join(str(list(a)) for a in ablations)} only (`ablation_seed_count`)")
     return line + (". A score is the mean over the method's seeds ± the half-width of its 95% Student-t interval "
