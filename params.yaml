@@ -733,6 +733,7 @@ train:
   workers: 0
 sampler:
   num_threads: 1
+  temperature: 0.8
   name: heun
   steps: 12
   rho: 7.0

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 from PIL import Image
 
 from lvdiffusor.evaluation.baselines import (
@@ -261,7 +262,15 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: loaded.append(path) or path)
     only_full = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], stored=stored,
                                         variants=["full"])
-    assert [m.key for m in only_full[:-2]] == ["ours", "ours_unguided", "lookup"]
+    assert [m.key for m in only_full[:-2]] == ["ours", "ours_unguided", "ours_t1", "lookup"]
     assert loaded == ["model-full"]  # an ablation's model is not even read
+    by_key = {m.key: m.solver_cfg for m in only_full[:3]}
+    assert by_key["ours"]["temperature"] == params.sampler.temperature != 1.0
+    assert "guidance" not in by_key["ours_unguided"] and by_key["ours_unguided"]["temperature"] == params.sampler.temperature
+    assert by_key["ours_t1"] == {**by_key["ours"], "temperature": 1.0}
+    # at temperature 1 the row would copy ours': it is not made
+    warm = OmegaConf.merge(params, {"sampler": {"temperature": 1.0}})
+    keys = [m.key for m in comparison.make_methods(warm, dinner, lambda v: v, [place_setting()], stored=stored)]
+    assert "ours_t1" not in keys and "ours_unguided" in keys
     with pytest.raises(MetricError, match="lack"):
         comparison.make_methods(params, dinner, lambda v: v, [place_setting()], stored={"dallebot": stored["dallebot"]})

@@ -208,6 +208,22 @@ def test_sampler_recovers_fixed_offset(toy_result, solver):
     assert 0.06 < goals.positions[0][:, 0, 0].std() < 0.18
 
 
+def test_temperature_narrows_the_spread_and_keeps_the_relations(toy_result):
+    """The prior's noise scaled by the temperature: below 1 the plate's positions spread less and
+    the fork keeps its offset; 1 is the model's own distribution, the same numbers as no key."""
+    query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
+    plain = draw_goals(toy_result.model, query, 100, "heun", {}, seed=3).positions[0]
+    one = draw_goals(toy_result.model, query, 100, "heun", {"temperature": 1.0}, seed=3).positions[0]
+    cold = draw_goals(toy_result.model, query, 100, "heun", {"temperature": 0.1}, seed=3).positions[0]
+    assert np.array_equal(plain, one)
+    assert cold[:, 0, 0].std() < 0.3 * plain[:, 0, 0].std()
+    off = cold[:, 1] - cold[:, 0]
+    assert np.abs(off.mean(0) - [-0.2, 0.0]).max() < 0.02
+    for bad in (0.0, -1.0, 2.5):
+        with pytest.raises(ValueError, match="sampler.temperature"):
+            draw_goals(toy_result.model, query, 2, "heun", {"temperature": bad}, seed=3)
+
+
 def test_every_solver_gives_finite_goals_inside_the_workspace(dinner):
     torch.manual_seed(0)
     model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu")
@@ -339,3 +355,17 @@ def test_keeps_the_best_weights_and_stops_on_the_plateau(tmp_path, dinner, monke
         assert torch.equal(v, state["best_weights"][k])
     assert any(not torch.equal(v, state["ema"][k]) for k, v in rec["weights"].items())
     assert all(torch.equal(v, res.model.score_net.state_dict()[k]) for k, v in rec["weights"].items())
+
+
+def test_sampler_block_names_a_bad_temperature(params):
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.diffusion.config import DiffusionConfigError, load_sampler_config
+
+    block = OmegaConf.to_container(params.sampler)
+    assert load_sampler_config(block).temperature == block["temperature"]
+    for bad in (0.0, 3.0, "warm"):
+        with pytest.raises(DiffusionConfigError, match=r"sampler\.temperature"):
+            load_sampler_config({**block, "temperature": bad})
+    with pytest.raises(DiffusionConfigError, match=r"sampler\.temperature"):
+        load_sampler_config({k: v for k, v in block.items() if k != "temperature"})

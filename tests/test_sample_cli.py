@@ -199,4 +199,22 @@ def test_another_solver_keeps_the_guidance_and_threads_of_params():
     whole = to_dict(compose(["sampler=rk45"])["sampler"])
     assert options == {k: v for k, v in whole.items() if k != "name"}
     assert _solver(argparse.Namespace(solver="../sampler/heun", params=None))[1] == {
-        k: options[k] for k in ("num_threads", "guidance")}  # not a solver name: no file is read
+        k: options[k] for k in ("num_threads", "temperature", "guidance")}  # not a solver name: no file is read
+
+
+def test_another_solver_keeps_the_temperature_of_params(tmp_path):
+    """The temperature is shared by every solver: `--solver rk45` samples at params.yaml's, not at
+    the 1.0 of conf/sampler/_common.yaml."""
+    import argparse
+
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.commands.sample import _solver
+    from lvdiffusor.config import repo_root
+
+    params = OmegaConf.load(repo_root() / "params.yaml")
+    params.sampler.temperature = 0.55
+    path = tmp_path / "params.yaml"
+    OmegaConf.save(params, path)
+    name, options = _solver(argparse.Namespace(solver="rk45", params=path))
+    assert name == "rk45" and options["temperature"] == 0.55 and "rtol" in options

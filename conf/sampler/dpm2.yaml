@@ -1,6 +1,6 @@
 # DPM-Solver-2 (Lu et al. 2022): a midpoint in log sigma on a Karras schedule; NFE = 2 steps - 1.
 defaults:
-  - _threads
+  - _common
   - _self_
 
 name: dpm2

@@ -1,6 +1,6 @@
 # Euler's method on the probability-flow ODE, uniform in t from 1 to eps; NFE = steps.
 defaults:
-  - _threads
+  - _common
   - _self_
 
 name: euler

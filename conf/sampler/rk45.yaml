@@ -1,6 +1,6 @@
 # The paper's solver: scipy RK45 on the probability-flow ODE from t = 1 to eps.
 defaults:
-  - _threads
+  - _common
   - _self_
 
 name: rk45

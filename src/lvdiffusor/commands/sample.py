@@ -58,10 +58,11 @@ def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     if sampler.get("name") == name:
         return name, {k: v for k, v in sampler.items() if k != "name"}
     # Another solver: its own settings from conf/sampler/NAME.yaml, and params.yaml's settings that
-    # every solver shares (the guidance, the threads). Dropping them made `--solver rk45` unguided,
-    # and on torch's default threads it took 106 s under load against 39 s with one.
+    # every solver shares (the guidance, the threads, the temperature). Dropping them made
+    # `--solver rk45` unguided, and on torch's default threads it took 106 s under load against
+    # 39 s with one.
     options = {k: v for k, v in _sampler_group(name).items() if k != "name"}
-    options.update({k: sampler[k] for k in ("num_threads", "guidance") if k in sampler})
+    options.update({k: sampler[k] for k in ("num_threads", "temperature", "guidance") if k in sampler})
     return name, options
 
 

@@ -1,21 +1,28 @@
-"""`lvd bench capacity`: network and training settings compared on the same footing.
+"""`lvd bench capacity`: network, training and sampler settings compared on the same footing.
 
-Each setting (overrides of params.yaml's `model` and `train` blocks) trains the `full` model of a
-domain on the same dataset file, with the same seeds, and is scored on that file's val split
-with the sampler of params.yaml (guidance included): coverage score, single-goal distance,
-functional accuracy and collision rate of K goals per val scene, beside its training time and
-scenes/s measured in this run. Lookup's scores on the same scenes are printed as a reference.
-Never the test split: settings are chosen here, and the test split only reports the choice.
+Each setting (overrides of params.yaml's `model`, `train` and `sampler` blocks) trains the `full`
+model of a domain on the same dataset file, with the same seeds, and is scored on that file's val
+split with the sampler of params.yaml (guidance included) and the setting's sampler overrides:
+coverage score, single-goal distance, functional accuracy and collision rate of K goals per val
+scene, beside its training time and scenes/s measured in this run. Settings with the same model
+and train overrides share their trained models; with `--models DIR` the models are read from
+DIR/seedS.pt (what stage train wrote from that dataset) and settings may change only the sampler.
+Lookup's scores on the same scenes are printed as a reference. Never the test split: settings are
+chosen here, and the test split only reports the choice.
 
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --settings "base; model.hidden=96; model.layers=3; model.attention_heads=4; train.lr_schedule=cosine"
+    lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
+        --models models/office_vanilla/full --seeds 0,1,2 --settings "base; sampler.temperature=0.8"
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,28 +31,33 @@ from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.errors import LvdError
 
 
-def parse_settings(text: str) -> list[tuple[str, dict, dict]]:
-    """Returns [(label, model overrides, train overrides)] of "a.b=v,c.d=w; ..." ("base": none)."""
+BLOCKS = ("model", "train", "sampler")
+
+
+def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
+    """Returns [(label, model overrides, train overrides, sampler overrides)] of
+    "a.b=v,c.d=w; ..." ("base": none)."""
     import yaml
 
     out = []
     for part in (p.strip() for p in text.split(";")):
         if not part:
             continue
-        model, train = {}, {}
+        over: dict[str, dict] = {b: {} for b in BLOCKS}
         if part != "base":
             for item in part.split(","):
                 key, sep, value = item.strip().partition("=")
                 block, _, name = key.partition(".")
-                if not sep or block not in ("model", "train") or not name:
-                    raise LvdError(f"--settings: {item!r}: expected model.KEY=VALUE or train.KEY=VALUE")
-                (model if block == "model" else train)[name] = yaml.safe_load(value)
-        out.append((part, model, train))
+                if not sep or block not in BLOCKS or not name or name in ("name", "guidance"):
+                    raise LvdError(f"--settings: {item!r}: expected model.KEY=VALUE, train.KEY=VALUE or sampler.KEY=VALUE "
+                                   "(the solver's own options, not its name or the guidance block)")
+                over[block][name] = yaml.safe_load(value)
+        out.append((part, over["model"], over["train"], over["sampler"]))
     return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from lvdiffusor.diffusion import sample_goals, train_model
+    from lvdiffusor.diffusion import load_model, sample_goals, train_model
     from lvdiffusor.diffusion.variant import read_splits
     from lvdiffusor.domains import load_domain
     from lvdiffusor.evaluation import run_methods
@@ -56,12 +68,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--domain", required=True)
     parser.add_argument("--dataset", required=True, help="a dataset variant file (its train and val splits are used)")
-    parser.add_argument("--settings", default="base", help='"base; model.hidden=96; train.steps=3000,train.lr=1e-3"')
+    parser.add_argument("--settings", default="base",
+                        help='"base; model.hidden=96; train.steps=3000,train.lr=1e-3; sampler.temperature=0.8"')
     parser.add_argument("--seeds", default="0", help="training seeds, comma-separated (scores are averaged)")
+    parser.add_argument("--models", type=Path, default=None,
+                        help="read the models from DIR/seedS.pt instead of training them (sampler settings only)")
     parser.add_argument("--k", type=int, default=10, help="goals per val scene")
     args = parser.parse_args(argv)
     params = load_params()
     domain = load_domain(params, args.domain)
+    settings = parse_settings(args.settings)
+    if args.models is not None and any(m or t for _, m, t, _ in settings):
+        raise LvdError("--models: the models are read, not trained, so a setting may change only sampler.KEY")
     train, val = read_splits(args.dataset, domain)
     if not val:
         raise LvdError(f"{args.dataset}: no val split to score on")
@@ -69,25 +87,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     sampler = to_dict(params.sampler)
     solver = sampler.pop("name")
     print(f"lvd bench capacity: {domain.name}, {len(train)} train / {len(val)} val scenes of {args.dataset}, "
-          f"seeds {seeds}, K={args.k}, sampler {solver} (guided: {'guidance' in sampler}), torch {torch.__version__}")
+          f"seeds {seeds}, K={args.k}, sampler {solver} (guided: {'guidance' in sampler}), "
+          f"models {args.models or 'trained here'}, torch {torch.__version__}")
     lookup = run_methods(val, [LookupMethod(Lookup(domain, train))], domain, args.k, seeds[0], desc="lookup").scores["lookup"]
     print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  goal distance {np.mean(lookup.goal_distance):.4f}  "
           f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
-    for label, model_over, train_over in parse_settings(args.settings):
+    trained: dict[str, tuple] = {}  # (model, train overrides, seed) -> (model, seconds, scenes/s, steps, parameters)
+
+    def model_of(model_over: dict, train_over: dict, seed: int) -> tuple:
+        key = json.dumps([model_over, train_over, seed], sort_keys=True)
+        if key not in trained:
+            if args.models is not None:
+                path = args.models / f"seed{seed}.pt"
+                if not path.is_file():
+                    raise LvdError(f"--models: {path} not found (train it with `dvc repro train@{domain.name}`)")
+                model = load_model(path)
+                trained[key] = (model, 0.0, 0.0, 0, sum(p.numel() for p in model.score_net.parameters()))
+            else:
+                t0 = time.perf_counter()
+                res = train_model(train, val, domain=domain.name, categories=domain.categories, workspace=domain.ws,
+                                  max_objects=domain.max_objects, stacking=domain.stacking,
+                                  model_cfg={**to_dict(params.model), **model_over},
+                                  train_cfg={**to_dict(params.train), **train_over}, seed=seed)
+                trained[key] = (res.model, time.perf_counter() - t0, res.timing["scenes_per_s"] or 0.0,
+                                res.metrics["steps"], res.metrics["parameters"])
+        return trained[key]
+
+    for label, model_over, train_over, sampler_over in settings:
         rows = []
         for seed in seeds:
-            t0 = time.perf_counter()
-            res = train_model(train, val, domain=domain.name, categories=domain.categories, workspace=domain.ws,
-                              max_objects=domain.max_objects, stacking=domain.stacking,
-                              model_cfg={**to_dict(params.model), **model_over},
-                              train_cfg={**to_dict(params.train), **train_over}, seed=seed)
-            sec = time.perf_counter() - t0
-            s = run_methods(val, [DiffusionMethod("ours", res.model, solver, sampler, sample_goals)], domain, args.k, seed,
-                            desc=label).scores["ours"]
+            model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
+            method = DiffusionMethod("ours", model, solver, {**sampler, **sampler_over}, sample_goals)
+            s = run_methods(val, [method], domain, args.k, seed, desc=label).scores["ours"]
             rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],
-                         s.rates["collision_rate"], sec, res.timing["scenes_per_s"] or 0.0, res.metrics["steps"],
-                         res.metrics["parameters"]))
+                         s.rates["collision_rate"], sec, rate, steps, parameters))
         r = np.mean(np.array(rows, dtype=float), axis=0)
+        cost = (f"models of {args.models}" if args.models is not None
+                else f"{r[6]:.0f} steps in {r[4]:.0f} s ({r[5]:.0f} scenes/s)")
         print(f"  {label:44s} coverage {r[0]:.4f}  goal distance {r[1]:.4f}  functional {r[2]:.3f}  collision {r[3]:.3f}  "
-              f"{r[6]:.0f} steps in {r[4]:.0f} s ({r[5]:.0f} scenes/s), {int(r[7])} parameters", flush=True)
+              f"{cost}, {int(r[7])} parameters", flush=True)
     return 0

@@ -74,6 +74,7 @@ class GuidanceConfig(StrictBlock):
 
 class _Solver(StrictBlock):
     num_threads: int = Field(ge=0, le=1024)
+    temperature: float = Field(gt=0, le=2)  # the prior's noise scale (goals.draw_goals)
     guidance: GuidanceConfig
 
 

@@ -17,6 +17,10 @@ from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene
 
+# What the Python API samples at when it is given no sampler block: the default of
+# conf/sampler/_common.yaml, which stays the one home of the value (a test keeps this equal to it).
+DEFAULT_TEMPERATURE = 0.8
+
 # Scenes per network call: keeps the O(N^2) messages in cache (forward at ~40% of matmul peak
 # on a CPU at 512, ~20% at 4000; see docs/diffusion.md).
 CHUNK_SCENES = 512
@@ -66,21 +70,27 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
     """Returns K goal layouts per scene, clipped into the workspace, and the solver's NFE.
 
     `solver_cfg` is params.yaml's `sampler` block: the solver's options, `num_threads` (torch
-    threads while sampling; absent or 0: torch's default) and, under `guidance`, the collision
+    threads while sampling; absent or 0: torch's default), `temperature` (the prior's noise is
+    scaled by it; absent: 1, the model's own distribution) and, under `guidance`, the collision
     guidance (lvdiffusor.diffusion.guidance; absent or weight 0: unguided). None means the
-    solver's defaults with the default collision guidance (DEFAULT_GUIDANCE).
+    solver's defaults with the default collision guidance and temperature (DEFAULT_GUIDANCE,
+    DEFAULT_TEMPERATURE).
     """
     if num_samples < 1:
         raise ValueError(f"num_samples must be at least 1, got {num_samples}")
-    cfg = dict(solver_cfg) if solver_cfg is not None else {"guidance": DEFAULT_GUIDANCE, "num_threads": 1}
+    cfg = dict(solver_cfg) if solver_cfg is not None else {
+        "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE}
     threads = int(cfg.pop("num_threads", 0) or 0)
+    temperature = float(cfg.pop("temperature", 1.0))
+    if not 0.0 < temperature <= 2.0:
+        raise ValueError(f"sampler.temperature must be in (0, 2], got {temperature}")
     guidance = GuidanceConfig.from_mapping(cfg.pop("guidance", None))
     options = {k: v for k, v in cfg.items() if k != "name"}
     solve = get_solver(solver)
     batch = model.encode(scenes).repeat(num_samples)
     gen = torch.Generator(device=model.device).manual_seed(int(seed))
     prior = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
-    x = prior * batch.mask[..., None]
+    x = prior * (batch.mask[..., None] * temperature)
     score = score_function(model, batch)
     if guidance is not None:
         stacked = stacking_matrix(model.categories, model.stacking)
@@ -104,8 +114,8 @@ def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, so
                  solver_cfg: Mapping | None = None, seed: int = 0) -> list[np.ndarray]:
     """Returns per scene an array (K, N_i, 2) of goal centres in metres, in input object order.
 
-    Without `solver_cfg`, the solver's defaults and the default collision guidance. Every box
-    lies in the workspace. An unknown category, an empty scene or too many objects
+    Without `solver_cfg`, the solver's defaults, the default collision guidance and temperature.
+    Every box lies in the workspace. An unknown category, an empty scene or too many objects
     raise SceneInputError naming the scene and the field.
     """
     return draw_goals(model, scenes, num_samples, solver, solver_cfg, seed).positions

@@ -33,7 +33,8 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     variants (default: all of them); stage `evaluate` passes the variants trained with its seed.
     `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
     `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
-    name, and the rest as the solver's settings (guidance included, except for ours_unguided).
+    name, and the rest as the solver's settings, changed as DIFFUSION_METHODS says (ours_unguided
+    without the guidance, ours_t1 at temperature 1; ours_t1 only where the temperature is not 1).
     `stored` gives the MODEL_FREE baselines as stage `baselines` drew them (StoredMethod); without
     it they are built from params.yaml (make_baselines) and draw their goals here.
     """
@@ -43,14 +44,15 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
 
     sampler = load_sampler_config(params["sampler"]).model_dump()
     solver = sampler.pop("name")
-    unguided = {k: v for k, v in sampler.items() if k != "guidance"}
     ev = load_eval_config(params["eval"])
-    wanted = {key: (variant, guided) for key, (variant, guided) in DIFFUSION_METHODS.items()
-              if variants is None or variant in variants}
+    wanted = {}
+    for key, (variant, change) in DIFFUSION_METHODS.items():
+        cfg = {k: v for k, v in {**sampler, **change}.items() if v is not None}
+        if (variants is None or variant in variants) and (not change or cfg != sampler):
+            wanted[key] = (variant, cfg)  # a variation that changes nothing would be a copy of its row
     models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in wanted.values())}
     methods: list[GoalMethod] = [
-        DiffusionMethod(key, models[variant], solver, sampler if guided else unguided, sample_goals)
-        for key, (variant, guided) in wanted.items()
+        DiffusionMethod(key, models[variant], solver, cfg, sample_goals) for key, (variant, cfg) in wanted.items()
     ]
     if stored is None:
         free = {m.key: m for m in make_baselines(params, domain)}

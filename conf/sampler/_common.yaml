@@ -1,0 +1,10 @@
+# Shared by every solver (each file's defaults list).
+# Torch threads while sampling. One: on a shared machine a second OpenMP thread that waits for a
+# busy core makes each network call 10-100x slower (docs/diffusion.md), and sampling calls the
+# network hundreds of times.
+num_threads: 1
+# The prior's noise is scaled by it: 1 samples the model's own distribution, below 1 a sharper one
+# (fewer rare layouts, each goal nearer the common ones). 0.8, chosen on the four val splits:
+# coverage at most 0.2% worse than at 1 in each, single-goal distance 17-24% lower, the rules kept
+# more often (docs/diffusion.md, "Temperature"); the evaluation reports temperature 1 as a row too.
+temperature: 0.8
