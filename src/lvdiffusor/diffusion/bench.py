@@ -209,7 +209,10 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
         # NAME (params.yaml's options if it is the configured sampler, else the solver's defaults)
         # or NAME:STEPS; each unguided and with params.yaml's guidance
         name, _, steps = spec.partition(":")
-        base = to_dict(params.sampler) if params.sampler.name == name else {"num_threads": params.sampler.num_threads}
+        # (another solver keeps what every solver shares: the threads and the temperature, so that
+        # the coverage columns compare solvers, not temperatures)
+        shared = {k: params.sampler[k] for k in ("num_threads", "temperature") if k in params.sampler}
+        base = to_dict(params.sampler) if params.sampler.name == name else shared
         base = {k: v for k, v in base.items() if k not in ("name", "guidance")}
         if steps:
             base["steps"] = int(steps)
