@@ -254,3 +254,49 @@ def test_containers_first_is_a_stable_permutation(dinner):
         assert firsts == sorted(firsts) and rest == sorted(rest)  # otherwise the order is kept
 
     check()
+
+
+def test_ik_refuses_postures_that_reach_into_the_pedestal(dinner, cfg):
+    """A target near the arm's own base, low over the table, is solved by IK only with the wrist
+    in the pedestal: the simulated arm pressed against its stand there and stopped short
+    (dinner_lefthanded-test-00018, a glass moved out of the plate's way)."""
+    from lvdiffusor.sim.arm import UR10_REST, IKError, Kinematics, aimed_seeds
+    from lvdiffusor.sim.world import arm_base, pedestal_box
+
+    base = arm_base(dinner, cfg)
+    args = (base, cfg.suction.tip_length, cfg.suction.tip_radius, cfg.arm.scale, cfg.ik.refinements, cfg.ik.tolerance)
+    bare, guarded = Kinematics(*args), Kinematics(*args, pedestal=pedestal_box(base))
+    try:
+        near = [0.069, -0.261, cfg.table_height + 0.12 + cfg.suction.approach_clearance]
+        solved = []
+        for seed in aimed_seeds(base, near):
+            try:
+                solved.append(bare.solve(near, seed))
+            except IKError:
+                pass
+        assert solved and all(guarded.hits_pedestal(q) for q in solved)
+        for seed in aimed_seeds(base, near):
+            with pytest.raises(IKError):
+                guarded.solve(near, seed)
+        assert not guarded.hits_pedestal(UR10_REST)
+        far = [0.0, 0.15, cfg.table_height + 0.15]  # the middle of the table: solved as before
+        seed = aimed_seeds(base, far)[0]
+        assert np.allclose(guarded.solve(far, seed), bare.solve(far, seed))
+    finally:
+        bare.close()
+        guarded.close()
+
+
+def test_free_place_keeps_to_the_places_the_arm_can_set_down(dinner, cfg):
+    scene = _scene(("plate", 0.26, 0.26, -0.25, 0.0), ("glass", 0.08, 0.08, 0.2, 0.0))
+    world = build_world(dinner, scene, cfg)
+    try:
+        step, margin = cfg.planner.free_place_step, cfg.planner.free_place_margin
+        nearest = free_place(world, 1, [], step, margin)
+        asked = []
+        place = free_place(world, 1, [], step, margin, lambda xy: asked.append(xy) or xy[1] > 0.15)
+        assert place is not None and place[1] > 0.15 and nearest[1] <= 0.15
+        assert len(asked) > 1 and all(a[1] <= 0.15 for a in asked[:-1])  # asked in order, until one held
+        assert free_place(world, 1, [], step, margin, lambda xy: False) is None
+    finally:
+        world.close()

@@ -114,6 +114,10 @@ class MotionBlocked(RuntimeError):
     """The arm did not reach its joint target within the step bound (something is in the way)."""
 
 
+# How near its pedestal a link past the shoulder may come in a posture IK returns (m).
+PEDESTAL_GAP = 0.01
+
+
 class Kinematics:
     """Iteratively refined IK on a kinematic twin of the arm in its own DIRECT client.
 
@@ -122,12 +126,21 @@ class Kinematics:
     """
 
     def __init__(self, base_position, tip_length: float, tip_radius: float, scale: float = 1.0,
-                 refinements: int = 8, tolerance: float = 1e-3, orientation_tolerance: float = 1e-3):
+                 refinements: int = 8, tolerance: float = 1e-3, orientation_tolerance: float = 1e-3,
+                 pedestal: tuple | None = None):
+        """`pedestal`: (centre, half extents) of the box the arm's base stands on, or None. A
+        posture whose links past the shoulder come within PEDESTAL_GAP of it is no solution: the
+        arm would press against its own stand, short of the target."""
         self.client = p.connect(p.DIRECT)
         self.twin = build_arm(self.client, base_position, tip_length, tip_radius, scale)
         self.refinements = refinements
         self.tolerance = tolerance
         self.orientation_tolerance = orientation_tolerance
+        self.pedestal = None
+        if pedestal is not None:
+            centre, half = pedestal
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(half), physicsClientId=self.client)
+            self.pedestal = p.createMultiBody(0, shape, -1, list(centre), physicsClientId=self.client)
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
@@ -142,10 +155,19 @@ class Kinematics:
                                physicsClientId=self.client)
         return np.array(state[4]), np.array(state[5])
 
+    def hits_pedestal(self, q) -> bool:
+        """Returns whether the arm at joint angles q reaches into its pedestal (False without one)."""
+        if self.pedestal is None:
+            return False
+        self.forward(q)
+        points = p.getClosestPoints(self.twin.body, self.pedestal, PEDESTAL_GAP, physicsClientId=self.client)
+        return any(c[3] not in (-1, 0) for c in points)  # the base turns on it: links -1 and 0 touch
+
     def solve(self, target, seed, orientation=TIP_DOWN) -> np.ndarray:
         """Returns joint angles within the limits that put the tip at `target`, pointing down.
 
-        Raises IKError with the remaining error when the refinements do not converge.
+        Raises IKError with the remaining error when the refinements do not converge, or when the
+        posture they converge to reaches into the pedestal.
         """
         target = [float(v) for v in target]
         q = np.clip(np.asarray(seed, dtype=float), UR10_LOWER, UR10_UPPER)
@@ -161,6 +183,8 @@ class Kinematics:
             err = float(np.linalg.norm(pos - target))
             ang = 1.0 - abs(float(np.dot(quat, orientation)))
             if err < self.tolerance and ang < self.orientation_tolerance:
+                if self.hits_pedestal(q):
+                    raise IKError(f"the posture for {np.round(target, 3).tolist()} reaches into the pedestal")
                 return q
         raise IKError(f"IK did not reach {np.round(target, 3).tolist()}: {err * 1000:.1f} mm off")
 

@@ -17,7 +17,7 @@ from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, failure_reason
 from lvdiffusor.sim.planner import Rearranger, reorder_containers_first
 from lvdiffusor.sim.render import draw_goals, oblique, top_down
 from lvdiffusor.sim.suction import SuctionGripper
-from lvdiffusor.sim.world import PhysicsExplosion, World, arm_base, build_world
+from lvdiffusor.sim.world import PhysicsExplosion, World, arm_base, build_world, pedestal_box
 
 
 class GoalError(LvdError, ValueError):
@@ -73,7 +73,7 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
     world = build_world(domain, initial, sim_cfg, gui=gui)
     base = arm_base(domain, sim_cfg)
     kin = Kinematics(base, sim_cfg.suction.tip_length, sim_cfg.suction.tip_radius, sim_cfg.arm.scale,
-                     sim_cfg.ik.refinements, sim_cfg.ik.tolerance)
+                     sim_cfg.ik.refinements, sim_cfg.ik.tolerance, pedestal=pedestal_box(base))
     frames: list = []
     exploded = False
     try:

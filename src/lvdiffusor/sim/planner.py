@@ -5,7 +5,7 @@ away the not-yet-moved objects its goal would collide with, then pick and place 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pybullet as p
@@ -96,10 +96,25 @@ class Rearranger:
         else off i's goal only (j then blocks a later goal and is moved again, like any other)."""
         step, margin = self.cfg.planner.free_place_step, self.cfg.planner.free_place_margin
         strict = [self._goal_box(k) for k in [i, *pending] if k != j]
-        place = free_place(self.world, j, strict, step, margin)
+        reach = lambda xy: self._can_set_down(j, xy)  # noqa: E731
+        place = free_place(self.world, j, strict, step, margin, reach)
         if place is None:
-            place = free_place(self.world, j, [self._goal_box(i)], step, margin)
+            place = free_place(self.world, j, [self._goal_box(i)], step, margin, reach)
         return place
+
+    def _can_set_down(self, j: int, xy) -> bool:
+        """Returns whether the arm has postures (clear of its pedestal) that lower object j onto
+        the table at xy: its approach above the place and the bottom of the lowering. A place
+        near the arm's own base can be free and inside the workspace, yet out of the arm's way
+        of reaching it."""
+        o = self.world.objects[j]
+        top = self.world.table_top + o.tall
+        for z in (top + self.cfg.suction.approach_clearance, top - self.cfg.suction.lowering_depth):
+            try:
+                self.ctrl.solve([float(xy[0]), float(xy[1]), z])
+            except IKError:
+                return False
+        return True
 
     def _goal_box(self, k: int) -> tuple[float, float, float, float]:
         o = self.world.objects[k]
@@ -195,11 +210,12 @@ def goal_blockers(world: World, i: int, goal_xy, candidates: Sequence[int], clea
 
 
 def free_place(world: World, j: int, avoid: Sequence[tuple[float, float, float, float]], step: float,
-               margin: float) -> np.ndarray | None:
+               margin: float, reachable: Callable[[np.ndarray], bool] | None = None) -> np.ndarray | None:
     """Returns the free place nearest to object j inside the workspace, or None.
 
-    Free: j's box there keeps `margin` from the `avoid` boxes (goals still to be used) and
-    j's shape there touches no other object (getClosestPoints).
+    Free: j's box there keeps `margin` from the `avoid` boxes (goals still to be used), j's
+    shape there touches no other object (getClosestPoints), and `reachable(xy)` holds (the arm
+    can set j down there; not asked without it).
     """
     o = world.objects[j]
     half = world.domain.ws.half_extent - np.array([o.width, o.height]) / 2
@@ -223,6 +239,6 @@ def free_place(world: World, j: int, avoid: Sequence[tuple[float, float, float, 
             p.getClosestPoints(bodyA=world.objects[k].body, bodyB=-1, distance=margin, collisionShapeB=o.shape,
                                collisionShapePositionB=pos, physicsClientId=world.client)
             for k in others
-        ):
+        ) and (reachable is None or reachable(xy)):
             return xy
     return None

@@ -148,9 +148,9 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
             for i, o in enumerate(initial.objects)
         ]
         base = arm_base(domain, cfg)
-        pedestal_half = [0.07, 0.07, base[2] / 2.0]  # a column no wider than the base
+        centre, pedestal_half = pedestal_box(base)
         pedestal = p.createCollisionShape(p.GEOM_BOX, halfExtents=pedestal_half, physicsClientId=client)
-        stand = p.createMultiBody(0, pedestal, -1, [base[0], base[1], base[2] / 2.0], physicsClientId=client)
+        stand = p.createMultiBody(0, pedestal, -1, centre, physicsClientId=client)
         arm = build_arm(client, base, cfg.suction.tip_length, cfg.suction.tip_radius, cfg.arm.scale)
         for link in (-1, 0):  # the arm's base turns on its pedestal
             p.setCollisionFilterPair(stand, arm.body, -1, link, 0, physicsClientId=client)
@@ -158,6 +158,12 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
     except Exception:
         p.disconnect(client)
         raise
+
+
+def pedestal_box(base) -> tuple[list[float], list[float]]:
+    """Returns (centre, half extents) of the pedestal under the arm's base: a column no wider
+    than the base, from the floor to the base."""
+    return [base[0], base[1], base[2] / 2.0], [0.07, 0.07, base[2] / 2.0]
 
 
 def arm_base(domain: Domain, cfg: SimConfig) -> tuple[float, float, float]:
