@@ -67,6 +67,21 @@ def office(domains):
 
 
 @pytest.fixture(scope="session")
+def small_model_path(tmp_path_factory, dinner):
+    """An untrained dinner_vanilla model file of test_diffusion's SMALL network: for the commands
+    that read a model file and need no good model (lvd sample, lvd bench diffusion)."""
+    import torch
+
+    from lvdiffusor.diffusion import new_model, save_model
+    from test_diffusion import SMALL
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("small-model") / "full.pt"
+    save_model(path, new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu"))
+    return path
+
+
+@pytest.fixture(scope="session")
 def smoke_repo(tmp_path_factory):
     """A temporary copy of the project, committed, with the whole smoke chain reproduced.
 

@@ -2,23 +2,10 @@
 
 from __future__ import annotations
 
-import pytest
-import torch
-
 from lvdiffusor.diffusion import bench
-from lvdiffusor.diffusion.model import new_model, save_model
-from test_diffusion import SMALL
 
 
-@pytest.fixture(scope="module")
-def small_model(tmp_path_factory, dinner):
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("bench-model") / "full.pt"
-    save_model(path, new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu"))
-    return path
-
-
-def test_every_solver_samples_at_the_shared_temperature_and_threads(small_model, params, monkeypatch, capsys):
+def test_every_solver_samples_at_the_shared_temperature_and_threads(small_model_path, params, monkeypatch, capsys):
     """The configured solver takes params.yaml's sampler; another its own defaults plus what every
     solver shares (threads, temperature), so that the coverage column compares solvers only."""
     calls = []
@@ -29,7 +16,7 @@ def test_every_solver_samples_at_the_shared_temperature_and_threads(small_model,
         return real(model, scenes, k, solver, options, seed)
 
     monkeypatch.setattr(bench, "draw_goals", spy)
-    rc = bench.main(["--model", str(small_model), "--scenes", "6", "--val", "3", "--k", "2", "--repeats", "1",
+    rc = bench.main(["--model", str(small_model_path), "--scenes", "6", "--val", "3", "--k", "2", "--repeats", "1",
                      "--solvers", f"{params.sampler.name},dpm2:3"])
     assert rc in (0, None)
     out = capsys.readouterr().out

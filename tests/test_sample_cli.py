@@ -8,23 +8,11 @@ import subprocess
 import sys
 
 import pytest
-import torch
 
 from lvdiffusor.cli import main
-from lvdiffusor.diffusion import new_model, save_model
 
-SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "sigma_min": 0.01,
-         "sigma_max": 5.0, "eps": 1e-3}
 PLATE = {"category": "plate", "width": 0.26, "height": 0.26, "x": 0.1, "y": -0.05}
 FORK = {"category": "fork", "width": 0.03, "height": 0.18}
-
-
-@pytest.fixture(scope="module")
-def model_path(tmp_path_factory, dinner):
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("model") / "full.pt"
-    save_model(path, new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, SMALL, "cpu"))
-    return path
 
 
 def _sample(tmp_path, doc, model, *extra, raw: str | None = None):
@@ -36,9 +24,9 @@ def _sample(tmp_path, doc, model, *extra, raw: str | None = None):
     return main(argv), out
 
 
-def test_samples_follow_the_contract(tmp_path, model_path, dinner, capsys):
+def test_samples_follow_the_contract(tmp_path, small_model_path, dinner, capsys):
     doc = {"scenes": [{"id": "s1", "objects": [PLATE, FORK]}, {"id": "s2", "objects": [FORK, PLATE, FORK]}]}
-    rc, out = _sample(tmp_path, doc, model_path, "--seed", "4")
+    rc, out = _sample(tmp_path, doc, small_model_path, "--seed", "4")
     assert rc == 0
     res = json.loads(out.read_text())
     assert [s["id"] for s in res["scenes"]] == ["s1", "s2"]
@@ -51,7 +39,7 @@ def test_samples_follow_the_contract(tmp_path, model_path, dinner, capsys):
                 assert abs(o["x"]) + g["width"] / 2 <= dinner.ws.width / 2 + 1e-5
                 assert abs(o["y"]) + g["height"] / 2 <= dinner.ws.height / 2 + 1e-5
     assert "2 scenes x 3 samples" in capsys.readouterr().out
-    rc, out2 = _sample(tmp_path, doc, model_path, "--seed", "4")
+    rc, out2 = _sample(tmp_path, doc, small_model_path, "--seed", "4")
     assert json.loads(out2.read_text()) == res  # seeded
 
 
@@ -79,9 +67,9 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_input_gives_one_line_naming_scene_and_field(tmp_path, model_path, capsys, case):
+def test_bad_input_gives_one_line_naming_scene_and_field(tmp_path, small_model_path, capsys, case):
     doc, needles = BAD[case]
-    rc, out = _sample(tmp_path, doc, model_path)
+    rc, out = _sample(tmp_path, doc, small_model_path)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and not out.exists()
     assert len(err.splitlines()) == 1 and err.startswith("lvd sample: error:")
@@ -89,37 +77,37 @@ def test_bad_input_gives_one_line_naming_scene_and_field(tmp_path, model_path, c
         assert needle in err, (needle, err)
 
 
-def test_nan_and_bad_json(tmp_path, model_path, capsys):
-    rc, _ = _sample(tmp_path, None, model_path,
+def test_nan_and_bad_json(tmp_path, small_model_path, capsys):
+    rc, _ = _sample(tmp_path, None, small_model_path,
                     raw='{"scenes": [{"id": "s1", "objects": [{"category": "plate", "width": 0.2, "height": 0.2, "x": NaN}]}]}')
     err = capsys.readouterr().err
     assert rc == 2 and "scene s1: object 0: field 'x' must be a finite number" in err
-    rc, _ = _sample(tmp_path, None, model_path, raw='{"scenes": [')
+    rc, _ = _sample(tmp_path, None, small_model_path, raw='{"scenes": [')
     err = capsys.readouterr().err
     assert rc == 2 and "in.json: not valid JSON" in err
 
 
-def test_missing_truncated_and_foreign_model(tmp_path, model_path, capsys):
+def test_missing_truncated_and_foreign_model(tmp_path, small_model_path, capsys):
     doc = {"scenes": [{"id": "s1", "objects": [PLATE]}]}
     rc, _ = _sample(tmp_path, doc, tmp_path / "absent.pt")
     assert rc == 2 and "absent.pt: model file not found" in capsys.readouterr().err
     cut = tmp_path / "cut.pt"
-    cut.write_bytes(model_path.read_bytes()[:1000])
+    cut.write_bytes(small_model_path.read_bytes()[:1000])
     rc, _ = _sample(tmp_path, doc, cut)
     assert rc == 2 and "cut.pt: not a readable model file" in capsys.readouterr().err
-    rc, _ = _sample(tmp_path, doc, model_path, "--solver", "magic")
+    rc, _ = _sample(tmp_path, doc, small_model_path, "--solver", "magic")
     assert rc == 2 and "unknown solver 'magic'" in capsys.readouterr().err
     src = tmp_path / "in.json"
     rc = main(["sample", "--domain", "office_vanilla", "--input", str(src), "--output", str(tmp_path / "o.json"),
-               "--model", str(model_path)])
+               "--model", str(small_model_path)])
     assert rc == 2 and "domain 'dinner_vanilla', not 'office_vanilla'" in capsys.readouterr().err
 
 
-def test_console_script_exits_nonzero_without_traceback(tmp_path, model_path):
+def test_console_script_exits_nonzero_without_traceback(tmp_path, small_model_path):
     src = tmp_path / "in.json"
     src.write_text(json.dumps({"scenes": [{"id": "s1", "objects": [dict(PLATE, category="teapot")]}]}))
     proc = subprocess.run([sys.executable, "-m", "lvdiffusor.cli", "sample", "--domain", "dinner_vanilla",
-                           "--input", str(src), "--output", str(tmp_path / "o.json"), "--model", str(model_path)],
+                           "--input", str(src), "--output", str(tmp_path / "o.json"), "--model", str(small_model_path)],
                           check=False, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "scene s1: object 0: category 'teapot'" in proc.stderr
@@ -131,23 +119,23 @@ def test_console_script_exits_nonzero_without_traceback(tmp_path, model_path):
     (["--num-samples", "1000000000"], "--num-samples must be 1 to 10,000"),
     (["--num-samples", "0"], "--num-samples must be 1 to 10,000"),
 ])
-def test_out_of_range_arguments_are_one_line(tmp_path, model_path, capsys, args, needle):
+def test_out_of_range_arguments_are_one_line(tmp_path, small_model_path, capsys, args, needle):
     doc = {"scenes": [{"id": "s1", "objects": [PLATE]}]}
-    rc, out = _sample(tmp_path, doc, model_path, *args)
+    rc, out = _sample(tmp_path, doc, small_model_path, *args)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and not out.exists() and len(err.splitlines()) == 1 and needle in err, err
 
 
-def test_deep_nesting_and_endless_digits_are_one_line(tmp_path, model_path, capsys):
+def test_deep_nesting_and_endless_digits_are_one_line(tmp_path, small_model_path, capsys):
     for raw, needle in (("[" * 100_000 + "]" * 100_000, "not valid JSON: nested too deeply"),
                         ('{"scenes": [{"id": "s", "objects": [{"width": 1' + "0" * 5000 + "}]}]}",
                          "not valid JSON: Exceeds the limit (4300 digits)")):
-        rc, out = _sample(tmp_path, None, model_path, raw=raw)
+        rc, out = _sample(tmp_path, None, small_model_path, raw=raw)
         err = capsys.readouterr().err.strip()
         assert rc == 2 and not out.exists() and len(err.splitlines()) == 1 and needle in err, err
 
 
-def test_many_layouts_are_drawn_in_bounded_batches(tmp_path, model_path, monkeypatch, capsys):
+def test_many_layouts_are_drawn_in_bounded_batches(tmp_path, small_model_path, monkeypatch, capsys):
     """The layouts go to the solver BATCH_LAYOUTS at a time and to the file one scene at a time."""
     from lvdiffusor.commands import sample
     from lvdiffusor.diffusion import goals
@@ -163,7 +151,7 @@ def test_many_layouts_are_drawn_in_bounded_batches(tmp_path, model_path, monkeyp
     monkeypatch.setattr(goals, "draw_goals", counting)
     monkeypatch.setattr("lvdiffusor.diffusion.draw_goals", counting)
     doc = {"scenes": [{"id": f"s{i}", "objects": [PLATE, FORK][: 1 + i % 2]} for i in range(5)]}
-    rc, out = _sample(tmp_path, doc, model_path, "--seed", "9")
+    rc, out = _sample(tmp_path, doc, small_model_path, "--seed", "9")
     assert rc == 0 and calls == [6, 6, 3]  # 2 scenes x 3 samples, 2 x 3, 1 x 3
     res = json.loads(out.read_text())
     assert [s["id"] for s in res["scenes"]] == [s["id"] for s in doc["scenes"]]
@@ -172,7 +160,7 @@ def test_many_layouts_are_drawn_in_bounded_batches(tmp_path, model_path, monkeyp
     assert "5 scenes x 3 samples" in capsys.readouterr().out
     # One batch is one call of the old code: the same bytes as without batching.
     monkeypatch.setattr(sample, "BATCH_LAYOUTS", 10_000)
-    first = json.loads(_sample(tmp_path, {"scenes": doc["scenes"][:2]}, model_path, "--seed", "9")[1].read_text())
+    first = json.loads(_sample(tmp_path, {"scenes": doc["scenes"][:2]}, small_model_path, "--seed", "9")[1].read_text())
     assert first["scenes"][0] == res["scenes"][0] and first["scenes"][1] == res["scenes"][1]
 
 
