@@ -72,9 +72,13 @@ class GuidanceConfig(StrictBlock):
         return model if model.weight > 0 else None
 
 
+# The largest sampler.temperature (the prior's noise scale, goals.draw_goals); the smallest is > 0.
+MAX_TEMPERATURE = 2.0
+
+
 class _Solver(StrictBlock):
     num_threads: int = Field(ge=0, le=1024)
-    temperature: float = Field(gt=0, le=2)  # the prior's noise scale (goals.draw_goals)
+    temperature: float = Field(gt=0, le=MAX_TEMPERATURE)
     guidance: GuidanceConfig
 
 

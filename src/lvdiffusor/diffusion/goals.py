@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.config import GuidanceConfig
+from lvdiffusor.diffusion.config import MAX_TEMPERATURE, GuidanceConfig
 from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
                                           support_matrix)
 from lvdiffusor.diffusion.model import GoalModel
@@ -82,8 +82,8 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
         "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE}
     threads = int(cfg.pop("num_threads", 0) or 0)
     temperature = float(cfg.pop("temperature", 1.0))
-    if not 0.0 < temperature <= 2.0:
-        raise ValueError(f"sampler.temperature must be in (0, 2], got {temperature}")
+    if not 0.0 < temperature <= MAX_TEMPERATURE:
+        raise ValueError(f"sampler.temperature must be in (0, {MAX_TEMPERATURE:g}], got {temperature}")
     guidance = GuidanceConfig.from_mapping(cfg.pop("guidance", None))
     options = {k: v for k, v in cfg.items() if k != "name"}
     solve = get_solver(solver)

@@ -3,8 +3,8 @@
 Ours, Ours w/o LLM and Ours w/o VLM are the diffusion models trained on the full, no_llm and
 no_vlm datasets, sampled with params `sampler` (collision guidance and temperature included); Ours
 (unguided) is the full model sampled without guidance, and Ours (temperature 1) the full model at
-the model's own distribution (made only where params' temperature is not 1). Rand-No-Coll and DALL-E-Bot-style are the paper's
-baselines; Lookup (lvdiffusor.evaluation.lookup) copies the nearest training layouts. A method is
+the model's own distribution (made only where params' temperature is not 1). Rand-No-Coll and
+DALL-E-Bot-style are the paper's baselines; Lookup (lvdiffusor.evaluation.lookup) copies the nearest training layouts. A method is
 given the test configuration only (categories and sizes, poses removed), so no method can see the
 ground truth it is scored against. `make_baselines` builds the two that need no model (MODEL_FREE,
 drawn by stage `baselines`); lvdiffusor.evaluation.comparison.make_methods builds them all.

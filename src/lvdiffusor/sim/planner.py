@@ -4,6 +4,7 @@ away the not-yet-moved objects its goal would collide with, then pick and place 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -96,7 +97,7 @@ class Rearranger:
         else off i's goal only (j then blocks a later goal and is moved again, like any other)."""
         step, margin = self.cfg.planner.free_place_step, self.cfg.planner.free_place_margin
         strict = [self._goal_box(k) for k in [i, *pending] if k != j]
-        reach = lambda xy: self._can_set_down(j, xy)  # noqa: E731
+        reach = functools.partial(self._can_set_down, j)
         place = free_place(self.world, j, strict, step, margin, reach)
         if place is None:
             place = free_place(self.world, j, [self._goal_box(i)], step, margin, reach)
