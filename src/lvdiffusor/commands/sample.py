@@ -47,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     """Returns the solver name and options: params.yaml's sampler, or --solver with its defaults."""
     from lvdiffusor.config import ConfigError, load_params, to_dict
+    from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
 
     try:
         sampler = to_dict(load_params(args.params).get("sampler")) or {}
@@ -62,7 +63,7 @@ def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     # `--solver rk45` unguided, and on torch's default threads it took 106 s under load against
     # 39 s with one.
     options = {k: v for k, v in _sampler_group(name).items() if k != "name"}
-    options.update({k: sampler[k] for k in ("num_threads", "temperature", "guidance") if k in sampler})
+    options.update({k: sampler[k] for k in SHARED_SAMPLER_KEYS if k in sampler})
     return name, options
 
 

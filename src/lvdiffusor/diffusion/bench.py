@@ -27,6 +27,7 @@ import torch
 
 from lvdiffusor.commands.bench import median_seconds
 from lvdiffusor.config import load_params, to_dict
+from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
 from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
 from lvdiffusor.diffusion.model import GoalModel, load_model
 from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes
@@ -209,10 +210,10 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
         # NAME (params.yaml's options if it is the configured sampler, else the solver's defaults)
         # or NAME:STEPS; each unguided and with params.yaml's guidance
         name, _, steps = spec.partition(":")
-        # (another solver keeps what every solver shares: the threads and the temperature, so that
-        # the coverage columns compare solvers, not temperatures)
-        shared = {k: params.sampler[k] for k in ("num_threads", "temperature") if k in params.sampler}
-        base = to_dict(params.sampler) if params.sampler.name == name else shared
+        # (another solver keeps what every solver shares, so that the coverage columns compare
+        # solvers, not temperatures; the guidance is set per row below)
+        sampler = to_dict(params.sampler)
+        base = sampler if params.sampler.name == name else {k: sampler[k] for k in SHARED_SAMPLER_KEYS if k in sampler}
         base = {k: v for k, v in base.items() if k not in ("name", "guidance")}
         if steps:
             base["steps"] = int(steps)

@@ -82,6 +82,11 @@ class _Solver(StrictBlock):
     guidance: GuidanceConfig
 
 
+# The sampler settings every solver shares (the fields of _Solver): another solver than params.yaml's
+# keeps them (`lvd sample --solver`, `lvd bench diffusion`).
+SHARED_SAMPLER_KEYS = tuple(_Solver.model_fields)
+
+
 class Rk45Config(_Solver):
     name: Literal["rk45"]
     rtol: float = Field(gt=0, lt=1)

@@ -390,7 +390,8 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
         f"temperature {sampler.get('temperature', 1.0)}), **Ours (unguided)** (the same model without guidance), "
         "**Ours (temperature 1)** (the same model at its own distribution, where the temperature is not 1), "
         "**Ours w/o LLM** (`no_llm`) and **Ours w/o VLM** (`no_vlm`), sampled as ours; **Lookup** (for each test "
-        "configuration the nearest training layouts of `full` with the same objects, copied onto them); **DALL-E-Bot-style** (the same VLM backend and detector, at most "
+        "configuration the nearest training layouts of `full` with the same objects, copied onto them); "
+        "**DALL-E-Bot-style** (the same VLM backend and detector, at most "
         f"{ev.get('dallebot', {}).get('max_attempts', 'n/a')} images per goal, a goal whose images all fail the "
         "filter scored as a Rand-No-Coll layout); **Rand-No-Coll** (random, collision-free, inside the workspace).",
         _seeds_line(first),
