@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+import torch
 
 from lvdiffusor.diffusion.capacity import main, parse_settings
 from lvdiffusor.errors import LvdError
@@ -27,3 +28,35 @@ def test_read_models_take_only_sampler_settings(tmp_path):
     with pytest.raises(LvdError, match="--models"):
         main(["--domain", "dinner_vanilla", "--dataset", str(tmp_path / "none.parquet"), "--models", str(tmp_path),
               "--settings", "base; train.steps=10"])
+
+
+def test_repeats_sample_each_model_with_its_own_seeds(tmp_path, monkeypatch, capsys):
+    """--repeats R: every model is sampled R times, at seeds seed + 1000 r, and the scores are the
+    means over all runs, with the coverage's spread printed."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    runs = []
+    coverage = iter([0.01, 0.03, 0.02, 0.04])
+
+    def fake_run(scenes, methods, domain, k, seed, desc=""):
+        runs.append((methods[0].key, seed))
+        c = next(coverage) if methods[0].key == "ours" else 0.5
+        score = SimpleNamespace(coverage=[c], goal_distance=[2 * c], rates={"functional_accuracy": 1.0, "collision_rate": 0.0})
+        return SimpleNamespace(scores={methods[0].key: score})
+
+    for seed in (0, 5):
+        (tmp_path / f"seed{seed}.pt").write_bytes(b"")
+    monkeypatch.setattr("lvdiffusor.diffusion.variant.read_splits", lambda path, domain: (["a"], ["b"]))
+    monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: SimpleNamespace(score_net=torch.nn.Linear(2, 2)))
+    monkeypatch.setattr("lvdiffusor.evaluation.lookup.Lookup", lambda domain, train: None)
+    monkeypatch.setattr("lvdiffusor.evaluation.run_methods", fake_run)
+    args = ["--domain", "dinner_vanilla", "--dataset", "d.parquet", "--models", str(tmp_path), "--seeds", "0,5"]
+    assert main([*args, "--repeats", "2"]) == 0
+    assert runs == [("lookup", 0), ("ours", 0), ("ours", 1000), ("ours", 5), ("ours", 1005)]
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert f"coverage 0.0250 (sd {np.std([0.01, 0.03, 0.02, 0.04]):.4f} over 4 runs)" in line
+    assert "goal distance 0.0500" in line
+    with pytest.raises(LvdError, match="--repeats"):
+        main([*args, "--repeats", "0"])

@@ -7,13 +7,15 @@ coverage score, single-goal distance, functional accuracy and collision rate of 
 scene, beside its training time and scenes/s measured in this run. Settings with the same model
 and train overrides share their trained models; with `--models DIR` the models are read from
 DIR/seedS.pt (what stage train wrote from that dataset) and settings may change only the sampler.
-Lookup's scores on the same scenes are printed as a reference. Never the test split: settings are
+`--repeats R` samples each model R times (sampling seeds seed, seed + 1000, ...): the scores are
+means over models and repeats, and the spread of the coverage over those runs is printed, so a
+difference between settings can be set against the noise of the sampling. Lookup's scores on the same scenes are printed as a reference. Never the test split: settings are
 chosen here, and the test split only reports the choice.
 
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --settings "base; model.hidden=96; model.layers=3; model.attention_heads=4; train.lr_schedule=cosine"
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
-        --models models/office_vanilla/full --seeds 0,1,2 --settings "base; sampler.temperature=0.8"
+        --models models/office_vanilla/full --seeds 0,1,2 --repeats 4 --settings "base; sampler.prior=iid"
 """
 
 from __future__ import annotations
@@ -74,7 +76,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--models", type=Path, default=None,
                         help="read the models from DIR/seedS.pt instead of training them (sampler settings only)")
     parser.add_argument("--k", type=int, default=10, help="goals per val scene")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="sampling runs per model (seeds seed + 1000 r); the coverage's spread over runs is printed")
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        raise LvdError(f"--repeats: expected at least 1, got {args.repeats}")
     params = load_params()
     domain = load_domain(params, args.domain)
     settings = parse_settings(args.settings)
@@ -118,12 +124,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         for seed in seeds:
             model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
             method = DiffusionMethod("ours", model, solver, {**sampler, **sampler_over}, sample_goals)
-            s = run_methods(val, [method], domain, args.k, seed, desc=label).scores["ours"]
-            rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],
-                         s.rates["collision_rate"], sec, rate, steps, parameters))
-        r = np.mean(np.array(rows, dtype=float), axis=0)
+            for r in range(args.repeats):
+                s = run_methods(val, [method], domain, args.k, seed + 1000 * r, desc=label).scores["ours"]
+                rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],
+                             s.rates["collision_rate"], sec, rate, steps, parameters))
+        table = np.array(rows, dtype=float)
+        r = np.mean(table, axis=0)
         cost = (f"models of {args.models}" if args.models is not None
                 else f"{r[6]:.0f} steps in {r[4]:.0f} s ({r[5]:.0f} scenes/s)")
-        print(f"  {label:44s} coverage {r[0]:.4f}  goal distance {r[1]:.4f}  functional {r[2]:.3f}  collision {r[3]:.3f}  "
-              f"{cost}, {int(r[7])} parameters", flush=True)
+        spread = f" (sd {np.std(table[:, 0]):.4f} over {len(table)} runs)" if len(table) > 1 else ""
+        print(f"  {label:44s} coverage {r[0]:.4f}{spread}  goal distance {r[1]:.4f}  functional {r[2]:.3f}  "
+              f"collision {r[3]:.3f}  {cost}, {int(r[7])} parameters", flush=True)
     return 0
