@@ -724,6 +724,9 @@ train:
   warmup_steps: 200
   lr_schedule: cosine
   grad_clip: 1.0
+  sigma_sampling: log_uniform
+  log_sigma_mean: -1.2
+  log_sigma_std: 1.2
   ema_decay: 0.996
   val_every_steps: 250
   val_repeats: 4
@@ -734,6 +737,7 @@ train:
 sampler:
   num_threads: 1
   temperature: 0.8
+  prior: orthogonal
   name: heun
   steps: 12
   rho: 7.0

@@ -267,9 +267,9 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     by_key = {m.key: m.solver_cfg for m in only_full[:3]}
     assert by_key["ours"]["temperature"] == params.sampler.temperature != 1.0
     assert "guidance" not in by_key["ours_unguided"] and by_key["ours_unguided"]["temperature"] == params.sampler.temperature
-    assert by_key["ours_t1"] == {**by_key["ours"], "temperature": 1.0}
-    # at temperature 1 the row would copy ours': it is not made
-    warm = OmegaConf.merge(params, {"sampler": {"temperature": 1.0}})
+    assert by_key["ours_t1"] == {**by_key["ours"], "temperature": 1.0, "prior": "iid"} != by_key["ours"]
+    # at temperature 1 with iid draws the row would copy ours': it is not made
+    warm = OmegaConf.merge(params, {"sampler": {"temperature": 1.0, "prior": "iid"}})
     keys = [m.key for m in comparison.make_methods(warm, dinner, lambda v: v, [place_setting()], stored=stored)]
     assert "ours_t1" not in keys and "ours_unguided" in keys
     with pytest.raises(MetricError, match="lack"):

@@ -180,6 +180,35 @@ def test_dsm_loss_is_sigma_weighted_residual():
     assert float(loss(zero, b, t, z)) == pytest.approx(float(z.square().sum() / 4), rel=1e-6)
 
 
+def test_log_normal_noise_levels_stay_in_range_and_default_draw_is_uniform():
+    """train.sigma_sampling: log_uniform is t ~ U(eps, 1) exactly as before; log_normal puts log sigma
+    around its mean, truncated to the SDE's range, on the same generator advance."""
+    from lvdiffusor.diffusion.batching import PaddedScenes
+
+    sde = VESDE(0.01, 5.0)
+    loss = DSMLoss(sde, 1e-3)
+    n = 20_000
+    b = PaddedScenes(torch.zeros(n, 2, 2), torch.ones(n, 2, 2), torch.zeros(n, 2, dtype=torch.long),
+                     torch.ones(n, 2, dtype=torch.bool), np.full(n, 2))
+    t, _ = loss.draw(b, torch.Generator().manual_seed(0))
+    u = torch.rand(n, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(t, u * (1.0 - 1e-3) + 1e-3)
+    t, z = loss.draw(b, torch.Generator().manual_seed(0), log_normal=(-1.2, 1.2))
+    assert float(t.min()) >= 1e-3 and float(t.max()) <= 1.0 and z.shape == (n, 2, 2)
+    log_sigma = sde.sigma(t).log()
+    assert float(log_sigma.median()) == pytest.approx(-1.2 + 0.1, abs=0.15)  # truncation lifts it a little
+    assert 0.6 < float(((log_sigma > math.log(0.1)) & (log_sigma < 0.0)).float().mean()) < 0.72  # uniform: 0.37
+
+
+def test_train_block_names_a_bad_noise_level_setting(train_block):
+    from lvdiffusor.diffusion.train import TrainConfig, TrainConfigError
+
+    assert TrainConfig.from_mapping(train_block(sigma_sampling="log_normal")).sigma_sampling == "log_normal"
+    for key, bad in (("sigma_sampling", "edm"), ("log_sigma_std", 0.0), ("log_sigma_mean", "low")):
+        with pytest.raises(TrainConfigError, match=rf"train\.{key}"):
+            TrainConfig.from_mapping(train_block(**{key: bad}))
+
+
 @pytest.fixture(scope="module")
 def toy_result(dinner, train_block):
     cfg = dict(SMALL, hidden=64, category_embedding=16, time_embedding=32)
@@ -355,6 +384,55 @@ def test_keeps_the_best_weights_and_stops_on_the_plateau(tmp_path, dinner, monke
         assert torch.equal(v, state["best_weights"][k])
     assert any(not torch.equal(v, state["ema"][k]) for k, v in rec["weights"].items())
     assert all(torch.equal(v, res.model.score_net.state_dict()[k]) for k, v in rec["weights"].items())
+
+
+def test_orthogonal_prior_draws_are_orthogonal_and_each_a_gaussian_draw():
+    """Within a scene the K draws are orthogonal (in blocks of the layout's dimension 2n), padded
+    objects get none, and each draw alone is N(0, sigma^2 I): its coordinates have the normal's
+    variance, no correlation and kurtosis 3, so every goal is still a draw of the model."""
+    from lvdiffusor.diffusion.goals import orthogonal_prior
+
+    gen = torch.Generator().manual_seed(0)
+    counts = np.repeat([3, 9], 10)  # rows: 10 samples of a 3-object scene, then of a 9-object one
+    x = orthogonal_prior(5.0, counts, 10, 9, gen).double()
+    assert x.shape == (20, 9, 2) and float(x[:10, 3:].abs().max()) == 0.0
+    for rows in (x[:6, :3], x[6:10, :3], x[10:20]):  # 3 objects: blocks of 6 and 4 draws in R^6
+        v = rows.reshape(len(rows), -1)
+        gram = v @ v.T
+        assert float((gram - torch.diag(torch.diagonal(gram))).abs().max()) < 1e-3 * float(torch.diagonal(gram).min())
+    many = orthogonal_prior(1.0, np.repeat([4], 10 * 3000), 10, 4, gen).double().reshape(-1, 8)  # blocks of 8 and 2
+    assert float(many.mean(0).abs().max()) < 0.03
+    assert float((torch.cov(many.T) - torch.eye(8)).abs().max()) < 0.04
+    kurtosis = (many**4).mean(0) / (many**2).mean(0) ** 2
+    assert float((kurtosis - 3.0).abs().max()) < 0.15
+
+
+def test_orthogonal_prior_keeps_the_relations_and_a_bad_prior_is_named(toy_result):
+    """Orthogonal draws give the goals of independent ones in distribution (2 objects: blocks of 4
+    orthogonal draws): the same fork-plate offset and the same spread, over 1,000 goals each."""
+    query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
+    assert np.array_equal(draw_goals(toy_result.model, query, 100, "heun", {"prior": "iid"}, seed=3).positions[0],
+                          draw_goals(toy_result.model, query, 100, "heun", {}, seed=3).positions[0])
+    iid, ortho = (np.concatenate([draw_goals(toy_result.model, query, 100, "heun", {"prior": prior}, seed=seed)
+                                  .positions[0] for seed in range(10)]) for prior in ("iid", "orthogonal"))
+    assert not np.allclose(ortho, iid)
+    off_iid, off = iid[:, 1] - iid[:, 0], ortho[:, 1] - ortho[:, 0]
+    assert np.abs(off.mean(0) - off_iid.mean(0)).max() < 0.01  # standard error of the difference: ~0.0035
+    assert np.median(np.linalg.norm(off - [-0.2, 0.0], axis=1)) < 0.03
+    assert 0.9 < ortho[:, 0, 0].std() / iid[:, 0, 0].std() < 1.1  # the plate's spread
+    with pytest.raises(ValueError, match="sampler.prior"):
+        draw_goals(toy_result.model, query, 2, "heun", {"prior": "sobol"}, seed=3)
+
+
+def test_sampler_block_names_a_bad_prior(params):
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.diffusion.config import DiffusionConfigError, load_sampler_config
+
+    block = OmegaConf.to_container(params.sampler)
+    assert load_sampler_config(block).prior == block["prior"] == "orthogonal"
+    with pytest.raises(DiffusionConfigError, match=r"sampler\.prior"):
+        load_sampler_config({**block, "prior": "sobol"})
 
 
 def test_sampler_block_names_a_bad_temperature(params):

@@ -205,10 +205,10 @@ def test_every_solver_samples_collision_free_goals_when_guided(solver):
 
 def test_the_python_apis_default_guidance_is_the_configs(root):
     from lvdiffusor.config import compose, to_dict
-    from lvdiffusor.diffusion.goals import DEFAULT_TEMPERATURE
+    from lvdiffusor.diffusion.goals import DEFAULT_PRIOR, DEFAULT_TEMPERATURE
     from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE
 
     sampler = to_dict(compose(config_dir=root / "conf").sampler)
     # what draw_goals uses without a block
     assert sampler["guidance"] == DEFAULT_GUIDANCE and sampler["num_threads"] == 1
-    assert sampler["temperature"] == DEFAULT_TEMPERATURE
+    assert sampler["temperature"] == DEFAULT_TEMPERATURE and sampler["prior"] == DEFAULT_PRIOR

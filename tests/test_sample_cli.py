@@ -186,8 +186,11 @@ def test_another_solver_keeps_the_guidance_and_threads_of_params():
 
     whole = to_dict(compose(["sampler=rk45"])["sampler"])
     assert options == {k: v for k, v in whole.items() if k != "name"}
+    from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
+
+    assert {"num_threads", "temperature", "prior", "guidance"} <= set(SHARED_SAMPLER_KEYS)
     assert _solver(argparse.Namespace(solver="../sampler/heun", params=None))[1] == {
-        k: options[k] for k in ("num_threads", "temperature", "guidance")}  # not a solver name: no file is read
+        k: options[k] for k in SHARED_SAMPLER_KEYS}  # not a solver name: no file is read
 
 
 def test_another_solver_keeps_the_temperature_of_params(tmp_path):

@@ -8,3 +8,9 @@ num_threads: 1
 # coverage at most 0.2% worse than at 1 in each, single-goal distance 17-24% lower, the rules kept
 # more often (docs/diffusion.md, "Temperature"); the evaluation reports temperature 1 as a row too.
 temperature: 0.8
+# The K prior draws of one scene: iid (independent), or orthogonal (directions orthogonal in blocks
+# of the layout's dimension, lengths chi-distributed: each draw alone is still N(0, sigma_max^2 I),
+# so each goal comes from the same distribution, but the K goals of a scene start further apart).
+# orthogonal, chosen on the four val splits: coverage 3-13% better than iid in each at temperature
+# 0.8, the rest level (docs/diffusion.md, "Orthogonal prior draws"); Ours (temperature 1, iid) is a row.
+prior: orthogonal

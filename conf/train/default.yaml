@@ -11,6 +11,9 @@ patience_steps: 0       # the plateau: stop when the val loss has not improved f
 warmup_steps: 200       # linear learning-rate warm-up
 lr_schedule: cosine     # after the warm-up: constant, or cosine (to 0 at `steps`)
 grad_clip: 1.0          # max global gradient norm
+sigma_sampling: log_uniform  # noise levels of the training steps: log_uniform (t ~ U(eps, 1)) or log_normal (EDM)
+log_sigma_mean: -1.2    # log_normal: mean of log sigma (Karras et al. 2022)
+log_sigma_std: 1.2      # log_normal: its standard deviation
 ema_decay: 0.996        # EMA weights are validated, sampled and saved (a horizon of ~250 steps)
 val_every_steps: 250    # one validation and one row of the loss curve per this many steps
 val_repeats: 4          # fixed noise draws per validation scene

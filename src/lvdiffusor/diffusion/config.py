@@ -5,7 +5,7 @@ bad value is one line naming it ("params.yaml model.hidden: Input should be grea
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import Field, model_validator
 
@@ -74,11 +74,15 @@ class GuidanceConfig(StrictBlock):
 
 # The largest sampler.temperature (the prior's noise scale, goals.draw_goals); the smallest is > 0.
 MAX_TEMPERATURE = 2.0
+# sampler.prior: how the K prior draws of one scene relate (goals.orthogonal_prior)
+Prior = Literal["iid", "orthogonal"]
+PRIORS: tuple[str, ...] = get_args(Prior)
 
 
 class _Solver(StrictBlock):
     num_threads: int = Field(ge=0, le=1024)
     temperature: float = Field(gt=0, le=MAX_TEMPERATURE)
+    prior: Prior  # the K prior draws of a scene: independent, or orthogonal (goals.orthogonal_prior)
     guidance: GuidanceConfig
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.config import MAX_TEMPERATURE, GuidanceConfig
+from lvdiffusor.diffusion.config import MAX_TEMPERATURE, PRIORS, GuidanceConfig
 from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
                                           support_matrix)
 from lvdiffusor.diffusion.model import GoalModel
@@ -20,6 +20,7 @@ from lvdiffusor.scene import Scene
 # What the Python API samples at when it is given no sampler block: the default of
 # conf/sampler/_common.yaml, which stays the one home of the value (a test keeps this equal to it).
 DEFAULT_TEMPERATURE = 0.8
+DEFAULT_PRIOR = "orthogonal"
 
 # Scenes per network call: keeps the O(N^2) messages in cache (forward at ~40% of matmul peak
 # on a CPU at 512, ~20% at 4000; see docs/diffusion.md).
@@ -65,32 +66,73 @@ def torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def orthogonal_prior(sigma: float, counts, k: int, width: int, generator: torch.Generator,
+                     device=None) -> torch.Tensor:
+    """Returns prior draws of shape (len(counts), width, 2) for rows that hold k samples of each
+    scene in a row (`counts`: the object count of each row, as PaddedScenes.repeat gives them):
+    within a scene of n objects the k draws are orthogonal in R^(2n), in blocks of
+    2n when k > 2n, each scaled to the length of an independent N(0, sigma^2 I) draw.
+
+    A Haar-random orthonormal frame (QR of a Gaussian matrix, signs fixed by R's diagonal) times a
+    chi-distributed length is exactly N(0, sigma^2 I) for each draw alone (Yu et al. 2016,
+    "Orthogonal random features"), so every goal comes from the model's distribution; only the
+    k draws of one scene are no longer independent: no two start in nearly the same direction.
+    """
+    counts = np.asarray(counts)
+    if len(counts) % k:
+        raise ValueError(f"{len(counts)} rows are not {k} samples of each scene")
+    per_scene = counts[::k]
+    out = torch.zeros(len(counts), width, 2, dtype=torch.float64)
+    for n in np.unique(per_scene).tolist():  # one batched QR per object count
+        scenes = np.flatnonzero(per_scene == n)
+        d = 2 * n
+        blocks = []
+        for start in range(0, k, d):
+            m = min(d, k - start)
+            q, r = torch.linalg.qr(torch.randn(len(scenes), d, m, generator=generator, dtype=torch.float64))
+            q = q * torch.sign(torch.diagonal(r, dim1=-2, dim2=-1))[:, None, :]  # Haar: the QR's signs removed
+            length = torch.randn(len(scenes), m, d, generator=generator, dtype=torch.float64).norm(dim=-1)
+            blocks.append(q.transpose(1, 2) * length[..., None])  # (scenes, m, d)
+        rows = (scenes[:, None] * k + np.arange(k)[None, :]).reshape(-1)
+        out[torch.from_numpy(rows), :n] = torch.cat(blocks, dim=1).reshape(len(scenes) * k, n, 2)
+    return (out * sigma).to(device=device, dtype=torch.float32)
+
+
 def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str = "heun",
                solver_cfg: Mapping | None = None, seed: int = 0, disable: bool | None = True) -> GoalSamples:
     """Returns K goal layouts per scene, clipped into the workspace, and the solver's NFE.
 
     `solver_cfg` is params.yaml's `sampler` block: the solver's options, `num_threads` (torch
     threads while sampling; absent or 0: torch's default), `temperature` (the prior's noise is
-    scaled by it; absent: 1, the model's own distribution) and, under `guidance`, the collision
+    scaled by it; absent: 1, the model's own distribution), `prior` (iid or orthogonal, see
+    orthogonal_prior; absent: iid) and, under `guidance`, the collision
     guidance (lvdiffusor.diffusion.guidance; absent or weight 0: unguided). None means the
-    solver's defaults with the default collision guidance and temperature (DEFAULT_GUIDANCE,
-    DEFAULT_TEMPERATURE).
+    solver's defaults with the default collision guidance, temperature and prior (DEFAULT_GUIDANCE,
+    DEFAULT_TEMPERATURE, DEFAULT_PRIOR).
     """
     if num_samples < 1:
         raise ValueError(f"num_samples must be at least 1, got {num_samples}")
     cfg = dict(solver_cfg) if solver_cfg is not None else {
-        "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE}
+        "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE,
+        "prior": DEFAULT_PRIOR}
     threads = int(cfg.pop("num_threads", 0) or 0)
     temperature = float(cfg.pop("temperature", 1.0))
     if not 0.0 < temperature <= MAX_TEMPERATURE:
         raise ValueError(f"sampler.temperature must be in (0, {MAX_TEMPERATURE:g}], got {temperature}")
+    prior = cfg.pop("prior", "iid")
+    if prior not in PRIORS:
+        raise ValueError(f"sampler.prior must be one of {PRIORS}, got {prior!r}")
     guidance = GuidanceConfig.from_mapping(cfg.pop("guidance", None))
     options = {k: v for k, v in cfg.items() if k != "name"}
     solve = get_solver(solver)
     batch = model.encode(scenes).repeat(num_samples)
     gen = torch.Generator(device=model.device).manual_seed(int(seed))
-    prior = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
-    x = prior * (batch.mask[..., None] * temperature)
+    if prior == "iid":
+        noise = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
+    else:
+        noise = orthogonal_prior(model.sde.sigma_max, batch.counts, num_samples, batch.x.shape[1], gen,
+                                 model.device)
+    x = noise * (batch.mask[..., None] * temperature)
     score = score_function(model, batch)
     if guidance is not None:
         stacked = stacking_matrix(model.categories, model.stacking)

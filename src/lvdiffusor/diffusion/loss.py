@@ -3,6 +3,11 @@
     L(theta) = E_t E_x0 E_xt [ lambda(t) || s_theta(x_t, t) - (x0 - x_t) / sigma(t)^2 ||^2 ],
     t ~ U(eps, 1), x_t ~ N(x0, sigma(t)^2 I), lambda(t) = sigma(t)^2.
 
+t ~ U(eps, 1) makes log sigma uniform over [log sigma(eps), log sigma_max]. Training may instead
+draw log sigma from a normal truncated to that range (Karras et al. 2022, "EDM": mean -1.2, std
+1.2), which spends the steps on the noise levels where a layout takes its shape; the weight
+lambda stays sigma^2, so only the share of each noise level changes.
+
 With x_t = x0 + sigma z this is || sigma s_theta(x_t, t) + z ||^2: summed over the objects and
 coordinates of a scene (padded objects excluded), averaged over scenes.
 """
@@ -22,11 +27,24 @@ class DSMLoss:
         self.sde = sde
         self.eps = float(eps)
 
-    def draw(self, batch: PaddedScenes, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-        """Returns (t, z): t ~ U(eps, 1) per scene, z ~ N(0, I) per object (zero where padded)."""
+    def draw(self, batch: PaddedScenes, generator: torch.Generator,
+             log_normal: tuple[float, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (t, z): t ~ U(eps, 1) per scene, z ~ N(0, I) per object (zero where padded).
+
+        `log_normal=(mean, std)`: log sigma(t) ~ N(mean, std^2) truncated to [sigma(eps), sigma_max]
+        instead (by the inverse CDF of one uniform draw, so the generator advances as for U(eps, 1)).
+        """
         b, n = batch.mask.shape
         device = batch.x.device
-        t = torch.rand(b, generator=generator, device=device) * (1.0 - self.eps) + self.eps
+        u = torch.rand(b, generator=generator, device=device)
+        if log_normal is None:
+            t = u * (1.0 - self.eps) + self.eps
+        else:
+            mean, std = log_normal
+            ends = self.sde.sigma(torch.tensor([self.eps, 1.0], dtype=torch.float64)).log()
+            lo, hi = torch.special.ndtr((ends - mean) / std).tolist()
+            log_sigma = mean + std * torch.special.ndtri(lo + u * (hi - lo))
+            t = self.sde.t_of_sigma(log_sigma.exp()).clamp(self.eps, 1.0)
         z = torch.randn(b, n, 2, generator=generator, device=device) * batch.mask[..., None]
         return t, z
 

@@ -63,6 +63,11 @@ class TrainConfig(BaseModel):
     warmup_steps: int = Field(ge=0)
     lr_schedule: Literal["constant", "cosine"]  # after the warm-up; cosine decays to 0 at `steps`
     grad_clip: float = Field(gt=0.0)
+    # the noise levels of the training steps: log_uniform (t ~ U(eps, 1)) or log_normal (log sigma ~
+    # N(log_sigma_mean, log_sigma_std^2), truncated to the SDE's range); validation always log_uniform
+    sigma_sampling: Literal["log_uniform", "log_normal"]
+    log_sigma_mean: float = Field(ge=-20.0, le=20.0)
+    log_sigma_std: float = Field(gt=0.0, le=20.0)
     ema_decay: float = Field(ge=0.0, lt=1.0)
     val_every_steps: int = Field(ge=1)  # one round: this many steps, then one validation
     val_repeats: int = Field(ge=1, le=1000)
@@ -135,6 +140,8 @@ class TrainingRun:
         self.train = model.encode(train_scenes, require_positions=True)
         self.val = model.encode(val_scenes, require_positions=True) if val_scenes else None
         self.loss = DSMLoss(model.sde, model.eps)
+        self.train_sigma = ((cfg.log_sigma_mean, cfg.log_sigma_std) if cfg.sigma_sampling == "log_normal"
+                            else None)
         self.params = list(net.parameters())
         # fused Adam: one kernel for all parameters; per-step overhead matters at small batches.
         self.opt = torch.optim.Adam(self.params, lr=cfg.lr, fused=True)
@@ -192,7 +199,7 @@ class TrainingRun:
 
     def _optimizer_step(self, batch: PaddedScenes) -> torch.Tensor:
         net = self.model.score_net
-        t, z = self.loss.draw(batch, self.gen)
+        t, z = self.loss.draw(batch, self.gen, self.train_sigma)
         for group in self.opt.param_groups:
             group["lr"] = self.learning_rate()
         loss = self.loss(net, batch, t, z)

@@ -34,7 +34,8 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
     `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
     name, and the rest as the solver's settings, changed as DIFFUSION_METHODS says (ours_unguided
-    without the guidance, ours_t1 at temperature 1; ours_t1 only where the temperature is not 1).
+    without the guidance, ours_t1 at temperature 1 with iid prior draws, made only where that
+    changes the sampler).
     `stored` gives the MODEL_FREE baselines as stage `baselines` drew them (StoredMethod); without
     it they are built from params.yaml (make_baselines) and draw their goals here.
     """

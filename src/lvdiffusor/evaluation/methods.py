@@ -1,9 +1,10 @@
 """The methods the paper compares, behind one interface: K goal layouts per test configuration.
 
 Ours, Ours w/o LLM and Ours w/o VLM are the diffusion models trained on the full, no_llm and
-no_vlm datasets, sampled with params `sampler` (collision guidance and temperature included); Ours
-(unguided) is the full model sampled without guidance, and Ours (temperature 1) the full model at
-the model's own distribution (made only where params' temperature is not 1). Rand-No-Coll and
+no_vlm datasets, sampled with params `sampler` (collision guidance, temperature and prior included);
+Ours (unguided) is the full model sampled without guidance, and Ours (temperature 1, iid) the full
+model at its own distribution with independent prior draws (made only where params' sampler
+differs from that). Rand-No-Coll and
 DALL-E-Bot-style are the paper's baselines; Lookup (lvdiffusor.evaluation.lookup) copies the nearest training layouts. A method is
 given the test configuration only (categories and sizes, poses removed), so no method can see the
 ground truth it is scored against. `make_baselines` builds the two that need no model (MODEL_FREE,
@@ -30,7 +31,7 @@ from lvdiffusor.scene import Scene
 LABELS = {
     "ours": "Ours",
     "ours_unguided": "Ours (unguided)",
-    "ours_t1": "Ours (temperature 1)",
+    "ours_t1": "Ours (temperature 1, iid)",
     "ours_no_llm": "Ours w/o LLM",
     "ours_no_vlm": "Ours w/o VLM",
     "lookup": "Lookup",
@@ -41,7 +42,7 @@ LABELS = {
 DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
     "ours": ("full", {}),
     "ours_unguided": ("full", {"guidance": None}),
-    "ours_t1": ("full", {"temperature": 1.0}),
+    "ours_t1": ("full", {"temperature": 1.0, "prior": "iid"}),
     "ours_no_llm": ("no_llm", {}),
     "ours_no_vlm": ("no_vlm", {}),
 }

@@ -387,8 +387,9 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     return [
         "## Set-up", "",
         "- Methods: **Ours** (the model trained on the `full` dataset, sampled with collision guidance at "
-        f"temperature {sampler.get('temperature', 1.0)}), **Ours (unguided)** (the same model without guidance), "
-        "**Ours (temperature 1)** (the same model at its own distribution, where the temperature is not 1), "
+        f"temperature {sampler.get('temperature', 1.0)}, {sampler.get('prior', 'iid')} prior draws), **Ours "
+        "(unguided)** (the same model without guidance), **Ours (temperature 1, iid)** (the same model at its own "
+        "distribution, the K goals of a scene drawn independently, where the sampler differs from that), "
         "**Ours w/o LLM** (`no_llm`) and **Ours w/o VLM** (`no_vlm`), sampled as ours; **Lookup** (for each test "
         "configuration the nearest training layouts of `full` with the same objects, copied onto them); "
         "**DALL-E-Bot-style** (the same VLM backend and detector, at most "
