@@ -109,6 +109,18 @@ def test_unreachable_goal_fails_that_object_and_the_episode_goes_on(dinner, cfg)
     assert fork.success
 
 
+def test_a_goal_the_arm_cannot_set_down_at_is_refused_before_anything_moves(office, cfg):
+    """A goal at the desk's front edge before the arm's base: with a tall lamp on the desk the
+    transit height above it is high enough to reach, but no posture clear of the pedestal lowers
+    the mouse there. The goal is refused before the mouse is picked (it was carried over, failed
+    at the lowering and let go 2 cm short), so the mouse stays upright where it stood."""
+    scene = _scene(("lamp", 0.12, 0.12, 0.45, 0.2), ("mouse", 0.06, 0.1, 0.3, 0.0))
+    r = run_episode(office, scene, [[0.45, 0.2], [0.0, -0.35]], cfg)
+    mouse = r.objects[1]
+    assert mouse.reason == "unreachable_goal" and not mouse.success
+    assert np.hypot(mouse.final_x - 0.3, mouse.final_y - 0.0) < 0.005 and not mouse.knocked_over
+
+
 def test_physics_explosion_ends_the_episode_as_a_failure(dinner, cfg):
     # A speed bound no falling object can keep: the first check ends the episode, never a hang.
     strict = cfg.with_overrides(max_speed=1e-9)

@@ -81,6 +81,10 @@ class Rearranger:
             except IKError:
                 self.records[i].reason = "unreachable_goal"
                 continue
+            if not self._can_set_down(i, self.goals[i]):
+                # reachable in transit but not down at the goal: nothing is moved for it
+                self.records[i].reason = "unreachable_goal"
+                continue
             blocked = False
             for j in goal_blockers(self.world, i, self.goals[i], pending, self.cfg.planner.goal_clearance):
                 place = self._away_place(i, j, pending)
@@ -105,11 +109,12 @@ class Rearranger:
 
     def _can_set_down(self, j: int, xy) -> bool:
         """Returns whether the arm has postures (clear of its pedestal) that lower object j onto
-        the table at xy: its approach above the place and the bottom of the lowering. A place
-        near the arm's own base can be free and inside the workspace, yet out of the arm's way
-        of reaching it."""
+        what it will stand on at xy (the table, or its stacking base there): its approach above
+        the place and the bottom of the lowering. A place near the arm's own base can be free
+        and inside the workspace, yet out of the arm's way of reaching it; asked for a goal
+        before any blocker is moved for it, and for every place a blocker is moved to."""
         o = self.world.objects[j]
-        top = self.world.table_top + o.tall
+        top = self._support_top(j, xy) + o.tall
         for z in (top + self.cfg.suction.approach_clearance, top - self.cfg.suction.lowering_depth):
             try:
                 self.ctrl.solve([float(xy[0]), float(xy[1]), z])
