@@ -353,8 +353,7 @@ stages:
       - src/lvdiffusor/evaluation/baselines.py
       - src/lvdiffusor/evaluation/benchmark.py
       - src/lvdiffusor/evaluation/config.py
-      - src/lvdiffusor/evaluation/lookup.py
-      - src/lvdiffusor/evaluation/methods.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/stored.py
@@ -440,6 +439,7 @@ stages:
       - src/lvdiffusor/evaluation/config.py
       - src/lvdiffusor/evaluation/lookup.py
       - src/lvdiffusor/evaluation/methods.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/stored.py
@@ -520,6 +520,7 @@ stages:
       - src/lvdiffusor/evaluation/figures.py
       - src/lvdiffusor/evaluation/lookup.py
       - src/lvdiffusor/evaluation/methods.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/testset.py
@@ -671,6 +672,7 @@ stages:
     - src/lvdiffusor/evaluation/figures.py
     - src/lvdiffusor/evaluation/lookup.py
     - src/lvdiffusor/evaluation/methods.py
+    - src/lvdiffusor/evaluation/model_free.py
     - src/lvdiffusor/evaluation/metrics.py
     - src/lvdiffusor/evaluation/report.py
     - src/lvdiffusor/evaluation/scoring.py

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.config import load_eval_config
-from lvdiffusor.evaluation.methods import MethodResult, make_baselines
+from lvdiffusor.evaluation.model_free import MethodResult, make_baselines
 from lvdiffusor.evaluation.scoring import check_goals
 from lvdiffusor.evaluation.stored import write_seed
 from lvdiffusor.evaluation.testset import map_seeds_and_test_sets, stage_test_sets

@@ -18,13 +18,8 @@ from lvdiffusor.evaluation.baselines import (
     filter_detections,
     match_detections,
 )
-from lvdiffusor.evaluation.methods import (
-    DalleBotMethod,
-    DiffusionMethod,
-    RandNoCollMethod,
-    configuration,
-    dallebot_prompt,
-)
+from lvdiffusor.evaluation.methods import DiffusionMethod
+from lvdiffusor.evaluation.model_free import DalleBotMethod, RandNoCollMethod, configuration, dallebot_prompt
 from lvdiffusor.scene import Scene, SceneObject, pairwise_overlap
 
 
@@ -249,7 +244,8 @@ def test_stored_baselines_give_back_the_goals_seconds_and_counters_that_were_dra
 
 def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path, dinner, params, monkeypatch):
     from lvdiffusor.evaluation import comparison
-    from lvdiffusor.evaluation.methods import LABELS, MODEL_FREE
+    from lvdiffusor.evaluation.methods import LABELS
+    from lvdiffusor.evaluation.model_free import MODEL_FREE
     from lvdiffusor.evaluation.metrics import MetricError
 
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: path)

@@ -16,7 +16,8 @@ from lvdiffusor.evaluation.aggregate import interval, paired_test, robust_rankin
 from lvdiffusor.evaluation.baselines import RandNoColl
 from lvdiffusor.evaluation.claims import check_claims
 from lvdiffusor.evaluation.figures import write_test_set_figures, write_time_chart
-from lvdiffusor.evaluation.methods import DiffusionMethod, RandNoCollMethod
+from lvdiffusor.evaluation.methods import DiffusionMethod
+from lvdiffusor.evaluation.model_free import RandNoCollMethod
 from lvdiffusor.evaluation.report import (
     ReportError,
     load_results,

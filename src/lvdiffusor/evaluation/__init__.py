@@ -5,8 +5,9 @@ Public faces:
 - metrics: coverage_score, matching_distance, marginal_kl, KLConfig, functional_accuracy,
   collision_rate, out_of_workspace_rate, relative_positions, pair_name
 - baselines: RandNoColl, DalleBot, filter_detections, match_detections; lookup: Lookup
-- methods: GoalMethod, MethodResult, DiffusionMethod, RandNoCollMethod, DalleBotMethod,
-  LookupMethod, make_baselines, LABELS, MODEL_FREE; comparison: make_methods (the models too)
+- model_free (what stage `baselines` runs): GoalMethod, MethodResult, RandNoCollMethod,
+  DalleBotMethod, make_baselines, MODEL_FREE; methods: DiffusionMethod, LookupMethod, LABELS;
+  comparison: make_methods (the models too)
 - scoring: run_methods, TestSetRun, MethodScores (one seed); aggregate: aggregate_test_set
   (the seeds together: intervals, paired tests, divergences and their sensitivity)
 
@@ -24,9 +25,9 @@ from lvdiffusor.lazy import lazy_exports
 _EXPORTS = {
     "BaselineError": "baselines", "DalleBot": "baselines", "RandNoColl": "baselines",
     "filter_detections": "baselines", "match_detections": "baselines",
-    "LABELS": "methods", "MODEL_FREE": "methods", "DalleBotMethod": "methods", "DiffusionMethod": "methods",
-    "GoalMethod": "methods", "LookupMethod": "methods", "MethodResult": "methods", "RandNoCollMethod": "methods",
-    "make_baselines": "methods",
+    "LABELS": "methods", "DiffusionMethod": "methods", "LookupMethod": "methods",
+    "MODEL_FREE": "model_free", "DalleBotMethod": "model_free", "GoalMethod": "model_free",
+    "MethodResult": "model_free", "RandNoCollMethod": "model_free", "make_baselines": "model_free",
     "make_methods": "comparison",
     "KLConfig": "metrics", "MetricError": "metrics", "collision_rate": "metrics", "coverage_score": "metrics",
     "functional_accuracy": "metrics", "marginal_kl": "metrics", "matching_distance": "metrics",

@@ -1,8 +1,9 @@
 """The line-up of the comparison: every method of LABELS built from params.yaml, the models included.
 
-Kept apart from lvdiffusor.evaluation.methods, which needs no model: stage `baselines` imports the
-model-free baselines from there without the diffusion package, so that an edit to sampling does not
-rerun it (dvc.yaml's code deps are each stage's import closure).
+Kept apart from lvdiffusor.evaluation.methods and .model_free, which need no model: stage
+`baselines` imports the model-free baselines from .model_free, without the diffusion package or
+the models' rows and labels, so that an edit to sampling or to the line-up does not rerun it
+(dvc.yaml's code deps are each stage's import closure).
 """
 
 from __future__ import annotations
@@ -12,14 +13,8 @@ from typing import Any
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.lookup import Lookup
-from lvdiffusor.evaluation.methods import (
-    DIFFUSION_METHODS,
-    MODEL_FREE,
-    DiffusionMethod,
-    GoalMethod,
-    LookupMethod,
-    make_baselines,
-)
+from lvdiffusor.evaluation.methods import DIFFUSION_METHODS, DiffusionMethod, LookupMethod
+from lvdiffusor.evaluation.model_free import MODEL_FREE, GoalMethod, make_baselines
 from lvdiffusor.evaluation.metrics import MetricError
 from lvdiffusor.scene import Scene
 

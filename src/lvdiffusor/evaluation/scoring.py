@@ -16,7 +16,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.methods import GoalMethod, MethodResult
+from lvdiffusor.evaluation.model_free import GoalMethod, MethodResult
 from lvdiffusor.evaluation.metrics import (
     MetricError,
     collision_rate,
