@@ -9,8 +9,9 @@ and train overrides share their trained models; with `--models DIR` the models a
 DIR/seedS.pt (what stage train wrote from that dataset) and settings may change only the sampler.
 `--repeats R` samples each model R times (sampling seeds seed, seed + 1000, ...): the scores are
 means over models and repeats, and the spread of the coverage over those runs is printed, so a
-difference between settings can be set against the noise of the sampling. Lookup's scores on the same scenes are printed as a reference. Never the test split: settings are
-chosen here, and the test split only reports the choice.
+difference between settings can be set against the noise of the sampling. Lookup's scores on the
+same scenes are printed as a reference. Never the test split: settings are chosen here, and the
+test split only reports the choice.
 
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --settings "base; model.hidden=96; model.layers=3; model.attention_heads=4; train.lr_schedule=cosine"

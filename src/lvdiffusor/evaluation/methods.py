@@ -6,8 +6,8 @@ Ours (unguided) is the full model sampled without guidance, and Ours (temperatur
 model at its own distribution with independent prior draws (made only where params' sampler
 differs from that). Rand-No-Coll and DALL-E-Bot-style are the paper's baselines, in
 lvdiffusor.evaluation.model_free with the methods' interface (MethodResult, GoalMethod) and
-`make_baselines` (MODEL_FREE, drawn by stage `baselines`); Lookup (lvdiffusor.evaluation.lookup) copies the nearest training layouts.
-lvdiffusor.evaluation.comparison.make_methods builds them all.
+`make_baselines` (MODEL_FREE, drawn by stage `baselines`); Lookup (lvdiffusor.evaluation.lookup)
+copies the nearest training layouts. lvdiffusor.evaluation.comparison.make_methods builds them all.
 """
 
 from __future__ import annotations
