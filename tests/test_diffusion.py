@@ -196,7 +196,7 @@ def test_log_normal_noise_levels_stay_in_range_and_default_draw_is_uniform():
     t, z = loss.draw(b, torch.Generator().manual_seed(0), log_normal=(-1.2, 1.2))
     assert float(t.min()) >= 1e-3 and float(t.max()) <= 1.0 and z.shape == (n, 2, 2)
     log_sigma = sde.sigma(t).log()
-    assert float(log_sigma.median()) == pytest.approx(-1.2 + 0.1, abs=0.15)  # truncation lifts it a little
+    assert float(log_sigma.median()) == pytest.approx(-1.2, abs=0.05)  # the truncation moves it by 0.01
     assert 0.6 < float(((log_sigma > math.log(0.1)) & (log_sigma < 0.0)).float().mean()) < 0.72  # uniform: 0.37
 
 
