@@ -156,7 +156,7 @@ def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, so
                  solver_cfg: Mapping | None = None, seed: int = 0) -> list[np.ndarray]:
     """Returns per scene an array (K, N_i, 2) of goal centres in metres, in input object order.
 
-    Without `solver_cfg`, the solver's defaults, the default collision guidance and temperature.
+    Without `solver_cfg`, the solver's defaults, the default collision guidance, temperature and prior.
     Every box lies in the workspace. An unknown category, an empty scene or too many objects
     raise SceneInputError naming the scene and the field.
     """
