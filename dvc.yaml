@@ -427,6 +427,8 @@ stages:
       - src/lvdiffusor/diffusion/goals.py
       - src/lvdiffusor/diffusion/guidance.py
       - src/lvdiffusor/diffusion/model.py
+      - src/lvdiffusor/diffusion/repulsion.py
+      - src/lvdiffusor/diffusion/sampler_config.py
       - src/lvdiffusor/diffusion/samplers.py
       - src/lvdiffusor/diffusion/score_net.py
       - src/lvdiffusor/diffusion/sde.py
@@ -586,6 +588,8 @@ stages:
       - src/lvdiffusor/diffusion/goals.py
       - src/lvdiffusor/diffusion/guidance.py
       - src/lvdiffusor/diffusion/model.py
+      - src/lvdiffusor/diffusion/repulsion.py
+      - src/lvdiffusor/diffusion/sampler_config.py
       - src/lvdiffusor/diffusion/samplers.py
       - src/lvdiffusor/diffusion/score_net.py
       - src/lvdiffusor/diffusion/sde.py

@@ -738,6 +738,10 @@ sampler:
   num_threads: 1
   temperature: 0.8
   prior: orthogonal
+  repulsion:
+    weight: 0.0
+    sigma_full: 0.5
+    sigma_end: 0.1
   name: heun
   steps: 12
   rho: 7.0

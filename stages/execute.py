@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from lvdiffusor.data import frame_to_scenes
 from lvdiffusor.datasets import read_variant
-from lvdiffusor.diffusion.config import load_sampler_config
+from lvdiffusor.diffusion.sampler_config import load_sampler_config
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import atomic_dir, write_json

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lvdiffusor.diffusion.capacity import main, parse_settings
+from lvdiffusor.diffusion.capacity import main, merge_sampler, parse_settings
 from lvdiffusor.errors import LvdError
 
 
@@ -18,7 +18,20 @@ def test_settings_split_into_model_train_and_sampler_overrides():
     ]
 
 
-@pytest.mark.parametrize("bad", ["hidden=96", "optim.lr=1", "sampler.name=rk45", "sampler.guidance=0", "model.=3"])
+def test_a_nested_sampler_key_overrides_one_key_of_its_block():
+    got = parse_settings("sampler.repulsion.weight=3,sampler.repulsion.sigma_end=0.2,sampler.guidance.weight=0")
+    over = got[0][3]
+    assert over == {"repulsion": {"weight": 3, "sigma_end": 0.2}, "guidance": {"weight": 0}}
+    base = {"temperature": 0.8, "repulsion": {"weight": 0.0, "sigma_full": 0.5, "sigma_end": 0.1},
+            "guidance": {"weight": 1.5, "iterations": 16}}
+    assert merge_sampler(base, over) == {"temperature": 0.8,
+                                         "repulsion": {"weight": 3, "sigma_full": 0.5, "sigma_end": 0.2},
+                                         "guidance": {"weight": 0, "iterations": 16}}
+    assert base["repulsion"]["weight"] == 0.0  # the base block is not changed
+
+
+@pytest.mark.parametrize("bad", ["hidden=96", "optim.lr=1", "sampler.name=rk45", "sampler.guidance=0", "model.=3",
+                                 "sampler.repulsion.weight.x=1", "model.repulsion.weight=1", "sampler.prior.x=1"])
 def test_a_bad_setting_is_named(bad):
     with pytest.raises(LvdError, match="--settings"):
         parse_settings(f"base; {bad}")

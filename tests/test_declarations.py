@@ -102,6 +102,9 @@ def test_the_closure_follows_lazy_imports_and_package_inits():
     # The diffusion package's names load on first use: training's closure holds no solver.
     assert "lvdiffusor/diffusion/samplers.py" not in names and "lvdiffusor/diffusion/guidance.py" not in names
     assert "lvdiffusor/diffusion/model.py" in names
+    # nor how goals are sampled: a change to the sampler block's models does not retrain
+    assert "lvdiffusor/diffusion/sampler_config.py" not in names and "lvdiffusor/diffusion/repulsion.py" not in names
+    assert "lvdiffusor/diffusion/config.py" in names
 
 
 def test_the_closure_follows_a_packages_lazy_exports(tmp_path):

@@ -427,7 +427,8 @@ def test_orthogonal_prior_keeps_the_relations_and_a_bad_prior_is_named(toy_resul
 def test_sampler_block_names_a_bad_prior(params):
     from omegaconf import OmegaConf
 
-    from lvdiffusor.diffusion.config import DiffusionConfigError, load_sampler_config
+    from lvdiffusor.diffusion.config import DiffusionConfigError
+    from lvdiffusor.diffusion.sampler_config import load_sampler_config
 
     block = OmegaConf.to_container(params.sampler)
     assert load_sampler_config(block).prior == block["prior"] == "orthogonal"
@@ -438,7 +439,8 @@ def test_sampler_block_names_a_bad_prior(params):
 def test_sampler_block_names_a_bad_temperature(params):
     from omegaconf import OmegaConf
 
-    from lvdiffusor.diffusion.config import DiffusionConfigError, load_sampler_config
+    from lvdiffusor.diffusion.config import DiffusionConfigError
+    from lvdiffusor.diffusion.sampler_config import load_sampler_config
 
     block = OmegaConf.to_container(params.sampler)
     assert load_sampler_config(block).temperature == block["temperature"]

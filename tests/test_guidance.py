@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
-from lvdiffusor.diffusion.config import GuidanceConfig, GuidanceConfigError
+from lvdiffusor.diffusion.sampler_config import GuidanceConfig, GuidanceConfigError
 from lvdiffusor.diffusion.guidance import CollisionGuidance, stacking_matrix, support_matrix
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.functional import has_collision, out_of_workspace
@@ -207,8 +207,10 @@ def test_the_python_apis_default_guidance_is_the_configs(root):
     from lvdiffusor.config import compose, to_dict
     from lvdiffusor.diffusion.goals import DEFAULT_PRIOR, DEFAULT_TEMPERATURE
     from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE
+    from lvdiffusor.diffusion.repulsion import DEFAULT_REPULSION
 
     sampler = to_dict(compose(config_dir=root / "conf").sampler)
     # what draw_goals uses without a block
     assert sampler["guidance"] == DEFAULT_GUIDANCE and sampler["num_threads"] == 1
     assert sampler["temperature"] == DEFAULT_TEMPERATURE and sampler["prior"] == DEFAULT_PRIOR
+    assert sampler["repulsion"] == DEFAULT_REPULSION

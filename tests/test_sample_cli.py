@@ -186,7 +186,7 @@ def test_another_solver_keeps_the_guidance_and_threads_of_params():
 
     whole = to_dict(compose(["sampler=rk45"])["sampler"])
     assert options == {k: v for k, v in whole.items() if k != "name"}
-    from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
+    from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 
     assert {"num_threads", "temperature", "prior", "guidance"} <= set(SHARED_SAMPLER_KEYS)
     assert _solver(argparse.Namespace(solver="../sampler/heun", params=None))[1] == {

@@ -14,3 +14,11 @@ temperature: 0.8
 # orthogonal, chosen on the four val splits: coverage 3-13% better than iid in each at temperature
 # 0.8, the rest level (docs/diffusion.md, "Orthogonal prior draws"); Ours (temperature 1, iid) is a row.
 prior: orthogonal
+# Particle guidance between the K goals of a scene (lvdiffusor.diffusion.repulsion): each denoised
+# estimate moves `weight` times its kernel-weighted displacement from the others of its scene (median
+# bandwidth, metres), at full weight at and above sigma_full, ramping to 0 at sigma_end (log-linear).
+# 0: none, and so the K goals stay K draws of the model.
+repulsion:
+  weight: 0.0
+  sigma_full: 0.5
+  sigma_end: 0.1

@@ -47,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     """Returns the solver name and options: params.yaml's sampler, or --solver with its defaults."""
     from lvdiffusor.config import ConfigError, load_params, to_dict
-    from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
+    from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 
     try:
         sampler = to_dict(load_params(args.params).get("sampler")) or {}

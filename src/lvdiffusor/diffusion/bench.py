@@ -27,7 +27,7 @@ import torch
 
 from lvdiffusor.commands.bench import median_seconds
 from lvdiffusor.config import load_params, to_dict
-from lvdiffusor.diffusion.config import SHARED_SAMPLER_KEYS
+from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
 from lvdiffusor.diffusion.model import GoalModel, load_model
 from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes

@@ -10,13 +10,14 @@ DIR/seedS.pt (what stage train wrote from that dataset) and settings may change 
 `--repeats R` samples each model R times (sampling seeds seed, seed + 1000, ...): the scores are
 means over models and repeats, and the spread of the coverage over those runs is printed, so a
 difference between settings can be set against the noise of the sampling. Lookup's scores on the
-same scenes are printed as a reference. Never the test split: settings are chosen here, and the
-test split only reports the choice.
+same scenes are printed as a reference, and with `--dallebot` DALL-E-Bot-style's (one run per
+seed). Never the test split: settings are chosen here, and the test split only reports the choice.
 
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --settings "base; model.hidden=96; model.layers=3; model.attention_heads=4; train.lr_schedule=cosine"
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --models models/office_vanilla/full --seeds 0,1,2 --repeats 4 --settings "base; sampler.prior=iid"
+    lvd bench capacity ... --settings "base; sampler.repulsion.weight=0.1,sampler.repulsion.sigma_full=1.0"
 """
 
 from __future__ import annotations
@@ -37,9 +38,13 @@ from lvdiffusor.errors import LvdError
 BLOCKS = ("model", "train", "sampler")
 
 
+NESTED = ("guidance", "repulsion")  # sampler blocks whose keys a setting names as sampler.BLOCK.KEY
+
+
 def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
     """Returns [(label, model overrides, train overrides, sampler overrides)] of
-    "a.b=v,c.d=w; ..." ("base": none)."""
+    "a.b=v,c.d=w; ..." ("base": none); sampler.guidance.KEY and sampler.repulsion.KEY give a
+    nested override (merged into that block by merge_sampler)."""
     import yaml
 
     out = []
@@ -51,11 +56,26 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
             for item in part.split(","):
                 key, sep, value = item.strip().partition("=")
                 block, _, name = key.partition(".")
-                if not sep or block not in BLOCKS or not name or name in ("name", "guidance"):
-                    raise LvdError(f"--settings: {item!r}: expected model.KEY=VALUE, train.KEY=VALUE or sampler.KEY=VALUE "
-                                   "(the solver's own options, not its name or the guidance block)")
-                over[block][name] = yaml.safe_load(value)
+                sub, _, leaf = name.partition(".")
+                nested = block == "sampler" and sub in NESTED and leaf and "." not in leaf
+                if (not sep or block not in BLOCKS or not name or name == "name"
+                        or (not nested and ("." in name or name in NESTED))):
+                    raise LvdError(f"--settings: {item!r}: expected model.KEY=VALUE, train.KEY=VALUE, sampler.KEY=VALUE "
+                                   "(the solver's own options, not its name) or sampler.guidance.KEY / "
+                                   "sampler.repulsion.KEY=VALUE")
+                if nested:
+                    over[block].setdefault(sub, {})[leaf] = yaml.safe_load(value)
+                else:
+                    over[block][name] = yaml.safe_load(value)
         out.append((part, over["model"], over["train"], over["sampler"]))
+    return out
+
+
+def merge_sampler(sampler: dict, over: dict) -> dict:
+    """Returns the sampler block with a setting's overrides, nested blocks merged key by key."""
+    out = dict(sampler)
+    for key, value in over.items():
+        out[key] = {**(out.get(key) or {}), **value} if key in NESTED else value
     return out
 
 
@@ -77,6 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--models", type=Path, default=None,
                         help="read the models from DIR/seedS.pt instead of training them (sampler settings only)")
     parser.add_argument("--k", type=int, default=10, help="goals per val scene")
+    parser.add_argument("--dallebot", action="store_true",
+                        help="also score DALL-E-Bot-style (params.yaml's VLM and detector) on the val scenes, per seed")
     parser.add_argument("--repeats", type=int, default=1,
                         help="sampling runs per model (seeds seed + 1000 r); the coverage's spread over runs is printed")
     args = parser.parse_args(argv)
@@ -94,11 +116,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     sampler = to_dict(params.sampler)
     solver = sampler.pop("name")
     print(f"lvd bench capacity: {domain.name}, {len(train)} train / {len(val)} val scenes of {args.dataset}, "
-          f"seeds {seeds}, K={args.k}, sampler {solver} (guided: {'guidance' in sampler}), "
+          f"seeds {seeds}, K={args.k}, sampler {solver} (guided: {'guidance' in sampler}, "
+          f"repulsion weight {(sampler.get('repulsion') or {}).get('weight', 0)}), "
           f"models {args.models or 'trained here'}, torch {torch.__version__}")
     lookup = run_methods(val, [LookupMethod(Lookup(domain, train))], domain, args.k, seeds[0], desc="lookup").scores["lookup"]
     print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  goal distance {np.mean(lookup.goal_distance):.4f}  "
           f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
+    if args.dallebot:
+        from lvdiffusor.evaluation.model_free import make_baselines
+
+        bot = make_baselines(to_dict(params), domain)[0]
+        runs = [run_methods(val, [bot], domain, args.k, seed, desc="dallebot").scores[bot.key] for seed in seeds]
+        cov = [np.mean(s.coverage) for s in runs]
+        spread = f" (sd {np.std(cov):.4f} over {len(cov)} runs)" if len(cov) > 1 else ""
+        print(f"  {'DALL-E-Bot-style (reference)':44s} coverage {np.mean(cov):.4f}{spread}  "
+              f"goal distance {np.mean([np.mean(s.goal_distance) for s in runs]):.4f}  "
+              f"functional {np.mean([s.rates['functional_accuracy'] for s in runs]):.3f}  "
+              f"collision {np.mean([s.rates['collision_rate'] for s in runs]):.3f}", flush=True)
     trained: dict[str, tuple] = {}  # (model, train overrides, seed) -> (model, seconds, scenes/s, steps, parameters)
 
     def model_of(model_over: dict, train_over: dict, seed: int) -> tuple:
@@ -124,7 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows = []
         for seed in seeds:
             model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
-            method = DiffusionMethod("ours", model, solver, {**sampler, **sampler_over}, sample_goals)
+            method = DiffusionMethod("ours", model, solver, merge_sampler(sampler, sampler_over), sample_goals)
             for r in range(args.repeats):
                 s = run_methods(val, [method], domain, args.k, seed + 1000 * r, desc=label).scores["ours"]
                 rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],

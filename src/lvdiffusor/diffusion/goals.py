@@ -10,10 +10,11 @@ import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.config import MAX_TEMPERATURE, PRIORS, GuidanceConfig
+from lvdiffusor.diffusion.sampler_config import MAX_TEMPERATURE, PRIORS, GuidanceConfig, RepulsionConfig
 from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
                                           support_matrix)
 from lvdiffusor.diffusion.model import GoalModel
+from lvdiffusor.diffusion.repulsion import DEFAULT_REPULSION, Repulsion
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene
 
@@ -105,16 +106,18 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
     `solver_cfg` is params.yaml's `sampler` block: the solver's options, `num_threads` (torch
     threads while sampling; absent or 0: torch's default), `temperature` (the prior's noise is
     scaled by it; absent: 1, the model's own distribution), `prior` (iid or orthogonal, see
-    orthogonal_prior; absent: iid) and, under `guidance`, the collision
-    guidance (lvdiffusor.diffusion.guidance; absent or weight 0: unguided). None means the
-    solver's defaults with the default collision guidance, temperature and prior (DEFAULT_GUIDANCE,
-    DEFAULT_TEMPERATURE, DEFAULT_PRIOR).
+    orthogonal_prior; absent: iid), under `guidance` the collision guidance
+    (lvdiffusor.diffusion.guidance; absent or weight 0: unguided) and under `repulsion` the
+    particle guidance between the K goals of a scene (lvdiffusor.diffusion.repulsion; absent,
+    weight 0 or K = 1: none). None means the solver's defaults with the default collision
+    guidance, temperature, prior and repulsion (DEFAULT_GUIDANCE, DEFAULT_TEMPERATURE,
+    DEFAULT_PRIOR, DEFAULT_REPULSION).
     """
     if num_samples < 1:
         raise ValueError(f"num_samples must be at least 1, got {num_samples}")
     cfg = dict(solver_cfg) if solver_cfg is not None else {
         "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE,
-        "prior": DEFAULT_PRIOR}
+        "prior": DEFAULT_PRIOR, "repulsion": DEFAULT_REPULSION}
     threads = int(cfg.pop("num_threads", 0) or 0)
     temperature = float(cfg.pop("temperature", 1.0))
     if not 0.0 < temperature <= MAX_TEMPERATURE:
@@ -123,6 +126,7 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
     if prior not in PRIORS:
         raise ValueError(f"sampler.prior must be one of {PRIORS}, got {prior!r}")
     guidance = GuidanceConfig.from_mapping(cfg.pop("guidance", None))
+    repulsion = RepulsionConfig.from_mapping(cfg.pop("repulsion", None))
     options = {k: v for k, v in cfg.items() if k != "name"}
     solve = get_solver(solver)
     batch = model.encode(scenes).repeat(num_samples)
@@ -134,10 +138,15 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
                                  model.device)
     x = noise * (batch.mask[..., None] * temperature)
     score = score_function(model, batch)
+    collision = repel = None
     if guidance is not None:
         stacked = stacking_matrix(model.categories, model.stacking)
         supports = support_matrix(model.categories, model.stacking)
-        score = guided_score(score, model.sde, CollisionGuidance(guidance, batch, model.half_extent, stacked, supports))
+        collision = CollisionGuidance(guidance, batch, model.half_extent, stacked, supports)
+    if repulsion is not None and num_samples > 1:
+        repel = Repulsion(repulsion, batch, num_samples, model.half_extent)
+    if collision is not None or repel is not None:
+        score = guided_score(score, model.sde, collision, repel)
     with torch_threads(threads):
         x0, nfe = solve(score, x, model.sde, model.eps, disable=disable, **options)
     xy = (x0.detach().cpu().double().numpy() * np.asarray(model.half_extent))

@@ -46,7 +46,8 @@ from dataclasses import dataclass
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.config import GuidanceConfig
+from lvdiffusor.diffusion.sampler_config import GuidanceConfig
+from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
 
@@ -213,18 +214,27 @@ class _SupportPairs:
         return out.index_put((self.b, self.i), -half, accumulate=True)  # the object, towards the support
 
 
-def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance) -> ScoreFn:
-    """Returns the score function whose denoised estimate is projected by `guidance`."""
+def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance | None,
+                 repulsion: Repulsion | None = None) -> ScoreFn:
+    """Returns the score function whose denoised estimate is moved by `repulsion` (the K goals of a
+    scene apart), then projected by `guidance` (collisions out); None leaves either step out."""
 
     def score(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         s = score_fn(x, t)
         sigma = sde.sigma(t).to(x.dtype)
-        w = guidance.weight(sigma)
-        if not bool((w > 0).any()):
+        w = guidance.weight(sigma) if guidance is not None else None
+        r = repulsion.weight(sigma) if repulsion is not None else None
+        guide = w is not None and bool((w > 0).any())
+        repel = r is not None and bool((r > 0).any())
+        if not (guide or repel):
             return s
         var = (sigma * sigma)[:, None, None]
         x0 = x + var * s
-        return (guidance.project(x0, w) - x) / var
+        if repel:
+            x0 = repulsion.push(x0, r)
+        if guide:
+            x0 = guidance.project(x0, w)
+        return (x0 - x) / var
 
     return score
 

@@ -35,7 +35,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     it they are built from params.yaml (make_baselines) and draw their goals here.
     """
     from lvdiffusor.diffusion import load_model, sample_goals
-    from lvdiffusor.diffusion.config import load_sampler_config
+    from lvdiffusor.diffusion.sampler_config import load_sampler_config
     from lvdiffusor.evaluation.config import load_eval_config
 
     sampler = load_sampler_config(params["sampler"]).model_dump()

@@ -382,6 +382,7 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     ev = dict(params.get("eval") or {})
     sampler = dict(params.get("sampler") or {})
     guidance = dict(sampler.get("guidance") or {})
+    repulsion = dict(sampler.get("repulsion") or {})
     first = _evaluated(results)[0].metrics
     sizes = {name: t["num_scenes"] for name, t in first["test_sets"].items()}
     return [
@@ -406,8 +407,11 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
         "- Significance: per test scene, each method's score averaged over the seeds; the Wilcoxon signed-rank test "
         "(scipy, two-sided) of ours against each method over the scenes. A claim that one method beats another holds "
         "only where p < 0.05 and it is closer in more scenes than not.",
-        f"- Sampler `{sampler.get('name')}` ({', '.join(f'{k}={v}' for k, v in sampler.items() if k not in ('name', 'guidance'))}); "
-        f"guidance {', '.join(f'{k}={v}' for k, v in guidance.items()) or 'none'} (`docs/diffusion.md`).",
+        f"- Sampler `{sampler.get('name')}` ({', '.join(f'{k}={v}' for k, v in sampler.items() if k not in ('name', 'guidance', 'repulsion'))}); "
+        f"guidance {', '.join(f'{k}={v}' for k, v in guidance.items()) or 'none'}; "
+        + (f"repulsion between the K goals of a scene {', '.join(f'{k}={v}' for k, v in repulsion.items())}"
+           if repulsion.get("weight") else "no repulsion between the K goals of a scene")
+        + " (`docs/diffusion.md`).",
         "",
     ]
 

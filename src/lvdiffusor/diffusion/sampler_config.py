@@ -1,0 +1,123 @@
+"""The validated `sampler` block of params.yaml (conf/sampler/): the solver's options, the shared
+keys (threads, temperature, prior) and the `guidance` and `repulsion` blocks; every key required,
+none unknown, so a misspelt key or a bad value is one line naming it. Stage train does not read
+this module (lvdiffusor.diffusion.config holds the `model` block), so a sampler change reruns
+evaluate and execute only."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Literal, get_args
+
+from pydantic import Field, model_validator
+
+from lvdiffusor.config import StrictBlock, validate_block, validate_choice
+from lvdiffusor.diffusion.config import DiffusionConfigError
+from lvdiffusor.errors import LvdError
+
+
+class GuidanceConfigError(LvdError, ValueError):
+    """The `sampler.guidance` or `sampler.repulsion` block holds an unusable value."""
+
+
+class GuidanceConfig(StrictBlock):
+    """The `sampler.guidance` block (conf/sampler/guidance/*.yaml); weight 0 samples unguided
+    (lvdiffusor.diffusion.guidance says what each key does)."""
+
+    weight: float = Field(ge=0.0, le=2.0)
+    sigma_start: float = Field(gt=0.0)
+    sigma_full: float = Field(gt=0.0)
+    iterations: int = Field(ge=1, le=100)
+    clearance: float = Field(ge=0.0, le=0.05)
+    inset: float = Field(ge=0.0, le=0.05)
+    support: bool  # a stacked object touching its support must stand on it (guidance.py)
+
+    @model_validator(mode="after")
+    def _ramp(self) -> GuidanceConfig:
+        if self.sigma_full > self.sigma_start:
+            raise ValueError(f"sigma_full ({self.sigma_full}) must not exceed sigma_start ({self.sigma_start})")
+        return self
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> GuidanceConfig | None:
+        """Returns the validated block, or None for no block or weight 0 (unguided sampling)."""
+        if cfg is None:
+            return None
+        model = validate_block(cls, cfg, "sampler.guidance", GuidanceConfigError)
+        return model if model.weight > 0 else None
+
+
+class RepulsionConfig(StrictBlock):
+    """The `sampler.repulsion` block (conf/sampler/_common.yaml): particle guidance between the K goals
+    of a scene; weight 0 samples without (lvdiffusor.diffusion.repulsion says what each key does)."""
+
+    weight: float = Field(ge=0.0, le=100.0)
+    sigma_full: float = Field(gt=0.0)
+    sigma_end: float = Field(gt=0.0)
+
+    @model_validator(mode="after")
+    def _ramp(self) -> RepulsionConfig:
+        if self.sigma_end > self.sigma_full:
+            raise ValueError(f"sigma_end ({self.sigma_end}) must not exceed sigma_full ({self.sigma_full})")
+        return self
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> RepulsionConfig | None:
+        """Returns the validated block, or None for no block or weight 0 (no repulsion)."""
+        if cfg is None:
+            return None
+        model = validate_block(cls, cfg, "sampler.repulsion", GuidanceConfigError)
+        return model if model.weight > 0 else None
+
+
+# The largest sampler.temperature (the prior's noise scale, goals.draw_goals); the smallest is > 0.
+MAX_TEMPERATURE = 2.0
+# sampler.prior: how the K prior draws of one scene relate (goals.orthogonal_prior)
+Prior = Literal["iid", "orthogonal"]
+PRIORS: tuple[str, ...] = get_args(Prior)
+
+
+class _Solver(StrictBlock):
+    num_threads: int = Field(ge=0, le=1024)
+    temperature: float = Field(gt=0, le=MAX_TEMPERATURE)
+    prior: Prior  # the K prior draws of a scene: independent, or orthogonal (goals.orthogonal_prior)
+    guidance: GuidanceConfig
+    repulsion: RepulsionConfig  # between the K goals of a scene (diffusion.repulsion)
+
+
+# The sampler settings every solver shares (the fields of _Solver): another solver than params.yaml's
+# keeps them (`lvd sample --solver`, `lvd bench diffusion`).
+SHARED_SAMPLER_KEYS = tuple(_Solver.model_fields)
+
+
+class Rk45Config(_Solver):
+    name: Literal["rk45"]
+    rtol: float = Field(gt=0, lt=1)
+    atol: float = Field(gt=0, lt=1)
+    denoise: bool
+
+
+class EulerConfig(_Solver):
+    name: Literal["euler"]
+    steps: int = Field(ge=1, le=100_000)
+    denoise: bool
+
+
+class HeunConfig(_Solver):
+    name: Literal["heun"]
+    steps: int = Field(ge=1, le=10_000)
+    rho: float = Field(gt=0)
+
+
+class Dpm2Config(_Solver):
+    name: Literal["dpm2"]
+    steps: int = Field(ge=1, le=10_000)
+    rho: float = Field(gt=0)
+
+
+SOLVER_CONFIGS = {"rk45": Rk45Config, "euler": EulerConfig, "heun": HeunConfig, "dpm2": Dpm2Config}
+
+
+def load_sampler_config(block: Any) -> _Solver:
+    """Returns the validated `sampler` block (the model of the solver its `name` picks)."""
+    return validate_choice(SOLVER_CONFIGS, block, "sampler", DiffusionConfigError)
