@@ -1,7 +1,8 @@
 """`lvd bench TARGET [options]`: prints speed figures measured on this machine, in one run.
 
 Targets: images (imagine + detect images/s), diffusion (training scenes/s, solver layouts/s,
-NFE, fraction of matmul peak), sim (episodes per minute), kde (seconds per density). Each target is a module with
+NFE, fraction of matmul peak), sim (episodes per minute), kde (seconds per density), repro (the
+quick start's `dvc repro` on a fresh clone, per stage and whole). Each target is a module with
 main(argv) -> exit code, imported only when chosen; `lvd bench TARGET --help` lists its options.
 """
 
@@ -14,7 +15,7 @@ import time
 from collections.abc import Callable
 
 NAME = "bench"
-HELP = "benchmarks: images, diffusion, capacity, sim, llm, kde"
+HELP = "benchmarks: images, diffusion, capacity, sim, llm, kde, repro"
 
 TARGETS = {
     "images": ("lvdiffusor.detect.bench", "imagine + detect throughput (images/s)"),
@@ -23,6 +24,7 @@ TARGETS = {
     "sim": ("lvdiffusor.sim.bench", "pybullet rearrangement episodes per minute"),
     "llm": ("lvdiffusor.llm.bench", "refinement and text-only layouts per scene, embedded and over HTTP"),
     "kde": ("lvdiffusor.evaluation.bench", "KDE densities on the grid: windowed against every pair (scipy)"),
+    "repro": ("lvdiffusor.repro_bench", "the quick start on a fresh clone: set-up, each stage and the whole dvc repro"),
 }
 
 

@@ -1,0 +1,110 @@
+"""`lvd bench repro`: the README's quick start on a fresh clone, timed: set-up, every stage, the whole.
+
+Clones the repository's HEAD into a new directory (`--workdir`, default a temporary one, removed
+afterwards unless `--keep`), runs `bash scripts/quickstart.sh` there (a fresh ./.venv, then
+`dvc repro` on the embedded defaults, with no DVC cache to restore from), and prints the seconds
+of the set-up, of each stage summed over its domains, and of the whole, measured by the clock of
+this process as the lines of `dvc repro` arrive. The issue's target is the whole `dvc repro` in
+30 minutes on a 2-core machine; run it on a quiet one, since the figure is a wall-clock time.
+
+    lvd bench repro                  # about 30 minutes on 2 cores
+    lvd bench repro --keep --workdir /tmp/lvd-fresh
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from lvdiffusor.errors import LvdError
+
+_RUNNING = re.compile(r"Running stage '([^']+)'")
+_SETUP_DONE = "setup done:"
+
+
+def stage_seconds(lines: Iterable[tuple[float, str]], end: float) -> tuple[float | None, dict[str, float]]:
+    """Returns (the second the set-up ended at, or None; {stage: seconds}) from timestamped output
+    lines of quickstart.sh: a stage runs from its "Running stage 'name@item'" line to the next such
+    line (or `end`), and the stages of a foreach are summed under their name."""
+    setup = None
+    starts: list[tuple[float, str]] = []
+    for t, line in lines:
+        if setup is None and line.startswith(_SETUP_DONE):
+            setup = t
+        m = _RUNNING.search(line)
+        if m:
+            starts.append((t, m.group(1).split("@")[0]))
+    out: dict[str, float] = {}
+    for i, (t, name) in enumerate(starts):
+        nxt = starts[i + 1][0] if i + 1 < len(starts) else end
+        out[name] = out.get(name, 0.0) + (nxt - t)
+    return setup, out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lvd bench repro", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--source", type=Path, default=Path.cwd(), help="the repository to clone (default: here)")
+    parser.add_argument("--workdir", type=Path, default=None, help="where to clone it (must not exist)")
+    parser.add_argument("--keep", action="store_true", help="keep the clone, its .venv, data and models")
+    parser.add_argument("--log", type=Path, default=None, help="also write the timestamped output here")
+    args = parser.parse_args(argv)
+    if args.workdir is not None and args.workdir.exists():
+        raise LvdError(f"--workdir {args.workdir} exists; name a new directory")
+    if not (args.source / "scripts" / "quickstart.sh").is_file():
+        raise LvdError(f"--source {args.source}: no scripts/quickstart.sh (run it in the project's root)")
+    parent = Path(tempfile.mkdtemp(prefix="lvd-repro-")) if args.workdir is None else None
+    work = args.workdir if args.workdir is not None else parent / "clone"
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    env.pop("VIRTUAL_ENV", None)
+    env.pop("LVD_ROOT", None)
+    lines: list[tuple[float, str]] = []
+    log = args.log.open("w") if args.log is not None else None
+    try:
+        subprocess.run(["git", "clone", "-q", str(args.source.resolve()), str(work)], check=True)
+        head = subprocess.run(["git", "-C", str(work), "rev-parse", "--short", "HEAD"], check=True,
+                              capture_output=True, text=True).stdout.strip()
+        print(f"lvd bench repro: a fresh clone of {args.source.resolve()} at {head} in {work}, "
+              f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh", flush=True)
+        start = time.monotonic()
+        proc = subprocess.Popen(["bash", "scripts/quickstart.sh"], cwd=work, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=1)
+        assert proc.stdout is not None
+        for raw in proc.stdout:
+            t = time.monotonic() - start
+            line = raw.rstrip("\n")
+            lines.append((t, line))
+            if log is not None:
+                log.write(f"{t:9.1f} {line}\n")
+            if _RUNNING.search(line) or line.startswith(_SETUP_DONE):
+                print(f"  {t:7.0f} s  {line}", flush=True)
+        rc = proc.wait()
+        end = time.monotonic() - start
+        if rc != 0:
+            tail = "\n".join(line for _, line in lines[-15:])
+            raise LvdError(f"quickstart.sh failed (exit {rc}) after {end:.0f} s in {work}:\n{tail}")
+    finally:
+        if log is not None:
+            log.close()
+        if not args.keep:
+            shutil.rmtree(parent if parent is not None else work, ignore_errors=True)
+    setup, stages = stage_seconds(lines, end)
+    print("stage seconds (summed over domains):")
+    for name, sec in sorted(stages.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:20s} {sec:7.0f}")
+    repro = end - (setup or 0.0)
+    print(f"set-up {setup or 0.0:.0f} s; dvc repro {repro:.0f} s ({repro / 60:.1f} min); whole quick start {end:.0f} s",
+          flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
