@@ -1,13 +1,16 @@
 """`lvd bench repro`: the README's quick start on a fresh clone, timed: set-up, every stage, the whole.
 
 Clones the repository's HEAD into a new directory (`--workdir`, default a temporary one, removed
-afterwards unless `--keep`), runs `bash scripts/quickstart.sh` there (a fresh ./.venv, then
-`dvc repro` on the embedded defaults, with no DVC cache to restore from), and prints the seconds
-of the set-up, of each stage summed over its domains, and of the whole, measured by the clock of
-this process as the lines of `dvc repro` arrive. The issue's target is the whole `dvc repro` in
+afterwards unless `--keep`), runs `bash scripts/quickstart.sh --force` there (a fresh ./.venv,
+then `dvc repro --force` on the embedded defaults, with no DVC cache to restore from), and prints
+the seconds of the set-up, of each stage summed over its domains, and of the whole, measured by
+the clock of this process as the lines of `dvc repro` arrive. `--force` runs every stage: without
+it, a stage whose outputs are committed to git and whose inputs come out byte-identical (stage
+execute: its inputs are the models) is skipped as up to date, which a change to the models would
+not allow; `--no-force` times the quick start as it is. The issue's target is the whole `dvc repro` in
 30 minutes on a 2-core machine; run it on a quiet one, since the figure is a wall-clock time.
 
-    lvd bench repro                  # about 30 minutes on 2 cores
+    lvd bench repro                  # about 25-30 minutes on 2 cores
     lvd bench repro --keep --workdir /tmp/lvd-fresh
 """
 
@@ -56,6 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workdir", type=Path, default=None, help="where to clone it (must not exist)")
     parser.add_argument("--keep", action="store_true", help="keep the clone, its .venv, data and models")
     parser.add_argument("--log", type=Path, default=None, help="also write the timestamped output here")
+    parser.add_argument("--force", action=argparse.BooleanOptionalAction, default=True,
+                        help="dvc repro --force: every stage runs (default); --no-force skips the up-to-date ones")
     args = parser.parse_args(argv)
     if args.workdir is not None and args.workdir.exists():
         raise LvdError(f"--workdir {args.workdir} exists; name a new directory")
@@ -73,9 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         head = subprocess.run(["git", "-C", str(work), "rev-parse", "--short", "HEAD"], check=True,
                               capture_output=True, text=True).stdout.strip()
         print(f"lvd bench repro: a fresh clone of {args.source.resolve()} at {head} in {work}, "
-              f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh", flush=True)
+              f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh{' --force' if args.force else ''}", flush=True)
         start = time.monotonic()
-        proc = subprocess.Popen(["bash", "scripts/quickstart.sh"], cwd=work, env=env, text=True,
+        proc = subprocess.Popen(["bash", "scripts/quickstart.sh", *(["--force"] if args.force else [])], cwd=work, env=env, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=1)
         assert proc.stdout is not None
         for raw in proc.stdout:

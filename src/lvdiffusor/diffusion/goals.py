@@ -10,11 +10,11 @@ import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.sampler_config import MAX_TEMPERATURE, PRIORS, GuidanceConfig, RepulsionConfig
 from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
                                           support_matrix)
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.diffusion.repulsion import DEFAULT_REPULSION, Repulsion
+from lvdiffusor.diffusion.sampler_config import MAX_TEMPERATURE, PRIORS, GuidanceConfig, RepulsionConfig
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene
 

@@ -46,8 +46,8 @@ from dataclasses import dataclass
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.repulsion import Repulsion
+from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
 
