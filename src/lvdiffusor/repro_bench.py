@@ -71,6 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     env.pop("VIRTUAL_ENV", None)
     env.pop("LVD_ROOT", None)
+    if sys.prefix != sys.base_prefix:  # run from a venv: the clone's set-up must not find its python first
+        own = (Path(sys.prefix) / "bin").resolve()
+        env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if p and Path(p).resolve() != own)
     lines: list[tuple[float, str]] = []
     log = args.log.open("w") if args.log is not None else None
     try:

@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.dallebot:
         from lvdiffusor.evaluation.model_free import make_baselines
 
-        bot = make_baselines(to_dict(params), domain)[0]
+        bot = next(m for m in make_baselines(to_dict(params), domain) if m.key == "dallebot")
         runs = [run_methods(val, [bot], domain, args.k, seed, desc="dallebot").scores[bot.key] for seed in seeds]
         cov = [np.mean(s.coverage) for s in runs]
         spread = f" (sd {np.std(cov):.4f} over {len(cov)} runs)" if len(cov) > 1 else ""
