@@ -28,3 +28,58 @@ def test_an_existing_workdir_or_a_source_without_the_quick_start_is_refused(tmp_
         main(["--workdir", str(tmp_path)])
     with pytest.raises(LvdError, match="quickstart.sh"):
         main(["--source", str(tmp_path), "--workdir", str(tmp_path / "new")])
+
+
+def test_a_skipped_or_cached_stage_ends_the_one_before_it():
+    lines = [(10.0, "setup done: x"), (11.0, "Running stage 'train@a':"),
+             (50.0, "Stage 'execute@a' didn't change, skipping"),
+             (52.0, "Stage 'evaluate@a' is cached - skipping run, checking out outputs"), (60.0, "Running stage 'report':")]
+    assert stage_seconds(lines, end=61.0)[1] == {"train": pytest.approx(39.0), "execute": pytest.approx(2.0),
+                                                 "evaluate": pytest.approx(8.0), "report": pytest.approx(1.0)}
+
+
+def _source(tmp_path, script: str):
+    """A git repository whose scripts/quickstart.sh is `script`: the bench's stand-in for the project."""
+    import subprocess
+
+    src = tmp_path / "src"
+    (src / "scripts").mkdir(parents=True)
+    (src / "scripts" / "quickstart.sh").write_text(script)
+    git = ["git", "-C", str(src), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(src)], check=True)
+    subprocess.run([*git, "add", "."], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "quick start"], check=True)
+    return src
+
+
+def test_a_run_prints_the_set_up_each_stage_and_the_whole_and_removes_the_clone(tmp_path, capsys):
+    src = _source(tmp_path, 'echo "$@" > args.txt\necho "setup done: fake"\necho "Running stage \'prompts@a\':"\n'
+                            'echo "Running stage \'report\':"\n')
+    work, log = tmp_path / "clone", tmp_path / "log.txt"
+    assert main(["--source", str(src), "--workdir", str(work), "--log", str(log), "--keep"]) == 0
+    out = capsys.readouterr().out
+    assert "bash scripts/quickstart.sh --force" in out and (work / "args.txt").read_text().strip() == "--force"
+    assert "  prompts " in out and "  report " in out
+    assert "set-up " in out and "dvc repro " in out and "whole quick start " in out
+    assert "Running stage 'report':" in log.read_text()
+    gone = tmp_path / "gone"
+    assert main(["--source", str(src), "--workdir", str(gone), "--no-force"]) == 0
+    assert not gone.exists() and "quickstart.sh --force" not in capsys.readouterr().out
+
+
+def test_a_failed_quick_start_or_one_without_its_set_up_line_keeps_the_clone_and_says_where(tmp_path):
+    src = _source(tmp_path, 'echo "setup done: fake"\necho "ERROR: a stage broke"\nexit 3\n')
+    with pytest.raises(LvdError, match=r"exit 3\).*kept in .*clone1(.|\n)*a stage broke"):
+        main(["--source", str(src), "--workdir", str(tmp_path / "clone1")])
+    assert (tmp_path / "clone1" / "scripts" / "quickstart.sh").is_file()
+    quiet = _source(tmp_path / "q", 'echo "Running stage \'report\':"\n')
+    with pytest.raises(LvdError, match="no 'setup done:' line"):
+        main(["--source", str(quiet), "--workdir", str(tmp_path / "clone2")])
+    assert (tmp_path / "clone2").is_dir()
+
+
+def test_a_source_git_cannot_clone_is_named(tmp_path):
+    (tmp_path / "plain" / "scripts").mkdir(parents=True)
+    (tmp_path / "plain" / "scripts" / "quickstart.sh").write_text("echo hi\n")
+    with pytest.raises(LvdError, match="--source .*plain: git clone failed"):
+        main(["--source", str(tmp_path / "plain"), "--workdir", str(tmp_path / "clone")])

@@ -1,8 +1,9 @@
 """`lvd bench repro`: the README's quick start on a fresh clone, timed: set-up, every stage, the whole.
 
 Clones the repository's HEAD into a new directory (`--workdir`, default a temporary one, removed
-afterwards unless `--keep`), runs `bash scripts/quickstart.sh --force` there (a fresh ./.venv,
-then `dvc repro --force` on the embedded defaults, with no DVC cache to restore from), and prints
+afterwards unless `--keep`; kept, and named, when the quick start fails), runs `bash
+scripts/quickstart.sh --force` there (a fresh ./.venv, then `dvc repro --force` on the embedded
+defaults, with no DVC cache to restore from), and prints
 the seconds of the set-up, of each stage summed over its domains, and of the whole, measured by
 the clock of this process as the lines of `dvc repro` arrive. `--force` runs every stage: without
 it, a stage whose outputs are committed to git and whose inputs come out byte-identical (stage
@@ -20,6 +21,7 @@ import argparse
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -29,20 +31,24 @@ from pathlib import Path
 
 from lvdiffusor.errors import LvdError
 
+# A stage's time runs from the line dvc prints as it takes it up (to run it, or to find it up to
+# date or cached) to the next such line.
+_STAGE = re.compile(r"(?:Running stage|^Stage) '([^']+)'")
 _RUNNING = re.compile(r"Running stage '([^']+)'")
 _SETUP_DONE = "setup done:"
 
 
 def stage_seconds(lines: Iterable[tuple[float, str]], end: float) -> tuple[float | None, dict[str, float]]:
     """Returns (the second the set-up ended at, or None; {stage: seconds}) from timestamped output
-    lines of quickstart.sh: a stage runs from its "Running stage 'name@item'" line to the next such
-    line (or `end`), and the stages of a foreach are summed under their name."""
+    lines of quickstart.sh: a stage runs from its "Running stage 'name@item'" line (or its
+    "Stage 'name@item' didn't change, skipping" line) to the next such line (or `end`), and the
+    stages of a foreach are summed under their name."""
     setup = None
     starts: list[tuple[float, str]] = []
     for t, line in lines:
         if setup is None and line.startswith(_SETUP_DONE):
             setup = t
-        m = _RUNNING.search(line)
+        m = _STAGE.search(line)
         if m:
             starts.append((t, m.group(1).split("@")[0]))
     out: dict[str, float] = {}
@@ -66,8 +72,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise LvdError(f"--workdir {args.workdir} exists; name a new directory")
     if not (args.source / "scripts" / "quickstart.sh").is_file():
         raise LvdError(f"--source {args.source}: no scripts/quickstart.sh (run it in the project's root)")
-    parent = Path(tempfile.mkdtemp(prefix="lvd-repro-")) if args.workdir is None else None
-    work = args.workdir if args.workdir is not None else parent / "clone"
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     env.pop("VIRTUAL_ENV", None)
     env.pop("LVD_ROOT", None)
@@ -75,16 +79,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         own = (Path(sys.prefix) / "bin").resolve()
         env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if p and Path(p).resolve() != own)
     lines: list[tuple[float, str]] = []
-    log = args.log.open("w") if args.log is not None else None
+    log = None
+    proc = None
+    failed = False
+    parent = Path(tempfile.mkdtemp(prefix="lvd-repro-")) if args.workdir is None else None
+    work = args.workdir if args.workdir is not None else parent / "clone"
     try:
-        subprocess.run(["git", "clone", "-q", str(args.source.resolve()), str(work)], check=True)
+        log = args.log.open("w") if args.log is not None else None
+        clone = subprocess.run(["git", "clone", "-q", str(args.source.resolve()), str(work)],
+                               capture_output=True, text=True)
+        if clone.returncode != 0:
+            raise LvdError(f"--source {args.source}: git clone failed: {clone.stderr.strip()}")
         head = subprocess.run(["git", "-C", str(work), "rev-parse", "--short", "HEAD"], check=True,
                               capture_output=True, text=True).stdout.strip()
         print(f"lvd bench repro: a fresh clone of {args.source.resolve()} at {head} in {work}, "
               f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh{' --force' if args.force else ''}", flush=True)
         start = time.monotonic()
-        proc = subprocess.Popen(["bash", "scripts/quickstart.sh", *(["--force"] if args.force else [])], cwd=work, env=env, text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=1)
+        # its own session, so that an interrupted bench stops dvc and its stages too
+        proc = subprocess.Popen(["bash", "scripts/quickstart.sh", *(["--force"] if args.force else [])], cwd=work,
+                                env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=1,
+                                start_new_session=True)
         assert proc.stdout is not None
         for raw in proc.stdout:
             t = time.monotonic() - start
@@ -97,19 +111,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         rc = proc.wait()
         end = time.monotonic() - start
         if rc != 0:
+            failed = True
             tail = "\n".join(line for _, line in lines[-15:])
-            raise LvdError(f"quickstart.sh failed (exit {rc}) after {end:.0f} s in {work}:\n{tail}")
+            where = f"; the whole output is in {args.log}" if args.log is not None else ""
+            raise LvdError(f"quickstart.sh failed (exit {rc}) after {end:.0f} s; the clone is kept in {work}{where}:\n{tail}")
+        if not any(line.startswith(_SETUP_DONE) for _, line in lines):
+            failed = True
+            raise LvdError(f"quickstart.sh printed no '{_SETUP_DONE}' line, so the set-up cannot be told from "
+                           f"dvc repro; the clone is kept in {work}")
     finally:
+        if proc is not None and proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
         if log is not None:
             log.close()
-        if not args.keep:
+        if not args.keep and not failed:
             shutil.rmtree(parent if parent is not None else work, ignore_errors=True)
     setup, stages = stage_seconds(lines, end)
     print("stage seconds (summed over domains):")
     for name, sec in sorted(stages.items(), key=lambda kv: -kv[1]):
         print(f"  {name:20s} {sec:7.0f}")
-    repro = end - (setup or 0.0)
-    print(f"set-up {setup or 0.0:.0f} s; dvc repro {repro:.0f} s ({repro / 60:.1f} min); whole quick start {end:.0f} s",
+    assert setup is not None
+    repro = end - setup
+    print(f"set-up {setup:.0f} s; dvc repro {repro:.0f} s ({repro / 60:.1f} min); whole quick start {end:.0f} s",
           flush=True)
     return 0
 
