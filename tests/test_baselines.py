@@ -268,5 +268,11 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     warm = OmegaConf.merge(params, {"sampler": {"temperature": 1.0, "prior": "iid"}})
     keys = [m.key for m in comparison.make_methods(warm, dinner, lambda v: v, [place_setting()], stored=stored)]
     assert "ours_t1" not in keys and "ours_unguided" in keys
+    # with repulsion on, ours keeps it and ours_t1, K independent draws, does not
+    pushed = OmegaConf.merge(params, {"sampler": {"repulsion": {"weight": 3.0}}})
+    by_key = {m.key: m.solver_cfg for m in comparison.make_methods(pushed, dinner, lambda v: v, [place_setting()],
+                                                                   stored=stored)[:3]}
+    assert by_key["ours"]["repulsion"]["weight"] == 3.0 == by_key["ours_unguided"]["repulsion"]["weight"]
+    assert by_key["ours_t1"]["repulsion"] == {**by_key["ours"]["repulsion"], "weight": 0.0}
     with pytest.raises(MetricError, match="lack"):
         comparison.make_methods(params, dinner, lambda v: v, [place_setting()], stored={"dallebot": stored["dallebot"]})

@@ -55,6 +55,30 @@ def test_a_push_moves_the_goals_of_each_scene_apart_and_leaves_other_scenes_and_
     assert torch.equal(r.push(x0, torch.zeros(2 * k)), x0)
 
 
+def test_the_push_has_the_size_of_the_formula():
+    # K = 2: h = |D1 - D2|^2 / log 2, so k_12 = 1/2 and goal 1 moves by weight * (D1 - D2) / 2
+    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True).repeat(2)
+    r = Repulsion(CFG, batch, 2, HALF)
+    x0 = torch.tensor([[[0.1, 0.2], [-0.3, 0.0]], [[0.0, -0.1], [0.2, 0.4]]], dtype=batch.x.dtype)
+    w = torch.tensor([0.4, 0.8], dtype=batch.x.dtype)
+    out = r.push(x0, w)
+    assert torch.allclose(out[0], x0[0] + 0.4 * 0.5 * (x0[0] - x0[1]), atol=1e-6)
+    assert torch.allclose(out[1], x0[1] + 0.8 * 0.5 * (x0[1] - x0[0]), atol=1e-6)
+    # K = 4, against the docstring's formula written out in metres, pair by pair
+    k = 4
+    batch = pad_scenes([_scene("a", 3)], CATEGORIES, HALF, 4, require_positions=True).repeat(k)
+    r = Repulsion(CFG, batch, k, HALF)
+    x0 = torch.randn(k, 3, 2, generator=torch.Generator().manual_seed(1), dtype=batch.x.dtype) * 0.3
+    out = r.push(x0, torch.full((k,), 0.7, dtype=batch.x.dtype)).numpy()
+    p = [(x0[i].numpy() * np.array(HALF)).ravel() for i in range(k)]
+    d2 = {(i, j): float(np.sum((p[i] - p[j]) ** 2)) for i in range(k) for j in range(k)}
+    h = float(np.median([d2[i, j] for i in range(k) for j in range(i + 1, k)])) / np.log(k)
+    for i in range(k):
+        step = sum(np.exp(-d2[i, j] / h) * (p[i] - p[j]) for j in range(k) if j != i)
+        want = x0[i].numpy() + 0.7 * step.reshape(3, 2) / np.array(HALF)
+        assert np.allclose(out[i], want, atol=1e-6)
+
+
 def test_bad_blocks_are_named_and_one_sample_has_nothing_to_repel():
     with pytest.raises(GuidanceConfigError, match="sigma_end"):
         RepulsionConfig.from_mapping({"weight": 1.0, "sigma_full": 0.1, "sigma_end": 0.5})

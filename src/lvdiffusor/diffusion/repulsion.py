@@ -75,7 +75,8 @@ class Repulsion:
         p = (x0 * self.half * self.mask).reshape(b // self.k, self.k, n * 2)  # metres, one vector a goal
         diff = p[:, :, None, :] - p[:, None, :, :]  # (S, K, K, 2N): from j to i
         d2 = diff.square().sum(dim=-1)
-        median = d2[:, self._pairs[0], self._pairs[1]].median(dim=1).values
+        # quantile, not median: torch's median takes the lower middle value of an even count of pairs
+        median = d2[:, self._pairs[0], self._pairs[1]].quantile(0.5, dim=1)
         h = (median / self.log_k).clamp_min(torch.finfo(d2.dtype).tiny)
         kernel = torch.exp(-d2 / h[:, None, None])  # the diagonal's displacement is 0
         step = torch.einsum("sij,sijd->sid", kernel, diff).reshape(b, n, 2)

@@ -29,8 +29,8 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     `model_path(variant)` gives the checkpoint of a dataset variant; `train_scenes` are the
     `full` dataset's training layouts (Lookup's table). The sampler is params `sampler`: its
     name, and the rest as the solver's settings, changed as DIFFUSION_METHODS says (ours_unguided
-    without the guidance, ours_t1 at temperature 1 with iid prior draws, made only where that
-    changes the sampler).
+    without the guidance, ours_t1 at temperature 1 with iid prior draws and no repulsion, made
+    only where that changes the sampler).
     `stored` gives the MODEL_FREE baselines as stage `baselines` drew them (StoredMethod); without
     it they are built from params.yaml (make_baselines) and draw their goals here.
     """
@@ -43,7 +43,8 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     ev = load_eval_config(params["eval"])
     wanted = {}
     for key, (variant, change) in DIFFUSION_METHODS.items():
-        cfg = {k: v for k, v in {**sampler, **change}.items() if v is not None}
+        changed = {k: {**sampler[k], **v} if isinstance(v, dict) else v for k, v in change.items()}
+        cfg = {k: v for k, v in {**sampler, **changed}.items() if v is not None}
         if (variants is None or variant in variants) and (not change or cfg != sampler):
             wanted[key] = (variant, cfg)  # a variation that changes nothing would be a copy of its row
     models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in wanted.values())}

@@ -32,11 +32,13 @@ LABELS = {
     "dallebot": "DALL-E-Bot-style",
     "rand_no_coll": "Rand-No-Coll",
 }
-# method key -> (dataset variant of its model, what it changes of params `sampler`: None drops a key)
+# method key -> (dataset variant of its model, what it changes of params `sampler`: None drops a
+# key, a dict changes those keys of that block); ours_t1 is the model's own distribution with K
+# independent draws, so it has no repulsion between them either
 DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
     "ours": ("full", {}),
     "ours_unguided": ("full", {"guidance": None}),
-    "ours_t1": ("full", {"temperature": 1.0, "prior": "iid"}),
+    "ours_t1": ("full", {"temperature": 1.0, "prior": "iid", "repulsion": {"weight": 0.0}}),
     "ours_no_llm": ("no_llm", {}),
     "ours_no_vlm": ("no_vlm", {}),
 }
