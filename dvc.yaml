@@ -647,6 +647,7 @@ stages:
     - seeds
     - eval.num_samples
     - eval.dallebot
+    - eval.gallery_scenes
     - sampler
     - vlm.errors
     deps:

@@ -225,6 +225,7 @@ def test_report_checks_claims_writes_headlines_and_syncs_the_readme(tmp_path, di
     report = (reports / "README.md").read_text()
     assert blocks["coverage_benchmark"].split("\n\n", 1)[1].strip() in report
     assert "dinner_vanilla/execution.json" in report and "office_vanilla/execution.json" not in report.split("##")[0]
+    assert "Ours' mean coverage is below DALL-E-Bot-style's in every domain on both test sets." in report
     for fig in ("coverage.png", "scaling.png", "error_rates.png"):
         assert (reports / fig).read_bytes()[:4] == b"\x89PNG"
     head = json.loads((reports / "headline.json").read_text())
@@ -245,6 +246,13 @@ def test_the_report_says_where_ours_loses(tmp_path, dinner, params):
     assert lookup.holds is False and "office_vanilla: no" in lookup.evidence
     text = (tmp_path / "README.md").read_text()  # the report itself (no project README given)
     assert "**does not hold**" in text and "dinner_lefthanded/execution.json" in text
+    # ours is behind DALL-E-Bot-style in office_vanilla only: its figures are drawn in, the rest linked
+    behind = text.split("### Where ours is not closer than DALL-E-Bot-style", 1)[1].split("\n## ", 1)[0]
+    assert "(domains/office_vanilla/figures/pipeline_behind_dallebot.png)" in behind
+    assert "![ours behind DALL-E-Bot-style: office_vanilla, benchmark]" in behind
+    assert "**office_vanilla, the pipeline's test split**: ours 0.0" in behind
+    assert "![ours behind DALL-E-Bot-style: dinner_vanilla" not in behind
+    assert "[dinner_vanilla, the hand-made benchmark](domains/dinner_vanilla/figures/benchmark_behind_dallebot.png)" in behind
 
 
 def test_missing_domain_makes_claims_uncheckable_and_bad_files_are_named(tmp_path, dinner, params):
@@ -277,6 +285,36 @@ def test_figures_of_one_domain(tmp_path, dinner, seeds_run):
             "pipeline_divergences.csv", "pipeline_coverage_per_scene.csv", "time_per_goal.png"} == names
     assert "| Ours |" in (tmp_path / "pipeline_divergences.md").read_text()
     assert (tmp_path / "pipeline_coverage_per_scene.csv").read_text().count("\n") == 1 + 3 * len(scenes)
+
+
+def test_the_scenes_where_ours_falls_furthest_behind_the_rival_and_their_figure(tmp_path, dinner):
+    from PIL import Image
+
+    from lvdiffusor.evaluation.figures import behind_figure, furthest_behind
+    from lvdiffusor.render import grid_size_px
+
+    scenes = hand_scenes(4)
+    truth = [s.positions() for s in scenes]
+    off = np.array([0.05, 0.0])
+    # ours: scene 2 far off (0.10 m per object), scene 0 a little (0.02 m), 1 and 3 on the truth;
+    # the rival: 0.03 m off everywhere; each goal set holds a poor goal first, so "closest" matters
+    far = {0: 0.02, 2: 0.10}
+    ours = [np.stack([t + 0.2, t + far.get(i, 0.0) * off / 0.05]) for i, t in enumerate(truth)]
+    rival = [np.stack([t + 0.3, t + 0.03 * off / 0.05, t + 0.25]) for t in truth]
+    rows = furthest_behind(scenes, {"ours": ours, "dallebot": rival}, 3, "dallebot")
+    assert [r[0] for r in rows] == [2, 0, 1]  # ours 0.036 behind; then 0.002 ahead; then 1 and 3 tie, by index
+    i, a, b, c_ours, c_rival = rows[0]
+    assert (a, b) == (1, 1)  # the closest goals, not the first
+    assert c_ours == pytest.approx(4 * 0.10**2) and c_rival == pytest.approx(4 * 0.03**2)
+    assert furthest_behind(scenes, {"ours": ours, "dallebot": rival}, 0, "dallebot") == []
+    path = behind_figure(scenes, {"ours": ours, "dallebot": rival}, dinner, tmp_path / "behind.png", 2, "dallebot")
+    with Image.open(path) as img:
+        assert img.size == grid_size_px(6, dinner, 2)  # two scenes a column, three rows: test, ours, rival
+    # stage compare draws it beside the gallery where ours and DALL-E-Bot-style are both there
+    t = {"methods": {k: {"kl": {}} for k in ("ours", "dallebot")}, "per_scene": {}, "scene_ids": []}
+    written = write_test_set_figures("pipeline", t, scenes, {"ours": ours, "dallebot": rival}, dinner, KL, tmp_path,
+                                     gallery_scenes=2)
+    assert tmp_path / "pipeline_behind_dallebot.png" in written
 
 
 def test_test_scenes_must_agree_across_variants(tmp_path, dinner):

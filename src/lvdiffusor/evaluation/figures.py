@@ -1,5 +1,6 @@
 """The evaluation's figures and tables: the paper's coverage chart and Table I, and ours besides
-(KDE heat maps of relative positions, a gallery of goals, time per goal).
+(KDE heat maps of relative positions, a gallery of goals, the scenes where ours falls
+furthest behind DALL-E-Bot-style, time per goal).
 
 Built on matplotlib's object API with the Agg canvas (no pyplot state), written atomically.
 """
@@ -21,6 +22,8 @@ from lvdiffusor.evaluation.metrics import KLConfig, kde_on_grid, pair_name, rela
 from lvdiffusor.io import atomic_path, write_text
 from lvdiffusor.scene import Scene
 
+# The baseline that behind_figure() sets ours against: the paper's strongest one.
+BEHIND_RIVAL = "dallebot"
 
 
 def label(key: str) -> str:
@@ -190,6 +193,40 @@ def gallery(
     return render_grid(scenes, domain, path, titles=titles, ncols=n)
 
 
+def furthest_behind(test_scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]], num_scenes: int,
+                    rival: str, ours: str = "ours") -> list[tuple[int, int, int, float, float]]:
+    """Returns up to `num_scenes` tuples (scene index, ours' closest goal, the rival's closest goal,
+    ours' coverage, the rival's coverage) of the test scenes where ours' coverage score is furthest
+    above `rival`'s, the worst first: where ours loses most, or, where it is closer in every scene,
+    where it comes nearest to losing. The closest goal is the one the coverage score takes."""
+    from lvdiffusor.evaluation.metrics import matching_distance
+
+    rows = []
+    for i, scene in enumerate(test_scenes):
+        dist = {key: [matching_distance(scene, g) for g in np.asarray(goals[key][i], dtype=np.float64)]
+                for key in (ours, rival)}
+        a, b = int(np.argmin(dist[ours])), int(np.argmin(dist[rival]))
+        rows.append((i, a, b, dist[ours][a], dist[rival][b]))
+    rows.sort(key=lambda r: (-(r[3] - r[4]), r[0]))
+    return rows[:max(0, num_scenes)]
+
+
+def behind_figure(test_scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]], domain: Domain,
+                  path: str | Path, num_scenes: int, rival: str, ours: str = "ours") -> Path:
+    """Returns `path` after drawing furthest_behind()'s scenes, one column each: the test layout,
+    ours' closest goal and the rival's closest goal, each titled with its coverage score (m²)."""
+    from lvdiffusor.render import render_grid
+
+    rows = furthest_behind(test_scenes, goals, num_scenes, rival, ours)
+    tests = [test_scenes[i] for i, *_ in rows]
+    scenes = (tests + [s.with_positions(np.asarray(goals[ours][i])[a]) for s, (i, a, *_) in zip(tests, rows)]
+              + [s.with_positions(np.asarray(goals[rival][i])[b]) for s, (i, _, b, *_) in zip(tests, rows)])
+    titles = ([f"Test: {s.id}" for s in tests]
+              + [f"{label(ours)}: closest goal, {c:.4f} m²" for *_, c, _ in rows]
+              + [f"{label(rival)}: closest goal, {c:.4f} m²" for *_, c in rows])
+    return render_grid(scenes, domain, path, titles=titles, ncols=len(rows))
+
+
 def time_chart(seconds_per_goal: Mapping[str, float], path: str | Path, title: str = "") -> Path:
     """Returns `path` after drawing the time per goal of every method (log scale)."""
     keys = method_order(list(seconds_per_goal))
@@ -210,8 +247,9 @@ def time_chart(seconds_per_goal: Mapping[str, float], path: str | Path, title: s
 def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]],
                            domain: Domain, cfg: KLConfig, folder: str | Path, gallery_scenes: int) -> list[Path]:
     """Returns the files of test set `name` written into `folder` (each name prefixed by it): the KDE
-    heat maps and the gallery of one seed's `goals`, the divergence tables of its metrics `t` and
-    the per-scene coverage."""
+    heat maps and the gallery of one seed's `goals`, the scenes where ours falls furthest behind
+    DALL-E-Bot-style (behind_figure, where both are there), the divergence tables of its metrics
+    `t` and the per-scene coverage."""
     import csv
 
     from lvdiffusor.evaluation.metrics import goal_scenes
@@ -226,6 +264,9 @@ def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals
         gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes),
         *write_divergence_tables(t["methods"], domain, folder, f"{name}_"),
     ]
+    if gallery_scenes and {"ours", BEHIND_RIVAL} <= set(goals):
+        written.append(behind_figure(scenes, goals, domain, folder / f"{name}_behind_{BEHIND_RIVAL}.png",
+                                     gallery_scenes, BEHIND_RIVAL))
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["scene_id", "method", "coverage", "goal_distance"])

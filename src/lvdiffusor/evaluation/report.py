@@ -17,6 +17,7 @@ from typing import Any, Mapping, Sequence
 from lvdiffusor.errors import LvdError
 from lvdiffusor.evaluation.claims import Claim, check_claims
 from lvdiffusor.evaluation.figures import (
+    BEHIND_RIVAL,
     coverage_chart,
     divergence_rows,
     interval_text,
@@ -171,6 +172,39 @@ def score_table(results: Sequence[DomainResults], test_set: str, field_name: str
         rows.append(row)
     n = {r.name: r.metrics["test_sets"][test_set]["num_scenes"] for r in evaluated}
     return markdown_table(["Method"] + [f"{_title(r)} ({n[r.name]} scenes)" for r in evaluated], rows)
+
+
+def behind_section(results: Sequence[DomainResults], params: Mapping) -> list[str]:
+    """Returns the report's lines on the cells where ours' mean coverage is not below
+    DALL-E-Bot-style's, each with stage compare's figure of the scenes where ours falls furthest
+    behind it (reports/domains/D/figures/<test set>_behind_dallebot.png, seed 0's goals)."""
+    if not int(params.get("eval", {}).get("gallery_scenes", 0)):
+        return []
+    cells, fine = [], []
+    for name, what in TEST_SETS.items():
+        for r in _evaluated(results):
+            methods = r.metrics["test_sets"].get(name, {}).get("methods", {})
+            if "ours" not in methods or BEHIND_RIVAL not in methods:
+                continue
+            ours, rival = methods["ours"]["coverage"]["mean"], methods[BEHIND_RIVAL]["coverage"]["mean"]
+            figure = f"domains/{r.name}/figures/{name}_behind_{BEHIND_RIVAL}.png"
+            if ours < rival:
+                fine.append(f"[{_title(r)}, {what}]({figure})")
+                continue
+            t = methods["ours"]["vs"][BEHIND_RIVAL]["coverage"]
+            n = t["wins"] + t["losses"] + t["ties"]
+            cells += [f"**{_title(r)}, {what}**: ours {_fmt(ours)} m² against {label(BEHIND_RIVAL)}'s {_fmt(rival)} "
+                      f"(ours closer in {t['wins']} of {n} scenes, Wilcoxon p {t['p']:.2g}). The scenes where ours falls "
+                      f"furthest behind, with each method's closest goal (seed 0):", "",
+                      f"![ours behind {label(BEHIND_RIVAL)}: {r.name}, {name}]({figure})", ""]
+    if not cells and not fine:
+        return []
+    out = [f"### Where ours is not closer than {label(BEHIND_RIVAL)}", ""]
+    out += cells or [f"Ours' mean coverage is below {label(BEHIND_RIVAL)}'s in every domain on both test sets.", ""]
+    if fine:
+        out += ["For the other cells, the same figure (the scenes where ours is furthest behind, or least ahead): "
+                + ", ".join(fine) + ".", ""]
+    return out
 
 
 def layout_table(results: Sequence[DomainResults], test_set: str) -> str:
@@ -559,6 +593,7 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
     for name, what in TEST_SETS.items():
         out += [f"On {what} (m², mean ± 95% interval over seeds; in brackets the scenes where ours is closer and the "
                 "Wilcoxon p, bold where ours is significantly better):", "", score_table(results, name)]
+    out += behind_section(results, params)
     out += ["## Single-goal distance", "",
             "The mean (not the min) over the K goals of the same matching distance: the error a robot executing one "
             "goal meets. The coverage score's min over K forgives a method whose goals are right only now and then.", ""]
