@@ -83,3 +83,37 @@ def test_a_source_git_cannot_clone_is_named(tmp_path):
     (tmp_path / "plain" / "scripts" / "quickstart.sh").write_text("echo hi\n")
     with pytest.raises(LvdError, match="--source .*plain: git clone failed"):
         main(["--source", str(tmp_path / "plain"), "--workdir", str(tmp_path / "clone")])
+
+
+def test_a_bench_stopped_by_sigterm_stops_the_quick_start_and_what_it_started(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    # a quick start whose "stage" outlives bash: a background sleep that writes its pid
+    src = _source(tmp_path, 'echo "setup done: fake"\necho "Running stage \'train@a\':"\n'
+                            '(sleep 300 & echo $! > "$PIDFILE"; wait) &\nsleep 300\n')
+    pidfile = tmp_path / "stage.pid"
+    bench = subprocess.Popen([sys.executable, "-c", "import sys; from lvdiffusor.repro_bench import main; "
+                              "sys.exit(main(sys.argv[1:]))", "--source", str(src), "--workdir", str(tmp_path / "c")],
+                             env={**os.environ, "PIDFILE": str(pidfile)}, stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (pidfile.is_file() and pidfile.read_text().strip()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    stage = int(pidfile.read_text())
+    os.kill(stage, 0)  # running
+    bench.send_signal(signal.SIGTERM)
+    out, _ = bench.communicate(timeout=120)
+    assert bench.returncode == 128 + signal.SIGTERM and "Running stage 'train@a'" in out
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            os.kill(stage, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail(f"the stage's process {stage} outlived the bench")
+    assert not (tmp_path / "c").exists()  # stopped, not failed: the clone is removed

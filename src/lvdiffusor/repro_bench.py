@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -34,15 +35,14 @@ from lvdiffusor.errors import LvdError
 # A stage's time runs from the line dvc prints as it takes it up (to run it, or to find it up to
 # date or cached) to the next such line.
 _STAGE = re.compile(r"(?:Running stage|^Stage) '([^']+)'")
-_RUNNING = re.compile(r"Running stage '([^']+)'")
 _SETUP_DONE = "setup done:"
 
 
 def stage_seconds(lines: Iterable[tuple[float, str]], end: float) -> tuple[float | None, dict[str, float]]:
     """Returns (the second the set-up ended at, or None; {stage: seconds}) from timestamped output
-    lines of quickstart.sh: a stage runs from its "Running stage 'name@item'" line (or its
-    "Stage 'name@item' didn't change, skipping" line) to the next such line (or `end`), and the
-    stages of a foreach are summed under their name."""
+    lines of quickstart.sh: a stage runs from its "Running stage 'name@item'" line (or its "Stage
+    'name@item' didn't change, skipping" or "... is cached" line) to the next such line (or
+    `end`), and the stages of a foreach are summed under their name."""
     setup = None
     starts: list[tuple[float, str]] = []
     for t, line in lines:
@@ -56,6 +56,38 @@ def stage_seconds(lines: Iterable[tuple[float, str]], end: float) -> tuple[float
         nxt = starts[i + 1][0] if i + 1 < len(starts) else end
         out[name] = out.get(name, 0.0) + (nxt - t)
     return setup, out
+
+
+def _stop_on(*signals: int) -> dict:
+    """Makes each of `signals` raise SystemExit, so that `finally` blocks run; returns the handlers
+    it replaced (none outside the main thread, where Python cannot set one)."""
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, stop) for sig in signals}
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """Stops every process of `proc`'s session (bash, dvc and a stage's workers, which may outlive
+    bash): SIGTERM, then SIGKILL to what is left after 30 s."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:  # the group is gone: nothing is left running
+            break
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            continue
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.2)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -82,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     log = None
     proc = None
     failed = False
+    handlers: dict = {}
     parent = Path(tempfile.mkdtemp(prefix="lvd-repro-")) if args.workdir is None else None
     work = args.workdir if args.workdir is not None else parent / "clone"
     try:
@@ -95,7 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"lvd bench repro: a fresh clone of {args.source.resolve()} at {head} in {work}, "
               f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh{' --force' if args.force else ''}", flush=True)
         start = time.monotonic()
-        # its own session, so that an interrupted bench stops dvc and its stages too
+        # its own session, so that `finally` can stop dvc and its stages with it, whatever stops the
+        # bench (Ctrl-C, an error, or SIGTERM/SIGHUP, which _stop_on turns into SystemExit)
+        handlers = _stop_on(signal.SIGTERM, signal.SIGHUP)
         proc = subprocess.Popen(["bash", "scripts/quickstart.sh", *(["--force"] if args.force else [])], cwd=work,
                                 env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=1,
                                 start_new_session=True)
@@ -106,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             lines.append((t, line))
             if log is not None:
                 log.write(f"{t:9.1f} {line}\n")
-            if _RUNNING.search(line) or line.startswith(_SETUP_DONE):
+            if _STAGE.search(line) or line.startswith(_SETUP_DONE):
                 print(f"  {t:7.0f} s  {line}", flush=True)
         rc = proc.wait()
         end = time.monotonic() - start
@@ -120,13 +155,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise LvdError(f"quickstart.sh printed no '{_SETUP_DONE}' line, so the set-up cannot be told from "
                            f"dvc repro; the clone is kept in {work}")
     finally:
-        if proc is not None and proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        if proc is not None:
+            _stop_group(proc)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
         if log is not None:
             log.close()
         if not args.keep and not failed:
