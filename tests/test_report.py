@@ -225,7 +225,7 @@ def test_report_checks_claims_writes_headlines_and_syncs_the_readme(tmp_path, di
     report = (reports / "README.md").read_text()
     assert blocks["coverage_benchmark"].split("\n\n", 1)[1].strip() in report
     assert "dinner_vanilla/execution.json" in report and "office_vanilla/execution.json" not in report.split("##")[0]
-    assert "Ours' mean coverage is below DALL-E-Bot-style's in every domain on both test sets." in report
+    assert "Ours' mean coverage is below DALL-E-Bot-style's in every domain and test set scored above." in report
     for fig in ("coverage.png", "scaling.png", "error_rates.png"):
         assert (reports / fig).read_bytes()[:4] == b"\x89PNG"
     head = json.loads((reports / "headline.json").read_text())
@@ -250,7 +250,7 @@ def test_the_report_says_where_ours_loses(tmp_path, dinner, params):
     behind = text.split("### Where ours is not closer than DALL-E-Bot-style", 1)[1].split("\n## ", 1)[0]
     assert "(domains/office_vanilla/figures/pipeline_behind_dallebot.png)" in behind
     assert "![ours behind DALL-E-Bot-style: office_vanilla, benchmark]" in behind
-    assert "**office_vanilla, the pipeline's test split**: ours 0.0" in behind
+    assert "**office_vanilla, the pipeline's test split**: ours 0.0" in behind and "on seed 0's goals" in behind
     assert "![ours behind DALL-E-Bot-style: dinner_vanilla" not in behind
     assert "[dinner_vanilla, the hand-made benchmark](domains/dinner_vanilla/figures/benchmark_behind_dallebot.png)" in behind
 
@@ -285,6 +285,9 @@ def test_figures_of_one_domain(tmp_path, dinner, seeds_run):
             "pipeline_divergences.csv", "pipeline_coverage_per_scene.csv", "time_per_goal.png"} == names
     assert "| Ours |" in (tmp_path / "pipeline_divergences.md").read_text()
     assert (tmp_path / "pipeline_coverage_per_scene.csv").read_text().count("\n") == 1 + 3 * len(scenes)
+    # eval.gallery_scenes 0 (the config allows it): no gallery, the rest as before
+    none = write_test_set_figures("pipeline", t, scenes, runs[0].goals, dinner, KL, tmp_path / "none", gallery_scenes=0)
+    assert {p.name for p in none} == names - {"pipeline_gallery.png", "time_per_goal.png"}
 
 
 def test_the_scenes_where_ours_falls_furthest_behind_the_rival_and_their_figure(tmp_path, dinner):

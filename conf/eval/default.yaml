@@ -16,5 +16,5 @@ workers: 0               # processes (0: one per core): baselines and evaluate r
 rand_no_coll:
   max_tries: 200         # draws per object before the layout restarts
   max_restarts: 100      # layouts restarted before the scene is reported as unplaceable
-gallery_scenes: 4        # test scenes drawn per method in reports/domains/D/figures/<test set>_gallery.png
+gallery_scenes: 4        # test scenes drawn per method in reports/domains/D/figures/<test set>_gallery.png, and in <test set>_behind_dallebot.png (0: neither)
 benchmark_scenes: null   # the first this many hand-made benchmark layouts are scored (null: all)

@@ -261,12 +261,13 @@ def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals
     kl = {k: {p: (v or {}).get("mean") for p, v in m["kl"].items()} for k, m in t["methods"].items()}
     written = [
         kde_heatmaps(scenes, flat, domain, cfg, kl, folder / f"{name}_kde_relative_positions.png"),
-        gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes),
         *write_divergence_tables(t["methods"], domain, folder, f"{name}_"),
     ]
-    if gallery_scenes and {"ours", BEHIND_RIVAL} <= set(goals):
-        written.append(behind_figure(scenes, goals, domain, folder / f"{name}_behind_{BEHIND_RIVAL}.png",
-                                     gallery_scenes, BEHIND_RIVAL))
+    if gallery_scenes and scenes:  # eval.gallery_scenes 0: no scenes drawn
+        written.append(gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes))
+        if {"ours", BEHIND_RIVAL} <= set(goals):
+            written.append(behind_figure(scenes, goals, domain, folder / f"{name}_behind_{BEHIND_RIVAL}.png",
+                                         gallery_scenes, BEHIND_RIVAL))
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["scene_id", "method", "coverage", "goal_distance"])

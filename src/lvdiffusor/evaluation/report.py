@@ -177,7 +177,7 @@ def score_table(results: Sequence[DomainResults], test_set: str, field_name: str
 def behind_section(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     """Returns the report's lines on the cells where ours' mean coverage is not below
     DALL-E-Bot-style's, each with stage compare's figure of the scenes where ours falls furthest
-    behind it (reports/domains/D/figures/<test set>_behind_dallebot.png, seed 0's goals)."""
+    behind it (reports/domains/D/figures/<test set>_behind_dallebot.png, the first seed's goals)."""
     if not int(params.get("eval", {}).get("gallery_scenes", 0)):
         return []
     cells, fine = [], []
@@ -193,14 +193,17 @@ def behind_section(results: Sequence[DomainResults], params: Mapping) -> list[st
                 continue
             t = methods["ours"]["vs"][BEHIND_RIVAL]["coverage"]
             n = t["wins"] + t["losses"] + t["ties"]
+            seed = (r.metrics.get("seeds") or ["?"])[0]
             cells += [f"**{_title(r)}, {what}**: ours {_fmt(ours)} m² against {label(BEHIND_RIVAL)}'s {_fmt(rival)} "
-                      f"(ours closer in {t['wins']} of {n} scenes, Wilcoxon p {t['p']:.2g}). The scenes where ours falls "
-                      f"furthest behind, with each method's closest goal (seed 0):", "",
+                      f"(means over the seeds; ours closer in {t['wins']} of {n} scenes, Wilcoxon p {t['p']:.2g}). The "
+                      f"scenes where ours falls furthest behind on seed {seed}'s goals, with each method's closest goal "
+                      "and its score on that seed:", "",
                       f"![ours behind {label(BEHIND_RIVAL)}: {r.name}, {name}]({figure})", ""]
     if not cells and not fine:
         return []
     out = [f"### Where ours is not closer than {label(BEHIND_RIVAL)}", ""]
-    out += cells or [f"Ours' mean coverage is below {label(BEHIND_RIVAL)}'s in every domain on both test sets.", ""]
+    out += cells or [f"Ours' mean coverage is below {label(BEHIND_RIVAL)}'s in every domain and test set scored "
+                     "above.", ""]
     if fine:
         out += ["For the other cells, the same figure (the scenes where ours is furthest behind, or least ahead): "
                 + ", ".join(fine) + ".", ""]
