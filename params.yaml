@@ -498,7 +498,7 @@ domains:
     title: OfficeDesk (Vanilla)
     handedness: right
     sizes:
-      train: 1650
+      train: 495
       val: 20
       test: 30
       oversample: 1.6

@@ -20,8 +20,8 @@ PAPER_SIZES = {"dinner_vanilla": 969, "dinner_lefthanded": 132, "office_vanilla"
 def test_four_domains_at_the_chosen_sizes_and_the_papers_one_override_away(root, params, domains):
     assert list(params.domain_names) == list(params.domains)  # the defaults list is the one home
     sizes = {n: d.sizes.train for n, d in domains.items()}
-    # 3x the paper's for dinner_lefthanded and office_lefthanded, 10x for office_vanilla (val), the paper's for dinner_vanilla
-    assert sizes == {"dinner_vanilla": 969, "dinner_lefthanded": 396, "office_vanilla": 1650, "office_lefthanded": 483}
+    # 3x the paper's for the small domains (the data-scaling study), the paper's for dinner_vanilla
+    assert sizes == {"dinner_vanilla": 969, "dinner_lefthanded": 396, "office_vanilla": 495, "office_lefthanded": 483}
     assert all(d.sizes.test == 30 for d in domains.values())
     paper = compose(["experiment=paper_sizes"], config_dir=root / "conf")
     assert {n: paper.domains[n].sizes.train for n in PAPER_SIZES} == PAPER_SIZES

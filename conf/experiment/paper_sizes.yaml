@@ -1,7 +1,6 @@
 # @package _global_
 # The paper's training sizes (969, 132, 165, 161), chosen there for GPT-4 and SDXL costs; the
-# defaults use 3x for dinner_lefthanded and office_lefthanded and 10x for office_vanilla
-# (docs/diffusion.md, "Data scaling").
+# defaults use 3x for the three small domains (reports/README.md, "Data scaling").
 # `dvc exp run -S experiment=paper_sizes`.
 domains:
   dinner_vanilla: {sizes: {train: 969}}
