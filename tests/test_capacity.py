@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lvdiffusor.diffusion.capacity import main, merge_sampler, parse_settings
+from lvdiffusor.diffusion.capacity import main, parse_settings
+from lvdiffusor.diffusion.sampler_config import merge_sampler
 from lvdiffusor.errors import LvdError
 
 
@@ -28,6 +29,8 @@ def test_a_nested_sampler_key_overrides_one_key_of_its_block():
                                          "repulsion": {"weight": 3, "sigma_full": 0.5, "sigma_end": 0.2},
                                          "guidance": {"weight": 0, "iterations": 16}}
     assert base["repulsion"]["weight"] == 0.0  # the base block is not changed
+    # None (a report row's "without") and a plain value replace the key
+    assert merge_sampler(base, {"guidance": None, "temperature": 1.0}) == {**base, "guidance": None, "temperature": 1.0}
 
 
 @pytest.mark.parametrize("bad", ["hidden=96", "optim.lr=1", "sampler.name=rk45", "sampler.guidance=0", "model.=3",

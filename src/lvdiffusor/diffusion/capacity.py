@@ -32,13 +32,11 @@ import numpy as np
 import torch
 
 from lvdiffusor.config import load_params, to_dict
+from lvdiffusor.diffusion.sampler_config import NESTED_BLOCKS, merge_sampler
 from lvdiffusor.errors import LvdError
 
 
 BLOCKS = ("model", "train", "sampler")
-
-
-NESTED = ("guidance", "repulsion")  # sampler blocks whose keys a setting names as sampler.BLOCK.KEY
 
 
 def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
@@ -57,9 +55,9 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
                 key, sep, value = item.strip().partition("=")
                 block, _, name = key.partition(".")
                 sub, _, leaf = name.partition(".")
-                nested = block == "sampler" and sub in NESTED and leaf and "." not in leaf
+                nested = block == "sampler" and sub in NESTED_BLOCKS and leaf and "." not in leaf
                 if (not sep or block not in BLOCKS or not name or name == "name"
-                        or (not nested and ("." in name or name in NESTED))):
+                        or (not nested and ("." in name or name in NESTED_BLOCKS))):
                     raise LvdError(f"--settings: {item!r}: expected model.KEY=VALUE, train.KEY=VALUE, sampler.KEY=VALUE "
                                    "(the solver's own options, not its name) or sampler.guidance.KEY / "
                                    "sampler.repulsion.KEY=VALUE")
@@ -68,14 +66,6 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
                 else:
                     over[block][name] = yaml.safe_load(value)
         out.append((part, over["model"], over["train"], over["sampler"]))
-    return out
-
-
-def merge_sampler(sampler: dict, over: dict) -> dict:
-    """Returns the sampler block with a setting's overrides, nested blocks merged key by key."""
-    out = dict(sampler)
-    for key, value in over.items():
-        out[key] = {**(out.get(key) or {}), **value} if key in NESTED else value
     return out
 
 

@@ -121,3 +121,17 @@ SOLVER_CONFIGS = {"rk45": Rk45Config, "euler": EulerConfig, "heun": HeunConfig, 
 def load_sampler_config(block: Any) -> _Solver:
     """Returns the validated `sampler` block (the model of the solver its `name` picks)."""
     return validate_choice(SOLVER_CONFIGS, block, "sampler", DiffusionConfigError)
+
+
+# The sampler's nested blocks: a change may name one key of them (lvd bench capacity's
+# sampler.guidance.KEY, the report rows of lvdiffusor.evaluation.methods).
+NESTED_BLOCKS = ("guidance", "repulsion")
+
+
+def merge_sampler(sampler: Mapping[str, Any], change: Mapping[str, Any]) -> dict[str, Any]:
+    """Returns the sampler block with `change` applied: a nested block given as a mapping changes
+    only the keys it names; any other value (None included) replaces the key's."""
+    out = dict(sampler)
+    for key, value in change.items():
+        out[key] = {**(out.get(key) or {}), **value} if key in NESTED_BLOCKS and isinstance(value, Mapping) else value
+    return out

@@ -35,7 +35,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     it they are built from params.yaml (make_baselines) and draw their goals here.
     """
     from lvdiffusor.diffusion import load_model, sample_goals
-    from lvdiffusor.diffusion.sampler_config import load_sampler_config
+    from lvdiffusor.diffusion.sampler_config import load_sampler_config, merge_sampler
     from lvdiffusor.evaluation.config import load_eval_config
 
     sampler = load_sampler_config(params["sampler"]).model_dump()
@@ -43,8 +43,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     ev = load_eval_config(params["eval"])
     wanted = {}
     for key, (variant, change) in DIFFUSION_METHODS.items():
-        changed = {k: {**sampler[k], **v} if isinstance(v, dict) else v for k, v in change.items()}
-        cfg = {k: v for k, v in {**sampler, **changed}.items() if v is not None}
+        cfg = {k: v for k, v in merge_sampler(sampler, change).items() if v is not None}
         if (variants is None or variant in variants) and (not change or cfg != sampler):
             wanted[key] = (variant, cfg)  # a variation that changes nothing would be a copy of its row
     models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in wanted.values())}

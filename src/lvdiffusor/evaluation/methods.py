@@ -32,8 +32,8 @@ LABELS = {
     "dallebot": "DALL-E-Bot-style",
     "rand_no_coll": "Rand-No-Coll",
 }
-# method key -> (dataset variant of its model, what it changes of params `sampler`: None drops a
-# key, a dict changes those keys of that block); ours_t1 is the model's own distribution with K
+# method key -> (dataset variant of its model, what it changes of params `sampler`, by
+# sampler_config.merge_sampler: None drops a key, a dict changes those keys of that block); ours_t1 is the model's own distribution with K
 # independent draws, so it has no repulsion between them either
 DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
     "ours": ("full", {}),
