@@ -31,6 +31,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from lvdiffusor.errors import LvdError
+from lvdiffusor.procgroup import stop_group
 
 # A stage's time runs from the line dvc prints as it takes it up (to run it, or to find it up to
 # date or cached) to the next such line.
@@ -67,27 +68,6 @@ def _stop_on(*signals: int) -> dict:
     if threading.current_thread() is not threading.main_thread():
         return {}
     return {sig: signal.signal(sig, stop) for sig in signals}
-
-
-def _stop_group(proc: subprocess.Popen) -> None:
-    """Stops every process of `proc`'s session (bash, dvc and a stage's workers, which may outlive
-    bash): SIGTERM, then SIGKILL to what is left after 30 s."""
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:  # the group is gone: nothing is left running
-            break
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            continue
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            try:
-                os.killpg(proc.pid, 0)
-            except ProcessLookupError:
-                return
-            time.sleep(0.2)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -156,7 +136,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                            f"dvc repro; the clone is kept in {work}")
     finally:
         if proc is not None:
-            _stop_group(proc)
+            for sig in handlers:  # a second signal must not cut the cleanup short
+                signal.signal(sig, signal.SIG_IGN)
+            stop_group(proc, grace=30.0)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         if log is not None:

@@ -7,12 +7,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.errors import LvdError
+from lvdiffusor.procgroup import stop_group
 from lvdiffusor.tracking import artifact_root, tracking_uri
 
 NAME = "ui"
@@ -40,27 +40,6 @@ def server_command(host: str, port: int) -> list[str]:
         "--port", str(port),
         "--workers", "1",
     ]
-
-
-def stop_group(proc: subprocess.Popen, grace: float = 10.0) -> None:
-    """Ends the process group that `proc` leads: SIGTERM, then SIGKILL after `grace` seconds."""
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            return  # the whole group is gone already
-        try:
-            proc.wait(timeout=grace)
-        except subprocess.TimeoutExpired:
-            continue
-        # The leader is gone; its workers (the job consumers) may not be: give them the grace too.
-        deadline = time.monotonic() + grace
-        while time.monotonic() < deadline:
-            try:
-                os.killpg(proc.pid, 0)
-            except ProcessLookupError:
-                return
-            time.sleep(0.1)
 
 
 def run(args: argparse.Namespace) -> int:
