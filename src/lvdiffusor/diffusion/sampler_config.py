@@ -7,7 +7,7 @@ evaluate and execute only."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Literal, get_args
+from typing import Any, ClassVar, Literal, Self, get_args
 
 from pydantic import Field, model_validator
 
@@ -20,10 +20,26 @@ class GuidanceConfigError(LvdError, ValueError):
     """The `sampler.guidance` or `sampler.repulsion` block holds an unusable value."""
 
 
-class GuidanceConfig(StrictBlock):
+class _WeightedBlock(StrictBlock):
+    """A nested sampler block that a `weight` of 0 switches off (guidance, repulsion)."""
+
+    WHERE: ClassVar[str]  # its key in params.yaml, for the error line
+    weight: float
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> Self | None:
+        """Returns the validated block, or None for no block or weight 0 (the term is left out)."""
+        if cfg is None:
+            return None
+        model = validate_block(cls, cfg, cls.WHERE, GuidanceConfigError)
+        return model if model.weight > 0 else None
+
+
+class GuidanceConfig(_WeightedBlock):
     """The `sampler.guidance` block (conf/sampler/guidance/*.yaml); weight 0 samples unguided
     (lvdiffusor.diffusion.guidance says what each key does)."""
 
+    WHERE = "sampler.guidance"
     weight: float = Field(ge=0.0, le=2.0)
     sigma_start: float = Field(gt=0.0)
     sigma_full: float = Field(gt=0.0)
@@ -38,19 +54,13 @@ class GuidanceConfig(StrictBlock):
             raise ValueError(f"sigma_full ({self.sigma_full}) must not exceed sigma_start ({self.sigma_start})")
         return self
 
-    @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> GuidanceConfig | None:
-        """Returns the validated block, or None for no block or weight 0 (unguided sampling)."""
-        if cfg is None:
-            return None
-        model = validate_block(cls, cfg, "sampler.guidance", GuidanceConfigError)
-        return model if model.weight > 0 else None
 
 
-class RepulsionConfig(StrictBlock):
+class RepulsionConfig(_WeightedBlock):
     """The `sampler.repulsion` block (conf/sampler/_common.yaml): particle guidance between the K goals
     of a scene; weight 0 samples without (lvdiffusor.diffusion.repulsion says what each key does)."""
 
+    WHERE = "sampler.repulsion"
     weight: float = Field(ge=0.0, le=100.0)
     sigma_full: float = Field(gt=0.0)
     sigma_end: float = Field(gt=0.0)
@@ -61,13 +71,6 @@ class RepulsionConfig(StrictBlock):
             raise ValueError(f"sigma_end ({self.sigma_end}) must not exceed sigma_full ({self.sigma_full})")
         return self
 
-    @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any] | None) -> RepulsionConfig | None:
-        """Returns the validated block, or None for no block or weight 0 (no repulsion)."""
-        if cfg is None:
-            return None
-        model = validate_block(cls, cfg, "sampler.repulsion", GuidanceConfigError)
-        return model if model.weight > 0 else None
 
 
 # The largest sampler.temperature (the prior's noise scale, goals.draw_goals); the smallest is > 0.
