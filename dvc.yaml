@@ -13,11 +13,15 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/io.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/prompts.py
+      - src/lvdiffusor/jobs/tracking.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       params:
       - seed
@@ -45,19 +49,22 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/io.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/imagine.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/sharding.py
+      - src/lvdiffusor/jobs/tracking.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/sharding.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/vlm/__init__.py
       - src/lvdiffusor/vlm/base.py
       - src/lvdiffusor/vlm/config.py
       - src/lvdiffusor/vlm/draw.py
       - src/lvdiffusor/vlm/layout_prior.py
       - src/lvdiffusor/vlm/procedural.py
-      - src/lvdiffusor/vlm/runner.py
       - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
       - data/${item}/prompts.parquet
@@ -95,16 +102,19 @@ stages:
       - src/lvdiffusor/detect/nms.py
       - src/lvdiffusor/detect/overlay.py
       - src/lvdiffusor/detect/pixels.py
-      - src/lvdiffusor/detect/runner.py
       - src/lvdiffusor/detect/sizes.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/io.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/detect.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/sharding.py
+      - src/lvdiffusor/jobs/tracking.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/sharding.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - data/${item}/images
       - data/${item}/prompts.parquet
@@ -138,6 +148,10 @@ stages:
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/refine.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/llm/__init__.py
       - src/lvdiffusor/llm/backend.py
       - src/lvdiffusor/llm/batch.py
@@ -149,12 +163,12 @@ stages:
       - src/lvdiffusor/llm/refine.py
       - src/lvdiffusor/llm/rules.py
       - src/lvdiffusor/llm/server.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/placement.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - conf/llm/examples
       - data/${item}/detections.parquet
@@ -194,6 +208,10 @@ stages:
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/imagine_text_only.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/llm/__init__.py
       - src/lvdiffusor/llm/backend.py
       - src/lvdiffusor/llm/batch.py
@@ -205,12 +223,12 @@ stages:
       - src/lvdiffusor/llm/refine.py
       - src/lvdiffusor/llm/rules.py
       - src/lvdiffusor/llm/server.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/placement.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - conf/llm/examples
       - data/${item}/prompts.parquet
@@ -245,15 +263,19 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/dataset.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/tracking.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - data/${item}/prompts.parquet
       - data/${item}/detections.parquet
@@ -284,7 +306,7 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/diffusion/__init__.py
       - src/lvdiffusor/diffusion/batching.py
       - src/lvdiffusor/diffusion/config.py
@@ -293,16 +315,19 @@ stages:
       - src/lvdiffusor/diffusion/score_net.py
       - src/lvdiffusor/diffusion/sde.py
       - src/lvdiffusor/diffusion/train.py
-      - src/lvdiffusor/diffusion/variant.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/tracking.py
+      - src/lvdiffusor/jobs/train.py
       - src/lvdiffusor/lazy.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - data/${item}/dataset
       params:
@@ -335,7 +360,7 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/detect/__init__.py
       - src/lvdiffusor/detect/base.py
       - src/lvdiffusor/detect/blobs.py
@@ -353,27 +378,31 @@ stages:
       - src/lvdiffusor/evaluation/baselines.py
       - src/lvdiffusor/evaluation/benchmark.py
       - src/lvdiffusor/evaluation/config.py
-      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/scoring.py
-      - src/lvdiffusor/evaluation/stored.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/baselines.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/stored.py
+      - src/lvdiffusor/jobs/testsets.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/lazy.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/scenefile.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/vlm/__init__.py
       - src/lvdiffusor/vlm/base.py
       - src/lvdiffusor/vlm/config.py
       - src/lvdiffusor/vlm/draw.py
       - src/lvdiffusor/vlm/layout_prior.py
       - src/lvdiffusor/vlm/procedural.py
-      - src/lvdiffusor/vlm/runner.py
       - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
       - benchmarks
@@ -409,18 +438,7 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
-      - src/lvdiffusor/detect/__init__.py
-      - src/lvdiffusor/detect/base.py
-      - src/lvdiffusor/detect/blobs.py
-      - src/lvdiffusor/detect/config.py
-      - src/lvdiffusor/detect/grounding_dino.py
-      - src/lvdiffusor/detect/labels.py
-      - src/lvdiffusor/detect/metrics.py
-      - src/lvdiffusor/detect/nms.py
-      - src/lvdiffusor/detect/overlay.py
-      - src/lvdiffusor/detect/pixels.py
-      - src/lvdiffusor/detect/sizes.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/diffusion/__init__.py
       - src/lvdiffusor/diffusion/batching.py
       - src/lvdiffusor/diffusion/config.py
@@ -437,32 +455,29 @@ stages:
       - src/lvdiffusor/evaluation/__init__.py
       - src/lvdiffusor/evaluation/baselines.py
       - src/lvdiffusor/evaluation/benchmark.py
-      - src/lvdiffusor/evaluation/comparison.py
       - src/lvdiffusor/evaluation/config.py
+      - src/lvdiffusor/evaluation/lineup.py
       - src/lvdiffusor/evaluation/lookup.py
       - src/lvdiffusor/evaluation/methods.py
-      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/scoring.py
-      - src/lvdiffusor/evaluation/stored.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/evaluate.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/stored.py
+      - src/lvdiffusor/jobs/testsets.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/lazy.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/scenefile.py
-      - src/lvdiffusor/tracking.py
-      - src/lvdiffusor/vlm/__init__.py
-      - src/lvdiffusor/vlm/base.py
-      - src/lvdiffusor/vlm/config.py
-      - src/lvdiffusor/vlm/draw.py
-      - src/lvdiffusor/vlm/layout_prior.py
-      - src/lvdiffusor/vlm/procedural.py
-      - src/lvdiffusor/vlm/runner.py
-      - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
       - benchmarks
       - data/${item}/dataset
@@ -500,18 +515,7 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
-      - src/lvdiffusor/detect/__init__.py
-      - src/lvdiffusor/detect/base.py
-      - src/lvdiffusor/detect/blobs.py
-      - src/lvdiffusor/detect/config.py
-      - src/lvdiffusor/detect/grounding_dino.py
-      - src/lvdiffusor/detect/labels.py
-      - src/lvdiffusor/detect/metrics.py
-      - src/lvdiffusor/detect/nms.py
-      - src/lvdiffusor/detect/overlay.py
-      - src/lvdiffusor/detect/pixels.py
-      - src/lvdiffusor/detect/sizes.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/evaluation/__init__.py
@@ -519,31 +523,28 @@ stages:
       - src/lvdiffusor/evaluation/baselines.py
       - src/lvdiffusor/evaluation/benchmark.py
       - src/lvdiffusor/evaluation/config.py
-      - src/lvdiffusor/evaluation/figures.py
-      - src/lvdiffusor/evaluation/lookup.py
-      - src/lvdiffusor/evaluation/methods.py
-      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/metrics.py
+      - src/lvdiffusor/evaluation/model_free.py
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/compare.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/testsets.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/lazy.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/prompting.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/render.py
+      - src/lvdiffusor/reporting/__init__.py
+      - src/lvdiffusor/reporting/figures.py
+      - src/lvdiffusor/reporting/tables.py
       - src/lvdiffusor/scene.py
       - src/lvdiffusor/scenefile.py
-      - src/lvdiffusor/tracking.py
-      - src/lvdiffusor/vlm/__init__.py
-      - src/lvdiffusor/vlm/base.py
-      - src/lvdiffusor/vlm/config.py
-      - src/lvdiffusor/vlm/draw.py
-      - src/lvdiffusor/vlm/layout_prior.py
-      - src/lvdiffusor/vlm/procedural.py
-      - src/lvdiffusor/vlm/runner.py
-      - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
       - benchmarks
       - data/${item}/dataset
@@ -581,7 +582,7 @@ stages:
       - src/lvdiffusor/__init__.py
       - src/lvdiffusor/config.py
       - src/lvdiffusor/data.py
-      - src/lvdiffusor/datasets.py
+      - src/lvdiffusor/dataset_variants.py
       - src/lvdiffusor/diffusion/__init__.py
       - src/lvdiffusor/diffusion/batching.py
       - src/lvdiffusor/diffusion/config.py
@@ -597,8 +598,13 @@ stages:
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
       - src/lvdiffusor/io.py
+      - src/lvdiffusor/jobs/__init__.py
+      - src/lvdiffusor/jobs/execute.py
+      - src/lvdiffusor/jobs/pipeline.py
+      - src/lvdiffusor/jobs/tracking.py
       - src/lvdiffusor/lazy.py
-      - src/lvdiffusor/pipeline.py
+      - src/lvdiffusor/names.py
+      - src/lvdiffusor/paths.py
       - src/lvdiffusor/placement.py
       - src/lvdiffusor/redact.py
       - src/lvdiffusor/scene.py
@@ -607,14 +613,12 @@ stages:
       - src/lvdiffusor/sim/arrange.py
       - src/lvdiffusor/sim/config.py
       - src/lvdiffusor/sim/episode.py
-      - src/lvdiffusor/sim/execution.py
       - src/lvdiffusor/sim/goal_repair.py
       - src/lvdiffusor/sim/metrics.py
       - src/lvdiffusor/sim/planner.py
       - src/lvdiffusor/sim/render.py
       - src/lvdiffusor/sim/suction.py
       - src/lvdiffusor/sim/world.py
-      - src/lvdiffusor/tracking.py
       - src/lvdiffusor/workers.py
       - data/${item}/dataset
       - models/${item}/full
@@ -655,50 +659,35 @@ stages:
     - src/lvdiffusor/__init__.py
     - src/lvdiffusor/config.py
     - src/lvdiffusor/data.py
-    - src/lvdiffusor/datasets.py
-    - src/lvdiffusor/detect/__init__.py
-    - src/lvdiffusor/detect/base.py
-    - src/lvdiffusor/detect/blobs.py
-    - src/lvdiffusor/detect/config.py
-    - src/lvdiffusor/detect/grounding_dino.py
-    - src/lvdiffusor/detect/labels.py
-    - src/lvdiffusor/detect/metrics.py
-    - src/lvdiffusor/detect/nms.py
-    - src/lvdiffusor/detect/overlay.py
-    - src/lvdiffusor/detect/pixels.py
-    - src/lvdiffusor/detect/sizes.py
+    - src/lvdiffusor/dataset_variants.py
     - src/lvdiffusor/domains.py
     - src/lvdiffusor/errors.py
     - src/lvdiffusor/evaluation/__init__.py
     - src/lvdiffusor/evaluation/aggregate.py
     - src/lvdiffusor/evaluation/baselines.py
-    - src/lvdiffusor/evaluation/claims.py
     - src/lvdiffusor/evaluation/config.py
-    - src/lvdiffusor/evaluation/figures.py
-    - src/lvdiffusor/evaluation/lookup.py
-    - src/lvdiffusor/evaluation/methods.py
-    - src/lvdiffusor/evaluation/model_free.py
     - src/lvdiffusor/evaluation/metrics.py
-    - src/lvdiffusor/evaluation/report.py
+    - src/lvdiffusor/evaluation/model_free.py
     - src/lvdiffusor/evaluation/scoring.py
-    - src/lvdiffusor/evaluation/studies.py
     - src/lvdiffusor/functional.py
     - src/lvdiffusor/io.py
+    - src/lvdiffusor/jobs/__init__.py
+    - src/lvdiffusor/jobs/pipeline.py
+    - src/lvdiffusor/jobs/report.py
+    - src/lvdiffusor/jobs/tracking.py
     - src/lvdiffusor/lazy.py
-    - src/lvdiffusor/pipeline.py
+    - src/lvdiffusor/names.py
+    - src/lvdiffusor/paths.py
     - src/lvdiffusor/prompting.py
     - src/lvdiffusor/redact.py
     - src/lvdiffusor/render.py
+    - src/lvdiffusor/reporting/__init__.py
+    - src/lvdiffusor/reporting/claims.py
+    - src/lvdiffusor/reporting/figures.py
+    - src/lvdiffusor/reporting/report.py
+    - src/lvdiffusor/reporting/studies.py
+    - src/lvdiffusor/reporting/tables.py
     - src/lvdiffusor/scene.py
-    - src/lvdiffusor/tracking.py
-    - src/lvdiffusor/vlm/__init__.py
-    - src/lvdiffusor/vlm/base.py
-    - src/lvdiffusor/vlm/config.py
-    - src/lvdiffusor/vlm/draw.py
-    - src/lvdiffusor/vlm/layout_prior.py
-    - src/lvdiffusor/vlm/procedural.py
-    - src/lvdiffusor/vlm/runner.py
-    - src/lvdiffusor/vlm/sdxl.py
     - src/lvdiffusor/workers.py
     - reports/domains
     - reports/studies

@@ -669,6 +669,7 @@ domains:
       test: 30
       oversample: 1.6
 vlm:
+  _target_: lvdiffusor.vlm.procedural.ProceduralVlm
   name: procedural
   pixels_per_metre: 400
   noise_sigma: 3.0
@@ -682,6 +683,7 @@ vlm:
     jitter: 0.02
     sloppy_scatter: 0.08
 detector:
+  _target_: lvdiffusor.detect.pixels.PixelDetector
   name: pixels
   chroma_threshold: 0.09
   bright_threshold: 0.2
@@ -696,6 +698,7 @@ detector:
   min_confidence: 0.3
   prototypes: null
 llm:
+  _target_: lvdiffusor.llm.rules.RulesBackend.from_config
   name: rules
   temperature: 0.7
   seed: 0

@@ -22,7 +22,7 @@ defaults:
 # (a new domain is one file in conf/domain/ and one entry there). dvc.yaml's foreach iterates
 # domain_names, which is those names unless a profile runs fewer (the smoke profile does).
 domain_names: ${oc.dict.keys:domains}
-# The dataset variants stage train builds per domain: those the code builds (lvdiffusor.datasets.SOURCE_OF), checked.
+# The dataset variants stage train builds per domain: those the code builds (lvdiffusor.dataset_variants.SOURCE_OF), checked.
 variants: [full, no_llm, no_vlm]
 # `seed` seeds the data (prompts, images, reasoner); `seeds` are the training and evaluation
 # replicates: one model per domain, variant and seed, and every method evaluated with each, so the

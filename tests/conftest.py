@@ -71,9 +71,9 @@ def small_model_path(tmp_path_factory, dinner):
     """An untrained dinner_vanilla model file of test_diffusion's SMALL network: for the commands
     that read a model file and need no good model (lvd sample, lvd bench diffusion)."""
     import torch
+    from test_diffusion import SMALL
 
     from lvdiffusor.diffusion import new_model, save_model
-    from test_diffusion import SMALL
 
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("small-model") / "full.pt"

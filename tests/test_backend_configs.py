@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hydra.utils
 import pytest
 from omegaconf import OmegaConf
 from pydantic import BaseModel
@@ -33,6 +34,8 @@ def test_every_yaml_of_the_group_validates_and_the_code_holds_no_defaults(root, 
     assert {f.stem for f in files} == set(GROUPS[group])  # one model per backend file
     for f in files:
         block = OmegaConf.to_container(OmegaConf.load(f))
+        target = block.pop("_target_")
+        assert callable(hydra.utils.get_object(target)), f  # the class (or its constructor) the block builds
         GROUPS[group][block["name"]].model_validate(block)
     for model in GROUPS[group].values():
         assert _fields_with_defaults(model) == [], model.__name__
@@ -59,7 +62,28 @@ def test_a_bad_key_or_value_is_one_line_naming_it(params, dinner, group, key, va
 @pytest.mark.parametrize("group", list(GROUPS))
 def test_a_missing_key_is_named(params, dinner, group):
     block = OmegaConf.to_container(params[group])
-    key = next(k for k in block if k != "name")
+    key = next(k for k in block if k not in ("name", "_target_"))
     del block[key]
     with pytest.raises(Exception, match=rf"^params.yaml {group}.{key}: Field required$"):
         _make(group, block, dinner)
+
+
+@pytest.mark.parametrize("group", list(GROUPS))
+def test_every_target_of_the_group_is_instantiated(root, dinner, group):
+    """Each YAML of the group builds its backend through make_*; a backend that needs what this
+    machine lacks (diffusers, transformers, weights, an API key) refuses in one line of its own,
+    never with Hydra's "Error locating target"."""
+    errors = {"vlm": VlmSetupError, "detector": DetectorError, "llm": LlmConfigError}
+    built = 0
+    for f in sorted((root / "conf" / group).glob("*.yaml")):
+        block = OmegaConf.to_container(OmegaConf.load(f))
+        target = block["_target_"]
+        try:
+            backend = _make(group, block, dinner)
+        except errors[group] as err:
+            assert "_target_" not in str(err) and "\n" not in str(err), (f, str(err))
+            continue
+        cls = hydra.utils.get_object(target)
+        assert isinstance(backend, cls if isinstance(cls, type) else cls.__self__), (f, type(backend))
+        built += 1
+    assert built >= 1  # the embedded default of every group builds here

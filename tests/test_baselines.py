@@ -217,7 +217,7 @@ def test_baselines_are_configured_by_params(params, dinner):
 
 def test_stored_baselines_give_back_the_goals_seconds_and_counters_that_were_drawn(tmp_path, dinner):
     from lvdiffusor.evaluation.metrics import MetricError
-    from lvdiffusor.evaluation.stored import read_stored, runs_path, write_seed
+    from lvdiffusor.jobs.stored import read_stored, runs_path, write_seed
 
     method = RandNoCollMethod(RandNoColl(dinner))
     sets = {"pipeline": [place_setting(), Scene("other", place_setting().objects[:3])], "benchmark": [place_setting()]}
@@ -243,20 +243,19 @@ def test_stored_baselines_give_back_the_goals_seconds_and_counters_that_were_dra
 
 
 def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path, dinner, params, monkeypatch):
-    from lvdiffusor.evaluation import comparison
-    from lvdiffusor.evaluation.methods import LABELS
-    from lvdiffusor.evaluation.model_free import MODEL_FREE
+    from lvdiffusor.evaluation import lineup as comparison
     from lvdiffusor.evaluation.metrics import MetricError
+    from lvdiffusor.names import LABELS, MODEL_FREE
 
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: path)
     stored = {k: RandNoCollMethod(RandNoColl(dinner)) for k in MODEL_FREE}
-    methods = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], stored=stored)
+    methods = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], baselines=stored)
     assert [m.key for m in methods[:-2]] + list(MODEL_FREE) == list(LABELS)
     assert methods[-2:] == [stored[k] for k in MODEL_FREE]
     assert methods[0].model == "model-full"
     loaded = []
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: loaded.append(path) or path)
-    only_full = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], stored=stored,
+    only_full = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], baselines=stored,
                                         variants=["full"])
     assert [m.key for m in only_full[:-2]] == ["ours", "ours_unguided", "ours_t1", "lookup"]
     assert loaded == ["model-full"]  # an ablation's model is not even read
@@ -266,13 +265,13 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     assert by_key["ours_t1"] == {**by_key["ours"], "temperature": 1.0, "prior": "iid"} != by_key["ours"]
     # at temperature 1 with iid draws the row would copy ours': it is not made
     warm = OmegaConf.merge(params, {"sampler": {"temperature": 1.0, "prior": "iid"}})
-    keys = [m.key for m in comparison.make_methods(warm, dinner, lambda v: v, [place_setting()], stored=stored)]
+    keys = [m.key for m in comparison.make_methods(warm, dinner, lambda v: v, [place_setting()], baselines=stored)]
     assert "ours_t1" not in keys and "ours_unguided" in keys
     # with repulsion on, ours keeps it and ours_t1, K independent draws, does not
     pushed = OmegaConf.merge(params, {"sampler": {"repulsion": {"weight": 3.0}}})
     by_key = {m.key: m.solver_cfg for m in comparison.make_methods(pushed, dinner, lambda v: v, [place_setting()],
-                                                                   stored=stored)[:3]}
+                                                                   baselines=stored)[:3]}
     assert by_key["ours"]["repulsion"]["weight"] == 3.0 == by_key["ours_unguided"]["repulsion"]["weight"]
     assert by_key["ours_t1"]["repulsion"] == {**by_key["ours"]["repulsion"], "weight": 0.0}
     with pytest.raises(MetricError, match="lack"):
-        comparison.make_methods(params, dinner, lambda v: v, [place_setting()], stored={"dallebot": stored["dallebot"]})
+        comparison.make_methods(params, dinner, lambda v: v, [place_setting()], baselines={"dallebot": stored["dallebot"]})

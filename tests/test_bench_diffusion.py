@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lvdiffusor.diffusion import bench
+from lvdiffusor.bench import diffusion as bench
 
 
 def test_every_solver_samples_at_the_shared_temperature_and_threads(small_model_path, params, monkeypatch, capsys):

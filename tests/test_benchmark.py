@@ -5,8 +5,8 @@ layouts that the project's own generators make."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,9 +14,9 @@ import pytest
 from lvdiffusor.cli import main
 from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes
 from lvdiffusor.evaluation.benchmark import BenchmarkError, load_benchmark
-from lvdiffusor.pipeline import Paths
 from lvdiffusor.evaluation.metrics import coverage_score
 from lvdiffusor.functional import check_rules
+from lvdiffusor.paths import Paths
 from lvdiffusor.placement import canonical_layout, place
 from lvdiffusor.scene import Scene
 from lvdiffusor.vlm.layout_prior import tidy_layout

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lvdiffusor.diffusion.capacity import main, parse_settings
+from lvdiffusor.bench.capacity import main, parse_settings
 from lvdiffusor.diffusion.sampler_config import merge_sampler
 from lvdiffusor.errors import LvdError
 
@@ -64,7 +64,7 @@ def test_repeats_sample_each_model_with_its_own_seeds(tmp_path, monkeypatch, cap
 
     for seed in (0, 5):
         (tmp_path / f"seed{seed}.pt").write_bytes(b"")
-    monkeypatch.setattr("lvdiffusor.diffusion.variant.read_splits", lambda path, domain: (["a"], ["b"]))
+    monkeypatch.setattr("lvdiffusor.jobs.train.read_splits", lambda path, domain: (["a"], ["b"]))
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: SimpleNamespace(score_net=torch.nn.Linear(2, 2)))
     monkeypatch.setattr("lvdiffusor.evaluation.lookup.Lookup", lambda domain, train: None)
     monkeypatch.setattr("lvdiffusor.evaluation.run_methods", fake_run)

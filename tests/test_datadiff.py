@@ -13,8 +13,8 @@ import pytest
 
 from lvdiffusor.cli import main
 from lvdiffusor.data import write_table
-from lvdiffusor.datadiff import diff_tables, energy_distance_2d
-from lvdiffusor.datasets import DATASET_SCHEMA
+from lvdiffusor.dataset_variants import DATASET_SCHEMA
+from lvdiffusor.dataset_versions import diff_tables, energy_distance_2d
 
 DOMAIN = "dinner_vanilla"
 

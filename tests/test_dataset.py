@@ -11,17 +11,28 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-
 from omegaconf import OmegaConf
 
 from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, scenes_to_frame, write_table
-from lvdiffusor.datasets import (
-    DATASET_SCHEMA, SOURCE_SCHEMAS, DatasetError, assemble, dataset_statistics, diversity, layout_distance,
-    layout_statistics, read_sources, read_variant, scene_order, unusable_reason, write_dataset,
+from lvdiffusor.dataset_variants import (
+    DATASET_SCHEMA,
+    SOURCE_SCHEMAS,
+    DatasetError,
+    assemble,
+    dataset_statistics,
+    diversity,
+    layout_distance,
+    layout_statistics,
+    read_sources,
+    read_variant,
+    scene_order,
+    unusable_reason,
+    write_dataset,
 )
 from lvdiffusor.domains import load_domain
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 DOMAIN = "dinner_lefthanded"
 

@@ -52,12 +52,38 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+# The backend factories, which build the class that their config group's `_target_` names
+# (lvdiffusor.config.instantiate): a script that imports one may run every backend of the group.
+FACTORIES = {"lvdiffusor.vlm": "vlm", "lvdiffusor.detect": "detector", "lvdiffusor.llm": "llm"}
+
+
+@functools.cache
+def group_targets(group: str) -> tuple[str, ...]:
+    """Returns the modules of the `_target_`s of conf/<group>/*.yaml."""
+    out = []
+    for f in sorted((ROOT / "conf" / group).glob("*.yaml")):
+        target = (yaml.safe_load(f.read_text()) or {}).get("_target_")
+        if target:
+            parts = target.split(".")
+            out.append(next(".".join(parts[:k]) for k in range(len(parts), 0, -1) if _module_file(".".join(parts[:k]))))
+    return tuple(out)
+
+
+def _file_imports(path: Path) -> set[str]:
+    """_imports(path), and for a backend factory's package the modules of its group's targets."""
+    names = _imports(path)
+    for package, group in FACTORIES.items():
+        if path == _module_file(package):
+            names |= set(group_targets(group))
+    return names
+
+
 def import_closure(script: Path) -> set[Path]:
     """Returns the files of src/lvdiffusor that running `script` may execute."""
     seen: set[Path] = set()
     todo = [script]
     while todo:
-        for name in _imports(todo.pop()):
+        for name in _file_imports(todo.pop()):
             parts = name.split(".")
             for k in range(1, len(parts) + 1):  # a package's __init__ runs before its modules
                 f = _module_file(".".join(parts[:k]))

@@ -15,6 +15,7 @@ from lvdiffusor.detect import DetectorError, make_detector
 from lvdiffusor.detect.grounding_dino import GroundingDinoDetector
 
 CFG = {
+    "_target_": "lvdiffusor.detect.grounding_dino.GroundingDinoDetector",
     "name": "grounding_dino",
     "model": "IDEA-Research/grounding-dino-tiny",
     "local_path": None,
@@ -129,8 +130,8 @@ def test_real_grounding_dino_tiny_on_a_rendered_scene(dinner):
         det = make_detector(CFG, dinner)
     except DetectorError as err:
         pytest.skip(f"grounding-dino-tiny weights are not in the local cache: {err}")
-    from lvdiffusor.vlm import make_vlm
     from lvdiffusor.config import load_params
+    from lvdiffusor.vlm import make_vlm
 
     vlm = make_vlm(load_params().vlm, dinner)
     prompt = "Realistic photo of a tidy dinner table place setting with one plate, one fork, one knife, right-handed layout, top-down."

@@ -147,7 +147,7 @@ def test_size_misfit_zero_inside_and_log_outside(dinner):
 def test_runner_batches_skips_unreadable_and_counts_empty(tmp_path):
     from PIL import Image
 
-    from lvdiffusor.detect.runner import detect_files
+    from lvdiffusor.jobs.detect import detect_files
 
     class Batched:
         name = "stand-in"

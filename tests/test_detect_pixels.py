@@ -14,9 +14,9 @@ import pytest
 from PIL import Image
 
 from lvdiffusor.detect import make_detector, score_scenes
-from lvdiffusor.detect.pixels import load_prototypes
-from lvdiffusor.detect.runner import load_image
 from lvdiffusor.detect.base import DetectorError
+from lvdiffusor.detect.pixels import load_prototypes
+from lvdiffusor.jobs.detect import load_image
 from lvdiffusor.prompting import make_prompts
 from lvdiffusor.vlm import make_vlm
 
@@ -73,8 +73,10 @@ def test_truncated_png_is_a_named_error(tmp_path):
 
 
 def test_unknown_backend_is_named(dinner):
-    with pytest.raises(DetectorError, match="nope"):
-        make_detector({"name": "nope"}, dinner)
+    with pytest.raises(DetectorError, match=r"^params.yaml detector._target_: lvdiffusor.detect.nope.Nope: .*nope"):
+        make_detector({"_target_": "lvdiffusor.detect.nope.Nope", "name": "nope"}, dinner)
+    with pytest.raises(DetectorError, match=r"^params.yaml detector._target_: missing"):
+        make_detector({"name": "pixels"}, dinner)
 
 
 def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered, domains):

@@ -30,8 +30,22 @@ from lvdiffusor.diffusion.samplers import get_sigmas_karras
 from lvdiffusor.functional import is_functional
 from lvdiffusor.scene import Scene, SceneObject, Workspace
 
-SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "sigma_min": 0.01,
-         "sigma_max": 5.0, "eps": 1e-3}
+SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "fourier_scale": 16.0, "sigma_data": 0.5,
+         "layers": 2, "attention_heads": 0, "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
+# SMALL's network sizes, as GraphScoreNet takes them
+NET = {k: SMALL[k] for k in ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data",
+                             "layers", "attention_heads")}
+# The sampler blocks the tests sample with: each solver's options of conf/sampler/NAME.yaml, and the
+# model's own distribution (temperature 1, iid prior draws, torch's threads, no repulsion, unguided).
+SOLVER_OPTIONS = {"rk45": {"rtol": 1e-5, "atol": 1e-5, "denoise": True}, "euler": {"steps": 200, "denoise": True},
+                  "heun": {"steps": 12, "rho": 7.0}, "dpm2": {"steps": 10, "rho": 7.0}}
+OWN_DISTRIBUTION = {"num_threads": 0, "temperature": 1.0, "prior": "iid",
+                    "repulsion": {"weight": 0.0, "sigma_full": 0.5, "sigma_end": 0.1}}
+
+
+def sampler_block(solver: str, **change) -> dict:
+    """Returns a complete sampler block of `solver` (without guidance), with `change` applied."""
+    return {**SOLVER_OPTIONS[solver], **OWN_DISTRIBUTION, **change}
 
 
 def _toy(n: int, seed: int, prefix: str) -> list[Scene]:
@@ -56,7 +70,7 @@ def _batch(b=3, n=5, seed=0):
 # --- SDE --------------------------------------------------------------------------------------
 
 def test_sigma_is_geometric_and_inverts():
-    sde = VESDE(0.01, 50.0)
+    sde = VESDE(sigma_min=0.01, sigma_max=50.0)
     t = torch.tensor([0.0, 0.5, 1.0])
     assert torch.allclose(sde.sigma(t), torch.tensor([0.01, math.sqrt(0.01 * 50), 50.0]), rtol=1e-5)
     assert torch.allclose(sde.t_of_sigma(sde.sigma(t)), t, atol=1e-6)
@@ -70,7 +84,7 @@ def test_sigma_is_geometric_and_inverts():
 
 
 def test_karras_schedule_ends_at_zero():
-    s = get_sigmas_karras(5, 0.01, 50.0)
+    s = get_sigmas_karras(5, 0.01, 50.0, rho=7.0)
     assert s.shape == (6,) and s[0] == pytest.approx(50.0) and s[-2] == pytest.approx(0.01) and s[-1] == 0
     assert bool((s[:-1] > s[1:]).all())
 
@@ -87,8 +101,8 @@ def test_default_network_has_about_180k_parameters(params):
 
 def test_shapes_and_output_scaled_by_sigma():
     torch.manual_seed(0)
-    sde = VESDE(0.01, 50.0)
-    net = GraphScoreNet(9, sde.sigma, hidden=32, category_embedding=8, time_embedding=16)
+    sde = VESDE(sigma_min=0.01, sigma_max=50.0)
+    net = GraphScoreNet(9, sde.sigma, **NET)
     x, t, s, c, m = _batch()
     out = net(x, t, s, c, m)
     assert out.shape == (3, 5, 2) and torch.isfinite(out).all()
@@ -100,7 +114,7 @@ def test_shapes_and_output_scaled_by_sigma():
 
 def test_padded_objects_change_nothing():
     torch.manual_seed(0)
-    net = GraphScoreNet(9, VESDE().sigma, hidden=32, category_embedding=8, time_embedding=16)
+    net = GraphScoreNet(9, VESDE(sigma_min=0.01, sigma_max=50.0).sigma, **NET)
     x, t, s, c, m = _batch()
     out = net(x, t, s, c, m)
     pad = lambda a, fill: torch.cat([a, fill], dim=1)
@@ -120,7 +134,7 @@ def test_padded_objects_change_nothing():
 
 def test_permutation_equivariant():
     torch.manual_seed(1)
-    net = GraphScoreNet(9, VESDE().sigma, hidden=32, category_embedding=8, time_embedding=16)
+    net = GraphScoreNet(9, VESDE(sigma_min=0.01, sigma_max=50.0).sigma, **NET)
     x, t, s, c, m = _batch(n=6)
     perm = torch.randperm(6)
     out = net(x, t, s, c, m)
@@ -160,8 +174,8 @@ def test_padding_normalises_by_half_extent(dinner):
 # --- loss, training ---------------------------------------------------------------------------
 
 def test_dsm_loss_is_sigma_weighted_residual():
-    sde = VESDE(0.01, 5.0)
-    loss = DSMLoss(sde, 1e-3)
+    sde = VESDE(sigma_min=0.01, sigma_max=5.0)
+    loss = DSMLoss(sde, eps=1e-3)
 
     class Perfect(torch.nn.Module):
         """The exact score when the data are a point mass at the origin: -x / sigma^2."""
@@ -185,8 +199,8 @@ def test_log_normal_noise_levels_stay_in_range_and_default_draw_is_uniform():
     around its mean, truncated to the SDE's range, on the same generator advance."""
     from lvdiffusor.diffusion.batching import PaddedScenes
 
-    sde = VESDE(0.01, 5.0)
-    loss = DSMLoss(sde, 1e-3)
+    sde = VESDE(sigma_min=0.01, sigma_max=5.0)
+    loss = DSMLoss(sde, eps=1e-3)
     n = 20_000
     b = PaddedScenes(torch.zeros(n, 2, 2), torch.ones(n, 2, 2), torch.zeros(n, 2, dtype=torch.long),
                      torch.ones(n, 2, dtype=torch.bool), np.full(n, 2))
@@ -228,8 +242,8 @@ def test_loss_falls_on_toy_set(toy_result):
 @pytest.mark.parametrize("solver", ["heun", "dpm2", "rk45"])
 def test_sampler_recovers_fixed_offset(toy_result, solver):
     query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
-    goals = draw_goals(toy_result.model, query, 100, solver, {"rtol": 1e-4, "atol": 1e-4} if solver == "rk45" else {},
-                       seed=3)
+    goals = draw_goals(toy_result.model, query, 100, solver,
+                       sampler_block(solver, **({"rtol": 1e-4, "atol": 1e-4} if solver == "rk45" else {})), seed=3)
     off = goals.positions[0][:, 1] - goals.positions[0][:, 0]
     assert np.abs(off.mean(0) - [-0.2, 0.0]).max() < 0.02
     assert np.median(np.linalg.norm(off - [-0.2, 0.0], axis=1)) < 0.03
@@ -239,18 +253,16 @@ def test_sampler_recovers_fixed_offset(toy_result, solver):
 
 def test_temperature_narrows_the_spread_and_keeps_the_relations(toy_result):
     """The prior's noise scaled by the temperature: below 1 the plate's positions spread less and
-    the fork keeps its offset; 1 is the model's own distribution, the same numbers as no key."""
+    the fork keeps its offset; 1 is the model's own distribution."""
     query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
-    plain = draw_goals(toy_result.model, query, 100, "heun", {}, seed=3).positions[0]
-    one = draw_goals(toy_result.model, query, 100, "heun", {"temperature": 1.0}, seed=3).positions[0]
-    cold = draw_goals(toy_result.model, query, 100, "heun", {"temperature": 0.1}, seed=3).positions[0]
-    assert np.array_equal(plain, one)
+    plain = draw_goals(toy_result.model, query, 100, "heun", sampler_block("heun", temperature=1.0), seed=3).positions[0]
+    cold = draw_goals(toy_result.model, query, 100, "heun", sampler_block("heun", temperature=0.1), seed=3).positions[0]
     assert cold[:, 0, 0].std() < 0.3 * plain[:, 0, 0].std()
     off = cold[:, 1] - cold[:, 0]
     assert np.abs(off.mean(0) - [-0.2, 0.0]).max() < 0.02
     for bad in (0.0, -1.0, 2.5):
         with pytest.raises(ValueError, match="sampler.temperature"):
-            draw_goals(toy_result.model, query, 2, "heun", {"temperature": bad}, seed=3)
+            draw_goals(toy_result.model, query, 2, "heun", sampler_block("heun", temperature=bad), seed=3)
 
 
 def test_every_solver_gives_finite_goals_inside_the_workspace(dinner):
@@ -260,13 +272,13 @@ def test_every_solver_gives_finite_goals_inside_the_workspace(dinner):
     options = {"rk45": {"rtol": 1e-3, "atol": 1e-3}, "euler": {"steps": 20}, "heun": {"steps": 6}, "dpm2": {"steps": 6}}
     assert set(SOLVERS) == set(options)
     for name, opts in options.items():
-        out = sample_goals(model, scenes, 3, name, opts, seed=0)
+        out = sample_goals(model, scenes, 3, name, sampler_block(name, **opts), seed=0)
         for scene, xy in zip(scenes, out):
             assert xy.shape == (3, len(scene), 2) and np.isfinite(xy).all()
             for layout in xy:
                 assert all(dinner.ws.contains(o) for o in scene.with_positions(layout).objects), name
-    a = sample_goals(model, scenes, 2, "heun", {"steps": 4}, seed=1)
-    b = sample_goals(model, scenes, 2, "heun", {"steps": 4}, seed=1)
+    a = sample_goals(model, scenes, 2, "heun", sampler_block("heun", steps=4), seed=1)
+    b = sample_goals(model, scenes, 2, "heun", sampler_block("heun", steps=4), seed=1)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
@@ -411,9 +423,8 @@ def test_orthogonal_prior_keeps_the_relations_and_a_bad_prior_is_named(toy_resul
     """Orthogonal draws give the goals of independent ones in distribution (2 objects: blocks of 4
     orthogonal draws): the same fork-plate offset and the same spread, over 1,000 goals each."""
     query = [Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18)])]
-    assert np.array_equal(draw_goals(toy_result.model, query, 100, "heun", {"prior": "iid"}, seed=3).positions[0],
-                          draw_goals(toy_result.model, query, 100, "heun", {}, seed=3).positions[0])
-    iid, ortho = (np.concatenate([draw_goals(toy_result.model, query, 100, "heun", {"prior": prior}, seed=seed)
+    iid, ortho = (np.concatenate([draw_goals(toy_result.model, query, 100, "heun", sampler_block("heun", prior=prior),
+                                             seed=seed)
                                   .positions[0] for seed in range(10)]) for prior in ("iid", "orthogonal"))
     assert not np.allclose(ortho, iid)
     off_iid, off = iid[:, 1] - iid[:, 0], ortho[:, 1] - ortho[:, 0]
@@ -421,7 +432,7 @@ def test_orthogonal_prior_keeps_the_relations_and_a_bad_prior_is_named(toy_resul
     assert np.median(np.linalg.norm(off - [-0.2, 0.0], axis=1)) < 0.03
     assert 0.9 < ortho[:, 0, 0].std() / iid[:, 0, 0].std() < 1.1  # the plate's spread
     with pytest.raises(ValueError, match="sampler.prior"):
-        draw_goals(toy_result.model, query, 2, "heun", {"prior": "sobol"}, seed=3)
+        draw_goals(toy_result.model, query, 2, "heun", sampler_block("heun", prior="sobol"), seed=3)
 
 
 def test_sampler_block_names_a_bad_prior(params):

@@ -82,8 +82,8 @@ def test_stage_writes_exactly_its_outputs_and_logs_to_mlflow(workspace):
 
 
 def test_training_twice_gives_the_same_model_file_bytes(workspace, tmp_path, params, dinner):
-    from lvdiffusor.diffusion.variant import train_variant
-    from lvdiffusor.pipeline import Paths
+    from lvdiffusor.jobs.train import train_variant
+    from lvdiffusor.paths import Paths
 
     cfg = OmegaConf.load(workspace / "params.yaml")
     paths = Paths(workspace, dinner.name)

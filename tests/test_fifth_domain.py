@@ -8,7 +8,6 @@ import json
 
 import pytest
 import yaml
-
 from pipeline_repo import make_repo, run
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]  # a whole smoke chain: wide for a loaded machine

@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from test_diffusion import sampler_block
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
-from lvdiffusor.diffusion.sampler_config import GuidanceConfig, GuidanceConfigError
 from lvdiffusor.diffusion.guidance import CollisionGuidance, stacking_matrix, support_matrix
 from lvdiffusor.diffusion.model import GoalModel
+from lvdiffusor.diffusion.sampler_config import GuidanceConfig, GuidanceConfigError
 from lvdiffusor.functional import has_collision, out_of_workspace
 from lvdiffusor.scene import Scene, SceneObject, Workspace
 
@@ -187,11 +188,11 @@ def test_every_solver_samples_collision_free_goals_when_guided(solver):
     scene = Scene("q", [SceneObject("plate", 0.26, 0.26), SceneObject("fork", 0.03, 0.18),
                         SceneObject("cup", 0.11, 0.08)])
     target_m = np.array([[0.0, 0.0], [-0.125, 0.0], [0.44, 0.2]])
-    sde = VESDE(0.01, 5.0)
+    sde = VESDE(sigma_min=0.01, sigma_max=5.0)
     target = torch.tensor(target_m / np.array(HALF), dtype=torch.float32)
     model = GoalModel(_PointMass(target, sde), sde, "t", CATEGORIES, WS, 8, {"eps": 1e-3}, {"cup": "saucer"},
                       torch.device("cpu"))
-    opts = {"rk45": {"rtol": 1e-4, "atol": 1e-4}}.get(solver, {})
+    opts = sampler_block(solver, **{"rk45": {"rtol": 1e-4, "atol": 1e-4}}.get(solver, {}))
     plain = draw_goals(model, [scene], 4, solver, opts, seed=0).positions[0]
     guided = draw_goals(model, [scene], 4, solver, {**opts, "guidance": CFG.model_dump()}, seed=0).positions[0]
     d = _domain_stub()
@@ -201,16 +202,3 @@ def test_every_solver_samples_collision_free_goals_when_guided(solver):
         layout = scene.with_positions(xy)
         assert not has_collision(layout, d) and not out_of_workspace(layout, d), solver
         assert np.abs(xy - target_m).max() < 0.06  # moved out of the way, not scattered
-
-
-def test_the_python_apis_default_guidance_is_the_configs(root):
-    from lvdiffusor.config import compose, to_dict
-    from lvdiffusor.diffusion.goals import DEFAULT_PRIOR, DEFAULT_TEMPERATURE
-    from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE
-    from lvdiffusor.diffusion.repulsion import DEFAULT_REPULSION
-
-    sampler = to_dict(compose(config_dir=root / "conf").sampler)
-    # what draw_goals uses without a block
-    assert sampler["guidance"] == DEFAULT_GUIDANCE and sampler["num_threads"] == 1
-    assert sampler["temperature"] == DEFAULT_TEMPERATURE and sampler["prior"] == DEFAULT_PRIOR
-    assert sampler["repulsion"] == DEFAULT_REPULSION

@@ -7,7 +7,8 @@ import json
 import pytest
 
 from lvdiffusor.llm import AnswerCache, CacheError, Refiner, request_key
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 GOOD = {
     "requirements": "fork right, knife left",

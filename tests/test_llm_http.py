@@ -18,7 +18,8 @@ import pytest
 from lvdiffusor.llm import BackendError, LlmConfigError, Refiner, RulesBackend, make_backend, make_llm
 from lvdiffusor.llm.client import OpenAIBackend
 from lvdiffusor.llm.server import serve
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 SECRET = "sk-test-0123456789-never-log-me"
 
@@ -40,7 +41,7 @@ def refusing_server(domains):
 
 
 def openai_cfg(base_url: str, **extra) -> dict:
-    return {"name": "openai", "base_url": base_url, "model": "lvd-rules", "api_key_env": "LVD_TEST_LLM_KEY",
+    return {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": base_url, "model": "lvd-rules", "api_key_env": "LVD_TEST_LLM_KEY",
             "timeout": 10.0, "max_retries": 0, "temperature": 0.0, "seed": 0, "json_schema": True,
             "max_reasks": 1, "cache": "replay_or_call", "examples": "conf/llm/examples"} | extra
 

@@ -21,7 +21,8 @@ from lvdiffusor.llm.protocol import (
     read_request,
     strip_fences,
 )
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "conf" / "llm" / "examples"
 

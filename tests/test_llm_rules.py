@@ -7,17 +7,17 @@ of the same objects with the same sizes must be identical (the w/o-VLM ablation'
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
 from lvdiffusor.llm import Refiner, RulesBackend, RulesReasoner
 from lvdiffusor.llm.batch import text_only_objects
-from lvdiffusor.placement import canonical_layout, place
 from lvdiffusor.llm.protocol import build_messages, read_request
 from lvdiffusor.llm.rules import requirements_text, select_items
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.placement import canonical_layout, place
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 
 def keeps_everything(scene, domain) -> bool:
@@ -245,7 +245,7 @@ def test_a_sampled_layout_is_reproducible_and_varies_with_the_seed(dinner):
 
 def test_temperature_spreads_the_text_only_layouts(office):
     """The mean distance between the layouts of one object list grows with the temperature."""
-    from lvdiffusor.datasets import layout_distance
+    from lvdiffusor.dataset_variants import layout_distance
 
     objs = sample_objects(office, np.random.default_rng(4))
 

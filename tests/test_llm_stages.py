@@ -17,20 +17,19 @@ import yaml
 
 from lvdiffusor.config import to_dict
 from lvdiffusor.data import PROMPTS_SCHEMA, read_table, scenes_to_frame, write_table
-from lvdiffusor.datasets import SOURCE_SCHEMAS
+from lvdiffusor.dataset_variants import SOURCE_SCHEMAS
 from lvdiffusor.functional import is_functional
 from lvdiffusor.llm.batch import DETECTIONS_SCHEMA, REFINED_SCHEMA, REJECTIONS_SCHEMA, TEXT_ONLY_SCHEMA, summary_line
-from lvdiffusor.pipeline import Paths
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.paths import Paths
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 DOMAIN = "dinner_lefthanded"
 
 
 def load_stage(root, name):
-    spec = importlib.util.spec_from_file_location(f"stage_{name}", root / "stages" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """Returns the job module of stage `name` (stages/<name>.py calls its main)."""
+    return importlib.import_module(f"lvdiffusor.jobs.{name}")
 
 
 def detected_scenes():
@@ -161,7 +160,7 @@ def test_refine_through_the_openai_backend_and_the_served_reasoner(workspace, ro
 
     srv = serve(list(domains.values()), port=0)
     try:
-        cfg = {"name": "openai", "base_url": srv.base_url, "model": "lvd-rules", "api_key_env": None,
+        cfg = {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": srv.base_url, "model": "lvd-rules", "api_key_env": None,
                "timeout": 10.0, "max_retries": 0, "temperature": 0.0, "seed": 0, "json_schema": True,
                "max_reasks": 2, "cache": "replay_or_call", "examples": "conf/llm/examples"}
         m = load_stage(root, "refine").refine(cfg, dinner_left, workspace)

@@ -29,7 +29,7 @@ def free_port() -> int:
 @pytest.fixture()
 def store(tmp_path, monkeypatch):
     """A tracking store with two domain experiments, one run each with a metric."""
-    from lvdiffusor import tracking
+    from lvdiffusor.jobs import tracking
 
     monkeypatch.setenv("LVD_TRACKING", "1")
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)

@@ -7,7 +7,6 @@ import sqlite3
 
 import pandas as pd
 import pytest
-
 from pipeline_repo import run
 
 DOMAINS = ["office_lefthanded"]  # the smoke profile's domain_names
@@ -50,8 +49,9 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
     """dvc.yaml's params of each stage cover every key its processes (workers included) resolved
     in the smoke repro, as tests/read_recorder recorded them: a key read but not declared is one
     whose edit `dvc repro` would not rerun the stage for."""
-    from lvdiffusor.config import declared_params
     from pipeline_repo import reads_dir, recorded_reads, stage_names
+
+    from lvdiffusor.config import declared_params
 
     reads = {}
     for argv, keys in recorded_reads(reads_dir(smoke_repo)).items():

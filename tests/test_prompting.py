@@ -27,15 +27,10 @@ from lvdiffusor.prompting import (
 
 
 def load_stage(name: str):
-    """Returns the module of stages/<name>.py (stages are scripts, not a package)."""
-    import importlib.util
-    from pathlib import Path
+    """Returns the job module of stage `name` (stages/<name>.py calls its main)."""
+    import importlib
 
-    path = Path(__file__).resolve().parents[1] / "stages" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"lvd_stage_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module(f"lvdiffusor.jobs.{name}")
 
 
 def test_plurals_and_count_words():
@@ -176,7 +171,7 @@ def test_split_sizes_and_ids(domains):
 
 
 def test_prompts_stage_writes_the_table(tmp_path, smoke_params):
-    from lvdiffusor.pipeline import Paths
+    from lvdiffusor.paths import Paths
 
     stage = load_stage("prompts")
 

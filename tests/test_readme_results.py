@@ -10,7 +10,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from lvdiffusor.config import to_dict
-from lvdiffusor.evaluation.report import BLOCK, readme_blocks, results_and_claims
+from lvdiffusor.reporting.report import BLOCK, readme_blocks, results_and_claims
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -51,7 +51,7 @@ def test_log_records_of_any_logger_are_redacted():
 
 
 def test_mlflow_params_and_tags_are_redacted():
-    from lvdiffusor.tracking import Run
+    from lvdiffusor.jobs.tracking import Run
 
     logged = {}
 

@@ -14,11 +14,14 @@ from lvdiffusor.data import GOALS_SCHEMA, LAYOUT_SCHEMA, SchemaError, read_table
 from lvdiffusor.evaluation import KLConfig, aggregate_test_set, run_methods
 from lvdiffusor.evaluation.aggregate import interval, paired_test, robust_ranking
 from lvdiffusor.evaluation.baselines import RandNoColl
-from lvdiffusor.evaluation.claims import check_claims
-from lvdiffusor.evaluation.figures import write_test_set_figures, write_time_chart
 from lvdiffusor.evaluation.methods import DiffusionMethod
 from lvdiffusor.evaluation.model_free import RandNoCollMethod
-from lvdiffusor.evaluation.report import (
+from lvdiffusor.evaluation.scoring import goals_frame, goals_from_frame
+from lvdiffusor.evaluation.testset import load_test_scenes
+from lvdiffusor.io import write_json
+from lvdiffusor.jobs.compare import write_test_set_figures, write_time_chart
+from lvdiffusor.reporting.claims import check_claims
+from lvdiffusor.reporting.report import (
     ReportError,
     load_results,
     readme_blocks,
@@ -26,9 +29,6 @@ from lvdiffusor.evaluation.report import (
     sync_readme,
     write_report,
 )
-from lvdiffusor.evaluation.scoring import goals_frame, goals_from_frame
-from lvdiffusor.evaluation.testset import load_test_scenes
-from lvdiffusor.io import write_json
 from lvdiffusor.scene import Scene, SceneObject
 
 KL = KLConfig(grid_size=64, bandwidth="scott", min_std=0.005, floor=1e-6)
@@ -129,7 +129,7 @@ def test_a_method_of_fewer_seeds_is_aggregated_over_its_own(dinner, seeds_run):
 
 
 def test_the_set_up_names_the_ablations_seeds_where_they_have_fewer():
-    from lvdiffusor.evaluation.report import _seeds_line
+    from lvdiffusor.reporting.report import _seeds_line
 
     def metrics(ablation_seeds):
         return {"seeds": [0, 1, 2], "test_sets": {"pipeline": {"methods": {
@@ -143,7 +143,7 @@ def test_the_set_up_names_the_ablations_seeds_where_they_have_fewer():
 def test_a_table_row_names_the_seeds_of_a_method_that_has_fewer():
     from types import SimpleNamespace
 
-    from lvdiffusor.evaluation.report import row_label
+    from lvdiffusor.reporting.report import row_label
 
     def domain(ablation_seeds):
         return SimpleNamespace(metrics={"seeds": [0, 1, 2], "test_sets": {"pipeline": {"methods": {
@@ -293,8 +293,8 @@ def test_figures_of_one_domain(tmp_path, dinner, seeds_run):
 def test_the_scenes_where_ours_falls_furthest_behind_the_rival_and_their_figure(tmp_path, dinner):
     from PIL import Image
 
-    from lvdiffusor.evaluation.figures import behind_figure, furthest_behind
     from lvdiffusor.render import grid_size_px
+    from lvdiffusor.reporting.figures import behind_figure, furthest_behind
 
     scenes = hand_scenes(4)
     truth = [s.positions() for s in scenes]

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
+from lvdiffusor.bench.repro import main, stage_seconds
 from lvdiffusor.errors import LvdError
-from lvdiffusor.repro_bench import main, stage_seconds
 
 
 def test_stages_run_from_their_line_to_the_next_and_a_foreach_is_summed():
@@ -96,7 +96,7 @@ def test_a_bench_stopped_by_sigterm_stops_the_quick_start_and_what_it_started(tm
     src = _source(tmp_path, 'echo "setup done: fake"\necho "Running stage \'train@a\':"\n'
                             '(sleep 300 & echo $! > "$PIDFILE"; wait) &\nsleep 300\n')
     pidfile = tmp_path / "stage.pid"
-    bench = subprocess.Popen([sys.executable, "-c", "import sys; from lvdiffusor.repro_bench import main; "
+    bench = subprocess.Popen([sys.executable, "-c", "import sys; from lvdiffusor.bench.repro import main; "
                               "sys.exit(main(sys.argv[1:]))", "--source", str(src), "--workdir", str(tmp_path / "c")],
                              env={**os.environ, "PIDFILE": str(pidfile)}, stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120

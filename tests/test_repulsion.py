@@ -7,12 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from test_diffusion import sampler_block
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
-from lvdiffusor.diffusion.sampler_config import GuidanceConfigError, RepulsionConfig
 from lvdiffusor.diffusion.model import GoalModel
 from lvdiffusor.diffusion.repulsion import Repulsion
+from lvdiffusor.diffusion.sampler_config import GuidanceConfigError, RepulsionConfig
 from lvdiffusor.scene import Scene, SceneObject, Workspace
 
 CATEGORIES = ["plate", "fork", "cup"]
@@ -108,7 +109,7 @@ class _TwoPoints(nn.Module):
 
 
 def _model() -> GoalModel:
-    sde = VESDE(0.01, 5.0)
+    sde = VESDE(sigma_min=0.01, sigma_max=5.0)
     left = torch.tensor([[-0.5, 0.0]])
     score = _TwoPoints(left, -left, sde)
     return GoalModel(score, sde, "t", CATEGORIES, WS, 4, {"eps": 1e-3}, {}, torch.device("cpu"))
@@ -124,10 +125,10 @@ def test_every_solver_spreads_the_goals_of_a_scene_over_both_modes(solver):
     # Two independent goals hold both modes in 2 * 0.9 * 0.1 = 18% of scenes; repelled, over 45% do.
     model = _model()
     scenes = [_scene(f"s{i}", 1) for i in range(200)]
-    opts = {"rk45": {"rtol": 1e-4, "atol": 1e-4}}.get(solver, {})
+    opts = sampler_block(solver, **{"rk45": {"rtol": 1e-4, "atol": 1e-4}}.get(solver, {}))
     block = {"weight": 10.0, "sigma_full": 1.0, "sigma_end": 0.1}
-    plain = draw_goals(model, scenes, 2, solver, {**opts, "prior": "iid"}, seed=0).positions
-    repelled = draw_goals(model, scenes, 2, solver, {**opts, "prior": "iid", "repulsion": block}, seed=0).positions
+    plain = draw_goals(model, scenes, 2, solver, opts, seed=0).positions
+    repelled = draw_goals(model, scenes, 2, solver, {**opts, "repulsion": block}, seed=0).positions
     assert 0.1 < _both_modes(plain) < 0.27, solver
     assert _both_modes(repelled) > 0.45, solver
     # each goal still lies at one of the modes: the repulsion chose between them, it did not scatter

@@ -15,7 +15,6 @@ import time
 import zlib
 
 import pytest
-
 from faults import FULL, full_disk, read_only
 from pipeline_repo import env_for, make_repo, run
 
@@ -310,29 +309,19 @@ def test_a_terminated_or_killed_stage_leaves_no_run_running(repo):
     assert not [r for r in runs if r.info.status == "RUNNING"]
 
 
-def test_credentials_in_the_llm_url_are_written_nowhere(repo, domains):
-    """`http://user:token@host/v1` once reached mlflow.db, Hydra's log and stdout."""
-    from lvdiffusor.llm.server import serve
-
+def test_credentials_in_the_llm_url_are_refused_and_written_nowhere(repo, domains):
+    """`http://user:token@host/v1` once reached mlflow.db, Hydra's log and stdout; credentials come
+    from the environment only, so refine refuses such a URL in one line naming the variable."""
     secret = "tok-4f1e-never-written"
-    server = serve(list(domains.values()), port=0)
-    try:
-        host, port = server.server_address[:2]
-        started = time.time()
-        proc = run(["python", "stages/refine.py", "--domain", DOMAIN, "llm=openai", "llm.model=lvd-rules",
-                    f"llm.base_url=http://lvd:{secret}@{host}:{port}/v1", "llm.max_retries=0", "llm.cache=call",
-                    "profile=smoke"], repo, timeout=300)
-    finally:
-        server.shutdown()
-        server.server_close()
+    started = time.time()
+    proc = run(["python", "stages/refine.py", "--domain", DOMAIN, "llm=openai", "llm.model=lvd-rules",
+                f"llm.base_url=http://lvd:{secret}@127.0.0.1:9/v1", "llm.max_retries=0", "llm.cache=call",
+                "profile=smoke"], repo, timeout=300, check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1 and "OPENAI_API_KEY" in lines[0] and "llm.base_url" in lines[0], proc.stderr
     assert secret not in proc.stdout + proc.stderr
-    assert "HTTP Request: POST http://***@" in proc.stdout + proc.stderr  # httpx's lines, redacted
     logs = [p for p in (repo / "outputs").rglob("*.log") if p.stat().st_mtime >= started - 1]
-    assert logs, "Hydra wrote its log"
     written = [repo / "mlflow.db", *logs, *(repo / "data" / DOMAIN).glob("transcripts*.jsonl"),
                *(repo / "llm_cache").rglob("*.json")]
-    assert [p for p in written if secret.encode() in p.read_bytes()] == []
-    _, runs = _runs_of(repo, "refine")
-    latest = max(runs, key=lambda r: r.info.start_time)
-    assert latest.data.params["llm.base_url"] == f"http://***@{host}:{port}/v1"
-    assert "http://***@" in latest.data.tags["hydra_job"]
+    assert [p for p in written if p.exists() and secret.encode() in p.read_bytes()] == []

@@ -8,7 +8,8 @@ import pytest
 
 from lvdiffusor.domains import Domain, Rule
 from lvdiffusor.functional import check_rules, is_functional
-from lvdiffusor.scene import Scene, SceneObject as O
+from lvdiffusor.scene import Scene
+from lvdiffusor.scene import SceneObject as O
 
 
 def test_direction_of_each_kind_for_each_hand():

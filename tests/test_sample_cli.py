@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from lvdiffusor.cli import main
+from lvdiffusor.config import ConfigError
 
 PLATE = {"category": "plate", "width": 0.26, "height": 0.26, "x": 0.1, "y": -0.05}
 FORK = {"category": "fork", "width": 0.03, "height": 0.18}
@@ -189,8 +190,8 @@ def test_another_solver_keeps_the_guidance_and_threads_of_params():
     from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 
     assert {"num_threads", "temperature", "prior", "guidance"} <= set(SHARED_SAMPLER_KEYS)
-    assert _solver(argparse.Namespace(solver="../sampler/heun", params=None))[1] == {
-        k: options[k] for k in SHARED_SAMPLER_KEYS}  # not a solver name: no file is read
+    with pytest.raises(ConfigError, match=r"^unknown solver '\.\./sampler/heun'"):  # not a solver name: no file is read
+        _solver(argparse.Namespace(solver="../sampler/heun", params=None))
 
 
 def test_another_solver_keeps_the_temperature_of_params(tmp_path):

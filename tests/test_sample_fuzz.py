@@ -28,7 +28,8 @@ def _examples(thorough: int) -> int:
     return max(10, int(thorough * _SHARE))
 
 
-SMALL = {"hidden": 16, "category_embedding": 4, "time_embedding": 8, "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
+SMALL = {"hidden": 16, "category_embedding": 4, "time_embedding": 8, "fourier_scale": 16.0, "sigma_data": 0.5, "layers": 2,
+         "attention_heads": 0, "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
 CATEGORIES = ["plate", "fork", "knife", "spoon", "glass", "spork", "", "PLATE"]
 
 numbers = st.one_of(
@@ -80,11 +81,10 @@ def sampler_params(tmp_path_factory):
     example a parse of every block, and its 200 Euler steps, for nothing the fuzz checks."""
     from omegaconf import OmegaConf
 
-    from lvdiffusor.diffusion.guidance import DEFAULT_GUIDANCE
+    from lvdiffusor.config import compose, to_dict
 
     path = tmp_path_factory.mktemp("fuzz-params") / "params.yaml"
-    OmegaConf.save({"sampler": {"name": "euler", "steps": 8, "denoise": True, "num_threads": 1,
-                                "guidance": DEFAULT_GUIDANCE}}, path)
+    OmegaConf.save({"sampler": {**to_dict(compose(["sampler=euler"])["sampler"]), "steps": 8}}, path)
     return path
 
 

@@ -6,9 +6,9 @@ import hashlib
 
 import pandas as pd
 import pytest
-
-from lvdiffusor.sharding import Shard, ShardError, merge_metrics, shard_folders
 from pipeline_repo import make_repo, run
+
+from lvdiffusor.jobs.sharding import Shard, ShardError, merge_metrics, shard_folders
 
 
 def test_parse_and_select():

@@ -3,7 +3,6 @@ untrained model (its goals are arbitrary but inside the workspace, which is all 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pandas as pd
@@ -12,9 +11,9 @@ import torch
 
 from lvdiffusor.config import to_dict
 from lvdiffusor.data import write_table
-from lvdiffusor.datasets import DATASET_SCHEMA
+from lvdiffusor.dataset_variants import DATASET_SCHEMA
 from lvdiffusor.diffusion import new_model, save_model
-from lvdiffusor.pipeline import Paths
+from lvdiffusor.paths import Paths
 
 
 @pytest.fixture(scope="module")
@@ -36,9 +35,8 @@ def tiny_repo(tmp_path_factory, params, dinner):
 
 
 def test_stage_writes_metrics_and_images(tiny_repo, params, dinner):
-    spec = importlib.util.spec_from_file_location("execute_stage", "stages/execute.py")
-    stage = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(stage)
+    import lvdiffusor.jobs.execute as stage
+
     metrics = stage.execute(params, dinner, tiny_repo)
     assert metrics["scenes"] + metrics["rejected_scenes"] == 2
     assert metrics["objects"] == 3 and 0.0 <= metrics["success_rate"] <= 1.0
@@ -70,7 +68,7 @@ def test_cli_executes_a_users_scene(tiny_repo, tmp_path, capsys):
 
 
 def test_bench_prints_episodes_per_minute(capsys):
-    from lvdiffusor.sim.bench import main
+    from lvdiffusor.bench.sim import main
 
     assert main(["--domain", "dinner_vanilla", "--episodes", "1"]) == 0
     out = capsys.readouterr().out.splitlines()

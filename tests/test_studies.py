@@ -10,14 +10,18 @@ the study (README, reports/studies/README.md).
 from __future__ import annotations
 
 import os
+import shutil
 import stat
 import subprocess
 from pathlib import Path
 
 import pytest
 
-from lvdiffusor.evaluation import studies
-from lvdiffusor.evaluation.report import sweep_summary
+from lvdiffusor.paths import ReportFiles
+from lvdiffusor.reporting import studies
+from lvdiffusor.reporting.report import sweep_summary
+
+ROOT = Path(__file__).resolve().parents[1]
 
 DOMAINS = ["dinner_lefthanded", "office_lefthanded"]
 
@@ -70,6 +74,8 @@ def repo(tmp_path, monkeypatch):
         monkeypatch.setenv(k, v)
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     (root / "params.yaml").write_text("seeds: [0]\n")
+    (root / "conf" / "experiment").mkdir(parents=True)  # the paper's sizes, which the scaling study scales
+    shutil.copy(ROOT / "conf" / "experiment" / "paper_sizes.yaml", root / "conf" / "experiment")
     subprocess.run(["git", "add", "-A"], cwd=root, check=True)
     subprocess.run(["git", "commit", "-qm", "base"], cwd=root, check=True)
     bin_dir = tmp_path / "bin"
@@ -114,7 +120,7 @@ def test_error_rates_runs_each_point_once_and_reads_the_gaps_back(repo, tmp_path
     text = sweep_summary(result)
     assert "on the benchmark layouts (0: +0.0000, 0.4: +0.0400, 0.8: +0.0800)" in text
     assert "on the pipeline layouts (0: +0.0000, 0.4: +0.0800, 0.8: +0.1600)" in text
-    pngs = studies.draw_studies({"error_rates": result}, tmp_path / "figs")
+    pngs = studies.draw_studies({"error_rates": result}, ReportFiles(tmp_path / "figs"))
     assert (tmp_path / "figs" / "error_rates.png").stat().st_size > 5000 and len(pngs) == 2
 
 
@@ -135,7 +141,7 @@ def test_a_failed_experiment_and_unknown_domains_are_named(repo, monkeypatch):
 
 
 def test_scaling_runs_each_multiplier_on_the_chosen_domains_and_reads_ours_and_dallebot_back(repo, tmp_path):
-    from lvdiffusor.evaluation.report import _scaling
+    from lvdiffusor.reporting.report import _scaling
 
     result = studies.scaling(repo, [1, 3], 0, "abc", ["office_vanilla"])
     calls = _calls(repo)
@@ -161,14 +167,14 @@ def test_scaling_runs_each_multiplier_on_the_chosen_domains_and_reads_ours_and_d
            "benchmark's layouts at no size tried." in lines
     result["domains"]["office_vanilla"][0]["benchmark"]["dallebot_coverage"] = 0.5
     assert "benchmark's layouts at 1x." in "\n".join(_scaling({"scaling": result}))
-    studies.draw_studies({"scaling": result}, tmp_path / "figs")
+    studies.draw_studies({"scaling": result}, ReportFiles(tmp_path / "figs"))
     assert (tmp_path / "figs" / "scaling.png").stat().st_size > 5000
     with pytest.raises(studies.StudyError, match="office_left"):
         studies.scaling(repo, [1], 0, "abc", ["office_left"])
 
 
 def test_scaling_studies_of_one_domain_each_add_up_with_the_commit_each_ran_at():
-    from lvdiffusor.evaluation.report import _scaling
+    from lvdiffusor.reporting.report import _scaling
 
     row = {"multiplier": 1, "train_scenes": 165, "coverage": 0.04, "dallebot_coverage": 0.03}
     old = {"seed": 0, "commit": "aaaaaaaaaaaa", "multipliers": [1, 3], "domains": {"office_vanilla": [row]}}

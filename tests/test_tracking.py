@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from lvdiffusor import tracking
+from lvdiffusor.jobs import tracking
 
 
 def test_uri_is_absolute_and_resolves_queued_experiments(tmp_path):
@@ -133,7 +133,7 @@ def test_a_dataset_logged_by_two_runs_at_once_links_both(tmp_path, monkeypatch):
     import pandas as pd
     from mlflow.exceptions import MlflowException
 
-    from lvdiffusor.diffusion.variant import log_dataset
+    from lvdiffusor.jobs.train import log_dataset
 
     monkeypatch.setenv("LVD_TRACKING", "1")
     monkeypatch.setenv("LVD_ROOT", str(tmp_path))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from lvdiffusor import tracking
+from lvdiffusor.jobs import tracking
 
 
 @pytest.fixture()

@@ -12,18 +12,18 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from PIL import Image
 
 from lvdiffusor.config import to_dict
 from lvdiffusor.data import LAYOUT_SCHEMA, read_table
 from lvdiffusor.functional import check_rules, has_collision
+from lvdiffusor.jobs.imagine import imagine_prompts
 from lvdiffusor.prompting import make_prompts, parse_prompt
 from lvdiffusor.scene import PixelFrame, Scene, SceneObject
-from lvdiffusor.vlm import GeneratedImage, SdxlConfig, VlmError, VlmSetupError, imagine_prompts, make_vlm
-from lvdiffusor.vlm import draw
+from lvdiffusor.vlm import GeneratedImage, VlmError, VlmSetupError, draw, load_vlm_config, make_vlm
 from lvdiffusor.vlm.procedural import MISTAKES, ErrorRates, ProceduralVlm, imagine_layout
 from lvdiffusor.vlm.sdxl import SdxlVlm, crop_to_aspect, load_pipeline, pick_device
-from conftest import ROOT
 
 DINNER_PROMPT = (
     "Realistic photo of a tidy dinner table place setting with one plate, one fork, one knife, "
@@ -196,7 +196,7 @@ def test_bad_error_rates_are_named(vlm_cfg, dinner):
     with pytest.raises(VlmSetupError, match="typo"):
         ProceduralVlm({**vlm_cfg, "errors": {**vlm_cfg["errors"], "typo": 0.1}}, dinner)
     with pytest.raises(VlmSetupError, match="vlm.name: must be one of .*, got 'dalle'"):
-        make_vlm({"name": "dalle"}, dinner)
+        make_vlm({"_target_": "lvdiffusor.vlm.procedural.ProceduralVlm", "name": "dalle"}, dinner)
 
 
 def test_prompts_and_seeds_must_pair(vlm_cfg, dinner):
@@ -267,7 +267,7 @@ def test_imagine_stage_on_the_smoke_profile(tmp_path, smoke_params):
     from test_prompting import load_stage
 
     from lvdiffusor.domains import load_domain
-    from lvdiffusor.pipeline import Paths
+    from lvdiffusor.paths import Paths
 
     domain = load_domain(smoke_params, "office_lefthanded")
     paths = Paths(tmp_path, domain.name)
@@ -385,7 +385,7 @@ def test_sdxl_without_diffusers_says_so(sdxl_cfg):
         import diffusers  # noqa: F401
     except ImportError:
         with pytest.raises(VlmSetupError, match="needs diffusers, which is not installed"):
-            load_pipeline(SdxlConfig(**sdxl_cfg), "cpu")
+            load_pipeline(load_vlm_config(sdxl_cfg), "cpu")
     else:
         pytest.skip("diffusers is installed; the missing-library message cannot be shown")
 
@@ -394,7 +394,7 @@ def test_sdxl_missing_weights_are_named(sdxl_cfg, tmp_path, monkeypatch):
     pytest.importorskip("diffusers", reason="diffusers is not installed (optional extra `models`)")
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     with pytest.raises(VlmSetupError, match="weights .* not found in vlm.local_path"):
-        load_pipeline(SdxlConfig(**{**sdxl_cfg, "local_path": str(tmp_path / "nothing")}), "cpu")
+        load_pipeline(load_vlm_config({**sdxl_cfg, "local_path": str(tmp_path / "nothing")}), "cpu")
 
 
 def _tiny_sdxl_pipeline(tmp_path):
@@ -475,8 +475,7 @@ def test_relaxation_separates_boxes_and_keeps_anchors_and_stacks(dinner):
 
 
 def test_free_spot_avoids_what_is_on_the_table():
-    from lvdiffusor.scene import Workspace
-    from lvdiffusor.vlm.layout_prior import free_spot
+    from lvdiffusor.scene import Workspace, free_spot
 
     ws = Workspace(0.9, 0.6)
     # The left two thirds are taken: the new 10 cm box must go to the right third.
@@ -505,7 +504,7 @@ def test_make_vlm_takes_the_params_node(params, dinner):
 
 
 def test_contact_sheet_tiles_in_order(tmp_path):
-    from lvdiffusor.vlm import contact_sheet
+    from lvdiffusor.jobs.imagine import contact_sheet
 
     colours = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (9, 9, 9)]
     files = []

@@ -10,9 +10,10 @@ import pytest
 
 from lvdiffusor.config import to_dict
 from lvdiffusor.detect import make_detector
-from lvdiffusor.detect.runner import detect_files
+from lvdiffusor.jobs.detect import detect_files
+from lvdiffusor.jobs.imagine import imagine_prompts
 from lvdiffusor.prompting import make_prompts
-from lvdiffusor.vlm import imagine_prompts, make_vlm
+from lvdiffusor.vlm import make_vlm
 from lvdiffusor.workers import map_tasks, resolve_workers
 
 
@@ -51,8 +52,8 @@ def _digest(folder) -> dict[str, str]:
 
 
 def test_imagine_and_detect_are_the_same_with_two_workers(tmp_path, monkeypatch, params, office):
-    import lvdiffusor.detect.runner as detect_runner
-    import lvdiffusor.vlm.runner as vlm_runner
+    import lvdiffusor.jobs.detect as detect_runner
+    import lvdiffusor.jobs.imagine as vlm_runner
 
     monkeypatch.setattr(vlm_runner, "MIN_PER_WORKER", 8)
     monkeypatch.setattr(detect_runner, "MIN_PER_WORKER", 8)
@@ -85,7 +86,7 @@ def test_a_stage_process_skips_the_garbage_collection_at_exit():
     code = (
         "import atexit, gc, sys\n"
         "atexit.register(lambda: print('frozen at exit:', gc.get_freeze_count() > 0, flush=True))\n"
-        "from lvdiffusor.pipeline import stage_main\n"
+        "from lvdiffusor.jobs.pipeline import stage_main\n"
         "sys.argv = ['stages/probe.py']\n"
         "stage_main('probe', lambda ctx: print('frozen in the body:', gc.get_freeze_count() > 0, flush=True),"
         " per_domain=False)\n"

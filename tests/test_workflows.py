@@ -8,7 +8,6 @@ import sqlite3
 import time
 
 import pytest
-
 from pipeline_repo import run, stage_names
 
 # The first test of the smoke group also carries the smoke repository's setup (one full smoke repro),
@@ -34,7 +33,6 @@ def _changed(repo) -> set[str]:
 def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
     """Issue 10's promise: after a repro, an edit marks the stages that read what it changed, and no others."""
     import yaml
-
     from test_declarations import ROOT, _stages, import_closure
 
     assert _changed(smoke_repo) == set(), "the smoke repro leaves nothing to rerun"

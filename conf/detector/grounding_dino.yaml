@@ -1,5 +1,6 @@
 # GroundingDINO through transformers (extra `models`), offline: from local_path, else the local
 # hub cache (local_files_only). The text prompt is the domain vocabulary ("a plate. a fork. ...").
+_target_: lvdiffusor.detect.grounding_dino.GroundingDinoDetector   # the class this block builds (Hydra instantiate)
 name: grounding_dino
 model: IDEA-Research/grounding-dino-tiny
 local_path: null

@@ -1,6 +1,7 @@
 # The embedded pixel detector (src/lvdiffusor/detect/pixels.py): a background model of the table,
 # connected components, and a shape/colour classifier against the vocabulary's size ranges.
 # Thresholds are in log colour (0.1 ~ a 10% change); sizes in metres, so any resolution works.
+_target_: lvdiffusor.detect.pixels.PixelDetector   # the class this block builds (Hydra instantiate)
 name: pixels
 chroma_threshold: 0.09   # table chroma is one constant: texture, light and shadows scale all channels
 bright_threshold: 0.2    # brighter than the table model by more than its grain explains
@@ -14,5 +15,5 @@ max_misfit: 0.45         # a blob that still misfits by more is no object of the
 size_scale: 0.05         # how strongly the size range outweighs the shape/colour features
 min_confidence: 0.3
 # Fitted per-category feature prototypes; null = the packaged pixel_prototypes.json
-# (refit with `python -m lvdiffusor.detect.fit` when the renderer's look changes).
+# (refit with `python -m lvdiffusor.jobs.fit_prototypes` when the renderer's look changes).
 prototypes: null

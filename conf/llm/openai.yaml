@@ -1,6 +1,7 @@
 # Any OpenAI-compatible chat endpoint (OpenAI, vLLM, Ollama, llama.cpp, `lvd llm serve`)
 # through the openai SDK. For the served reasoner:
 #   llm=openai llm.base_url=http://127.0.0.1:8765/v1 llm.model=lvd-rules
+_target_: lvdiffusor.llm.client.OpenAIBackend   # what this block builds (Hydra instantiate)
 name: openai
 base_url: https://api.openai.com/v1
 model: gpt-4o-mini

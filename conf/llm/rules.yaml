@@ -1,5 +1,6 @@
 # The embedded rule-based reasoner: answers the two-phase chain-of-thought protocol in JSON,
 # reading the items from the request like an LLM would (lvdiffusor.llm.rules).
+_target_: lvdiffusor.llm.rules.RulesBackend.from_config   # what this block builds (Hydra instantiate)
 name: rules
 # Like a chat model's: the text-only layouts (w/o VLM) sample their choices (the root's place,
 # gaps, offsets, the order within a column) with a spread of temperature x SPREAD_* of

@@ -1,5 +1,6 @@
 # The embedded text-to-image stand-in: parses the prompt, draws a top-down photo-like PNG.
 # Its error rates imitate what the paper observes of real VLMs.
+_target_: lvdiffusor.vlm.procedural.ProceduralVlm   # the class this block builds (Hydra instantiate)
 name: procedural
 pixels_per_metre: 400     # dinner 360x240 px, office 560x320 px
 noise_sigma: 3.0          # sensor noise, std in 8-bit levels

@@ -1,5 +1,6 @@
 # SDXL (or SDXL-Turbo) through diffusers, loaded offline from a local folder or the hub cache.
 # Needs the optional extra (pip install 'lvdiffusor[models]') and, in practice, a GPU.
+_target_: lvdiffusor.vlm.sdxl.SdxlVlm   # the class this block builds (Hydra instantiate)
 name: sdxl
 model: stabilityai/sdxl-turbo   # hub id looked up in the local cache (local_files_only)
 local_path: null                # a folder holding the pipeline; wins over `model`

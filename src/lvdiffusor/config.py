@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from lvdiffusor.errors import LvdError
+from lvdiffusor.names import FULL, VARIANTS
 
 
 class ConfigError(LvdError, ValueError):
@@ -99,7 +100,7 @@ class TopLevel(BaseModel):
     seeds: list[Annotated[int, Field(ge=0, lt=2**31)]] | None = Field(default=None, min_length=1, max_length=100)
     ablation_seed_count: int | None = Field(default=None, ge=1, le=100)
     domain_names: list[str] | None = Field(default=None, min_length=1)
-    variants: list[Literal["full", "no_llm", "no_vlm"]] | None = Field(default=None, min_length=1)
+    variants: list[Literal[VARIANTS]] | None = Field(default=None, min_length=1)
     shard: str | None = None
     tracking: _Tracking | None = None
 
@@ -130,7 +131,7 @@ def variant_seeds(params: Mapping[str, Any], variant: str) -> list[int]:
     top = check_top_level({k: params[k] for k in ("seeds", "ablation_seed_count") if k in params})
     if top.seeds is None:
         raise ConfigError("params.yaml: seeds is missing")
-    if variant == "full" or top.ablation_seed_count is None:
+    if variant == FULL or top.ablation_seed_count is None:
         return list(top.seeds)
     return list(top.seeds[:top.ablation_seed_count])
 
@@ -199,7 +200,49 @@ def validate_choice(models: Mapping[str, type[StrictBlock]], block: Any, where: 
     name = block.get("name") if hasattr(block, "get") else None
     if name not in models:
         raise error(f"params.yaml {where}.name: must be one of {list(models)}, got {name!r}")
-    return validate_block(models[name], block, where, error)
+    return validate_block(models[name], {k: v for k, v in to_dict(block).items() if k != TARGET}, where, error)
+
+
+# Hydra's key for the class a config group's block builds (conf/vlm/*.yaml, conf/detector/*.yaml, ...).
+TARGET = "_target_"
+
+
+def instantiate(block: Any, where: str, error: type[Exception], *args: Any) -> Any:
+    """Returns the object that `block`'s `_target_` names, built by Hydra's instantiate as
+    target(settings, *args), where settings is the block without `_target_` (the target validates
+    them). A missing or unknown target, or a failure of the target's constructor, raises `error` in
+    one line naming params.yaml's key; an LvdError of the constructor is raised as it is."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate as hydra_instantiate
+
+    from lvdiffusor.errors import LvdError
+
+    block = to_dict(block) if block is not None else {}
+    target = block.get(TARGET) if isinstance(block, dict) else None
+    if not isinstance(target, str) or not target:
+        raise error(f"params.yaml {where}.{TARGET}: missing; it names the class of the backend (conf/{where}/*.yaml)")
+    settings = {k: v for k, v in block.items() if k != TARGET}
+    try:
+        return hydra_instantiate({TARGET: target}, settings, *args)
+    except InstantiationException as err:
+        cause = err.__cause__
+        if isinstance(cause, LvdError):
+            raise cause from None
+        reason = " ".join(str(cause if cause is not None else err).split())[:300]
+        raise error(f"params.yaml {where}.{TARGET}: {target}: {reason or type(cause).__name__}") from None
+
+
+def compose_group(group: str, name: str, config_dir: str | Path | None = None, what: str | None = None) -> dict[str, Any]:
+    """Returns conf/GROUP/NAME.yaml composed alone (with its own defaults list), not the whole
+    config: a tenth of the time. An unknown name, or no conf/ at all (an installed package), is
+    one ConfigError, "unknown WHAT 'name'" (WHAT: `what`, else the group), naming the file."""
+    conf = Path(config_dir) if config_dir else repo_root() / "conf"
+    path = conf / group / f"{name}.yaml"
+    if not name.isidentifier() or not path.is_file():
+        known = sorted(p.stem for p in (conf / group).glob("*.yaml") if not p.stem.startswith("_"))
+        raise ConfigError(f"unknown {what or group} {name!r}: no conf/{group}/{name}.yaml"
+                          + (f" (known: {', '.join(known)})" if known else ""))
+    return to_dict(compose([f"+{group}={name}"], conf, config_name=None)[group])
 
 
 # The dvc.yaml of this code (src/lvdiffusor/config.py -> the checkout's root): a stage's declared

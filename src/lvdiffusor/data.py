@@ -6,8 +6,6 @@ that names the file and the column when the schema does not match. Nothing is co
 
 from __future__ import annotations
 
-from lvdiffusor.errors import LvdError
-
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -16,6 +14,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from lvdiffusor.errors import LvdError
 from lvdiffusor.io import atomic_path
 from lvdiffusor.scene import Scene, SceneObject
 

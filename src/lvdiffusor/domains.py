@@ -12,6 +12,7 @@ from pydantic import Field, model_validator
 
 from lvdiffusor.config import StrictBlock, validate_block
 from lvdiffusor.errors import LvdError
+from lvdiffusor.names import DINNER, OFFICE
 from lvdiffusor.scene import SceneObject, Workspace
 
 Handedness = Literal["left", "right"]
@@ -61,6 +62,21 @@ class Rule(StrictBlock):
         if (self.kind == "side") != (self.side is not None):
             raise ValueError("`side` is required for kind=side and only for it")
         return self
+
+    @property
+    def is_side(self) -> bool:
+        """Whether the rule places the object to a side (left or right) of its anchor."""
+        return self.kind == "side"
+
+    @property
+    def is_behind(self) -> bool:
+        """Whether the rule places the object behind (+y of) its anchor."""
+        return self.kind == "behind"
+
+    @property
+    def is_stacked(self) -> bool:
+        """Whether the rule stands the object on its anchor."""
+        return self.kind == "stacked"
 
     def label(self) -> str:
         what = f"{self.side}_of" if self.kind == "side" else self.kind
@@ -121,7 +137,7 @@ class WorkspaceSpec(StrictBlock):
 class Domain(StrictBlock):
     name: str
     title: str  # how figures and the report name the domain
-    scenario: Literal["dinner", "office"]
+    scenario: Literal[DINNER, OFFICE]
     handedness: Handedness
     workspace: WorkspaceSpec
     vocabulary: dict[str, CategorySpec]

@@ -2,6 +2,13 @@
 
 An OSError while writing (a full disk, a permission) leaves with the target's name, never the
 temp file's: the temp file is gone by then, and the target is what the user asked for.
+
+What is written is the file a path names, never the name itself: a symlink's target is written
+(the link stays a link), and a target that exists and is not a regular file (a character device
+such as /dev/null, a FIFO, a terminal, /dev/stdout) is opened and written in place, since a
+rename would put a regular file where the device node or the link was. "-" (STDOUT) is
+standard output: the block writes a temp file, which is copied to the already open stdout once
+the block succeeds, so a failure sends nothing and `>> log` keeps what the log held.
 """
 
 from __future__ import annotations
@@ -10,6 +17,9 @@ import contextlib
 import errno
 import json
 import os
+import shutil
+import stat
+import sys
 import tempfile
 import textwrap
 from pathlib import Path
@@ -44,10 +54,121 @@ def _naming_target(err: OSError, tmp: Path | None, target: Path) -> OSError:
     return OSError(err.errno, os.strerror(err.errno), str(name))
 
 
+STDOUT = "-"  # the path that means standard output (the commands' `--output -`)
+
+# Links followed before a chain counts as a loop (the kernel's own limit).
+_MAX_LINKS = 40
+
+
+def is_stdout(path: str | Path | None) -> bool:
+    """Returns whether `path` is "-", standard output."""
+    return path is not None and str(path) == STDOUT
+
+
+def _names_descriptor(path: Path) -> bool:
+    """Returns whether `path` is an open descriptor's entry (/proc/PID/fd/N, /dev/fd/N), which
+    names whatever the descriptor holds (a pipe, a terminal, a shell's redirection) in place."""
+    parts = path.parts
+    return (len(parts) > 3 and parts[1] == "proc" and "fd" in parts[2:]) or (len(parts) > 3 and parts[1:3] == ("dev", "fd"))
+
+
+def _link_target(path: Path) -> Path | None:
+    """Returns the file a symlink finally names (which need not exist yet), or None where the
+    chain goes through an open descriptor's entry (/dev/stdout -> /proc/self/fd/1): such a link
+    is written through, in place, since its target is no file that a rename could replace."""
+    p = Path(os.path.abspath(path))
+    for _ in range(_MAX_LINKS):
+        if _names_descriptor(p):
+            return None
+        if not p.is_symlink():
+            return p
+        link = Path(os.readlink(p))
+        p = link if link.is_absolute() else p.parent / link
+        p = Path(os.path.realpath(p.parent)) / p.name if p.name not in ("", ".", "..") else Path(os.path.realpath(p))
+    raise OSError(errno.ELOOP, os.strerror(errno.ELOOP), str(path))
+
+
+def _in_place(path: Path) -> bool:
+    """Returns whether `path` exists and is neither a regular file nor a folder."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
+def write_target(path: str | Path) -> tuple[Path, bool]:
+    """Returns (the file that writing `path` writes, whether it is written in place).
+
+    A symlink gives its final target; a device, FIFO, socket or descriptor entry is written in
+    place; a regular file (or a new one) is replaced by a rename.
+    """
+    path = Path(path)
+    target = _link_target(path) if path.is_symlink() else path
+    if target is None:
+        return path, True
+    return target, _in_place(target)
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Returns whether `a` and `b` name one file (through links, `..` or another spelling).
+
+    For refusing `--output` equal to an input before any work: the atomic rename would put the
+    output where the input was, and a device read and written at once gives neither.
+    """
+    if is_stdout(a) or is_stdout(b):
+        return False
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): compare what they resolve to
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _copy_to_stdout(tmp: Path) -> None:
+    sys.stdout.flush()
+    out = getattr(sys.stdout, "buffer", None)
+    with open(tmp, "rb") as f:
+        if out is None:  # a text-only stream (a test's capture): what was written is text
+            sys.stdout.write(f.read().decode("utf-8"))
+        else:
+            shutil.copyfileobj(f, out)
+            out.flush()
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
-    """Yields a temporary path beside `path`; renames it onto `path` if the block succeeds."""
+    """Yields a temporary path beside `path`; renames it onto `path` if the block succeeds.
+
+    For a symlink the temp file lies beside, and is renamed onto, the link's target. A target
+    that is not a regular file (a device, a FIFO, /dev/stdout) is yielded itself, to be opened
+    and written in place. "-" yields a temp file copied to standard output on success.
+    """
+    if is_stdout(path):
+        tmp_path = None
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{STDOUT}.", suffix=suffix or "")
+            os.close(fd)
+            tmp_path = Path(tmp)
+            yield tmp_path
+            _copy_to_stdout(tmp_path)
+        except OSError as err:
+            raise _naming_target(err, tmp_path, Path("<stdout>")) from None
+        finally:
+            if tmp_path is not None and tmp_path.exists():
+                tmp_path.unlink()
+        return
     path = Path(path)
+    try:
+        target, in_place = write_target(path)
+    except OSError as err:
+        raise _naming_target(err, None, path) from None
+    if in_place:
+        try:
+            yield target
+        except OSError as err:
+            raise _naming_target(err, None, target) from None
+        return
+    path = target
     tmp_path = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -216,7 +216,7 @@ def _side_area(domain: Domain, categories: list[str], sizes: np.ndarray, root: s
     left = right = 0.0
     for i, c in enumerate(categories):
         for rule in domain.rules:
-            if rule.object == c and rule.anchor == root and rule.kind == "side":
+            if rule.object == c and rule.anchor == root and rule.is_side:
                 area = float(sizes[i, 0] * sizes[i, 1])
                 if rule.direction(domain.handedness)[1] > 0:
                     right += area
@@ -257,7 +257,7 @@ def canonical_layout(domain: Domain, categories: list[str], sizes: np.ndarray, s
     root = order[0]
     left, right = _side_area(domain, categories, sizes, categories[root])
     behind = max([sizes[i, 1] for i in range(n) for r in domain.rules
-                  if r.kind == "behind" and r.object == categories[i] and r.anchor == categories[root]] or [0.0])
+                  if r.is_behind and r.object == categories[i] and r.anchor == categories[root]] or [0.0])
     # Shift the root away from the side that needs more room, and forward when things go behind it.
     centre = np.array([(left - right) / (2.0 * domain.workspace.height), -behind / 2.0])
     if t > 0:
@@ -270,7 +270,7 @@ def canonical_layout(domain: Domain, categories: list[str], sizes: np.ndarray, s
         cat = categories[i]
         rules = [(r, next(j for j in placed if categories[j] == r.anchor)) for r in domain.rules
                  if r.object == cat and any(categories[j] == r.anchor for j in placed)]
-        support = [a for r, a in rules if r.kind == "stacked"]
+        support = [a for r, a in rules if r.is_stacked]
         if support:
             xy[i] = xy[support[0]]
             placed.append(i)

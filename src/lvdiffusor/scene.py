@@ -192,3 +192,16 @@ class PixelFrame:
         u0, v0 = self.to_pixels(obj.x - obj.width / 2.0, obj.y + obj.height / 2.0)
         u1, v1 = self.to_pixels(obj.x + obj.width / 2.0, obj.y - obj.height / 2.0)
         return (u0, v0, u1, v1)
+
+
+def free_spot(size: np.ndarray, xy: np.ndarray, sizes: np.ndarray, ws: Workspace, rng: np.random.Generator,
+              tries: int = 24) -> np.ndarray:
+    """Returns the centre, among random candidates inside the workspace, overlapping the least."""
+    limit = np.maximum(ws.half_extent - size / 2, 0.0)
+    cand = rng.uniform(-limit, limit, size=(tries, 2))
+    if len(xy) == 0:
+        return cand[0]
+    lo = np.maximum(cand[:, None, :] - size / 2, xy[None] - sizes[None] / 2)
+    hi = np.minimum(cand[:, None, :] + size / 2, xy[None] + sizes[None] / 2)
+    area = np.clip(hi - lo, 0, None).prod(axis=2).sum(axis=1)
+    return cand[int(np.argmin(area))]

@@ -7,10 +7,10 @@ import argparse
 import json
 
 from lvdiffusor.config import repo_root
-from lvdiffusor.datadiff import diff_versions, format_diff, load_version, to_json
-from lvdiffusor.datasets import VARIANTS, statistics_table
+from lvdiffusor.dataset_variants import VARIANTS, statistics_table
+from lvdiffusor.dataset_versions import diff_versions, format_diff, load_version, to_json
 from lvdiffusor.errors import LvdError
-from lvdiffusor.pipeline import Paths
+from lvdiffusor.paths import Paths
 
 NAME = "data"
 HELP = "dataset tools: diff two versions, print the statistics table"
@@ -51,7 +51,7 @@ def _stats(args: argparse.Namespace) -> int:
     from lvdiffusor.config import load_params
 
     for name in args.domain or list(load_params(root / "params.yaml").domain_names):
-        path = Paths(root, name).reports / "dataset.json"
+        path = Paths(root, name).domain_reports.dataset
         if path.exists():
             try:
                 found[name] = json.loads(path.read_text(encoding="utf-8"))

@@ -42,21 +42,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "ignore_handedness=0,0.4,0.8 and sloppy=0.1,0.6)")
     p.add_argument("--domains", default=None,
                    help="the domains each point runs: scaling's default is all four; error-rates' is "
-                        "dinner_lefthanded,office_lefthanded (the left-handed gap needs a left-handed one)")
+                        "the left-handed domains of params.yaml (the left-handed gap needs one)")
     p.add_argument("--seed", type=int, default=0, help="the one training and evaluation seed of every point")
+
+
+def _left_handed(root) -> list[str]:
+    """Returns the left-handed domains of params.yaml (the left-handed gap needs one)."""
+    from lvdiffusor.config import load_params
+    from lvdiffusor.domains import load_domain
+
+    params = load_params(root / "params.yaml")
+    return [d for d in params.domain_names if load_domain(params, d).handedness == "left"]
 
 
 def run(args: argparse.Namespace) -> int:
     from lvdiffusor.config import repo_root
     from lvdiffusor.errors import LvdError
-    from lvdiffusor.evaluation import studies
     from lvdiffusor.io import write_json
-    from lvdiffusor.tracking import git_commit
+    from lvdiffusor.jobs.tracking import git_commit
+    from lvdiffusor.names import ERROR_RATES, SCALING
+    from lvdiffusor.paths import ReportFiles
+    from lvdiffusor.reporting import studies
 
     root = repo_root()
     commit = git_commit(root)
     if args.study == "scaling":
-        out = root / "reports" / "studies" / "scaling.json"
+        out = ReportFiles.of(root).study(SCALING)
         previous = json.loads(out.read_text(encoding="utf-8")) if out.exists() else None
         result = studies.merge_scaling(previous, studies.scaling(root, _floats(args.multipliers), args.seed, commit,
                                                                  _names(args.domains)))
@@ -68,9 +79,8 @@ def run(args: argparse.Namespace) -> int:
                 raise LvdError(f"--rate {spec!r}: expected NAME=V1,V2,...")
             rates[name] = _floats(values)
         result = studies.error_rates(root, rates, args.seed, commit,
-                                     _names(args.domains) if args.domains is not None
-                                     else ["dinner_lefthanded", "office_lefthanded"])
-        out = root / "reports" / "studies" / "error_rates.json"
+                                     _names(args.domains) if args.domains is not None else _left_handed(root))
+        out = ReportFiles.of(root).study(ERROR_RATES)
     write_json(Path(out), result)
     print(f"lvd study {args.study}: wrote {out}; run `dvc repro report` to draw it")
     return 0

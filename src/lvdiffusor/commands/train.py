@@ -11,15 +11,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lvdiffusor.names import FULL
+
 NAME = "train"
 HELP = "train the diffusion model of a domain and dataset variant (the work of stage train)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from lvdiffusor.datasets import VARIANTS
+    from lvdiffusor.dataset_variants import VARIANTS
 
     p.add_argument("--domain", required=True)
-    p.add_argument("--variant", default="full", choices=VARIANTS)
+    p.add_argument("--variant", default=FULL, choices=VARIANTS)
     p.add_argument("--seed", type=int, default=None, help="training seed (default: the first of params `seeds`)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in models/D/V/seedS.pt")
     p.add_argument("--params", type=Path, default=None, help="params file (default: params.yaml)")
@@ -27,10 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from lvdiffusor.config import load_params, repo_root
-    from lvdiffusor.diffusion.variant import logged_params, summary_line, train_variant
     from lvdiffusor.domains import load_domain
-    from lvdiffusor.pipeline import Paths
-    from lvdiffusor.tracking import stage_run
+    from lvdiffusor.jobs.tracking import stage_run
+    from lvdiffusor.jobs.train import logged_params, summary_line, train_variant
+    from lvdiffusor.paths import Paths
 
     params = load_params(args.params)
     domain = load_domain(params, args.domain)

@@ -12,8 +12,8 @@ from typing import Any
 
 from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.errors import LvdError
+from lvdiffusor.jobs.tracking import artifact_root, tracking_uri
 from lvdiffusor.procgroup import stop_group
-from lvdiffusor.tracking import artifact_root, tracking_uri
 
 NAME = "ui"
 HELP = "serve the MLflow UI of this project's tracking store on localhost"

@@ -21,7 +21,7 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    plus shape and colour features (fill ratio, fill of the four border bands, brightness,
    dark fraction, saturation, solidity) scored against per-category prototypes (mean and
    spread) fitted on rendered scenes whose seeds are disjoint from the tests'
-   (pixel_prototypes.json, written by `python -m lvdiffusor.detect.fit`).
+   (pixel_prototypes.json, written by `python -m lvdiffusor.jobs.fit_prototypes`).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ class PixelDetector:
         if domain.scenario not in protos.get("scenarios", {}):
             raise DetectorError(
                 f"pixel prototypes have no scenario {domain.scenario!r}; "
-                "fit them with `python -m lvdiffusor.detect.fit`"
+                "fit them with `python -m lvdiffusor.jobs.fit_prototypes`"
             )
         table = protos["scenarios"][domain.scenario]
         missing = [c for c in domain.categories if c not in table]
@@ -458,6 +458,6 @@ def load_prototypes(path: str | Path | None = None) -> dict:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise DetectorError(f"{path}: pixel prototypes not found; fit them with `python -m lvdiffusor.detect.fit`") from None
+        raise DetectorError(f"{path}: pixel prototypes not found; fit them with `python -m lvdiffusor.jobs.fit_prototypes`") from None
     except json.JSONDecodeError as err:
         raise DetectorError(f"{path}: not valid JSON: {err}") from None

@@ -2,7 +2,7 @@
 
 Public faces:
 - `load_model(path, device=None) -> GoalModel`, `save_model`, `GoalModel`;
-- `sample_goals(model, scenes, num_samples, solver="heun", solver_cfg=None, seed=0)`:
+- `sample_goals(model, scenes, num_samples, solver, solver_cfg, seed)` (the sampler block of params.yaml):
   per scene an array (K, N_i, 2) of goal centres in metres, clipped into the workspace;
   `draw_goals` returns the same with the solver's NFE;
 - `train_model(...) -> TrainResult`, `TrainConfig`;

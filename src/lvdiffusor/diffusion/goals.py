@@ -5,23 +5,18 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.guidance import (DEFAULT_GUIDANCE, CollisionGuidance, guided_score, stacking_matrix,
-                                          support_matrix)
+from lvdiffusor.diffusion.guidance import CollisionGuidance, guided_score, stacking_matrix, support_matrix
 from lvdiffusor.diffusion.model import GoalModel
-from lvdiffusor.diffusion.repulsion import DEFAULT_REPULSION, Repulsion
-from lvdiffusor.diffusion.sampler_config import MAX_TEMPERATURE, PRIORS, GuidanceConfig, RepulsionConfig
+from lvdiffusor.diffusion.repulsion import Repulsion
+from lvdiffusor.diffusion.sampler_config import load_draw_config
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
 from lvdiffusor.scene import Scene
-
-# What the Python API samples at when it is given no sampler block: the default of
-# conf/sampler/_common.yaml, which stays the one home of the value (a test keeps this equal to it).
-DEFAULT_TEMPERATURE = 0.8
-DEFAULT_PRIOR = "orthogonal"
 
 # Scenes per network call: keeps the O(N^2) messages in cache (forward at ~40% of matmul peak
 # on a CPU at 512, ~20% at 4000; see docs/diffusion.md).
@@ -99,56 +94,43 @@ def orthogonal_prior(sigma: float, counts, k: int, width: int, generator: torch.
     return (out * sigma).to(device=device, dtype=torch.float32)
 
 
-def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str = "heun",
-               solver_cfg: Mapping | None = None, seed: int = 0, disable: bool | None = True) -> GoalSamples:
+def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str,
+               solver_cfg: Mapping[str, Any], seed: int, disable: bool | None = True) -> GoalSamples:
     """Returns K goal layouts per scene, clipped into the workspace, and the solver's NFE.
 
-    `solver_cfg` is params.yaml's `sampler` block: the solver's options, `num_threads` (torch
-    threads while sampling; absent or 0: torch's default), `temperature` (the prior's noise is
-    scaled by it; absent: 1, the model's own distribution), `prior` (iid or orthogonal, see
-    orthogonal_prior; absent: iid), under `guidance` the collision guidance
-    (lvdiffusor.diffusion.guidance; absent or weight 0: unguided) and under `repulsion` the
-    particle guidance between the K goals of a scene (lvdiffusor.diffusion.repulsion; absent,
-    weight 0 or K = 1: none). None means the solver's defaults with the default collision
-    guidance, temperature, prior and repulsion (DEFAULT_GUIDANCE, DEFAULT_TEMPERATURE,
-    DEFAULT_PRIOR, DEFAULT_REPULSION).
+    `solver_cfg` is params.yaml's `sampler` block (its `name` optional; where given it must be
+    `solver`), every key required, as conf/sampler/ composes it: the solver's options,
+    `num_threads` (torch threads while sampling; 0: torch's default), `temperature` (the prior's
+    noise is scaled by it; 1: the model's own distribution), `prior` (iid or orthogonal, see
+    orthogonal_prior), `repulsion` (the particle guidance between the K goals of a scene,
+    lvdiffusor.diffusion.repulsion; weight 0 or K = 1: none), and `guidance`, the collision guidance
+    (lvdiffusor.diffusion.guidance), the one key that may be left out (or None, or weight 0):
+    unguided. A missing or bad key raises DiffusionConfigError naming it.
     """
     if num_samples < 1:
         raise ValueError(f"num_samples must be at least 1, got {num_samples}")
-    cfg = dict(solver_cfg) if solver_cfg is not None else {
-        "guidance": DEFAULT_GUIDANCE, "num_threads": 1, "temperature": DEFAULT_TEMPERATURE,
-        "prior": DEFAULT_PRIOR, "repulsion": DEFAULT_REPULSION}
-    threads = int(cfg.pop("num_threads", 0) or 0)
-    temperature = float(cfg.pop("temperature", 1.0))
-    if not 0.0 < temperature <= MAX_TEMPERATURE:
-        raise ValueError(f"sampler.temperature must be in (0, {MAX_TEMPERATURE:g}], got {temperature}")
-    prior = cfg.pop("prior", "iid")
-    if prior not in PRIORS:
-        raise ValueError(f"sampler.prior must be one of {PRIORS}, got {prior!r}")
-    guidance = GuidanceConfig.from_mapping(cfg.pop("guidance", None))
-    repulsion = RepulsionConfig.from_mapping(cfg.pop("repulsion", None))
-    options = {k: v for k, v in cfg.items() if k != "name"}
     solve = get_solver(solver)
+    cfg = load_draw_config(solver, solver_cfg)
     batch = model.encode(scenes).repeat(num_samples)
     gen = torch.Generator(device=model.device).manual_seed(int(seed))
-    if prior == "iid":
+    if cfg.prior == "iid":
         noise = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
     else:
         noise = orthogonal_prior(model.sde.sigma_max, batch.counts, num_samples, batch.x.shape[1], gen,
                                  model.device)
-    x = noise * (batch.mask[..., None] * temperature)
+    x = noise * (batch.mask[..., None] * cfg.temperature)
     score = score_function(model, batch)
     collision = repel = None
-    if guidance is not None:
+    if cfg.guidance is not None and cfg.guidance.weight > 0:
         stacked = stacking_matrix(model.categories, model.stacking)
         supports = support_matrix(model.categories, model.stacking)
-        collision = CollisionGuidance(guidance, batch, model.half_extent, stacked, supports)
-    if repulsion is not None and num_samples > 1:
-        repel = Repulsion(repulsion, batch, num_samples, model.half_extent)
+        collision = CollisionGuidance(cfg.guidance, batch, model.half_extent, stacked, supports)
+    if cfg.repulsion.weight > 0 and num_samples > 1:
+        repel = Repulsion(cfg.repulsion, batch, num_samples, model.half_extent)
     if collision is not None or repel is not None:
         score = guided_score(score, model.sde, collision, repel)
-    with torch_threads(threads):
-        x0, nfe = solve(score, x, model.sde, model.eps, disable=disable, **options)
+    with torch_threads(cfg.num_threads):
+        x0, nfe = solve(score, x, model.sde, model.eps, disable=disable, **cfg.solver_options())
     xy = (x0.detach().cpu().double().numpy() * np.asarray(model.half_extent))
     out = []
     for s, scene in enumerate(scenes):
@@ -161,12 +143,12 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
     return GoalSamples(out, int(nfe))
 
 
-def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str = "heun",
-                 solver_cfg: Mapping | None = None, seed: int = 0) -> list[np.ndarray]:
+def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str,
+                 solver_cfg: Mapping[str, Any], seed: int) -> list[np.ndarray]:
     """Returns per scene an array (K, N_i, 2) of goal centres in metres, in input object order.
 
-    Without `solver_cfg`, the solver's defaults, the default collision guidance, temperature and prior.
-    Every box lies in the workspace. An unknown category, an empty scene or too many objects
-    raise SceneInputError naming the scene and the field.
+    `solver_cfg` is params.yaml's `sampler` block, as draw_goals takes it. Every box lies in the
+    workspace. An unknown category, an empty scene or too many objects raise SceneInputError
+    naming the scene and the field.
     """
     return draw_goals(model, scenes, num_samples, solver, solver_cfg, seed).positions

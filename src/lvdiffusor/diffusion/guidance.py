@@ -52,13 +52,6 @@ from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
 
 
-# What the Python API samples with when it is given no sampler block: the default of
-# conf/sampler/guidance/collision.yaml, which stays the one home of the values (a test keeps
-# this equal to it).
-DEFAULT_GUIDANCE = {"weight": 1.5, "sigma_start": 2.0, "sigma_full": 0.2, "iterations": 16,
-                    "clearance": 0.002, "inset": 0.001, "support": True}
-
-
 class CollisionGuidance:
     """The penalty's projection for one padded batch: which pairs may not overlap, and the box sizes."""
 
@@ -215,7 +208,7 @@ class _SupportPairs:
 
 
 def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance | None,
-                 repulsion: Repulsion | None = None) -> ScoreFn:
+                 repulsion: Repulsion | None) -> ScoreFn:
     """Returns the score function whose denoised estimate is moved by `repulsion` (the K goals of a
     scene apart), then projected by `guidance` (collisions out); None leaves either step out."""
 

@@ -4,9 +4,10 @@
     t ~ U(eps, 1), x_t ~ N(x0, sigma(t)^2 I), lambda(t) = sigma(t)^2.
 
 t ~ U(eps, 1) makes log sigma uniform over [log sigma(eps), log sigma_max]. Training may instead
-draw log sigma from a normal truncated to that range (Karras et al. 2022, "EDM": mean -1.2, std
-1.2), which spends the steps on the noise levels where a layout takes its shape; the weight
-lambda stays sigma^2, so only the share of each noise level changes.
+draw log sigma from a normal truncated to that range (Karras et al. 2022, "EDM"; its mean and std
+are train.log_sigma_mean and train.log_sigma_std), which spends the steps on the noise levels where
+a layout takes its shape; the weight lambda stays sigma^2, so only the share of each noise level
+changes.
 
 With x_t = x0 + sigma z this is || sigma s_theta(x_t, t) + z ||^2: summed over the objects and
 coordinates of a scene (padded objects excluded), averaged over scenes.
@@ -21,9 +22,12 @@ from lvdiffusor.diffusion.sde import VESDE
 
 
 class DSMLoss:
-    """Returns the DSM loss of a score network on a batch; the noise comes from a generator."""
+    """Returns the DSM loss of a score network on a batch; the noise comes from a generator.
 
-    def __init__(self, sde: VESDE, eps: float = 1e-3):
+    `eps` is params.yaml's model.eps (the model file records it: GoalModel.eps).
+    """
+
+    def __init__(self, sde: VESDE, *, eps: float):
         self.sde = sde
         self.eps = float(eps)
 

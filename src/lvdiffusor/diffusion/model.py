@@ -27,6 +27,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.diffusion.batching import PaddedScenes, pad_scenes
+from lvdiffusor.diffusion.config import DiffusionConfigError
 from lvdiffusor.diffusion.score_net import GraphScoreNet
 from lvdiffusor.diffusion.sde import VESDE
 from lvdiffusor.errors import LvdError
@@ -36,6 +37,9 @@ from lvdiffusor.scene import Scene, Workspace
 FORMAT = "lvdiffusor.goal_model"
 VERSION = 2  # 2: the domain's stacking pairs, for collision guidance
 NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data", "layers", "attention_heads")
+# The keys of the `model` block that building and sampling a model read: every one required (the
+# values live in conf/model/ and in the model file, not here).
+MODEL_KEYS = ("sigma_min", "sigma_max", "eps", *NET_KEYS)
 
 
 class ModelFileError(LvdError, ValueError):
@@ -47,15 +51,23 @@ def default_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+def model_value(model_cfg: Mapping[str, Any], key: str) -> Any:
+    """Returns `key` of a model config; DiffusionConfigError names params.yaml's key where it is missing."""
+    try:
+        return model_cfg[key]
+    except KeyError:
+        raise DiffusionConfigError(f"params.yaml model.{key}: Field required (conf/model/ sets it)") from None
+
+
 def build_sde(model_cfg: Mapping[str, Any]) -> VESDE:
     """Returns the VE SDE of a model config."""
-    return VESDE(float(model_cfg["sigma_min"]), float(model_cfg["sigma_max"]))
+    return VESDE(sigma_min=float(model_value(model_cfg, "sigma_min")),
+                 sigma_max=float(model_value(model_cfg, "sigma_max")))
 
 
 def build_score_net(model_cfg: Mapping[str, Any], num_categories: int, sde: VESDE) -> GraphScoreNet:
     """Returns a freshly initialised score network of a model config."""
-    kwargs = {k: model_cfg[k] for k in NET_KEYS if k in model_cfg}
-    return GraphScoreNet(num_categories, sde.sigma, **kwargs)
+    return GraphScoreNet(num_categories, sde.sigma, **{k: model_value(model_cfg, k) for k in NET_KEYS})
 
 
 @dataclass
@@ -75,7 +87,8 @@ class GoalModel:
 
     @property
     def eps(self) -> float:
-        return float(self.model_cfg.get("eps", 1e-3))
+        """The SDE's smallest time (model.eps): the loss draws t from [eps, 1], the ODE ends there."""
+        return float(model_value(self.model_cfg, "eps"))
 
     @property
     def half_extent(self) -> list[float]:
@@ -111,8 +124,11 @@ class GoalModel:
 def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_objects: int,
               model_cfg: Mapping[str, Any], device: torch.device | str | None = None,
               stacking: Mapping[str, str] | None = None) -> GoalModel:
-    """Returns an untrained GoalModel (initialised by the current torch seed)."""
+    """Returns an untrained GoalModel (initialised by the current torch seed); a `model_cfg` that
+    lacks one of MODEL_KEYS raises DiffusionConfigError naming it."""
     cfg = {k: v for k, v in dict(model_cfg).items()}
+    for key in MODEL_KEYS:
+        model_value(cfg, key)
     sde = build_sde(cfg)
     dev = torch.device(device) if device is not None else default_device()
     net = build_score_net(cfg, len(categories), sde).to(dev)
@@ -138,11 +154,22 @@ def read_model_file(path: str | Path, device: torch.device | str = "cpu") -> dic
     path = Path(path)
     if not path.exists():
         raise ModelFileError(f"{path}: model file not found (train it with `lvd train` or `dvc repro`)")
+    import warnings
+
     try:
-        rec = torch.load(path, map_location=device, weights_only=True)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError, ValueError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ModelFileError(f"{path}: not a readable model file (truncated or corrupt?): {first}") from None
+        with warnings.catch_warnings():  # torch's note on a foreign pickle protocol is for its developers
+            warnings.simplefilter("ignore", UserWarning)
+            rec = torch.load(path, map_location=device, weights_only=True)
+    except Exception as err:  # on a file that is not ours torch fails in many classes (a KeyError, ...)
+        text = str(err).strip()
+        if isinstance(err, pickle.UnpicklingError) or "weights_only" in text:
+            # Not torch's text: it advises `weights_only=False`, which runs whatever code the file holds.
+            why = "its pickle holds what no model file does, so the safe loader refused it"
+        elif isinstance(err, (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError)) and text:
+            why = text.splitlines()[0]
+        else:
+            why = type(err).__name__
+        raise ModelFileError(f"{path}: not a readable model file (truncated or corrupt?): {why}") from None
     if not isinstance(rec, dict) or rec.get("format") != FORMAT:
         raise ModelFileError(f"{path}: not an LVDiffusor goal model file")
     if rec.get("version") != VERSION:
@@ -162,17 +189,20 @@ _Width = Annotated[int, Field(strict=True, ge=1, le=4096)]
 
 
 class _ModelConfig(BaseModel):
-    """What the model file's `model` config must hold for an SDE and a network to be built."""
+    """What the model file's `model` config must hold for an SDE and a network to be built: every
+    key of MODEL_KEYS (train writes the whole validated `model` block)."""
 
     model_config = ConfigDict(extra="allow")
     sigma_min: _Positive
     sigma_max: _Positive
-    eps: Annotated[float, Field(strict=True, gt=0, lt=1)] = 1e-3
-    hidden: _Width | None = None
-    category_embedding: _Width | None = None
-    time_embedding: _Width | None = None
-    fourier_scale: _Positive | None = None
-    sigma_data: _Positive | None = None
+    eps: Annotated[float, Field(strict=True, gt=0, lt=1)]
+    hidden: _Width
+    category_embedding: _Width
+    time_embedding: _Width
+    fourier_scale: _Positive
+    sigma_data: _Positive
+    layers: Annotated[int, Field(strict=True, ge=2, le=16)]
+    attention_heads: Annotated[int, Field(strict=True, ge=0, le=64)]
 
 
 class _Header(BaseModel):

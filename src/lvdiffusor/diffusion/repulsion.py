@@ -38,10 +38,6 @@ import torch
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.sampler_config import RepulsionConfig
 
-# What the Python API samples with when it is given no sampler block: the default of
-# conf/sampler/_common.yaml, which stays the one home of the values (a test keeps this equal to it).
-DEFAULT_REPULSION = {"weight": 0.0, "sigma_full": 0.5, "sigma_end": 0.1}
-
 
 class Repulsion:
     """The repulsion between the K goals of each scene of a padded batch (k rows per scene, in a row)."""

@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal, Self, get_args
 
-from pydantic import Field, model_validator
+from pydantic import Field, create_model, model_validator
 
-from lvdiffusor.config import StrictBlock, validate_block, validate_choice
+from lvdiffusor.config import StrictBlock, to_dict, validate_block, validate_choice
 from lvdiffusor.diffusion.config import DiffusionConfigError
 from lvdiffusor.errors import LvdError
 
@@ -87,6 +87,11 @@ class _Solver(StrictBlock):
     guidance: GuidanceConfig
     repulsion: RepulsionConfig  # between the K goals of a scene (diffusion.repulsion)
 
+    def solver_options(self) -> dict[str, Any]:
+        """Returns the solver's own settings (the keys not in SHARED_SAMPLER_KEYS, nor its name):
+        the keyword arguments of its function in lvdiffusor.diffusion.samplers."""
+        return {k: getattr(self, k) for k in type(self).model_fields if k not in SHARED_SAMPLER_KEYS and k != "name"}
+
 
 # The sampler settings every solver shares (the fields of _Solver): another solver than params.yaml's
 # keeps them (`lvd sample --solver`, `lvd bench diffusion`).
@@ -124,6 +129,26 @@ SOLVER_CONFIGS = {"rk45": Rk45Config, "euler": EulerConfig, "heun": HeunConfig, 
 def load_sampler_config(block: Any) -> _Solver:
     """Returns the validated `sampler` block (the model of the solver its `name` picks)."""
     return validate_choice(SOLVER_CONFIGS, block, "sampler", DiffusionConfigError)
+
+
+# The models of the block that goals.draw_goals samples with: each solver's, where `guidance` may be
+# left out or None, which samples unguided (the line-up's Ours (unguided) drops the block). Every
+# other key is required, as in params.yaml: there is no value to fall back to outside conf/sampler/.
+_DRAW_CONFIGS = {name: create_model(cls.__name__, __base__=cls, guidance=(GuidanceConfig | None, None))
+                 for name, cls in SOLVER_CONFIGS.items()}
+
+
+def load_draw_config(solver: str, block: Any) -> _Solver:
+    """Returns the sampler block that `solver` samples with (params.yaml's `sampler`, its `name`
+    optional), validated: a missing or bad key raises DiffusionConfigError in one line naming
+    params.yaml's key ("params.yaml sampler.temperature: Field required"). The result's
+    `guidance` is None where the block holds none."""
+    if solver not in _DRAW_CONFIGS:
+        raise DiffusionConfigError(f"params.yaml sampler.name: must be one of {list(_DRAW_CONFIGS)}, got {solver!r}")
+    block = dict(to_dict(block))
+    if "name" in block and block["name"] != solver:
+        raise DiffusionConfigError(f"params.yaml sampler.name: {block['name']!r} is not the solver sampled with, {solver!r}")
+    return validate_block(_DRAW_CONFIGS[solver], {**block, "name": solver}, "sampler", DiffusionConfigError)
 
 
 # The sampler's nested blocks: a change may name one key of them (lvd bench capacity's

@@ -1,10 +1,14 @@
 """Solvers of the probability-flow ODE of an SDE, registered by name, with one signature:
 
-    solver(score_fn, x, sde, eps, disable=None, **options) -> (x0, nfe)
+    solver(score_fn, x, sde, eps, *, disable=None, **options) -> (x0, nfe)
 
 `score_fn(x, t)` returns the score at x (B, N, 2) and times t (B,); `x` is a draw from the prior
 at t = 1; the result is the layout at t = eps (or sigma = 0 for the Karras-schedule solvers)
 and the number of score evaluations. Each solver says in one line what it implements.
+
+`options` are the solver's own keys of params.yaml's `sampler` block (conf/sampler/NAME.yaml,
+validated by lvdiffusor.diffusion.sampler_config), keyword-only and without defaults: a caller
+that leaves one out fails here instead of sampling with a value that conf/ does not hold.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ ScoreFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 class Solver(Protocol):
-    def __call__(self, score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
+    def __call__(self, score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float, *,
                  disable: bool | None = None, **options) -> tuple[torch.Tensor, int]: ...
 
 
@@ -50,7 +54,7 @@ def get_solver(name: str) -> Solver:
         raise UnknownSolverError(f"unknown solver {name!r}; choose one of {sorted(SOLVERS)}") from None
 
 
-def get_sigmas_karras(n: int, sigma_min: float, sigma_max: float, rho: float = 7.0,
+def get_sigmas_karras(n: int, sigma_min: float, sigma_max: float, *, rho: float,
                       device: torch.device | str | None = None) -> torch.Tensor:
     """Returns n noise levels from sigma_max to sigma_min spaced as in Karras et al. (2022, Eq. 5), then 0."""
     ramp = torch.linspace(0, 1, n, device=device, dtype=torch.float64)
@@ -78,9 +82,8 @@ def _d_dsigma(score_fn: ScoreFn, sde: VESDE, x: torch.Tensor, sigma: torch.Tenso
 
 
 @register("rk45")
-def sample_rk45(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                disable: bool | None = None, rtol: float = 1e-5, atol: float = 1e-5,
-                denoise: bool = True) -> tuple[torch.Tensor, int]:
+def sample_rk45(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float, *, rtol: float, atol: float,
+                denoise: bool, disable: bool | None = None) -> tuple[torch.Tensor, int]:
     """Probability-flow ODE from t = 1 to eps with scipy's RK45 (Dormand-Prince), as in the paper;
     then, with `denoise`, one denoising step to sigma = 0."""
     shape, device, dtype = x.shape, x.device, x.dtype
@@ -102,8 +105,8 @@ def sample_rk45(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
 
 
 @register("euler")
-def sample_euler(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                 disable: bool | None = None, steps: int = 200, denoise: bool = True) -> tuple[torch.Tensor, int]:
+def sample_euler(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float, *, steps: int, denoise: bool,
+                 disable: bool | None = None) -> tuple[torch.Tensor, int]:
     """Euler's method on the probability-flow ODE over a uniform grid of t from 1 to eps (Song et al. 2021);
     then, with `denoise`, one denoising step to sigma = 0."""
     ts = torch.linspace(1.0, eps, steps + 1, device=x.device, dtype=x.dtype)
@@ -116,10 +119,11 @@ def sample_euler(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
 
 
 @register("heun")
-def sample_heun(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                disable: bool | None = None, steps: int = 12, rho: float = 7.0) -> tuple[torch.Tensor, int]:
+def sample_heun(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float, *, steps: int, rho: float,
+                disable: bool | None = None) -> tuple[torch.Tensor, int]:
     """Heun's 2nd-order method on a Karras schedule, deterministic (Karras et al. 2022, Algorithm 1)."""
-    sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho, x.device)
+    sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho=rho,
+                               device=x.device)
     nfe = 0
     for i in trange(steps, disable=disable, desc="heun", leave=False):
         d = _d_dsigma(score_fn, sde, x, sigmas[i])
@@ -136,10 +140,11 @@ def sample_heun(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
 
 
 @register("dpm2")
-def sample_dpm2(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float,
-                disable: bool | None = None, steps: int = 10, rho: float = 7.0) -> tuple[torch.Tensor, int]:
+def sample_dpm2(score_fn: ScoreFn, x: torch.Tensor, sde: VESDE, eps: float, *, steps: int, rho: float,
+                disable: bool | None = None) -> tuple[torch.Tensor, int]:
     """DPM-Solver-2 (Lu et al. 2022, Algorithm 1): midpoint in log sigma on a Karras schedule, as in k-diffusion."""
-    sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho, x.device)
+    sigmas = get_sigmas_karras(steps, float(sde.sigma(torch.tensor(eps))), sde.sigma_max, rho=rho,
+                               device=x.device)
     nfe = 0
     for i in trange(steps, disable=disable, desc="dpm2", leave=False):
         d = _d_dsigma(score_fn, sde, x, sigmas[i])

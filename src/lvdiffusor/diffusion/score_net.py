@@ -111,11 +111,15 @@ class ObjectAttention(nn.Module):
 
 
 class GraphScoreNet(nn.Module):
-    """Returns the score s_theta(x, t | sizes, categories) of padded batches of scenes, (B, N, 2)."""
+    """Returns the score s_theta(x, t | sizes, categories) of padded batches of scenes, (B, N, 2).
 
-    def __init__(self, num_categories: int, sigma: Callable[[torch.Tensor], torch.Tensor],
-                 hidden: int = 128, category_embedding: int = 16, time_embedding: int = 64,
-                 fourier_scale: float = 16.0, sigma_data: float = 0.5, layers: int = 2, attention_heads: int = 0):
+    The sizes are params.yaml's `model` block (conf/model/), keyword-only and required: the model
+    file records them and lvdiffusor.diffusion.model.build_score_net passes every one.
+    """
+
+    def __init__(self, num_categories: int, sigma: Callable[[torch.Tensor], torch.Tensor], *,
+                 hidden: int, category_embedding: int, time_embedding: int,
+                 fourier_scale: float, sigma_data: float, layers: int, attention_heads: int):
         super().__init__()
         if layers < 2:
             raise ValueError(f"the score network needs at least 2 EdgeConv layers, got {layers}")
@@ -127,8 +131,8 @@ class GraphScoreNet(nn.Module):
         self.time = nn.Linear(time_embedding, time_embedding)
         self.conv1 = EdgeConv(hidden, hidden)
         self.conv2 = EdgeConv(hidden, hidden, d_ctx=time_embedding)
-        # Layers beyond the paper's two, and an optional self-attention over the objects: options
-        # of the capacity study (docs/diffusion.md), off by default.
+        # Layers beyond the paper's two, and an optional self-attention over the objects (model.layers,
+        # model.attention_heads: the capacity study, docs/diffusion.md).
         self.more = nn.ModuleList(EdgeConv(hidden, hidden, d_ctx=time_embedding) for _ in range(layers - 2))
         self.attention = ObjectAttention(hidden, attention_heads) if attention_heads else None
         self.head_h = nn.Linear(hidden, hidden)

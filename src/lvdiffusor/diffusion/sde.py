@@ -14,9 +14,13 @@ import torch
 
 
 class VESDE:
-    """The VE SDE with drift 0 and diffusion sigma(t) sqrt(2 log(sigma_max / sigma_min))."""
+    """The VE SDE with drift 0 and diffusion sigma(t) sqrt(2 log(sigma_max / sigma_min)).
 
-    def __init__(self, sigma_min: float = 0.01, sigma_max: float = 50.0):
+    Both ends are required: they are params.yaml's model.sigma_min and model.sigma_max
+    (conf/model/), which the model file records and build_sde passes.
+    """
+
+    def __init__(self, *, sigma_min: float, sigma_max: float):
         if not 0 < sigma_min < sigma_max:
             raise ValueError(f"need 0 < sigma_min < sigma_max, got {sigma_min}, {sigma_max}")
         self.sigma_min = float(sigma_min)

@@ -7,10 +7,10 @@ one to its end.
 
 Training is a pure function of its inputs: on one machine (its CPU and torch build), the data,
 the `model` and `train` blocks and the seed give the same model file, byte for byte, at any load
-and with any number of worker processes. Another CPU rounds differently (torch picks its kernels
-by the CPU: an AMD EPYC and an Intel Xeon gave different models of the same data), and the
-trajectories part. Nothing in the file or in the decision to stop depends on the wall clock; the
-seconds a run took are reported beside it (`TrainResult.seconds`, the stage's metrics JSON).
+and with any number of worker processes. The promise is per machine because torch picks its
+kernels by the CPU, and kernels of another CPU round differently, so the trajectories part.
+Nothing in the file or in the decision to stop depends on the wall clock; the seconds a run took
+are reported beside it (`TrainResult.seconds`, the stage's metrics JSON).
 
 Speed: the whole training set is padded once into tensors on the device; a batch is an index
 into them, cut to its largest object count (known on the host, so no step syncs with the
@@ -99,8 +99,8 @@ class TrainResult:
     @property
     def timing(self) -> dict[str, float | None]:
         """Returns the wall-clock figures of this call, for the metrics files only."""
-        done = self.metrics.get("steps_this_run", 0) or 0
-        bs = self.metrics.get("batch_size", 0) or 0
+        done = self.metrics["steps_this_run"]  # train_model records both
+        bs = self.metrics["batch_size"]
         return {"seconds": round(self.seconds, 3),
                 "scenes_per_s": round(done * bs / self.seconds, 1) if self.seconds > 0 else None}
 
@@ -139,7 +139,7 @@ class TrainingRun:
         net, dev = model.score_net, model.device
         self.train = model.encode(train_scenes, require_positions=True)
         self.val = model.encode(val_scenes, require_positions=True) if val_scenes else None
-        self.loss = DSMLoss(model.sde, model.eps)
+        self.loss = DSMLoss(model.sde, eps=model.eps)
         self.train_sigma = ((cfg.log_sigma_mean, cfg.log_sigma_std) if cfg.sigma_sampling == "log_normal"
                             else None)
         self.params = list(net.parameters())
@@ -296,7 +296,7 @@ class TrainingRun:
     def load_state(self, state: Mapping[str, Any], source: str) -> None:
         """Continues from a checkpoint's training state; ModelFileError names `source` when it does not fit."""
         saved = state.get("train_config", {})
-        if (saved.get("batch_size") != self.cfg.batch_size or saved.get("batching", "random") != self.cfg.batching
+        if (saved.get("batch_size") != self.cfg.batch_size or saved.get("batching") != self.cfg.batching
                 or int(state.get("seed", -1)) != self.seed):
             raise ModelFileError(f"{source}: was trained with another batch size, batching or seed; resume needs the same")
         self.model.score_net.load_state_dict(state["net"])
@@ -326,7 +326,7 @@ def train_model(
     max_objects: int,
     model_cfg: Mapping[str, Any],
     train_cfg: TrainConfig | Mapping[str, Any],
-    seed: int = 0,
+    seed: int,
     out_path: str | Path | None = None,
     resume: bool = False,
     device: torch.device | str | None = None,

@@ -6,8 +6,9 @@ Public faces:
   collision_rate, out_of_workspace_rate, relative_positions, pair_name
 - baselines: RandNoColl, DalleBot, filter_detections, match_detections; lookup: Lookup
 - model_free (what stage `baselines` runs): GoalMethod, MethodResult, RandNoCollMethod,
-  DalleBotMethod, make_baselines, MODEL_FREE; methods: DiffusionMethod, LookupMethod, LABELS;
-  comparison: make_methods (the models too)
+  DalleBotMethod, make_baselines; methods: DiffusionMethod, LookupMethod (the keys, labels and
+  MODEL_FREE are lvdiffusor.names');
+  lineup: make_methods (the models too)
 - scoring: run_methods, TestSetRun, MethodScores (one seed); aggregate: aggregate_test_set
   (the seeds together: intervals, paired tests, divergences and their sensitivity)
 
@@ -25,10 +26,10 @@ from lvdiffusor.lazy import lazy_exports
 _EXPORTS = {
     "BaselineError": "baselines", "DalleBot": "baselines", "RandNoColl": "baselines",
     "filter_detections": "baselines", "match_detections": "baselines",
-    "LABELS": "methods", "DiffusionMethod": "methods", "LookupMethod": "methods",
-    "MODEL_FREE": "model_free", "DalleBotMethod": "model_free", "GoalMethod": "model_free",
+    "DiffusionMethod": "methods", "LookupMethod": "methods",
+    "DalleBotMethod": "model_free", "GoalMethod": "model_free",
     "MethodResult": "model_free", "RandNoCollMethod": "model_free", "make_baselines": "model_free",
-    "make_methods": "comparison",
+    "make_methods": "lineup",
     "KLConfig": "metrics", "MetricError": "metrics", "collision_rate": "metrics", "coverage_score": "metrics",
     "functional_accuracy": "metrics", "marginal_kl": "metrics", "matching_distance": "metrics",
     "out_of_workspace_rate": "metrics", "pair_name": "metrics", "relative_positions": "metrics",

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
+from lvdiffusor.names import BENCHMARK
 from lvdiffusor.scene import Scene, SceneObject, overlap_area
 from lvdiffusor.scenefile import read_scenes
 
@@ -45,7 +46,7 @@ def load_benchmark(path: str | Path, domain: Domain) -> list[Scene]:
         if not isinstance(note, str) or not note.strip():
             raise BenchmarkError(f"{path}: scene {scene.id}: missing field 'note' (the conventions it follows)")
         check_scene(scene, domain, f"{path}: scene {scene.id}")
-        scene.meta.update(source="benchmark", note=note)
+        scene.meta.update(source=BENCHMARK, note=note)
     return scenes
 
 

@@ -7,7 +7,7 @@ model at its own distribution with independent prior draws (made only where para
 differs from that). Rand-No-Coll and DALL-E-Bot-style are the paper's baselines, in
 lvdiffusor.evaluation.model_free with the methods' interface (MethodResult, GoalMethod) and
 `make_baselines` (MODEL_FREE, drawn by stage `baselines`); Lookup (lvdiffusor.evaluation.lookup)
-copies the nearest training layouts. lvdiffusor.evaluation.comparison.make_methods builds them all.
+copies the nearest training layouts. lvdiffusor.evaluation.lineup.make_methods builds them all.
 """
 
 from __future__ import annotations
@@ -19,28 +19,18 @@ import numpy as np
 
 from lvdiffusor.evaluation.lookup import Lookup
 from lvdiffusor.evaluation.model_free import MethodResult, configuration, scene_rng
+from lvdiffusor.names import FULL, NO_LLM, NO_VLM
 from lvdiffusor.scene import Scene
 
-# Keys as they appear in metrics.json, and the paper's names for the figures and tables.
-LABELS = {
-    "ours": "Ours",
-    "ours_unguided": "Ours (unguided)",
-    "ours_t1": "Ours (temperature 1, iid)",
-    "ours_no_llm": "Ours w/o LLM",
-    "ours_no_vlm": "Ours w/o VLM",
-    "lookup": "Lookup",
-    "dallebot": "DALL-E-Bot-style",
-    "rand_no_coll": "Rand-No-Coll",
-}
 # method key -> (dataset variant of its model, what it changes of params `sampler`, by
 # sampler_config.merge_sampler: None drops a key, a dict changes those keys of that block); ours_t1 is the model's own distribution with K
 # independent draws, so it has no repulsion between them either
 DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
-    "ours": ("full", {}),
-    "ours_unguided": ("full", {"guidance": None}),
-    "ours_t1": ("full", {"temperature": 1.0, "prior": "iid", "repulsion": {"weight": 0.0}}),
-    "ours_no_llm": ("no_llm", {}),
-    "ours_no_vlm": ("no_vlm", {}),
+    "ours": (FULL, {}),
+    "ours_unguided": (FULL, {"guidance": None}),
+    "ours_t1": (FULL, {"temperature": 1.0, "prior": "iid", "repulsion": {"weight": 0.0}}),
+    "ours_no_llm": (NO_LLM, {}),
+    "ours_no_vlm": (NO_VLM, {}),
 }
 
 

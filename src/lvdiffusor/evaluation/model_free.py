@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.baselines import DalleBot, RandNoColl
+from lvdiffusor.evaluation.baselines import DalleBot, Detector, ImageGenerator, RandNoColl
 from lvdiffusor.scene import Scene
 
 
@@ -153,26 +153,15 @@ def dallebot_prompt(domain: Domain) -> Callable[[Scene], str]:
     return DalleBotPrompt(domain)
 
 
-# The baselines that need no model: stage `baselines` draws them once per seed (lvdiffusor.evaluation.stored),
-# so that a change of the sampler, the network or the training does not draw them again.
-MODEL_FREE = ("dallebot", "rand_no_coll")
 
 
-def make_baselines(params: Mapping, domain: Domain) -> list[GoalMethod]:
-    """Returns the model-free baselines (MODEL_FREE's order): DALL-E-Bot-style, with the VLM and the
-    detector of params.yaml, and Rand-No-Coll."""
-    from lvdiffusor.detect import make_detector
+def make_baselines(params: Mapping, domain: Domain, vlm: ImageGenerator, detector: Detector) -> list[GoalMethod]:
+    """Returns the model-free baselines (MODEL_FREE's order): DALL-E-Bot-style over the `vlm` and
+    `detector` given (the caller builds the backends; this module imports neither), and
+    Rand-No-Coll, both set up by params `eval`."""
     from lvdiffusor.evaluation.config import load_eval_config
-    from lvdiffusor.vlm import make_vlm
 
     ev = load_eval_config(params["eval"])
     placer = RandNoColl(domain, **ev.rand_no_coll.model_dump())
-    bot = DalleBot(
-        make_vlm(params["vlm"], domain),
-        make_detector(params["detector"], domain),
-        domain,
-        dallebot_prompt(domain),
-        fallback=placer,
-        max_attempts=ev.dallebot.max_attempts,
-    )
+    bot = DalleBot(vlm, detector, domain, dallebot_prompt(domain), fallback=placer, max_attempts=ev.dallebot.max_attempts)
     return [DalleBotMethod(bot, workers=ev.workers), RandNoCollMethod(placer)]

@@ -16,7 +16,6 @@ import pandas as pd
 from tqdm import tqdm
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.model_free import GoalMethod, MethodResult
 from lvdiffusor.evaluation.metrics import (
     MetricError,
     collision_rate,
@@ -26,6 +25,7 @@ from lvdiffusor.evaluation.metrics import (
     mean_goal_distance,
     out_of_workspace_rate,
 )
+from lvdiffusor.evaluation.model_free import GoalMethod, MethodResult
 from lvdiffusor.scene import Scene
 
 RATES = ("functional_accuracy", "collision_rate", "out_of_workspace_rate")

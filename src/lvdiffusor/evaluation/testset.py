@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Mapping
 
 from lvdiffusor.data import LAYOUT_SCHEMA, SchemaError, check_finite, frame_to_scenes, read_table
+from lvdiffusor.names import BENCHMARK, FULL, PIPELINE
 from lvdiffusor.scene import Scene
 
 
@@ -23,7 +24,7 @@ def read_test_scenes(path: str | Path) -> list[Scene]:
     return frame_to_scenes(df)
 
 
-def load_test_scenes(dataset_paths: Mapping[str, str | Path], reference: str = "full") -> list[Scene]:
+def load_test_scenes(dataset_paths: Mapping[str, str | Path], reference: str = FULL) -> list[Scene]:
     """Returns the test scenes of the `reference` variant after checking every variant agrees.
 
     Agreement means the same scene ids, in the same order, with the same objects (category and
@@ -53,37 +54,8 @@ def load_test_sets(domain, dataset_paths: Mapping[str, str | Path], benchmark: s
     say) is scored on the pipeline's split alone."""
     from lvdiffusor.evaluation.benchmark import load_benchmark
 
-    sets = {"pipeline": load_test_scenes(dataset_paths)}
+    sets = {PIPELINE: load_test_scenes(dataset_paths)}
     if Path(benchmark).exists():
-        sets["benchmark"] = load_benchmark(benchmark, domain)[:benchmark_scenes]
+        sets[BENCHMARK] = load_benchmark(benchmark, domain)[:benchmark_scenes]
     return sets
 
-
-def stage_test_sets(params, domain, paths) -> dict[str, list[Scene]]:
-    """Returns load_test_sets() of a stage: the dataset variants and benchmark of `paths` (a
-    pipeline.Paths), with params `eval.benchmark_scenes`."""
-    from lvdiffusor.datasets import VARIANTS
-    from lvdiffusor.evaluation.config import load_eval_config
-
-    ev = load_eval_config(params["eval"])
-    return load_test_sets(domain, {v: paths.dataset(v) for v in VARIANTS}, paths.benchmark, ev.benchmark_scenes)
-
-
-def map_seeds_and_test_sets(fn, args: tuple, seeds, names, workers: int, desc: str, finish) -> None:
-    """Runs fn((*args, seed, name)) for every seed and test set as its own task in `workers`
-    processes (lvdiffusor.workers.map_tasks; a single task runs here, so that it may use the
-    processes itself), the benchmark's set first, as the larger one. `finish(seed, {name: result})`
-    is called in this process as soon as every test set of a seed is done."""
-    from lvdiffusor.workers import map_tasks
-
-    order = sorted(names, key=lambda n: n != "benchmark")
-    tasks = [(*args, s, name) for name in order for s in seeds]
-    done: dict = {s: {} for s in seeds}
-
-    def collect(i: int, result) -> None:
-        seed, name = tasks[i][-2], tasks[i][-1]
-        done[seed][name] = result
-        if len(done[seed]) == len(names):
-            finish(seed, {n: done[seed].pop(n) for n in names})
-
-    map_tasks(fn, tasks, workers if len(tasks) > 1 else 1, desc=desc, on_result=collect)

@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from lvdiffusor.config import TARGET, instantiate, to_dict
 from lvdiffusor.domains import Domain
 from lvdiffusor.llm.backend import BackendError, ChatBackend, LlmConfigError
 from lvdiffusor.llm.cache import AnswerCache, CacheError, request_key
@@ -28,14 +29,11 @@ BACKENDS = tuple(CONFIGS)
 
 
 def make_backend(cfg: Mapping[str, Any], domains: Sequence[Domain]) -> ChatBackend:
-    """Returns the backend that cfg["name"] names (`rules` answers for `domains`); a bad value
-    of the `llm` block raises LlmConfigError naming its key."""
-    cfg = load_llm_config(cfg)
-    if isinstance(cfg, RulesConfig):
-        return RulesBackend(domains, temperature=cfg.temperature, seed=cfg.seed)
-    from lvdiffusor.llm.client import OpenAIBackend
-
-    return OpenAIBackend(cfg.model_dump())
+    """Returns the backend that the `llm` block's `_target_` names (Hydra's instantiate), built as
+    target(block, domains) (`rules` answers for `domains`); a bad value of the block raises
+    LlmConfigError naming its key."""
+    checked = load_llm_config(cfg).model_dump()  # the block's values, checked before anything is built
+    return instantiate({**checked, TARGET: (to_dict(cfg) or {}).get(TARGET)}, "llm", LlmConfigError, list(domains))
 
 
 def make_llm(
@@ -46,10 +44,10 @@ def make_llm(
     backend: ChatBackend | None = None,
 ) -> Refiner:
     """Returns the Refiner for `domain` over the configured backend (or the one given)."""
-    cfg = load_llm_config(cfg)
+    block, cfg = cfg, load_llm_config(cfg)
     example = load_example(Path(examples_dir), domain) if examples_dir is not None else None
     return Refiner(
-        backend if backend is not None else make_backend(cfg, [domain]),
+        backend if backend is not None else make_backend(block, [domain]),
         domain,
         example=example,
         cache_root=cache_root,

@@ -25,6 +25,7 @@ from lvdiffusor.llm.protocol import (
     read_request,
     user_message,
 )
+from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.scene import SceneObject
 
 
@@ -42,12 +43,12 @@ class Example:
 
     def pair(self, task: Task, domain: Domain) -> tuple[str, str]:
         """Returns (user message, assistant answer) of this example for the task."""
-        if task == "refine":
-            return user_message(items_block("refine", domain, self.items)), dump_answer(self.answer)
+        if task == REFINE:
+            return user_message(items_block(REFINE, domain, self.items)), dump_answer(self.answer)
         kept = [self.items[o.id] for o in self.answer.objects]
         objects = [o.model_copy(update={"id": n}) for n, o in enumerate(self.answer.objects)]
         answer = LayoutAnswer(requirements=self.answer.requirements, objects=objects, removed=[], rejection=None)
-        return user_message(items_block("layout", domain, kept)), dump_answer(answer)
+        return user_message(items_block(LAYOUT, domain, kept)), dump_answer(answer)
 
 
 def example_path(folder: Path, domain: Domain) -> Path:
@@ -71,7 +72,7 @@ def load_example(folder: Path, domain: Domain) -> Example:
     for key in ("scenario", "handedness"):
         if data.get(key) != getattr(domain, key):
             raise ExampleError(f"{path}: {key} is {data.get(key)!r}, expected {getattr(domain, key)!r}")
-    request = read_request([{"role": "user", "content": user_message(items_block("refine", domain, items))}])
+    request = read_request([{"role": "user", "content": user_message(items_block(REFINE, domain, items))}])
     try:
         check_layout(answer, request, domain)
     except AnswerError as err:

@@ -22,10 +22,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
+from lvdiffusor.names import DINNER, LAYOUT, LLM_TASKS, OFFICE, ORDER, REFINE
 from lvdiffusor.scene import SceneObject
 
-Task = Literal["refine", "layout"]
-TASKS = ("refine", "layout", "order")
+Task = Literal[REFINE, LAYOUT]
+TASKS = LLM_TASKS
 
 # Coordinates and sizes travel with 0.1 mm resolution: finer digits are noise to a model.
 DIGITS = 4
@@ -38,7 +39,7 @@ WORKSPACE_TOLERANCE = 1e-4
 # grows faster than linearly with them (0.1 s for a layout of 32 on one CPU core).
 MAX_ITEMS = 32
 
-SCENARIO_WORDS = {"dinner": "dinner table place setting", "office": "office desk"}
+SCENARIO_WORDS = {DINNER: "dinner table place setting", OFFICE: "office desk"}
 # Fences are found with str.find and these anchored, linear patterns: a lazy `(.*?)` between
 # fences is quadratic on text with many unterminated ones (a 200 KB request took 33 s).
 _ITEMS_OPEN, _ITEMS_CLOSE = "```json", "\n```"
@@ -115,7 +116,7 @@ class _BlockWorkspace(_BlockModel):
 class _Block(_BlockModel):
     """The items block of a request, as `items_block` writes it."""
 
-    task: Literal["refine", "layout", "order"]
+    task: Literal[LLM_TASKS]
     scenario: str
     user: _BlockUser
     workspace: _BlockWorkspace
@@ -124,7 +125,7 @@ class _Block(_BlockModel):
 
 
 # What each task needs of every item beyond its category.
-_ITEM_FIELDS = {"refine": ("width", "height", "x", "y"), "layout": ("width", "height"), "order": ()}
+_ITEM_FIELDS = {REFINE: ("width", "height", "x", "y"), LAYOUT: ("width", "height"), ORDER: ()}
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ def items_block(task: Task, domain: Domain, objects: Sequence[SceneObject]) -> d
     items = []
     for i, o in enumerate(objects):
         item: dict[str, Any] = {"id": i, "category": o.category, "width": _r(o.width), "height": _r(o.height)}
-        if task == "refine":
+        if task == REFINE:
             item.update(x=_r(o.x), y=_r(o.y), confidence=round(float(o.confidence), 3))
         items.append(item)
     return {
@@ -204,7 +205,7 @@ def user_message(block: Mapping[str, Any]) -> str:
     hand = block["user"]["handedness"]
     ws = block["workspace"]
     scenario = SCENARIO_WORDS.get(block["scenario"], block["scenario"])
-    if block["task"] == "refine":
+    if block["task"] == REFINE:
         intro = (
             f"User information: the {scenario} is for a {hand}-handed user (dominant hand: {hand}).\n"
             "These items were detected in a generated top-down image of the scene, each with its "
@@ -351,11 +352,17 @@ def _first_errors(err: ValidationError, limit: int = 3) -> str:
 
 def parse_answer(text: str) -> LayoutAnswer:
     """Returns the schema-valid answer in `text`, or raises AnswerError saying what is wrong."""
+    if not isinstance(text, (str, type(None))):  # the text of an answer, whatever a backend hands over
+        raise AnswerError(f"the answer must be text, got {type(text).__name__}")
     body = strip_fences(text or "")
     try:
         data = json.loads(body)
     except json.JSONDecodeError as err:
         raise AnswerError(f"the answer is not valid JSON ({err.msg} at line {err.lineno} column {err.colno})") from None
+    except RecursionError:
+        raise AnswerError("the answer is not valid JSON here: it is nested too deeply") from None
+    except ValueError as err:  # an integer of thousands of digits (int's conversion limit)
+        raise AnswerError(f"the answer is not valid JSON here: {' '.join(str(err).split())[:120]}") from None
     if not isinstance(data, dict):
         raise AnswerError(f"the answer must be a JSON object, got {type(data).__name__}")
     try:
@@ -380,7 +387,7 @@ def check_layout(answer: LayoutAnswer, request: Request, domain: Domain) -> None
     missing = sorted(set(range(n)) - set(seen))
     if missing:
         raise AnswerError(f"items {missing} are neither kept nor removed")
-    if request.task == "layout" and answer.removed:
+    if request.task == LAYOUT and answer.removed:
         raise AnswerError("every listed object must be kept; removed must be empty")
     if not answer.objects:
         raise AnswerError("objects is empty: a layout needs at least one object (or give a rejection)")

@@ -31,6 +31,7 @@ from lvdiffusor.llm.protocol import (
     reask_message,
     validate_answer,
 )
+from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.scene import Scene, SceneObject
 
 
@@ -76,16 +77,16 @@ class Refiner:
         self.max_reasks = int(max_reasks)
         root = Path(cache_root) if cache_root is not None else None
         self.caches = {
-            "refine": AnswerCache(root / "refine" if root else None, cache_mode),
-            "layout": AnswerCache(root / "text_only" if root else None, cache_mode),
+            REFINE: AnswerCache(root / REFINE if root else None, cache_mode),
+            LAYOUT: AnswerCache(root / "text_only" if root else None, cache_mode),
         }
         self.schema = answer_schema()
         # The in-context example of each task, rendered once: every scene's exchange starts with it.
-        self._pairs = {t: example.pair(t, domain) if example is not None else None for t in ("refine", "layout")}
+        self._pairs = {t: example.pair(t, domain) if example is not None else None for t in (REFINE, LAYOUT)}
 
     def refine(self, scene: Scene) -> Outcome:
         """Returns the refined scene (detected sizes, new positions) or the rejection."""
-        outcome, answer = self._exchange("refine", scene.id, scene.objects)
+        outcome, answer = self._exchange(REFINE, scene.id, scene.objects)
         if answer is None:
             return outcome
         kept = []
@@ -107,7 +108,7 @@ class Refiner:
 
     def layout_from_objects(self, scene_id: str, objects: Sequence[SceneObject], meta: dict | None = None) -> Outcome:
         """Returns a layout of the objects (sizes as given, no positions asked) or the rejection."""
-        outcome, answer = self._exchange("layout", scene_id, objects)
+        outcome, answer = self._exchange(LAYOUT, scene_id, objects)
         if answer is None:
             return outcome
         placed = [objects[o.id].moved(o.x, o.y) for o in answer.objects]

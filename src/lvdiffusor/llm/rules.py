@@ -212,7 +212,8 @@ def source_digest(domains: Sequence[Domain] = ()) -> str:
 
     from pydantic_core import to_jsonable_python
 
-    from lvdiffusor import domains as domains_module, functional, prompting
+    from lvdiffusor import domains as domains_module
+    from lvdiffusor import functional, prompting
 
     h = hashlib.sha256()
     for module in (placement, domains_module, functional, prompting):
@@ -236,6 +237,14 @@ class RulesBackend:
         self.label = "rules"
         self.temperature = float(temperature)
         self.seed = int(seed)
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any], domains: Sequence[Domain]) -> RulesBackend:
+        """Returns the backend of a validated `rules` block (conf/llm/rules.yaml's `_target_`)."""
+        from lvdiffusor.llm.config import load_llm_config
+
+        cfg = load_llm_config(cfg)
+        return cls(domains, temperature=cfg.temperature, seed=cfg.seed)
 
     def complete(self, messages: Sequence[Mapping[str, Any]], schema: Mapping[str, Any] | None) -> str:
         """Returns the reasoner's JSON answer (the schema is the one it always keeps)."""

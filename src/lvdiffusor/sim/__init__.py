@@ -6,7 +6,7 @@ from lvdiffusor.sim.arrange import ArrangementError, cluttered_arrangement, rand
 from lvdiffusor.sim.config import SimConfig, SimConfigError, load_sim_config
 from lvdiffusor.sim.episode import GoalError, InitialPoseError, check_goals, run_episode
 from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, summarize
-from lvdiffusor.sim.planner import goal_blockers, free_place, reorder_containers_first
+from lvdiffusor.sim.planner import free_place, goal_blockers, reorder_containers_first
 
 __all__ = [
     "ArrangementError",

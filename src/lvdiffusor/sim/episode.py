@@ -10,8 +10,8 @@ import numpy as np
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, overlapping_pairs
-from lvdiffusor.sim.arrange import InitialPoseError, initial_arrangement
 from lvdiffusor.sim.arm import UR10_HOME, UR10_REST, ArmController, IKError, Kinematics, MotionBlocked
+from lvdiffusor.sim.arrange import InitialPoseError, initial_arrangement
 from lvdiffusor.sim.config import SimConfig
 from lvdiffusor.sim.metrics import EpisodeResult, ObjectOutcome, failure_reason
 from lvdiffusor.sim.planner import Rearranger, reorder_containers_first

@@ -38,14 +38,15 @@ from typing import Callable, Sequence
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw, ImageFilter
 
+from lvdiffusor.names import DINNER, OFFICE
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 RGB = tuple[int, int, int]
 
 # Palettes: varied colours per category, chosen apart from the wood of the table.
 TABLE_WOOD = {
-    "dinner": [(150, 100, 62), (122, 78, 48), (170, 120, 75), (104, 66, 42), (140, 92, 58)],
-    "office": [(172, 130, 88), (142, 102, 68), (120, 86, 60), (180, 142, 100), (100, 74, 54)],
+    DINNER: [(150, 100, 62), (122, 78, 48), (170, 120, 75), (104, 66, 42), (140, 92, 58)],
+    OFFICE: [(172, 130, 88), (142, 102, 68), (120, 86, 60), (180, 142, 100), (100, 74, 54)],
 }
 CERAMIC_LIGHT = [(246, 244, 238), (238, 234, 222), (228, 232, 236), (214, 228, 240), (222, 236, 222), (240, 240, 242)]
 CERAMIC_STRONG = [(40, 90, 160), (170, 40, 45), (50, 130, 90), (220, 170, 40), (240, 238, 232), (30, 120, 140)]
@@ -97,7 +98,7 @@ def table_texture(size: tuple[int, int], scenario: str, variant: int, pixels_per
     every scene that draws it, so a scene pays only for its lighting)."""
     w, h = size
     rng = np.random.default_rng([variant, w, h, len(scenario)])
-    palette = TABLE_WOOD.get(scenario, TABLE_WOOD["dinner"])
+    palette = TABLE_WOOD.get(scenario, TABLE_WOOD[DINNER])
     base = np.array(palette[variant % len(palette)], dtype=np.float32)
     warp = _upsample(rng.standard_normal((max(h // 20, 2), max(w // 60, 2))), (w, h))
     v = np.arange(h, dtype=np.float32)[:, None] + 5.0 * warp

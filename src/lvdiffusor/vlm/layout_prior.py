@@ -16,7 +16,8 @@ from typing import Sequence
 import numpy as np
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.scene import Workspace, pairwise_overlap
+from lvdiffusor.names import DINNER
+from lvdiffusor.scene import Workspace, free_spot, pairwise_overlap
 
 # Mobility of the objects that the rest of a scene is arranged around (others: 1): the overlap
 # relaxation barely moves them.
@@ -51,7 +52,7 @@ def tidy_layout(
     Objects the prior has no place for (a second plate, say) go to the freest spot found.
     """
     sizes = np.asarray(sizes, dtype=np.float64)
-    place = _dinner if domain.scenario == "dinner" else _office
+    place = _dinner if domain.scenario == DINNER else _office
     xy, placed = place(list(categories), sizes, domain, rng)
     for i in np.flatnonzero(~placed):
         xy[i] = free_spot(sizes[i], xy[placed], sizes[placed], domain.ws, rng)
@@ -73,7 +74,7 @@ def _canonical_sides(domain: Domain, anchor: str) -> dict[str, float]:
     """Returns {category: -1 (left) or +1 (right)} of the side rules to `anchor`, canonical frame."""
     sides: dict[str, float] = {}
     for rule in domain.rules:
-        if rule.kind == "side" and rule.anchor == anchor:
+        if rule.is_side and rule.anchor == anchor:
             sides.setdefault(rule.object, rule.direction(CANONICAL)[1])
     return sides
 
@@ -94,7 +95,7 @@ def _columns(domain: Domain, root: str) -> dict[float, list[str]]:
     depth = {c: 0 for c in members}
     for _ in members:  # a column neighbour's anchor comes first; a cycle just stops deepening
         for r in domain.rules:
-            if r.kind == "side" and r.object in depth and r.anchor in depth and r.anchor != r.object:
+            if r.is_side and r.object in depth and r.anchor in depth and r.anchor != r.object:
                 depth[r.object] = max(depth[r.object], min(depth[r.anchor] + 1, len(members)))
     ordered = sorted(members, key=lambda c: depth[c])  # stable: rule order among equals
     return {sign: [c for c in ordered if sides[c] == sign] for sign in (-1.0, 1.0)}
@@ -255,18 +256,6 @@ def _pack_rows(
         xy[i], placed[i] = [x, y], True
         cursor = start + w
         row_h = max(row_h, h)
-
-
-def free_spot(size: np.ndarray, xy: np.ndarray, sizes: np.ndarray, ws: Workspace, rng: np.random.Generator, tries: int = 24) -> np.ndarray:
-    """Returns the centre, among random candidates inside the workspace, overlapping the least."""
-    limit = np.maximum(ws.half_extent - size / 2, 0.0)
-    cand = rng.uniform(-limit, limit, size=(tries, 2))
-    if len(xy) == 0:
-        return cand[0]
-    lo = np.maximum(cand[:, None, :] - size / 2, xy[None] - sizes[None] / 2)
-    hi = np.minimum(cand[:, None, :] + size / 2, xy[None] + sizes[None] / 2)
-    area = np.clip(hi - lo, 0, None).prod(axis=2).sum(axis=1)
-    return cand[int(np.argmin(area))]
 
 
 def relax_overlaps(

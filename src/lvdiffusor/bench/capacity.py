@@ -35,7 +35,6 @@ from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.diffusion.sampler_config import NESTED_BLOCKS, merge_sampler
 from lvdiffusor.errors import LvdError
 
-
 BLOCKS = ("model", "train", "sampler")
 
 
@@ -71,11 +70,11 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from lvdiffusor.diffusion import load_model, sample_goals, train_model
-    from lvdiffusor.diffusion.variant import read_splits
     from lvdiffusor.domains import load_domain
     from lvdiffusor.evaluation import run_methods
     from lvdiffusor.evaluation.lookup import Lookup
     from lvdiffusor.evaluation.methods import DiffusionMethod, LookupMethod
+    from lvdiffusor.jobs.train import read_splits
 
     parser = argparse.ArgumentParser(prog="lvd bench capacity", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -113,9 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  goal distance {np.mean(lookup.goal_distance):.4f}  "
           f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
     if args.dallebot:
-        from lvdiffusor.evaluation.model_free import make_baselines
+        from lvdiffusor.jobs.baselines import build_baselines
 
-        bot = next(m for m in make_baselines(to_dict(params), domain) if m.key == "dallebot")
+        bot = next(m for m in build_baselines(to_dict(params), domain) if m.key == "dallebot")
         runs = [run_methods(val, [bot], domain, args.k, seed, desc="dallebot").scores[bot.key] for seed in seeds]
         cov = [np.mean(s.coverage) for s in runs]
         spread = f" (sd {np.std(cov):.4f} over {len(cov)} runs)" if len(cov) > 1 else ""

@@ -1,13 +1,12 @@
-"""The evaluation's figures and tables: the paper's coverage chart and Table I, and ours besides
-(KDE heat maps of relative positions, a gallery of goals, the scenes where ours falls
-furthest behind DALL-E-Bot-style, time per goal).
+"""The evaluation's figures: the paper's coverage chart, and ours besides (KDE heat maps of
+relative positions, a gallery of goals, the scenes where ours falls furthest behind
+DALL-E-Bot-style, time per goal). Drawing only: the tables are in lvdiffusor.reporting.tables.
 
 Built on matplotlib's object API with the Agg canvas (no pyplot state), written atomically.
 """
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -17,18 +16,13 @@ from matplotlib.colors import PowerNorm
 from matplotlib.figure import Figure
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.methods import LABELS
 from lvdiffusor.evaluation.metrics import KLConfig, kde_on_grid, pair_name, relative_grid, relative_positions
-from lvdiffusor.io import atomic_path, write_text
+from lvdiffusor.io import atomic_path
+from lvdiffusor.names import TEST_SETS, label, method_order
 from lvdiffusor.scene import Scene
 
 # The baseline that behind_figure() sets ours against: the paper's strongest one.
 BEHIND_RIVAL = "dallebot"
-
-
-def label(key: str) -> str:
-    """Returns the paper's name of a method key (the key itself when unknown)."""
-    return LABELS.get(key, key)
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
@@ -42,12 +36,6 @@ def _figure(w: float, h: float) -> Figure:
     fig = Figure(figsize=(w, h), dpi=110)
     FigureCanvasAgg(fig)
     return fig
-
-
-def method_order(keys: Sequence[str]) -> list[str]:
-    """Returns method keys in the paper's order (ours, ablations, baselines), unknown ones last."""
-    known = [k for k in LABELS if k in keys]
-    return known + sorted(k for k in keys if k not in LABELS)
 
 
 def coverage_chart(coverage: Mapping[str, Mapping[str, Mapping[str, Mapping[str, float]]]], path: str | Path,
@@ -73,7 +61,7 @@ def coverage_chart(coverage: Mapping[str, Mapping[str, Mapping[str, Mapping[str,
         ax.set_xticks(np.arange(len(domains)))
         ax.set_xticklabels([titles.get(d, d) for d in domains], fontsize=8)
         ax.set_ylabel("coverage (m², lower is better)", fontsize=8)
-        ax.set_title({"pipeline": "the pipeline's test split", "benchmark": "the hand-made benchmark"}.get(name, name),
+        ax.set_title(TEST_SETS.get(name, name),
                      fontsize=9)
         ax.set_yscale("log")
         ax.grid(axis="y", alpha=0.3)
@@ -82,49 +70,12 @@ def coverage_chart(coverage: Mapping[str, Mapping[str, Mapping[str, Mapping[str,
     return _save(fig, path)
 
 
-def interval_text(m: Mapping | None, digits: int = 4) -> str:
-    """Returns "mean ± ci95" of an aggregated score ("mean" alone with one seed, n/a when missing)."""
-    if m is None:
-        return "n/a"
-    ci = m.get("ci95")
-    return f"{m['mean']:.{digits}f}" + ("" if ci is None else f" ± {ci:.{digits}f}")
 
 
-def divergence_rows(methods: Mapping[str, Mapping], pairs: Sequence[str], div: str = "kl") -> list[list[str]]:
-    """Returns table rows [method, mean ± ci95 of `div` ("kl" or "js") per pair...]."""
-    return [[label(key)] + [interval_text(methods[key].get(div, {}).get(p), 3) for p in pairs]
-            for key in method_order(list(methods))]
 
 
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """Returns a GitHub Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
 
 
-def write_divergence_tables(methods: Mapping[str, Mapping], domain: Domain, folder: str | Path, prefix: str) -> list[Path]:
-    """Returns the paths of `prefix`divergences.md and .csv: KL(test || method) and JS per pair."""
-    import csv
-
-    pairs = [pair_name(a, b) for a, b in domain.kl_pairs]
-    folder = Path(folder)
-    title = domain.title
-    md = folder / f"{prefix}divergences.md"
-    write_text(md, f"Marginal KL(test || generated) on {title} (lower is better; mean ± 95% interval over seeds)\n\n"
-               + markdown_table(["Method"] + pairs, divergence_rows(methods, pairs, "kl"))
-               + "\nJensen-Shannon divergence (nats, at most log 2 = 0.693)\n\n"
-               + markdown_table(["Method"] + pairs, divergence_rows(methods, pairs, "js")))
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["method", "divergence"] + pairs)
-    for key in method_order(list(methods)):
-        for div in ("kl", "js"):
-            values = methods[key].get(div, {})
-            writer.writerow([key, div] + ["" if values.get(p) is None else repr(values[p]["mean"]) for p in pairs])
-    csv_path = folder / f"{prefix}divergences.csv"
-    write_text(csv_path, buf.getvalue())
-    return [md, csv_path]
 
 
 def kde_heatmaps(
@@ -242,45 +193,3 @@ def time_chart(seconds_per_goal: Mapping[str, float], path: str | Path, title: s
     if title:
         ax.set_title(title, fontsize=9)
     return _save(fig, path)
-
-
-def write_test_set_figures(name: str, t: Mapping, scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.ndarray]],
-                           domain: Domain, cfg: KLConfig, folder: str | Path, gallery_scenes: int) -> list[Path]:
-    """Returns the files of test set `name` written into `folder` (each name prefixed by it): the KDE
-    heat maps and the gallery of one seed's `goals`, the scenes where ours falls furthest behind
-    DALL-E-Bot-style (behind_figure, where both are there), the divergence tables of its metrics
-    `t` and the per-scene coverage."""
-    import csv
-
-    from lvdiffusor.evaluation.metrics import goal_scenes
-
-    folder = Path(folder)
-    layouts = {k: [[g for g in goal_scenes(s, xy)] for s, xy in zip(scenes, per_scene)]
-               for k, per_scene in goals.items()}
-    flat = {k: [g for per in v for g in per] for k, v in layouts.items()}
-    kl = {k: {p: (v or {}).get("mean") for p, v in m["kl"].items()} for k, m in t["methods"].items()}
-    written = [
-        kde_heatmaps(scenes, flat, domain, cfg, kl, folder / f"{name}_kde_relative_positions.png"),
-        *write_divergence_tables(t["methods"], domain, folder, f"{name}_"),
-    ]
-    if gallery_scenes and scenes:  # eval.gallery_scenes 0: no scenes drawn
-        written.append(gallery(scenes, layouts, domain, folder / f"{name}_gallery.png", gallery_scenes))
-        if {"ours", BEHIND_RIVAL} <= set(goals):
-            written.append(behind_figure(scenes, goals, domain, folder / f"{name}_behind_{BEHIND_RIVAL}.png",
-                                         gallery_scenes, BEHIND_RIVAL))
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["scene_id", "method", "coverage", "goal_distance"])
-    for key in method_order(list(t["per_scene"])):
-        per = t["per_scene"][key]
-        for sid, cov, dist in zip(t["scene_ids"], per["coverage"], per["goal_distance"]):
-            writer.writerow([sid, key, repr(float(cov)), repr(float(dist))])
-    write_text(folder / f"{name}_coverage_per_scene.csv", buf.getvalue())
-    return written + [folder / f"{name}_coverage_per_scene.csv"]
-
-
-def write_time_chart(metrics: Mapping, domain: Domain, folder: str | Path) -> Path:
-    """Returns time_per_goal.png in `folder`: every method's time per goal on the first test set."""
-    first = next(iter(metrics["test_sets"].values()))
-    return time_chart({k: m["time_per_goal_s"] for k, m in first["methods"].items()},
-                      Path(folder) / "time_per_goal.png", domain.title)

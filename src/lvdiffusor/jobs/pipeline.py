@@ -1,7 +1,7 @@
 """What every stage entry point shares: its command line, params and one-line errors.
 
-A stage script is `def <stage>(...)` doing the work through the library, and a `main()` that
-calls `stage_main`. Paths are fixed by dvc.yaml and derived here, in one place.
+A job is `def <stage>(...)` doing the work through the libraries, and a `main()` that calls
+`stage_main` (stages/<stage>.py calls it). The files are lvdiffusor.paths.Paths'.
 """
 
 from __future__ import annotations
@@ -17,99 +17,9 @@ from omegaconf import DictConfig
 from lvdiffusor.config import load_params, repo_root
 from lvdiffusor.domains import Domain, load_domain
 from lvdiffusor.errors import LvdError, os_error_line
+from lvdiffusor.paths import Paths
 from lvdiffusor.redact import install_log_redaction
 from lvdiffusor.workers import freeze_at_exit
-
-
-@dataclass(frozen=True)
-class Paths:
-    """The files of one domain, as dvc.yaml names them."""
-
-    root: Path
-    domain: str
-
-    @property
-    def data(self) -> Path:
-        return self.root / "data" / self.domain
-
-    @property
-    def prompts(self) -> Path:
-        return self.data / "prompts.parquet"
-
-    @property
-    def images(self) -> Path:
-        return self.data / "images"
-
-    @property
-    def vlm_truth(self) -> Path:
-        return self.data / "vlm_truth.parquet"
-
-    @property
-    def detections(self) -> Path:
-        return self.data / "detections.parquet"
-
-    @property
-    def refined(self) -> Path:
-        return self.data / "refined.parquet"
-
-    @property
-    def rejections(self) -> Path:
-        return self.data / "rejections.parquet"
-
-    @property
-    def transcripts(self) -> Path:
-        return self.data / "transcripts.jsonl"
-
-    @property
-    def text_only(self) -> Path:
-        return self.data / "text_only.parquet"
-
-    @property
-    def text_only_transcripts(self) -> Path:
-        return self.data / "transcripts_text_only.jsonl"
-
-    @property
-    def llm_cache(self) -> Path:
-        return self.root / "llm_cache" / self.domain
-
-    @property
-    def dataset_dir(self) -> Path:
-        return self.data / "dataset"
-
-    def dataset(self, variant: str) -> Path:
-        return self.dataset_dir / f"{variant}.parquet"
-
-    def model(self, variant: str = "full", seed: int = 0) -> Path:
-        """Returns the model file of a dataset variant trained with training seed `seed`."""
-        return self.root / "models" / self.domain / variant / f"seed{seed}.pt"
-
-    def train_metrics(self, variant: str, seed: int) -> Path:
-        return self.reports / "train" / f"{variant}_seed{seed}.json"
-
-    def loss_curve(self, variant: str, seed: int) -> Path:
-        return self.reports / "loss" / f"{variant}_seed{seed}.csv"
-
-    def eval_scores(self, seed: int) -> Path:
-        """Returns the per-scene scores of every method with one seed (stage evaluate)."""
-        return self.reports / "eval" / f"seed{seed}.json"
-
-    def eval_goals(self, seed: int) -> Path:
-        """Returns the goal layouts of every method with one seed (stage evaluate)."""
-        return self.data / "eval" / f"goals_seed{seed}.parquet"
-
-    @property
-    def benchmark(self) -> Path:
-        """Returns the domain's hand-made benchmark layouts (benchmarks/D.json, in git)."""
-        return self.root / "benchmarks" / f"{self.domain}.json"
-
-    @property
-    def reports(self) -> Path:
-        return self.root / "reports" / "domains" / self.domain
-
-    @property
-    def reports_root(self) -> Path:
-        """The folder of the cross-domain report (reports/README.md, reports/coverage.png)."""
-        return self.root / "reports"
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 from lvdiffusor.evaluation.aggregate import beats, robust_ranking
+from lvdiffusor.names import DINNER, OFFICE, TABLE_ONE_DOMAIN
 
 Verdict = tuple[bool | None, str]
 TestSetMetrics = Mapping[str, Mapping]  # domain -> metrics.json's test_sets.<name>
@@ -94,7 +95,7 @@ def _rand_worst(m: Mapping) -> Verdict:
 
 def _left_gap(results: TestSetMetrics) -> Verdict:
     verdicts, notes = [], []
-    for scenario in ("dinner", "office"):
+    for scenario in (DINNER, OFFICE):
         gaps = {}
         for hand in ("vanilla", "lefthanded"):
             m = results.get(f"{scenario}_{hand}", {}).get("methods", {})
@@ -112,9 +113,9 @@ def _left_gap(results: TestSetMetrics) -> Verdict:
 
 
 def _table_one(results: TestSetMetrics) -> Verdict:
-    t = results.get("dinner_lefthanded")
+    t = results.get(TABLE_ONE_DOMAIN)
     if t is None:
-        return None, "dinner_lefthanded is missing"
+        return None, f"{TABLE_ONE_DOMAIN} is missing"
     notes, wins, defined = [], 0, 0
     pairs = list(t["methods"].get("ours", {}).get("js", {}))
     for pair in pairs:

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lvdiffusor.commands.bench import median_seconds
+from lvdiffusor.bench.timer import median_seconds
 from lvdiffusor.config import load_params
 from lvdiffusor.domains import load_domain
 from lvdiffusor.evaluation.aggregate import SENSITIVITY_MIN_STDS

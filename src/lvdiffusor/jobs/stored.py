@@ -23,8 +23,8 @@ import numpy as np
 import pyarrow as pa
 
 from lvdiffusor.data import GOALS_SCHEMA, read_table, write_table
-from lvdiffusor.evaluation.model_free import MethodResult
 from lvdiffusor.evaluation.metrics import MetricError
+from lvdiffusor.evaluation.model_free import MethodResult
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame, goals_from_frame
 from lvdiffusor.io import write_json
 from lvdiffusor.scene import Scene

@@ -1,9 +1,9 @@
 """The line-up of the comparison: every method of LABELS built from params.yaml, the models included.
 
 Kept apart from lvdiffusor.evaluation.methods and .model_free, which need no model: stage
-`baselines` imports the model-free baselines from .model_free, without the diffusion package or
-the models' rows and labels, so that an edit to sampling or to the line-up does not rerun it
-(dvc.yaml's code deps are each stage's import closure).
+`baselines` imports the model-free baselines from .model_free, without the diffusion package, so
+that an edit to sampling or to the line-up does not rerun it (dvc.yaml's code deps are each
+stage's import closure).
 """
 
 from __future__ import annotations
@@ -14,13 +14,14 @@ from typing import Any
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.lookup import Lookup
 from lvdiffusor.evaluation.methods import DIFFUSION_METHODS, DiffusionMethod, LookupMethod
-from lvdiffusor.evaluation.model_free import MODEL_FREE, GoalMethod, make_baselines
 from lvdiffusor.evaluation.metrics import MetricError
+from lvdiffusor.evaluation.model_free import GoalMethod
+from lvdiffusor.names import MODEL_FREE
 from lvdiffusor.scene import Scene
 
 
 def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], Any],
-                 train_scenes: Sequence[Scene], stored: Mapping[str, GoalMethod] | None = None,
+                 train_scenes: Sequence[Scene], baselines: Mapping[str, GoalMethod],
                  variants: Collection[str] | None = None) -> list[GoalMethod]:
     """Returns every method of the comparison (LABELS' order), built from params.yaml.
 
@@ -31,8 +32,8 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     name, and the rest as the solver's settings, changed as DIFFUSION_METHODS says (ours_unguided
     without the guidance, ours_t1 at temperature 1 with iid prior draws and no repulsion, made
     only where that changes the sampler).
-    `stored` gives the MODEL_FREE baselines as stage `baselines` drew them (StoredMethod); without
-    it they are built from params.yaml (make_baselines) and draw their goals here.
+    `baselines` gives the MODEL_FREE methods by key: as stage `baselines` drew them (StoredMethod),
+    or built to draw here (lvdiffusor.jobs.baselines.build_baselines).
     """
     from lvdiffusor.diffusion import load_model, sample_goals
     from lvdiffusor.diffusion.sampler_config import load_sampler_config, merge_sampler
@@ -50,13 +51,10 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     methods: list[GoalMethod] = [
         DiffusionMethod(key, models[variant], solver, cfg, sample_goals) for key, (variant, cfg) in wanted.items()
     ]
-    if stored is None:
-        free = {m.key: m for m in make_baselines(params, domain)}
-    else:
-        missing = [k for k in MODEL_FREE if k not in stored]
-        if missing:
-            raise MetricError(f"the stored baselines lack {missing}; rerun stage baselines (dvc repro)")
-        free = dict(stored)
+    missing = [k for k in MODEL_FREE if k not in baselines]
+    if missing:
+        raise MetricError(f"the stored baselines lack {missing}; rerun stage baselines (dvc repro)")
+    free = dict(baselines)
     # Lookup's fallback draws as many tries per object as Rand-No-Coll (eval.rand_no_coll.max_tries)
     methods += [LookupMethod(Lookup(domain, train_scenes, tries=ev.rand_no_coll.max_tries))]
     return methods + [free[k] for k in MODEL_FREE]

@@ -1,4 +1,4 @@
-"""`python -m lvdiffusor.vlm.bench`: images/s of the VLM alone, medians of repeated rounds.
+"""`python -m lvdiffusor.bench.vlm`: images/s of the VLM alone, medians of repeated rounds.
 
 Prints, per domain, the median images/s of `generate` and of generate + PNG encoding (what
 the imagine stage does per scene), at the resolution of params.yaml's vlm group.
@@ -32,7 +32,7 @@ def measure(vlm, prompts: Sequence[str], seeds: Sequence[int], rounds: int, enco
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.vlm.bench", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.bench.vlm", description=__doc__)
     parser.add_argument("--images", type=int, default=40, help="images per round")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--domains", nargs="*", default=None)

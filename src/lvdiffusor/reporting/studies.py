@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from lvdiffusor.errors import LvdError
-
-PAPER_TRAIN_SIZES = {"dinner_vanilla": 969, "dinner_lefthanded": 132, "office_vanilla": 165, "office_lefthanded": 161}
+from lvdiffusor.names import BENCHMARK, ERROR_RATES, PIPELINE, SCALING
+from lvdiffusor.paths import Paths, ReportFiles
 
 
 class StudyError(LvdError, RuntimeError):
@@ -70,9 +70,20 @@ def run_experiment(root: Path, name: str, overrides: Sequence[str], targets: Seq
     return ref
 
 
+def paper_train_sizes(root: Path | None = None) -> dict[str, int]:
+    """Returns the paper's training size of each domain, as conf/experiment/paper_sizes.yaml (their
+    one home) gives them."""
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.config import repo_root
+
+    block = OmegaConf.load((root or repo_root()) / "conf" / "experiment" / "paper_sizes.yaml")
+    return {d: int(v["sizes"]["train"]) for d, v in block["domains"].items()}
+
+
 def metrics_path(domain: str) -> str:
     """Returns the repository path of a domain's compare output."""
-    return f"reports/domains/{domain}/metrics.json"
+    return Paths(Path("."), domain).domain_reports.metrics.as_posix()
 
 
 def read_at(root: Path, ref: str, path: str) -> dict:
@@ -83,7 +94,7 @@ def read_at(root: Path, ref: str, path: str) -> dict:
         raise StudyError(f"{ref}:{path}: not valid JSON: {err}") from None
 
 
-def _ours(metrics: Mapping, test_set: str = "pipeline") -> dict:
+def _ours(metrics: Mapping, test_set: str = PIPELINE) -> dict:
     m = metrics["test_sets"][test_set]["methods"]["ours"]
     return {k: m[k]["mean"] for k in ("coverage", "goal_distance", "functional_accuracy", "collision_rate")}
 
@@ -97,13 +108,13 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
     """Returns the scaling study's results after running one experiment per multiplier on `domains`
     (default: all four): ours on the pipeline's test split, and under "benchmark" on the benchmark's
     layouts, each with DALL-E-Bot-style's coverage on the same scenes."""
-    domains = list(domains) if domains is not None else list(PAPER_TRAIN_SIZES)
+    domains = list(domains) if domains is not None else list(paper_train_sizes(root))
     _check_domains(domains)
     out: dict = {"seed": seed, "commit": commit, "multipliers": list(multipliers), "domains": {d: [] for d in domains},
                  "commits": {d: commit for d in domains}}
-    suffix = "" if set(domains) == set(PAPER_TRAIN_SIZES) else "-" + "-".join(domains)
+    suffix = "" if set(domains) == set(paper_train_sizes(root)) else "-" + "-".join(domains)
     for m in multipliers:
-        sizes = {d: int(round(PAPER_TRAIN_SIZES[d] * m)) for d in domains}
+        sizes = {d: int(round(paper_train_sizes(root)[d] * m)) for d in domains}
         ref = run_experiment(root, f"scaling-{m:g}x{suffix}",
                              [f"seeds=[{seed}]"] + [f"domains.{d}.sizes.train={n}" for d, n in sizes.items()],
                              [f"compare@{d}" for d in sizes])
@@ -112,9 +123,9 @@ def scaling(root: Path, multipliers: Sequence[float], seed: int, commit: str,
             metrics = read_at(root, ref, metrics_path(d))
             row = {"multiplier": m, "train_scenes": train["train_scenes"], "requested": n,
                    "train_seconds": train["seconds"], "steps": train["steps"], **_ours(metrics),
-                   "dallebot_coverage": _dallebot_coverage(metrics, "pipeline")}
-            if "benchmark" in metrics["test_sets"]:  # the layouts no generator made: the same at every size
-                row["benchmark"] = {**_ours(metrics, "benchmark"), "dallebot_coverage": _dallebot_coverage(metrics, "benchmark")}
+                   "dallebot_coverage": _dallebot_coverage(metrics, PIPELINE)}
+            if BENCHMARK in metrics["test_sets"]:  # the layouts no generator made: the same at every size
+                row[BENCHMARK] = {**_ours(metrics, BENCHMARK), "dallebot_coverage": _dallebot_coverage(metrics, BENCHMARK)}
             out["domains"][d].append(row)
     return out
 
@@ -133,13 +144,13 @@ def merge_scaling(previous: Mapping | None, new: Mapping) -> dict:
 
 
 def _check_domains(domains: Sequence[str]) -> None:
-    unknown = sorted(set(domains) - set(PAPER_TRAIN_SIZES))
+    unknown = sorted(set(domains) - set(paper_train_sizes()))
     if unknown or not domains:
-        raise StudyError(f"--domains: expected some of {sorted(PAPER_TRAIN_SIZES)}, got {list(domains)}")
+        raise StudyError(f"--domains: expected some of {sorted(paper_train_sizes())}, got {list(domains)}")
 
 
 def error_rates(root: Path, rates: Mapping[str, Sequence[float]], seed: int, commit: str,
-                domains: Sequence[str] = ("dinner_lefthanded", "office_lefthanded")) -> dict:
+                domains: Sequence[str]) -> dict:
     """Returns the error-rate sweep's results after running one experiment per rate and value on `domains`."""
     domains = list(domains)
     _check_domains(domains)
@@ -170,26 +181,27 @@ def gaps(cov: Mapping[str, Mapping[str, float]]) -> dict:
 
 
 def _not_run(path: Path, command: str) -> Path:
-    from lvdiffusor.evaluation.figures import _figure, _save
+    from lvdiffusor.reporting.figures import _figure, _save
 
     fig = _figure(5.0, 1.2)
     fig.text(0.5, 0.5, f"not run yet: {command}", ha="center", va="center", fontsize=9)
     return _save(fig, path)
 
 
-def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str, str] | None = None) -> list[Path]:
-    """Returns scaling.png and error_rates.png drawn into `folder` (a line saying how to run a study that is missing)."""
+def draw_studies(studies: Mapping[str, dict], files: ReportFiles, titles: Mapping[str, str] | None = None) -> list[Path]:
+    """Returns the figures of the scaling and error-rate studies, drawn where `files` (the report's
+    folder) puts them; a study that is missing gets a line saying how to run it."""
     from matplotlib.ticker import NullFormatter
 
-    from lvdiffusor.evaluation.figures import _figure, _save
+    from lvdiffusor.reporting.figures import _figure, _save
 
     titles = titles or {}
     written = []
-    s = studies.get("scaling")
+    s = studies.get(SCALING)
     if not s:
-        written.append(_not_run(Path(folder) / "scaling.png", "lvd study scaling"))
+        written.append(_not_run(files.study_figure(SCALING), "lvd study scaling"))
     else:
-        panels = [(None, "coverage", "coverage (m²), pipeline split"), ("benchmark", "coverage", "coverage (m²), benchmark"),
+        panels = [(None, "coverage", "coverage (m²), pipeline split"), (BENCHMARK, "coverage", "coverage (m²), benchmark"),
                   (None, "goal_distance", "single-goal distance (m²)"), (None, "functional_accuracy", "functional accuracy"),
                   (None, "collision_rate", "collision rate")]
         fig = _figure(13.5, 2.8)
@@ -218,10 +230,10 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
                 handles, labels = ax.get_legend_handles_labels()
         fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
         fig.subplots_adjust(bottom=0.3, wspace=0.35)
-        written.append(_save(fig, Path(folder) / "scaling.png"))
-    e = studies.get("error_rates")
+        written.append(_save(fig, files.study_figure(SCALING)))
+    e = studies.get(ERROR_RATES)
     if not e:
-        written.append(_not_run(Path(folder) / "error_rates.png", "lvd study error-rates"))
+        written.append(_not_run(files.study_figure(ERROR_RATES), "lvd study error-rates"))
     else:
         rates = list(e["rates"])
         fig = _figure(4.4 * len(rates), 3.6)
@@ -231,7 +243,7 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
             for (key, name), color in zip((("left_gap", "DALL-E-Bot-style − ours"), ("no_llm_gap", "w/o LLM − ours"),
                                            ("no_vlm_gap", "w/o VLM − ours"), ("vanilla_gap", "DALL-E-Bot-style − ours (vanilla)")),
                                           ("C0", "C1", "C2", "C3")):
-                for test_set, style in (("benchmark", "-"), ("pipeline", ":")):
+                for test_set, style in ((BENCHMARK, "-"), (PIPELINE, ":")):
                     pts = [(r["value"], r["gaps"][test_set][key]) for r in rows
                            if r["gaps"].get(test_set, {}).get(key) is not None]
                     if pts:
@@ -244,5 +256,5 @@ def draw_studies(studies: Mapping[str, dict], folder: Path, titles: Mapping[str,
             ax.grid(alpha=0.3)
         fig.legend(loc="lower center", ncol=3, fontsize=7, frameon=False)
         fig.subplots_adjust(bottom=0.3, wspace=0.25)
-        written.append(_save(fig, Path(folder) / "error_rates.png"))
+        written.append(_save(fig, files.study_figure(ERROR_RATES)))
     return written

@@ -24,7 +24,7 @@ import pandas as pd
 from scipy.spatial.distance import cdist
 
 from lvdiffusor.data import SchemaError
-from lvdiffusor.datasets import VARIANTS, read_variant
+from lvdiffusor.dataset_variants import VARIANTS, read_variant
 from lvdiffusor.errors import LvdError
 
 ENERGY_MAX_POINTS = 2000  # beyond this many positions, a fixed-seed subsample keeps it O(n^2) small

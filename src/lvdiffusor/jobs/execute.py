@@ -1,6 +1,13 @@
 """Executing a set of scenes: the goals of the trained model, their repair, initial
 arrangements, goal checks, episodes and their images. `execute_model` is the chain the
 `execute` stage and `lvd execute` share.
+
+Stage `execute`: the paper's test-time rearrangement (Algorithm 1) of one domain in pybullet.
+
+The first sim.num_scenes test scenes of the `full` dataset start from a seeded, cluttered
+arrangement of their objects; the `full` model gives their goals (params `sampler`). Writes
+reports/domains/D/execution.json (DVC metrics) and reports/domains/D/execution/ (before/after PNGs per scene,
+one GIF), and logs them to MLflow.
 """
 
 from __future__ import annotations
@@ -12,10 +19,18 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from lvdiffusor.data import frame_to_scenes
+from lvdiffusor.dataset_variants import read_variant
+from lvdiffusor.diffusion.sampler_config import load_sampler_config
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
-from lvdiffusor.io import write_bytes
+from lvdiffusor.io import atomic_dir, write_bytes, write_json
+from lvdiffusor.jobs.pipeline import StageContext, stage_main
+from lvdiffusor.jobs.tracking import stage_run
+from lvdiffusor.names import FULL
+from lvdiffusor.paths import Paths
 from lvdiffusor.scene import Scene
+from lvdiffusor.sim import load_sim_config, summarize
 from lvdiffusor.sim.arrange import initial_arrangement
 from lvdiffusor.sim.config import SimConfig
 from lvdiffusor.sim.episode import GoalError, InitialPoseError, check_goals, check_initial, run_episode
@@ -56,7 +71,7 @@ def execute_model(model_path: Path, domain: Domain, scenes: Sequence[Scene], sam
     ready, rejected = prepare(scenes, goals, domain, cfg, seed)
     if strict and rejected:
         raise LvdError(next(iter(rejected.values())))
-    results = execute(ready, domain, cfg, seed, images=images, gif_scene=gif_scene, gui=gui)
+    results = run_episodes(ready, domain, cfg, seed, images=images, gif_scene=gif_scene, gui=gui)
     return Execution(results, rejected, repaired)
 
 
@@ -74,7 +89,7 @@ def prepare(scenes: Sequence[Scene], goals: Sequence[np.ndarray], domain: Domain
     return ready, rejected
 
 
-def execute(ready: Sequence[tuple[Scene, np.ndarray]], domain: Domain, cfg: SimConfig, seed: int, *,
+def run_episodes(ready: Sequence[tuple[Scene, np.ndarray]], domain: Domain, cfg: SimConfig, seed: int, *,
             images: bool = False, gif_scene: int | None = None, gui: bool = False) -> list[EpisodeResult]:
     """Returns one EpisodeResult per prepared scene, in order, with a progress bar."""
     results = []
@@ -102,3 +117,50 @@ def write_images(results: Sequence[EpisodeResult], folder: Path, frame_seconds: 
             write_bytes(path, gif_bytes(r.frames, frame_seconds))
             written.append(path)
     return written
+
+
+def execute(params, domain: Domain, paths: Paths) -> dict:
+    """Returns the execution metrics after writing execution.json and the images."""
+    cfg = load_sim_config(params["sim"])
+    df = read_variant(paths.dataset(FULL))
+    scenes = frame_to_scenes(df[df["split"] == "test"])[: cfg.num_scenes]
+    if not scenes:
+        raise LvdError(f"{paths.dataset('full')}: no test scenes to execute")
+    # The objects only: each scene starts from a seeded cluttered arrangement of them.
+    objects_only = [s.with_positions(s.positions() * float("nan")) for s in scenes]
+    run = execute_model(paths.model(FULL, int(params["seeds"][0])), domain, objects_only, load_sampler_config(params["sampler"]).model_dump(), cfg,
+                        int(params["seed"]), images=True, gif_scene=0)
+    metrics = summarize(run.results, run.rejected)
+    metrics.update(run.repaired)
+    metrics["rejected"] = run.rejected
+    with atomic_dir(paths.domain_reports.execution_images) as tmp:
+        write_images(run.results, tmp, cfg.render.gif_frame_steps * cfg.time_step)
+    write_json(paths.domain_reports.execution, metrics)
+    return metrics
+
+
+def summary_line(domain: str, m: dict) -> str:
+    return (
+        f"execute {domain}: {m['objects']} objects in {m['scenes']} scenes, "
+        f"{100 * m['success_rate']:.1f}% within tolerance, {m['knocked_over']} knocked over, "
+        f"{m['left_table']} off the table, {m['rejected_scenes']} rejected, "
+        f"{m['episodes_per_minute']:.1f} episodes/min"
+    )
+
+
+def body(ctx: StageContext) -> None:
+    assert ctx.domain is not None and ctx.paths is not None
+    with stage_run("execute", ctx.domain.name, ctx.params) as run:
+        metrics = execute(ctx.params, ctx.domain, ctx.paths)
+        run.log_metrics({k: v for k, v in metrics.items() if k not in ("per_scene", "rejected")})
+        run.log_artifact(ctx.paths.domain_reports.execution)
+        run.log_artifacts(ctx.paths.domain_reports.execution_images, artifact_path="execution")
+    print(summary_line(ctx.domain.name, metrics))
+
+
+def main() -> None:
+    stage_main("execute", body)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,4 +1,4 @@
-"""Fits the pixel detector's prototypes on rendered scenes: `python -m lvdiffusor.detect.fit`.
+"""Fits the pixel detector's prototypes on rendered scenes: `python -m lvdiffusor.jobs.fit_prototypes`.
 
 For each scenario it renders the train prompts of its vanilla domain drawn with FIT_SEED (a
 prompts seed no test and no pipeline run uses; the scene seeds are stored with the result so
@@ -72,13 +72,13 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.detect.fit", description="fit the pixel detector's per-category prototypes on rendered scenes")
+    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.jobs.fit_prototypes", description="fit the pixel detector's per-category prototypes on rendered scenes")
     parser.add_argument("--count", type=int, default=300, help="scenes rendered per scenario")
     parser.add_argument("--output", default=str(PROTOTYPES_FILE))
     args = parser.parse_args(argv)
     params = load_params()
     result: dict = {
-        "about": "Pixel-detector prototypes fitted by `python -m lvdiffusor.detect.fit` on procedural "
+        "about": "Pixel-detector prototypes fitted by `python -m lvdiffusor.jobs.fit_prototypes` on procedural "
         f"renders of the train prompts drawn with prompts seed {FIT_SEED}; features: {', '.join(FEATURES)}.",
         "features": list(FEATURES),
         "fit_seed": FIT_SEED,

@@ -15,19 +15,13 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from lvdiffusor.errors import LvdError
-from lvdiffusor.evaluation.claims import Claim, check_claims
-from lvdiffusor.evaluation.figures import (
-    BEHIND_RIVAL,
-    coverage_chart,
-    divergence_rows,
-    interval_text,
-    label,
-    markdown_table,
-    method_order,
-)
 from lvdiffusor.io import write_text
+from lvdiffusor.names import BENCHMARK, ERROR_RATES, PIPELINE, SCALING, TABLE_ONE_DOMAIN, TEST_SETS, label, method_order
+from lvdiffusor.paths import DomainReports, ReportFiles
+from lvdiffusor.reporting.claims import Claim, check_claims
+from lvdiffusor.reporting.figures import BEHIND_RIVAL, coverage_chart
+from lvdiffusor.reporting.tables import divergence_rows, interval_text, markdown_table
 
-TEST_SETS = {"pipeline": "the pipeline's test split", "benchmark": "the hand-made benchmark"}
 PAPER_TRAINING = "9 hours on a single RTX 3090 (Adam, lr 2e-4, batch 16)"
 # The paper's Table I: marginal KL on DinnerTable (Left-handed), per pair (its figure is not in the .tex).
 PAPER_TABLE_ONE = {
@@ -96,18 +90,18 @@ def load_results(folders: Mapping[str, Path]) -> list[DomainResults]:
     block), else its name."""
     out = []
     for name, folder in folders.items():
-        folder = Path(folder)
+        files = DomainReports(Path(folder))
         r = DomainResults(name, name)
-        r.metrics = _read_json(folder / "metrics.json")
+        r.metrics = _read_json(files.metrics)
         if r.metrics is not None:
-            _check_metrics(folder / "metrics.json", r.metrics)
+            _check_metrics(files.metrics, r.metrics)
             r.title = str(r.metrics.get("title") or r.title)
-        r.dataset = _read_json(folder / "dataset.json")
-        r.detect = _read_json(folder / "detect.json")
-        r.execution = _read_json(folder / "execution.json")
-        r.training = [t for p in sorted((folder / "train").glob("*.json")) if (t := _read_json(p)) is not None]
-        r.missing = [f"{name}/{f}" for f, v in (("metrics.json", r.metrics), ("dataset.json", r.dataset),
-                                                  ("detect.json", r.detect), ("execution.json", r.execution))
+        r.dataset = _read_json(files.dataset)
+        r.detect = _read_json(files.detect)
+        r.execution = _read_json(files.execution)
+        r.training = [t for p in sorted(files.train.glob("*.json")) if (t := _read_json(p)) is not None]
+        r.missing = [f"{name}/{f.name}" for f, v in ((files.metrics, r.metrics), (files.dataset, r.dataset),
+                                                       (files.detect, r.detect), (files.execution, r.execution))
                      if v is None]
         out.append(r)
     return out
@@ -266,7 +260,7 @@ def execution_table(results: Sequence[DomainResults]) -> str:
 
 def paper_table_one(r: DomainResults) -> str:
     """Returns the paper's Table I beside ours (pipeline split): KL per pair, and each method's ratio to ours."""
-    t = r.metrics["test_sets"].get("pipeline")
+    t = r.metrics["test_sets"].get(PIPELINE)
     if t is None:
         return "The pipeline split was not evaluated."
     pairs = list(PAPER_TABLE_ONE["ours"])
@@ -288,7 +282,7 @@ def paper_table_one(r: DomainResults) -> str:
 
 def orderings(r: DomainResults) -> list[str]:
     """Returns per pair the paper's order of the methods by KL beside ours."""
-    t = r.metrics["test_sets"].get("pipeline", {})
+    t = r.metrics["test_sets"].get(PIPELINE, {})
     lines = []
     for p in PAPER_TABLE_ONE["ours"]:
         paper = sorted(PAPER_TABLE_ONE, key=lambda k: PAPER_TABLE_ONE[k][p])
@@ -338,7 +332,7 @@ def detection_table(results: Sequence[DomainResults]) -> str:
 
 
 def _dataset_stats(results: Sequence[DomainResults]) -> str:
-    from lvdiffusor.datasets import statistics_table
+    from lvdiffusor.dataset_variants import statistics_table
 
     return statistics_table({r.name: r.dataset for r in results if r.dataset is not None}) + "\n"
 
@@ -388,7 +382,7 @@ def headline(results: Sequence[DomainResults]) -> dict:
     for r in results:
         key = short_name(r.name, taken)
         taken.add(key)
-        ours = ((r.metrics or {}).get("test_sets", {}).get("pipeline", {}).get("methods", {}).get("ours"))
+        ours = ((r.metrics or {}).get("test_sets", {}).get(PIPELINE, {}).get("methods", {}).get("ours"))
         if ours is not None:
             out["cs"][key] = round(ours["coverage"]["mean"], 5)
             out["func"][key] = round(ours["functional_accuracy"]["mean"], 3)
@@ -415,9 +409,17 @@ def _seeds_line(metrics: Mapping) -> str:
                    "(none with one seed).")
 
 
+def _sampler_value(sampler: Mapping, key: str) -> Any:
+    """Returns params.yaml's sampler.KEY that the set-up describes; ReportError names a missing one."""
+    if key not in sampler:
+        raise ReportError(f"params.yaml sampler.{key}: missing; the report describes the sampler the goals were drawn with")
+    return sampler[key]
+
+
 def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     ev = dict(params.get("eval") or {})
     sampler = dict(params.get("sampler") or {})
+    temperature, prior = (_sampler_value(sampler, key) for key in ("temperature", "prior"))
     guidance = dict(sampler.get("guidance") or {})
     repulsion = dict(sampler.get("repulsion") or {})
     first = _evaluated(results)[0].metrics
@@ -425,7 +427,7 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
     return [
         "## Set-up", "",
         "- Methods: **Ours** (the model trained on the `full` dataset, sampled with collision guidance at "
-        f"temperature {sampler.get('temperature', 1.0)}, {sampler.get('prior', 'iid')} prior draws), **Ours "
+        f"temperature {temperature}, {prior} prior draws), **Ours "
         "(unguided)** (the same model without guidance), **Ours (temperature 1, iid)** (the same model at its own "
         "distribution, the K goals of a scene drawn independently, where the sampler differs from that), "
         "**Ours w/o LLM** (`no_llm`) and **Ours w/o VLM** (`no_vlm`), sampled as ours; **Lookup** (for each test "
@@ -462,7 +464,7 @@ def _drivers(params: Mapping, studies: Mapping[str, dict]) -> list[str]:
            f"procedural VLM ignores a left-handed request with probability {errors.get('ignore_handedness', 'n/a')}: "
            "the left-handed gap between DALL-E-Bot-style (which samples that VLM) and ours (whose training data the "
            "reasoner corrects) is set by that rate, and is not a finding about real text-to-image models.", ""]
-    sweep = studies.get("error_rates")
+    sweep = studies.get(ERROR_RATES)
     if sweep:
         out += ["![error-rate sweep](error_rates.png)", "", sweep_summary(sweep), ""]
     else:
@@ -475,13 +477,13 @@ def sweep_summary(sweep: Mapping) -> str:
     with ours' own coverage at every point (its spread is the noise of one seed per point)."""
     parts, ours = [], []
     for rate, rows in sweep.get("rates", {}).items():
-        for test_set in ("benchmark", "pipeline"):
+        for test_set in (BENCHMARK, PIPELINE):
             pts = ", ".join(f"{r['value']:g}: {r['gaps'][test_set]['left_gap']:+.4f}" for r in rows
                             if r["gaps"].get(test_set, {}).get("left_gap") is not None)
             if pts:
                 parts.append(f"`vlm.errors.{rate}` on the {test_set} layouts ({pts})")
         for r in rows:
-            per = [c for c in r["coverage"].get("benchmark", {}).values() if "ours" in c and "dallebot" in c]
+            per = [c for c in r["coverage"].get(BENCHMARK, {}).values() if "ours" in c and "dallebot" in c]
             if per:
                 ours.append((rate, r["value"], sum(c["ours"] for c in per) / len(per),
                              sum(c["dallebot"] for c in per) / len(per)))
@@ -499,13 +501,13 @@ def sweep_summary(sweep: Mapping) -> str:
 
 
 def _scaling(studies: Mapping[str, dict]) -> list[str]:
-    s = studies.get("scaling")
+    s = studies.get(SCALING)
     out = ["## Data scaling", ""]
     if not s:
         return out + ["The data-scaling study has not been run here (`lvd study scaling`, reports/studies/README.md).", ""]
     rows = [[d, f"{r['multiplier']:g}x", str(r["train_scenes"]), _fmt(r.get("coverage"), 4),
-             _fmt(r.get("dallebot_coverage"), 4), _fmt(r.get("benchmark", {}).get("coverage"), 4),
-             _fmt(r.get("benchmark", {}).get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
+             _fmt(r.get("dallebot_coverage"), 4), _fmt(r.get(BENCHMARK, {}).get("coverage"), 4),
+             _fmt(r.get(BENCHMARK, {}).get("dallebot_coverage"), 4), _fmt(r.get("goal_distance"), 4),
              _fmt(r.get("functional_accuracy"), 3), _fmt(r.get("collision_rate"), 3), _fmt(r.get("train_seconds"), 0)]
             for d, per in s["domains"].items() for r in per]
     commits = s.get("commits") or {d: s.get("commit") for d in s["domains"]}
@@ -607,9 +609,9 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
             "over seeds; a collision is two boxes overlapping by more than 0.1 cm² that are not a stacking pair.", ""]
     for name, what in TEST_SETS.items():
         out += [f"On {what}:", "", layout_table(results, name)]
-    dl = next((r for r in evaluated if r.name == "dinner_lefthanded"), None)
+    dl = next((r for r in evaluated if r.name == TABLE_ONE_DOMAIN), None)
     if dl is not None:
-        t = dl.metrics["test_sets"]["pipeline"]
+        t = dl.metrics["test_sets"][PIPELINE]
         pairs = list(t["methods"]["ours"]["kl"])
         out += ["## Marginal divergences on DinnerTable (Left-handed): the paper's Table I beside ours", "",
                 "The paper's Table I (KL, its scale) and ours on the pipeline's test split, each with every method's "
@@ -620,7 +622,7 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
                 markdown_table(["Method (JS)"] + pairs, divergence_rows(t["methods"], pairs, "js")),
                 "KL depends on its probability floor where a method's density misses the test's; JS is bounded and "
                 "needs none. The claims above use JS, checked under every kernel std floor "
-                f"({', '.join(t['sensitivity']['js'])}); the KL sensitivity is in `reports/domains/dinner_lefthanded/metrics.json` "
+                f"({', '.join(t['sensitivity']['js'])}); the KL sensitivity is in `reports/domains/{TABLE_ONE_DOMAIN}/metrics.json` "
                 "(`sensitivity`).", ""]
     out += ["## What the simulation leaves out", "", SIMULATION_GAP, ""]
     out += _scaling(studies)
@@ -652,19 +654,20 @@ def write_report(folders: Mapping[str, Path], reports: Path, params: Mapping, re
 
     `folders` maps every domain to its reports folder.
     """
-    from lvdiffusor.evaluation.studies import draw_studies
     from lvdiffusor.io import write_json
+    from lvdiffusor.reporting.studies import draw_studies
 
     results, claims = results_and_claims(folders, params)
     evaluated = _evaluated(results)
     titles = {r.name: _title(r) for r in results}
-    studies = read_studies(reports / "studies")
+    files = ReportFiles(Path(reports))
+    studies = read_studies(files.studies)
     coverage_chart({name: {r.name: {k: m["coverage"] for k, m in r.metrics["test_sets"][name]["methods"].items()}
                            for r in evaluated if name in r.metrics["test_sets"]} for name in TEST_SETS},
-                   reports / "coverage.png", titles)
-    draw_studies(studies, reports, titles)
-    write_text(reports / "README.md", render_report(results, params, studies, claims))
-    write_json(reports / "headline.json", headline(results))
+                   files.coverage_chart, titles)
+    draw_studies(studies, files, titles)
+    write_text(files.readme, render_report(results, params, studies, claims))
+    write_json(files.headline, headline(results))
     if readme is not None:
         write_text(readme, sync_readme(readme, readme_blocks(results, claims)))
     return claims

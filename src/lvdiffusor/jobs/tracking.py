@@ -20,8 +20,8 @@ import socket
 import subprocess
 import threading
 import time
-from pathlib import Path
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 from lvdiffusor.config import flatten, repo_root, stage_params

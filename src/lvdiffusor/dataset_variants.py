@@ -46,11 +46,11 @@ from lvdiffusor.data import (
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.functional import check_rules, has_collision, out_of_workspace
+from lvdiffusor.names import FULL, NO_LLM, NO_VLM, VARIANTS
 from lvdiffusor.scene import Scene
 
 # Where each variant's train and val layouts come from (the `source` column): what a variant is.
-SOURCE_OF = {"full": "refined", "no_llm": "detections", "no_vlm": "text_only"}
-VARIANTS = tuple(SOURCE_OF)
+SOURCE_OF = {FULL: "refined", NO_LLM: "detections", NO_VLM: "text_only"}
 MIN_OBJECTS = 2  # one object has no relation to anything: nothing for the model to learn
 
 
@@ -80,7 +80,7 @@ def check_variants(names) -> None:
     """Raises DatasetError unless params `variants` (what dvc.yaml iterates) are the variants the
     code builds, in its order."""
     if list(names) != list(VARIANTS):
-        raise DatasetError(f"params.yaml variants: must be {list(VARIANTS)} (lvdiffusor.datasets.SOURCE_OF), got {list(names)}")
+        raise DatasetError(f"params.yaml variants: must be {list(VARIANTS)} (lvdiffusor.dataset_variants.SOURCE_OF), got {list(names)}")
 
 
 def scene_order(scene_id: str) -> tuple:
@@ -315,7 +315,7 @@ def layout_statistics(scenes: Sequence[Scene], domain: Domain) -> dict:
     sizes = [len(s) for s in scenes]
     kept: Counter = Counter()
     applies: Counter = Counter()
-    side_labels = {r.label() for r in domain.rules if r.kind == "side"}
+    side_labels = {r.label() for r in domain.rules if r.is_side}
     functional = handed = no_overlap = outside = 0
     for s in tqdm(scenes, desc=f"statistics {domain.name}", disable=None, leave=False):
         results = check_rules(s, domain)
@@ -358,7 +358,7 @@ def dataset_statistics(assembly: Assembly, domain: Domain) -> dict:
         stats["source_scenes"] = assembly.candidates[variant]
         stats["source_out_of_workspace_rate"] = _rate(assembly.dropped[variant]["outside_workspace"], assembly.candidates[variant])
         out["variants"][variant] = stats
-    out["test"] = layout_statistics(assembly.scenes("full", ("test",)), domain)
+    out["test"] = layout_statistics(assembly.scenes(FULL, ("test",)), domain)
     return out
 
 

@@ -25,11 +25,11 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from lvdiffusor.commands.bench import median_seconds
-from lvdiffusor.config import load_params, to_dict
-from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
+from lvdiffusor.bench.timer import median_seconds
+from lvdiffusor.config import compose_group, load_params, to_dict
 from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
 from lvdiffusor.diffusion.model import GoalModel, load_model
+from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes
 from lvdiffusor.diffusion.train import TrainResult, train_model
 from lvdiffusor.domains import Domain, load_domain
@@ -163,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.guidance_study:
         if not (args.model and args.dataset):
             raise LvdError("--guidance-study needs --model and --dataset (a trained model and its val split)")
-        from lvdiffusor.diffusion.variant import read_splits
+        from lvdiffusor.jobs.train import read_splits
 
         guidance_study(args, params, domain, load_model(args.model), read_splits(args.dataset, domain)[1])
         return 0
@@ -184,7 +184,7 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
     if args.model:
         model = load_model(args.model)
         if args.dataset:
-            from lvdiffusor.diffusion.variant import read_splits
+            from lvdiffusor.jobs.train import read_splits
 
             _, val = read_splits(args.dataset, domain)
     else:
@@ -207,13 +207,14 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
     guidance = to_dict(params.sampler).get("guidance")
     rows = []
     for spec in args.solvers.split(","):
-        # NAME (params.yaml's options if it is the configured sampler, else the solver's defaults)
+        # NAME (params.yaml's options if it is the configured sampler, else conf/sampler/NAME.yaml's)
         # or NAME:STEPS; each unguided and with params.yaml's guidance
         name, _, steps = spec.partition(":")
         # (another solver keeps what every solver shares, so that the coverage columns compare
         # solvers, not temperatures; the guidance is set per row below)
         sampler = to_dict(params.sampler)
-        base = sampler if params.sampler.name == name else {k: sampler[k] for k in SHARED_SAMPLER_KEYS if k in sampler}
+        base = sampler if params.sampler.name == name else {
+            **compose_group("sampler", name), **{k: sampler[k] for k in SHARED_SAMPLER_KEYS if k in sampler}}
         base = {k: v for k, v in base.items() if k not in ("name", "guidance")}
         if steps:
             base["steps"] = int(steps)
@@ -293,6 +294,13 @@ def plateau(params, domain: Domain, train_scenes, val) -> None:
         print(f"  step {row['step']:6d}  {sec:6.1f} s  train {row['train_loss']:.3f}  val {row['val_loss']:.3f}")
 
 
+def own_distribution(solver: str) -> dict:
+    """Returns conf/sampler/SOLVER.yaml's settings for the model's own distribution: temperature 1,
+    independent prior draws, no guidance and no repulsion (what a sigma_max study compares)."""
+    cfg = {k: v for k, v in compose_group("sampler", solver).items() if k not in ("name", "guidance")}
+    return {**cfg, "temperature": 1.0, "prior": "iid", "repulsion": {**cfg["repulsion"], "weight": 0.0}}
+
+
 def sigma_study(args, params, domain: Domain, train_scenes, val, values: Sequence[float]) -> None:
     """Prints, per sigma_max, the coverage score, rule keeping and RK45 NFE of a model trained with it."""
     seed = int(params.seed)
@@ -301,12 +309,12 @@ def sigma_study(args, params, domain: Domain, train_scenes, val, values: Sequenc
           f"median {dmed:.2f} (normalised units; Song & Ermon 2020: sigma_max ~ the largest)")
     for s in values:
         res = train_synthetic(params, domain, train_scenes, val, args.train_steps, {"sigma_max": s})
-        goals = draw_goals(res.model, val, args.k, "heun", {}, seed)
+        goals = draw_goals(res.model, val, args.k, "heun", own_distribution("heun"), seed)
         from lvdiffusor.evaluation.metrics import coverage_score
 
         cs = float(np.mean([coverage_score(v, g) for v, g in zip(val, goals.positions)]))
         ok = np.mean([is_functional(v.with_positions(xy), domain) for v, g in zip(val, goals.positions) for xy in g])
-        rk = draw_goals(res.model, val, args.k, "rk45", {}, seed)
+        rk = draw_goals(res.model, val, args.k, "rk45", own_distribution("rk45"), seed)
         cs_rk = float(np.mean([coverage_score(v, g) for v, g in zip(val, rk.positions)]))
         print(f"  sigma_max {s:5.1f}: coverage heun {cs:.4f} / rk45 {cs_rk:.4f} m^2, rules kept {100 * ok:.0f}% (heun), "
               f"RK45 NFE {rk.nfe}, {res.metrics['steps']} steps in {res.seconds:.0f} s", flush=True)

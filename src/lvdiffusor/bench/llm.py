@@ -1,4 +1,4 @@
-"""`lvd bench llm` (or `python -m lvdiffusor.llm.bench`): the LLM step's speed on this machine.
+"""`lvd bench llm` (or `python -m lvdiffusor.bench.llm`): the LLM step's speed on this machine.
 
 For each domain, on the procedural VLM's scenes (its drawn layouts stand in for detections, so
 no detector is needed): the embedded reasoner's refinement and text-only layout times per scene,
