@@ -63,7 +63,10 @@ def _gpu(group: str) -> list[str]:
 
 
 def _is_local(url: str) -> bool:
-    host = urllib.request.urlparse(url).hostname or ""
+    try:
+        host = urllib.parse.urlsplit(url).hostname or ""
+    except ValueError:  # an unbalanced "[": no host at all, so not a local one
+        return False
     return host in ("localhost", "::1") or host.startswith("127.")
 
 

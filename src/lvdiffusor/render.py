@@ -3,6 +3,13 @@ user's side marked. Used by `lvd render` and by the evaluation galleries.
 
 Figures are built on matplotlib's object API with the Agg canvas (no pyplot state), so drawing
 is safe inside stages and tests, and the pixel size of a grid is fixed by `grid_size_px`.
+
+A grid is bounded: at most MAX_PANELS panels and MAX_SIDE_PX pixels a side (Agg's own limit is
+2**16, and a figure of thousands of axes takes minutes before it fails), and an object is drawn
+only while its box stays within MAX_REACH_M of the workspace (a coordinate of 1e300 overflows
+the renderer's transforms). What is beyond is refused with a RenderError naming the scene, the
+object and the field, before anything is drawn. Titles and labels are cut to MAX_TITLE_CHARS
+and drawn as plain text (never mathtext, whose parser raises on a "$" in an id).
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.errors import LvdError
+from lvdiffusor.errors import LvdError, quote_id
 from lvdiffusor.io import atomic_path
 from lvdiffusor.scene import Scene
 
@@ -29,6 +36,11 @@ PANEL_WIDTH_IN = 4.0
 MARGIN_M = 0.04  # white space around the workspace, in table metres
 USER_BAND_M = 0.08  # the strip below the near edge where the user sits
 TITLE_IN = 0.35
+
+MAX_PANELS = 256
+MAX_SIDE_PX = 32_768
+MAX_REACH_M = 1e3  # how far beyond the workspace's edge a box may reach and still be drawn
+MAX_TITLE_CHARS = 80
 
 TABLE_COLOUR = "#efe6d2"
 OUT_OF_WORKSPACE_COLOUR = "#d62728"
@@ -71,6 +83,45 @@ def grid_size_px(n_scenes: int, domain: Domain, ncols: int = 4) -> tuple[int, in
     return (int(round(cols * w * DPI)), int(round(rows * h * DPI)))
 
 
+def grid_limits(domain: Domain) -> tuple[int, int]:
+    """Returns (columns, rows) of the largest grid of `domain`'s panels within MAX_SIDE_PX."""
+    w, h = panel_size_in(domain)
+    return (max(1, min(MAX_PANELS, int(MAX_SIDE_PX // (w * DPI)))),
+            max(1, min(MAX_PANELS, int(MAX_SIDE_PX // (h * DPI)))))
+
+
+def undrawable_field(obj, domain: Domain) -> str | None:
+    """Returns why `obj` cannot be drawn, naming its field ("field 'x': ..."), or None.
+
+    A size that is not finite, an infinite x or y (NaN is no pose, which a panel counts), or a
+    box reaching further than MAX_REACH_M beyond the workspace's edge, is refused: the drawing
+    would show nothing of it, and the renderer hangs or overflows on coordinates like 1e300.
+    """
+    hx, hy = domain.ws.width / 2.0, domain.ws.height / 2.0
+    for name, half in (("width", hx), ("height", hy)):
+        v = getattr(obj, name)
+        if not (math.isfinite(v) and 0 < v <= 2 * (half + MAX_REACH_M)):
+            return f"field {name!r}: {v:g} m is not a size that can be drawn (at most {2 * (half + MAX_REACH_M):g} m)"
+    for name, half, size in (("x", hx, obj.width), ("y", hy, obj.height)):
+        v = getattr(obj, name)
+        if math.isnan(v):  # no pose: not drawn, but counted in the panel's note
+            continue
+        if not abs(v) + size / 2 <= half + MAX_REACH_M:
+            return (f"field {name!r}: {v:g} puts the object more than {MAX_REACH_M:g} m beyond the "
+                    f"{domain.ws.width:g} m x {domain.ws.height:g} m workspace; it cannot be drawn")
+    return None
+
+
+def short_title(title: str) -> str:
+    """Returns `title` on one line (control characters escaped) and at most MAX_TITLE_CHARS
+    long: matplotlib lays out every character of a title, and a 10 MB one does not finish."""
+    title = str(title)
+    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in title[:MAX_TITLE_CHARS])
+    if len(title) > MAX_TITLE_CHARS or len(shown) > MAX_TITLE_CHARS:
+        shown = shown[:MAX_TITLE_CHARS - 3] + "..."
+    return shown
+
+
 def draw_scene(ax: Axes, scene: Scene, domain: Domain, title: str | None = None) -> None:
     """Draws `scene` top-down on `ax` in the table frame (+x right, +y away from the user).
 
@@ -111,13 +162,14 @@ def draw_scene(ax: Axes, scene: Scene, domain: Domain, title: str | None = None)
                       linewidth=1.2 if outside else 0.6, zorder=2 + order)
         )
         # Tall thin objects (cutlery, pens) read better with the label along their length.
-        ax.text(obj.x, obj.y, obj.category, ha="center", va="center", fontsize=6,
+        ax.text(obj.x, obj.y, short_title(obj.category), ha="center", va="center", fontsize=6, parse_math=False,
                 rotation=90 if obj.height > 1.6 * obj.width else 0, zorder=100,
                 clip_on=True, color="black")
     if unplaced:
         ax.text(x1, y1, f"{unplaced} without pose", ha="right", va="top", fontsize=6,
                 color=OUT_OF_WORKSPACE_COLOUR)
-    ax.set_title(title if title is not None else scene.id, fontsize=8)
+    ax.set_title(short_title(title) if title is not None else quote_id(scene.id, MAX_TITLE_CHARS), fontsize=8,
+                 parse_math=False)
 
 
 def render_grid(
@@ -133,10 +185,18 @@ def render_grid(
     if titles is not None and len(titles) != len(scenes):
         raise ValueError(f"{len(titles)} titles for {len(scenes)} scenes")
     if ncols < 1:
-        raise ValueError(f"ncols must be at least 1, got {ncols}")
+        raise RenderError(f"ncols must be at least 1, got {ncols}")
     cols = min(ncols, len(scenes))
     rows = math.ceil(len(scenes) / cols)
     w_px, h_px = grid_size_px(len(scenes), domain, ncols)
+    if len(scenes) > MAX_PANELS or max(w_px, h_px) > MAX_SIDE_PX:
+        raise RenderError(f"{path}: {len(scenes):,} panels in {cols:,} columns make a {w_px:,} x {h_px:,} px image; "
+                          f"at most {MAX_PANELS} panels and {MAX_SIDE_PX:,} px a side are drawn")
+    for scene in scenes:
+        for k, obj in enumerate(scene.objects):
+            why = undrawable_field(obj, domain)
+            if why is not None:
+                raise RenderError(f"scene {quote_id(scene.id)}: object {k}: {why}")
     fig = Figure(figsize=(w_px / DPI, h_px / DPI), dpi=DPI)
     FigureCanvasAgg(fig)
     panel_w, panel_h = panel_size_in(domain)

@@ -1,7 +1,8 @@
 """The rules reasoner served as an OpenAI-compatible chat endpoint (`lvd llm serve`).
 
 POST /v1/chat/completions answers the protocol's messages with the reasoner's JSON, in the
-shape of an OpenAI chat completion; GET /v1/models lists the one model. It is meant for
+shape of an OpenAI chat completion; GET /v1/models lists the one model, and a request naming
+another model is answered 404 `model_not_found`, as OpenAI does (a mistyped `llm.model` shows). It is meant for
 localhost: it lets the `openai` backend, and any tool that speaks the OpenAI API, be tested
 end to end without a model. The standard library's ThreadingHTTPServer is all it needs.
 """
@@ -9,6 +10,7 @@ end to end without a model. The standard library's ThreadingHTTPServer is all it
 from __future__ import annotations
 
 import json
+import re
 import sys
 import threading
 import time
@@ -16,7 +18,7 @@ import uuid
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Sequence
-from urllib.parse import urlsplit
+from urllib.parse import unquote, urlsplit
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -33,6 +35,7 @@ MAX_MESSAGES = 256
 # closed, so that such connections cannot pin the server's threads.
 TIMEOUT = 15.0
 LOCAL_HOSTS = frozenset({"localhost", "127.0.0.1", "::1"})
+_DIGITS = re.compile(r"[0-9]+")
 
 
 class _ChatMessage(BaseModel):
@@ -41,10 +44,13 @@ class _ChatMessage(BaseModel):
     content: str | list[Any] | None = None
 
 
+_MODEL_CARD = {"id": MODEL, "object": "model", "created": 0, "owned_by": "lvdiffusor"}
+
+
 class _ChatRequest(BaseModel):
     model_config = ConfigDict(extra="allow")
     messages: list[_ChatMessage] = Field(min_length=1)
-    model: str | None = None
+    model: str | None = None  # absent: the one model; another name: 404 as OpenAI answers
     response_format: Any = None
 
 
@@ -121,6 +127,13 @@ class _Handler(BaseHTTPRequestHandler):
         error = {"message": message, "type": "invalid_request_error", "param": param, "code": None}
         self._send(status, {"error": error}, close)
 
+    def _unknown_model(self, name: Any) -> None:
+        """Answers as OpenAI does for a model it does not serve: 404, model_not_found."""
+        shown = name if isinstance(name, str) else json.dumps(name)
+        error = {"message": f"The model {shown[:100]!r} does not exist: this server serves {MODEL!r} only",
+                 "type": "invalid_request_error", "param": "model", "code": "model_not_found"}
+        self._send(HTTPStatus.NOT_FOUND, {"error": error})
+
     def _route(self) -> str:
         """Returns the request's path without the query or a trailing slash."""
         return urlsplit(self.path).path.rstrip("/")
@@ -139,14 +152,21 @@ class _Handler(BaseHTTPRequestHandler):
         """Returns the declared body length, or the status and message that refuse it."""
         if self.headers.get("Transfer-Encoding"):
             return HTTPStatus.LENGTH_REQUIRED, "send the body with a Content-Length, not chunked"
-        raw = self.headers.get("Content-Length")
-        if raw is None:
+        values = self.headers.get_all("Content-Length") or []
+        if not values:
             return HTTPStatus.LENGTH_REQUIRED, "a Content-Length is required"
-        if not raw.strip().isdigit():
-            return HTTPStatus.BAD_REQUEST, f"Content-Length must be a number of bytes, got {raw[:40]!r}"
-        length = int(raw)
+        digits = {v.strip() for v in values}
+        if len(digits) > 1:  # which one the body follows is anyone's guess (request smuggling)
+            return HTTPStatus.BAD_REQUEST, f"Content-Length is given {len(values)} times, with different values"
+        raw = digits.pop()
+        # ASCII digits only: str.isdigit also takes "²" and other digits that int() refuses.
+        if not _DIGITS.fullmatch(raw):
+            return HTTPStatus.BAD_REQUEST, f"Content-Length must be a number of bytes (digits 0-9), got {raw[:40]!r}"
+        if len(raw.lstrip("0")) > len(str(MAX_BODY)):  # int() refuses over 4,300 digits
+            return HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"Content-Length is over the limit of {MAX_BODY} bytes"
+        length = int(raw.lstrip("0") or "0")
         if length > MAX_BODY:
-            return HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"the body must be at most {MAX_BODY} bytes, got {length}"
+            return HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"the body must be at most {MAX_BODY} bytes, got Content-Length {length}"
         if length == 0:
             return HTTPStatus.BAD_REQUEST, "the body is empty"
         return length
@@ -155,7 +175,13 @@ class _Handler(BaseHTTPRequestHandler):
         if (why := self._foreign()) is not None:
             self._error(HTTPStatus.FORBIDDEN, why)
         elif self._route() in ("/v1/models", "/models"):
-            self._send(HTTPStatus.OK, {"object": "list", "data": [{"id": MODEL, "object": "model", "owned_by": "lvdiffusor"}]})
+            self._send(HTTPStatus.OK, {"object": "list", "data": [_MODEL_CARD]})
+        elif self._route().startswith(("/v1/models/", "/models/")):
+            name = unquote(self._route().partition("/models/")[2])
+            if name == MODEL:
+                self._send(HTTPStatus.OK, _MODEL_CARD)
+            else:
+                self._unknown_model(name)
         else:
             self._error(HTTPStatus.NOT_FOUND, f"no route {self.path}")
 
@@ -197,6 +223,10 @@ class _Handler(BaseHTTPRequestHandler):
             print(f"lvd llm serve: the reasoner failed: {type(err).__name__}: {_first_line(err)}", file=sys.stderr)
             self._send(HTTPStatus.INTERNAL_SERVER_ERROR, {"error": {
                 "message": f"the reasoner failed: {type(err).__name__}", "type": "server_error", "param": None, "code": None}})
+            return
+        # After the request is read: a malformed one is a 400 whatever it names as its model.
+        if body.model is not None and body.model != MODEL:
+            self._unknown_model(body.model)
             return
         self._send(
             HTTPStatus.OK,
