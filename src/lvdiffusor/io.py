@@ -9,21 +9,32 @@ such as /dev/null, a FIFO, a terminal, /dev/stdout) is opened and written in pla
 rename would put a regular file where the device node or the link was. "-" (STDOUT) is
 standard output: the block writes a temp file, which is copied to the already open stdout once
 the block succeeds, so a failure sends nothing and `>> log` keeps what the log held.
+
+A temp file or folder is named `.<target name>.<pid>-<host>.<random><suffix>`, beside the target,
+so that the write of a process killed outright (SIGKILL, a crash) leaves a temp whose owner can be
+told: the next write of the same target removes the temps of its dead owners (a live writer's are
+left alone), and `atomic_dir` refuses to write a folder that another live writer is writing.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import json
 import os
+import re
 import shutil
 import stat
 import sys
 import tempfile
 import textwrap
+import threading
+import time
 from pathlib import Path
 from typing import Any, Iterable, Iterator
+
+from lvdiffusor.errors import LvdError
 
 
 def _umask() -> int:
@@ -146,7 +157,8 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     if is_stdout(path):
         tmp_path = None
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{STDOUT}.", suffix=suffix or "")
+            _live_writers(Path(tempfile.gettempdir()) / STDOUT)
+            fd, tmp = tempfile.mkstemp(prefix=f".{STDOUT}.{temp_tag()}.", suffix=suffix or "")
             os.close(fd)
             tmp_path = Path(tmp)
             yield tmp_path
@@ -172,7 +184,8 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     tmp_path = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
+        _live_writers(path)  # the temps of killed writes of it go
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{temp_tag()}.", suffix=suffix or path.suffix, dir=path.parent)
         os.close(fd)
         tmp_path = Path(tmp)
         # mkstemp makes the file 0600; give it the mode a plain open() would (0666 less the umask).
@@ -184,6 +197,156 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     finally:
         if tmp_path is not None and tmp_path.exists():
             tmp_path.unlink()
+
+
+# --- the temps of dead writers -------------------------------------------------------------------
+
+# The folders this process is writing (atomic_dir), for refusing a second writer of one, and the
+# dot-names of the folders it has listed (_temp_names).
+_WRITING: set[str] = set()
+_LISTED: dict[str, list[str]] = {}
+_WRITING_LOCK = threading.Lock()
+
+
+def temp_tag(pid: int | None = None) -> str:
+    """Returns the owner part of a temp's name, `<pid>-<host>` (the host as 8 hex digits): a temp
+    of another machine (a shared filesystem) is never judged by the pids of this one."""
+    return f"{os.getpid() if pid is None else pid}-{_host_tag()}"
+
+
+@functools.cache
+def _host_tag() -> str:
+    import hashlib
+    import socket
+
+    return hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:8]
+
+
+# tempfile's random part: 8 characters of its alphabet.
+_RANDOM = r"[a-z0-9_]{8}"
+# A temp whose name holds no owner (written before the pid was in the name) is judged by its age.
+STALE_AGE = 3600.0
+# A process that started this long after a temp was last changed is not its writer (the slack
+# covers a clock set forward since; a pid taken again so soon leaves the temp, which is harmless).
+_CLOCK_SLACK = 600.0
+
+
+def _process_start(pid: int) -> float | None:
+    """Returns when process `pid` started (seconds since the epoch, to about a second), None
+    where it is gone, a zombie, or /proc cannot say."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        if fields[0] in ("Z", "X"):
+            return None
+        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines() if line.startswith("btime "))
+        return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def _owner_alive(pid: int, written: float) -> bool:
+    """Returns whether process `pid` may still be writing a temp last changed at `written`: it
+    lives (not a zombie) and started before that (a later process of the same pid is another,
+    this one too: a temp of its pid older than itself is a dead process's)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        pass
+    except OverflowError:
+        return False
+    if not Path("/proc/self/stat").exists():
+        return True  # no /proc: alive is all that can be said
+    started = _process_start(pid)
+    return started is not None and started <= written + _CLOCK_SLACK
+
+
+def _remove(path: Path) -> None:
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    except OSError:
+        pass  # not ours to fight over: the write goes on
+
+
+def _temp_names(path: Path, fresh: bool) -> list[str]:
+    """Returns the names in `path`'s folder that begin as a temp of `path` does (`.<name>.`).
+
+    `fresh` lists the folder now; otherwise the folder's dot-names are listed once per process,
+    and later writes of other files in it look in that list (a folder of 10,000 cache entries is
+    read once, not once per entry): the temps of a killed process were there before this one."""
+    prefix = f".{path.name}."
+    folder = str(path.parent)
+    with _WRITING_LOCK:
+        names = None if fresh else _LISTED.get(folder)
+        if names is None:
+            try:
+                with os.scandir(folder) as entries:
+                    names = [e.name for e in entries if e.name.startswith(".")]
+            except OSError:
+                names = []
+            if not fresh:
+                _LISTED[folder] = names
+        return [n for n in names if n.startswith(prefix)]
+
+
+def _live_writers(path: Path, fresh: bool = False, restore: bool = False) -> list[int]:
+    """Removes the temps beside `path` of writes of it whose process is gone; returns the pids of
+    the live processes (other than this one) with a temp of it (judged on a `fresh` listing).
+
+    A temp named with its owner's pid and this host's tag is stale when that process is gone (or
+    the pid now names a process started after the temp was last written); one named without an
+    owner (the names of earlier versions) when it was last changed over STALE_AGE ago. The
+    `.old` folder of a swap killed between its two renames holds the previous folder: with
+    `restore`, it is renamed back where the target is missing (else it is left to that target's
+    own write); it is removed where the target exists.
+    """
+    owned = re.compile(rf"^\.{re.escape(path.name)}\.(\d+)-([0-9a-f]{{8}})\.{_RANDOM}")
+    legacy = re.compile(rf"^\.{re.escape(path.name)}\.(?:{_RANDOM}(?:\.[^.]*)?|old)$")
+    host = temp_tag().partition("-")[2]
+    live: list[int] = []
+    now = time.time()
+    for name in _temp_names(path, fresh):
+        stale = path.parent / name
+        try:
+            st = stale.lstat()
+        except OSError:
+            continue
+        written = max(st.st_mtime, st.st_ctime)  # ctime: no writer can set it back
+        m = owned.match(name)
+        if m:
+            if m.group(2) != host:
+                continue  # another machine's
+            pid = int(m.group(1))
+            if _owner_alive(pid, written):
+                if pid != os.getpid():
+                    live.append(pid)
+                continue
+        elif not legacy.match(name) or now - written < STALE_AGE:
+            continue
+        if name.endswith(".old") and stale.is_dir() and not os.path.lexists(path):
+            if restore:
+                with contextlib.suppress(OSError):
+                    os.replace(stale, path)  # the previous folder, whole, is the target again
+            continue
+        _remove(stale)
+    return sorted(set(live))
+
+
+class BusyError(LvdError):
+    """Another live writer (process `pid`) is writing the folder `path`."""
+
+    def __init__(self, path: Path, pid: int):
+        who = "another write of this process" if pid == os.getpid() else "another process"
+        super().__init__(f"{who} (pid {pid}) is writing {path}; wait for it to end or stop it")
+        self.path, self.pid = path, pid
+
+
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:
@@ -217,21 +380,30 @@ def write_json_items(path: str | Path, key: str, items: Iterable[Any]) -> None:
 
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
-    """Yields a temporary folder beside `path`; swaps it in for `path` if the block succeeds."""
-    import shutil
+    """Yields a temporary folder beside `path`; swaps it in for `path` if the block succeeds.
 
+    One writer at a time: while another live process (or another block of this one) writes
+    `path`, this raises BusyError before anything is written; the temps of dead writers go.
+    """
     path = Path(path)
+    key = os.path.abspath(path)
+    with _WRITING_LOCK:
+        if key in _WRITING:
+            raise BusyError(path, os.getpid())
+        _WRITING.add(key)
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{temp_tag()}.", dir=path.parent))
+        # Looked for after making ours: of two writers starting at once, one sees the other.
+        others = _live_writers(path, fresh=True, restore=True)
+        if others:
+            raise BusyError(path, others[0])
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         old = None
         if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
+            old = tmp.with_name(f"{tmp.name}.old")  # this write's own: no other swap meets it
             os.replace(path, old)
         os.replace(tmp, path)
         if old is not None:
@@ -241,3 +413,5 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     finally:
         if tmp is not None and tmp.exists():
             shutil.rmtree(tmp)
+        with _WRITING_LOCK:
+            _WRITING.discard(key)

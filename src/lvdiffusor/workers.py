@@ -7,11 +7,21 @@ the first failure cancels what has not started and is raised in the parent.
 
 Workers are spawned, not forked (the parent may have run torch, whose OpenMP pool a forked child
 must not inherit), and see LVD_WORKERS=1, so nothing they call opens a pool of its own.
+
+Workers die with their parent: a stage killed outright (SIGKILL, a crash) leaves no worker behind
+(nor multiprocessing's resource tracker, which ends when the last of them has), and an
+interrupted one (Ctrl-C, SIGTERM: KeyboardInterrupt) ends its workers before it exits instead of
+waiting for their tasks. Ctrl-C, which the terminal sends to the whole process group, is left
+to the parent.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -51,9 +61,49 @@ def freeze_at_exit() -> None:
     atexit.register(gc.freeze)
 
 
-def _start_worker() -> None:
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+PARENT_POLL_S = 1.0  # how often a worker looks whether its parent is still there
+
+
+def _die_with(parent: int) -> None:
+    """Makes this process end when process `parent` (the one that started it) does.
+
+    On Linux the kernel sends SIGKILL at the parent's death (prctl PR_SET_PDEATHSIG); a thread
+    also polls os.getppid() (an orphan is handed to another process), for other systems and for
+    a worker busy in code that holds the GIL no longer than a poll. A parent already gone before
+    either was set is seen at once."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="lvd-parent-watch", daemon=True).start()
+
+
+def _start_worker(parent: int) -> None:
+    _die_with(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle (it ends the pool)
     os.environ[ENV] = "1"
     freeze_at_exit()
+
+
+def _end_workers(pool: Any) -> None:
+    """Terminates the worker processes of a ProcessPoolExecutor (their running tasks die)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            proc.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass  # gone already
 
 
 def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], workers: int, desc: str | None = None,
@@ -77,7 +127,8 @@ def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], workers: int, desc: str 
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-        pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker)
+        pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+                                   initargs=(os.getpid(),))
         try:
             futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             pending = set(futures)
@@ -92,6 +143,9 @@ def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], workers: int, desc: str 
                     if on_result is not None:
                         on_result(i, results[i])
                     bar.update()
+        except (KeyboardInterrupt, SystemExit):
+            _end_workers(pool)  # interrupted: its running tasks are not waited for
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
         return results

@@ -11,6 +11,7 @@ detector; empty for a real model) and reports/domains/D/imagine.json.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import sys
@@ -18,7 +19,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import Iterator, NamedTuple, Sequence
 
 import pandas as pd
 from PIL import Image
@@ -28,7 +29,7 @@ from lvdiffusor.config import to_dict
 from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, SchemaError, read_table, scenes_to_frame, write_table
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
-from lvdiffusor.io import atomic_dir, write_json
+from lvdiffusor.io import BusyError, atomic_dir, write_json
 from lvdiffusor.jobs.pipeline import StageContext, stage_main
 from lvdiffusor.jobs.sharding import Shard, finish, merge_files, merge_metrics, merge_tables, shard_folders
 from lvdiffusor.jobs.tracking import stage_run
@@ -191,9 +192,11 @@ def read_prompts(domain: Domain, paths: Paths):
     prompts = read_table(paths.prompts, PROMPTS_SCHEMA)
     wrong = prompts[prompts["domain"] != domain.name]
     if len(wrong):
-        raise SchemaError(f"{paths.prompts}: scene {wrong['scene_id'].iloc[0]} belongs to domain {wrong['domain'].iloc[0]!r}, not {domain.name!r}")
+        raise SchemaError(f"{paths.prompts}: scene {wrong['scene_id'].iloc[0]} belongs to domain "
+                          f"{wrong['domain'].iloc[0]!r}, not {domain.name!r}")
     if prompts["scene_id"].duplicated().any():
-        raise SchemaError(f"{paths.prompts}: scene id {prompts['scene_id'][prompts['scene_id'].duplicated()].iloc[0]!r} appears twice")
+        twice = prompts["scene_id"][prompts["scene_id"].duplicated()].iloc[0]
+        raise SchemaError(f"{paths.prompts}: scene id {twice!r} appears twice")
     return prompts
 
 
@@ -211,19 +214,31 @@ def imagine(vlm_cfg: dict, domain: Domain, paths: Paths, shard: Shard | None = N
     split = dict(zip(prompts["scene_id"], prompts["split"]))
     # The truth table is written before the images are swapped in: a failed write of either
     # keeps the previous images.
-    with atomic_dir(out / "images" if out else paths.images) as folder:
+    with _images_dir(out / "images" if out else paths.images, domain) as folder:
         run = imagine_prompts(vlm, prompts, folder, batch_size=batch, desc=f"imagine {domain.name}")
-        write_table(scenes_to_frame(run.truth, domain.name, split), out / "vlm_truth.parquet" if out else paths.vlm_truth, LAYOUT_SCHEMA)
+        write_table(scenes_to_frame(run.truth, domain.name, split), out / "vlm_truth.parquet" if out else paths.vlm_truth,
+                    LAYOUT_SCHEMA)
     metrics = {"vlm": vlm.name, **run.metrics()}
     finish(out, metrics) if out else write_json(paths.domain_reports.imagine, metrics)
     return run
+
+
+@contextlib.contextmanager
+def _images_dir(path: Path, domain: Domain) -> Iterator[Path]:
+    """atomic_dir(path); while another imagine run writes the folder, one line saying so."""
+    try:
+        with atomic_dir(path) as folder:
+            yield folder
+    except BusyError as err:
+        raise LvdError(f"another imagine run of domain {domain.name} (pid {err.pid}) is writing {err.path}; "
+                       "wait for it to end or stop it") from None
 
 
 def merge(domain: Domain, paths: Paths, count: int) -> dict:
     """Returns the merged metrics after joining `count` shards into the stage's outputs."""
     parts = shard_folders(paths.data, "imagine", count)
     order = list(read_prompts(domain, paths)["scene_id"])
-    with atomic_dir(paths.images) as folder:
+    with _images_dir(paths.images, domain) as folder:
         merge_files([p / "images" for p in parts], folder, "*.png")
     merge_tables([p / "vlm_truth.parquet" for p in parts], LAYOUT_SCHEMA, order, paths.vlm_truth)
     metrics = merge_metrics([json.loads((p / "shard.json").read_text()) for p in parts])

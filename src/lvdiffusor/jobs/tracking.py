@@ -270,9 +270,10 @@ def fail_stale_runs(client: Any, exp_id: str, stage: str) -> list[str]:
 
 
 @contextlib.contextmanager
-def _signals_interrupt() -> Iterator[None]:
+def signals_interrupt() -> Iterator[None]:
     """While the block runs, SIGTERM raises KeyboardInterrupt as Ctrl-C does, so that the
-    block's cleanup (ending the MLflow run as FAILED, removing temp files) runs before exit."""
+    block's cleanup (ending the MLflow run as FAILED, removing temp files, ending a pool's
+    workers) runs before exit. stage_main sets it around every stage, tracked or not."""
     if threading.current_thread() is not threading.main_thread():
         yield  # signal handlers can only be set from the main thread
         return
@@ -313,7 +314,8 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
     Switched off with LVD_TRACKING=0, for library use outside the pipeline.
     """
     if os.environ.get("LVD_TRACKING", "1") == "0":
-        yield _NullRun()
+        with signals_interrupt():  # untracked, a SIGTERM is the same interruption
+            yield _NullRun()
         return
     logged = {**(stage_params(params, stage, domain) if logged is None else logged), **(extra or {})}
     import mlflow
@@ -352,7 +354,7 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
         "lvd.pid": str(os.getpid()),
     }
     status = "FAILED"
-    with _signals_interrupt():
+    with signals_interrupt():
         _retry(lambda: mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags))
         try:
             run = Run(mlflow)
