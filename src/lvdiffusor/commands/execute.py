@@ -4,8 +4,10 @@ Input is DESIGN.md section 5's scene file; x, y are the initial poses (when abse
 cluttered arrangement). Goals come from the domain's `full` model. Prints one line per scene
 and writes the measured result (--output) as JSON; `--output -` writes it to standard output
 (the per-scene lines then go to stderr). The --seed range, an --output that is one of the
-inputs and a model of another domain are refused before anything runs. Scene ids and
-categories are shown through errors.quote_id.
+inputs and a model of another domain are refused before anything runs, and so is the checkpoint
+of a training that has not ended (a killed `lvd train`), in one line naming the `lvd train
+--resume` that finishes it, unless --allow-unfinished (then with a warning line on stderr).
+Scene ids and categories are shown through errors.quote_id.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output", type=Path, default=None,
                    help="result JSON ('-': standard output; default: print only)")
     p.add_argument("--model", type=Path, default=None, help="model file (default: models/D/full/seed0.pt)")
+    p.add_argument("--allow-unfinished", action="store_true",
+                   help="take goals from the checkpoint of a training that has not ended (a killed lvd train)")
     p.add_argument("--gui", action="store_true", help="show pybullet's window (needs a display)")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of goals and arrangements, 0 to 2**63 - 1 (default: params seed)")
@@ -76,13 +80,23 @@ def _check_arguments(args: argparse.Namespace) -> None:
                 raise LvdError(f"--output {args.output} is the {flag} file; write the result elsewhere")
 
 
-def _check_model_domain(model_path: Path, domain: Domain) -> None:
-    """Refuses a model of another domain by name (its vocabulary would be reported instead)."""
-    from lvdiffusor.diffusion.model import read_model_file
+def _check_model(model_path: Path, domain: Domain, allow_unfinished: bool) -> None:
+    """Refuses a model of another domain by name (its vocabulary would be reported instead), and
+    an unfinished checkpoint unless `allow_unfinished` (then warns of it on stderr)."""
+    from lvdiffusor.commands.sample import allow_hint, warn_unfinished
+    from lvdiffusor.diffusion.model import UnfinishedModelError, check_finished, read_model_file, unfinished_of
 
-    trained_for = read_model_file(model_path)["domain"]
+    rec = read_model_file(model_path)
+    trained_for = rec["domain"]
     if trained_for != domain.name:
         raise LvdError(f"{model_path}: is a model of domain {shown_value(trained_for)}, not {domain.name!r}")
+    if not allow_unfinished:
+        try:
+            check_finished(rec, model_path)
+        except UnfinishedModelError as err:
+            raise allow_hint(err) from None
+    elif (marker := unfinished_of(rec)) is not None:
+        warn_unfinished(NAME, model_path, marker)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,11 +113,11 @@ def run(args: argparse.Namespace) -> int:
     model_path = args.model or Paths(repo_root(), domain.name).model(FULL)
     if not Path(model_path).exists():
         raise LvdError(f"{model_path}: no trained model; run `dvc repro train` or pass --model")
-    _check_model_domain(Path(model_path), domain)
+    _check_model(Path(model_path), domain, args.allow_unfinished)
     # strict: a scene of the user's own that cannot start stops the run before anything runs.
     try:
         results = execute_model(Path(model_path), domain, scenes, to_dict(params["sampler"]), cfg, seed,
-                                strict=True, gui=args.gui).results
+                                strict=True, gui=args.gui, allow_unfinished=args.allow_unfinished).results
     except LvdError as err:  # the model's and the simulator's checks name a scene as it is
         names = [n for s in scenes for n in (s.id, *s.categories)]
         raise LvdError(quote_names(str(err), names)) from None

@@ -1,12 +1,15 @@
 """`lvd sample`: goal layouts from the trained model of a domain (DESIGN.md section 5).
 
     lvd sample --domain D --input scenes.json --num-samples K --output out.json
-               [--seed S] [--solver NAME] [--model PATH]
+               [--seed S] [--solver NAME] [--model PATH] [--allow-unfinished]
 
 Input `{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?}]}]}`;
 output `{"scenes": [{"id": "s1", "samples": [[{"category", "x", "y"}, ...], ...]}]}`, objects in
 input order, K samples per scene, written atomically. The default model is where `dvc repro`
 puts it (models/D/full/seed0.pt). Bad input exits non-zero with one line naming the scene and field.
+The checkpoint of a training that has not ended (a killed `lvd train`) is refused in one line
+naming the `lvd train --resume` that finishes it; --allow-unfinished samples from it all the same,
+with a warning line on stderr.
 
 K is at most MAX_SAMPLES per scene, and the layouts are drawn and written BATCH_LAYOUTS at a
 time, so memory stays bounded however many scenes the file holds; the input is read up to
@@ -51,7 +54,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="0 to 2**63 - 1")
     p.add_argument("--solver", default=None, help="rk45, euler, heun, dpm2 (default: params.yaml sampler)")
     p.add_argument("--model", type=Path, default=None, help="model file (default: models/D/full/seed0.pt)")
+    p.add_argument("--allow-unfinished", action="store_true",
+                   help="sample from the checkpoint of a training that has not ended (a killed lvd train)")
     p.add_argument("--params", type=Path, default=None, help="params file (default: params.yaml)")
+
+
+ALLOW_UNFINISHED = "--allow-unfinished"
+
+
+def allow_hint(err: LvdError) -> LvdError:
+    """Returns the refusal of an unfinished checkpoint with the flag that overrides it appended."""
+    return type(err)(f"{err}, or pass {ALLOW_UNFINISHED}")
+
+
+def warn_unfinished(command: str, model_path: Path, marker) -> None:
+    """Prints on stderr the one warning line of an unfinished checkpoint used under --allow-unfinished."""
+    from lvdiffusor.diffusion.model import unfinished_note
+
+    print(f"lvd {command}: warning: {model_path}: {unfinished_note(marker)}; its goals come from a model "
+          "not trained to its end", file=sys.stderr)
 
 
 def _solver(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -180,7 +201,8 @@ def _check_fit(scenes: Sequence, params, domain, seed: int, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from lvdiffusor.config import repo_root
-    from lvdiffusor.diffusion import get_solver, load_model
+    from lvdiffusor.diffusion import get_solver
+    from lvdiffusor.diffusion.model import UnfinishedModelError, load_model
     from lvdiffusor.io import write_json_items
     from lvdiffusor.paths import Paths
 
@@ -190,9 +212,14 @@ def run(args: argparse.Namespace) -> int:
     params, domain = _params_domain(args)
     scenes = read_scenes(args.input)
     model_path = args.model or Paths(repo_root(), args.domain).model(FULL)
-    model = load_model(model_path)
+    try:
+        model = load_model(model_path, allow_unfinished=args.allow_unfinished)
+    except UnfinishedModelError as err:
+        raise allow_hint(err) from None
     if model.domain != args.domain:
         raise InputError(f"{model_path}: is a model of domain {model.domain!r}, not {args.domain!r}")
+    if model.unfinished is not None:
+        warn_unfinished(NAME, model_path, model.unfinished)
     # Every scene is checked before the first layout is drawn: a bad one late in the file
     # must not cost the work on the others.
     try:

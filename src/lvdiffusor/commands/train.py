@@ -3,7 +3,10 @@
 Trains models/D/V/seedS.pt from data/D/dataset/V.parquet with params.yaml's `model` and `train`
 blocks, writes reports/domains/D/train/V_seedS.json and reports/domains/D/loss/V_seedS.csv, and logs to
 MLflow. `--resume` continues from the training state in the model file (written every
-train.checkpoint_every_s seconds and at the end), e.g. after raising train.steps.
+train.checkpoint_every_s seconds and at the end), e.g. after raising train.steps. A checkpoint
+written before the end says so ({"unfinished": {"step", "steps"}}), and until a resume finishes
+it `lvd sample` and `lvd execute` refuse it (naming this command) unless --allow-unfinished, and
+the stages refuse it outright; the resumed file is the bytes of a training never stopped.
 """
 
 from __future__ import annotations

@@ -10,12 +10,19 @@ reads it without unpickling code:
     weights (the EMA weights, used for sampling), metrics, and, while training or for
     `--resume`, train_state (raw weights, optimizer, EMA, generator, epoch, step, history).
 
+A checkpoint written before its training ended also holds unfinished {step, steps} (where the
+training stood, and the step it runs to); the file of a finished training has no such key (it is
+the bytes it was before there was one). `load_model` refuses an unfinished file, in one line
+naming the `lvd train --resume` that finishes it, unless `allow_unfinished`; so does it a
+checkpoint of the code before the key (metrics.stopped_by None beside a train_state).
+
 Written atomically (temp file, then rename).
 """
 
 from __future__ import annotations
 
 import pickle
+import re
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +39,7 @@ from lvdiffusor.diffusion.score_net import GraphScoreNet
 from lvdiffusor.diffusion.sde import VESDE
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_bytes
+from lvdiffusor.names import VARIANTS
 from lvdiffusor.scene import Scene, Workspace
 
 FORMAT = "lvdiffusor.goal_model"
@@ -42,8 +50,15 @@ NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "
 MODEL_KEYS = ("sigma_min", "sigma_max", "eps", *NET_KEYS)
 
 
+UNFINISHED = "unfinished"  # the key of a checkpoint written before its training ended: {step, steps}
+
+
 class ModelFileError(LvdError, ValueError):
     """A model file is missing, truncated or not a goal model."""
+
+
+class UnfinishedModelError(ModelFileError):
+    """A model file is the checkpoint of a training that has not ended (killed, or still running)."""
 
 
 def default_device() -> torch.device:
@@ -84,6 +99,8 @@ class GoalModel:
     stacking: dict[str, str] = field(default_factory=dict)
     device: torch.device = field(default_factory=default_device)
     metrics: dict = field(default_factory=dict)
+    # {step, steps} while this is a checkpoint written before its training ended; None: finished
+    unfinished: dict | None = None
 
     @property
     def eps(self) -> float:
@@ -116,6 +133,8 @@ class GoalModel:
             "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
             "metrics": dict(self.metrics),
         }
+        if self.unfinished is not None:  # only then: a finished file holds no such key
+            rec[UNFINISHED] = {"step": int(self.unfinished["step"]), "steps": int(self.unfinished["steps"])}
         if train_state is not None:
             rec["train_state"] = train_state
         return rec
@@ -243,6 +262,58 @@ def check_record(rec: Mapping[str, Any], source: str | Path = "model") -> None:
             raise ModelFileError(f"{source}: model file field 'weights.{name}': holds NaN or infinite values")
 
 
+def unfinished_of(rec: Mapping[str, Any]) -> dict[str, int] | None:
+    """Returns {step, steps} of a model-file dict that is an unfinished checkpoint, None of a finished one.
+
+    A file with the UNFINISHED key is unfinished. So is one written while training by the code
+    before that key: a train_state beside metrics whose stopped_by is None (the final save of a
+    training always records why it stopped); its step and steps come from the train_state.
+    """
+    marker = rec.get(UNFINISHED)
+    if marker is None:
+        state, metrics = rec.get("train_state"), rec.get("metrics")
+        if not (isinstance(state, Mapping) and isinstance(metrics, Mapping)
+                and "stopped_by" in metrics and metrics["stopped_by"] is None):
+            return None
+        train_cfg = state.get("train_config")
+        marker = {"step": state.get("step"), "steps": train_cfg.get("steps") if isinstance(train_cfg, Mapping) else None}
+    if not isinstance(marker, Mapping):
+        marker = {}
+    return {k: marker[k] if isinstance(marker.get(k), int) else None for k in ("step", "steps")}
+
+
+def unfinished_note(marker: Mapping[str, Any]) -> str:
+    """Returns "an unfinished checkpoint (step S of N)" of an unfinished_of() answer."""
+    step, steps = marker.get("step"), marker.get("steps")
+    where = f" (step {step} of {steps})" if step is not None and steps is not None else ""
+    return f"an unfinished checkpoint{where}"
+
+
+def resume_hint(rec: Mapping[str, Any], path: str | Path) -> str:
+    """Returns how to finish the training of an unfinished model file: the `lvd train --resume` of
+    its variant and seed when it lies where that writes (models/D/V/seedS.pt), else the command and
+    the file it resumes."""
+    path = Path(path)
+    domain = rec.get("domain")
+    state = rec.get("train_state")
+    seed = state.get("seed") if isinstance(state, Mapping) else None
+    named = re.fullmatch(r"seed(\d+)\.pt", path.name)
+    if named and path.parent.name in VARIANTS and path.parent.parent.name == domain:
+        seed_flag = f" --seed {int(named[1])}" if int(named[1]) != 0 else ""
+        return f"resume it with `lvd train --domain {domain} --variant {path.parent.name}{seed_flag} --resume`"
+    seed_text = str(int(seed)) if isinstance(seed, int) else "S"
+    return (f"resume its training with `lvd train --domain {domain} --variant V --seed {seed_text} --resume` "
+            f"(it resumes models/{domain}/V/seed{seed_text}.pt)")
+
+
+def check_finished(rec: Mapping[str, Any], path: str | Path) -> None:
+    """Raises UnfinishedModelError when a model-file dict is an unfinished checkpoint: one line,
+    "PATH: an unfinished checkpoint (step S of N); resume it with `lvd train ... --resume`"."""
+    marker = unfinished_of(rec)
+    if marker is not None:
+        raise UnfinishedModelError(f"{path}: {unfinished_note(marker)}; {resume_hint(rec, path)}")
+
+
 def model_from_record(rec: Mapping[str, Any], device: torch.device | str | None = None,
                       source: str = "model") -> GoalModel:
     """Returns the GoalModel of a model-file dict, with its EMA weights loaded, in eval mode."""
@@ -257,12 +328,20 @@ def model_from_record(rec: Mapping[str, Any], device: torch.device | str | None 
                              f"{str(err).splitlines()[0]}") from None
     model.score_net.eval()
     model.metrics = dict(rec.get("metrics", {}))
+    model.unfinished = unfinished_of(rec)
     return model
 
 
-def load_model(path: str | Path, device: torch.device | str | None = None) -> GoalModel:
-    """Returns the trained GoalModel stored at `path` (EMA weights), on `device` (default: CUDA if any)."""
+def load_model(path: str | Path, device: torch.device | str | None = None,
+               allow_unfinished: bool = False) -> GoalModel:
+    """Returns the trained GoalModel stored at `path` (EMA weights), on `device` (default: CUDA if any).
+
+    The checkpoint of a training that has not ended raises UnfinishedModelError naming how to
+    resume it, unless `allow_unfinished` (then the model's `unfinished` says where it stood).
+    """
     rec = read_model_file(path)
+    if not allow_unfinished:
+        check_finished(rec, path)
     return model_from_record(rec, device, source=str(path))
 
 

@@ -51,18 +51,20 @@ class Execution:
 
 def execute_model(model_path: Path, domain: Domain, scenes: Sequence[Scene], sampler: Mapping[str, Any],
                   cfg: SimConfig, seed: int, *, strict: bool = False, images: bool = False,
-                  gif_scene: int | None = None, gui: bool = False) -> Execution:
+                  gif_scene: int | None = None, gui: bool = False, allow_unfinished: bool = False) -> Execution:
     """Returns the execution of one goal per scene from the model at `model_path`.
 
     The goals are sampled with the `sampler` block of params.yaml as it is (its `name` is the
     solver), repaired when `cfg.repair_goals` says so, then executed from the scenes' poses (a
     seeded cluttered arrangement where they have none). A scene whose start or goal cannot be
     executed is rejected with why; with `strict`, the first such scene raises an LvdError
-    before anything runs (the user's own input).
+    before anything runs (the user's own input). The checkpoint of a training that has not
+    ended raises diffusion's UnfinishedModelError unless `allow_unfinished` (`lvd execute
+    --allow-unfinished`; the stage has no such choice).
     """
     from lvdiffusor.diffusion import load_model, sample_goals
 
-    model = load_model(model_path)
+    model = load_model(model_path, allow_unfinished=allow_unfinished)
     goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
                                         solver_cfg=sampler, seed=seed)]
     repaired: dict[str, Any] = {}
@@ -125,10 +127,11 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
     df = read_variant(paths.dataset(FULL))
     scenes = frame_to_scenes(df[df["split"] == "test"])[: cfg.num_scenes]
     if not scenes:
-        raise LvdError(f"{paths.dataset('full')}: no test scenes to execute")
+        raise LvdError(f"{paths.dataset(FULL)}: no test scenes to execute")
     # The objects only: each scene starts from a seeded cluttered arrangement of them.
     objects_only = [s.with_positions(s.positions() * float("nan")) for s in scenes]
-    run = execute_model(paths.model(FULL, int(params["seeds"][0])), domain, objects_only, load_sampler_config(params["sampler"]).model_dump(), cfg,
+    run = execute_model(paths.model(FULL, int(params["seeds"][0])), domain, objects_only,
+                        load_sampler_config(params["sampler"]).model_dump(), cfg,
                         int(params["seed"]), images=True, gif_scene=0)
     metrics = summarize(run.results, run.rejected)
     metrics.update(run.repaired)

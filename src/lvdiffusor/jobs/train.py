@@ -207,7 +207,8 @@ def train(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: lis
 
     def log(i: int, result: SeedResult) -> None:
         t = tasks[i]
-        with stage_run(f"train_{t.variant}", domain.name, params, logged=logged_params(params, domain.name, t.variant, t.seed)) as run:
+        logged = logged_params(params, domain.name, t.variant, t.seed)
+        with stage_run(f"train_{t.variant}", domain.name, params, logged=logged) as run:
             log_result(run, t, result)
         print(summary_line(domain.name, t.variant, result) + f" (seed {t.seed})", flush=True)
 
