@@ -47,7 +47,8 @@ def _make(group, block, domain):
 
 @pytest.mark.parametrize("group, key, value, message, error", [
     ("detector", "min_area", 0.001, "params.yaml detector.min_area: Extra inputs are not permitted", DetectorError),
-    ("detector", "min_confidence", 1.5, "params.yaml detector.min_confidence: Input should be less than or equal to 1", DetectorError),
+    ("detector", "min_confidence", 1.5, "params.yaml detector.min_confidence: Input should be less than or equal to 1",
+     DetectorError),
     ("vlm", "noise_sigmaa", 3.0, "params.yaml vlm.noise_sigmaa: Extra inputs are not permitted", VlmSetupError),
     ("llm", "max_reask", 2, "params.yaml llm.max_reask: Extra inputs are not permitted", LlmConfigError),
     ("llm", "temperature", -1.0, "params.yaml llm.temperature: Input should be greater than or equal to 0", LlmConfigError),

@@ -162,7 +162,8 @@ def test_training_scene_from_a_test_prompt_is_refused(tmp_path, small):
     mislabel = lambda df: df.assign(split=np.where(df["scene_id"] == "s9", "train", df["split"]))
     paths = write_sources(tmp_path, [right_setting(i) for i in ids], [left_setting(i) for i in ids],
                           [left_setting(i) for i in ids], overrides={"text_only": mislabel})
-    with pytest.raises(DatasetError, match=r"text_only\.parquet: scene s9: split 'train' differs from prompts\.parquet \('test'\)"):
+    with pytest.raises(DatasetError,
+                       match=r"text_only\.parquet: scene s9: split 'train' differs from prompts\.parquet \('test'\)"):
         read_sources(paths, small)
 
 
@@ -172,7 +173,8 @@ def test_test_prompt_reused_for_training_is_refused(tmp_path, small):
     test_row = prompts.loc[prompts["scene_id"] == "s9"].iloc[0]
     prompts.loc[prompts["scene_id"] == "s0", ["prompt", "seed"]] = [test_row["prompt"], test_row["seed"]]
     write_table(prompts, paths["prompts"], PROMPTS_SCHEMA)
-    with pytest.raises(DatasetError, match=r"prompts\.parquet: prompt 'prompt s9' with seed 9 is both a test and a training prompt"):
+    with pytest.raises(DatasetError,
+                       match=r"prompts\.parquet: prompt 'prompt s9' with seed 9 is both a test and a training prompt"):
         read_sources(paths, small)
 
 
@@ -263,7 +265,8 @@ def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small, capsys, 
     assert out.stdout.strip().splitlines()[-1].startswith(f"dataset {DOMAIN}: full 3/2/2")
     after = {p.relative_to(tmp_path) for p in tmp_path.rglob("*")}
     new = {str(p) for p in after - before}
-    assert new == {f"data/{DOMAIN}/dataset", "reports", "reports/domains", f"reports/domains/{DOMAIN}", f"reports/domains/{DOMAIN}/dataset.json",
+    assert new == {f"data/{DOMAIN}/dataset", "reports", "reports/domains", f"reports/domains/{DOMAIN}",
+                   f"reports/domains/{DOMAIN}/dataset.json",
                    *(f"data/{DOMAIN}/dataset/{v}.parquet" for v in ("full", "no_llm", "no_vlm"))}
     metrics = json.loads((tmp_path / "reports" / "domains" / DOMAIN / "dataset.json").read_text())
     assert metrics["variants"]["no_llm"]["source_scenes"] == 9

@@ -134,7 +134,8 @@ def test_real_grounding_dino_tiny_on_a_rendered_scene(dinner):
     from lvdiffusor.vlm import make_vlm
 
     vlm = make_vlm(load_params().vlm, dinner)
-    prompt = "Realistic photo of a tidy dinner table place setting with one plate, one fork, one knife, right-handed layout, top-down."
+    prompt = ("Realistic photo of a tidy dinner table place setting with one plate, one fork, one knife, "
+              "right-handed layout, top-down.")
     image = vlm.generate([prompt], [3])[0].image
     found = det.detect(image)
     assert all(o.category in dinner.categories for o in found)

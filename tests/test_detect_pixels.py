@@ -90,7 +90,8 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
     (data / "images").mkdir(parents=True)
     write_table(prompts, data / "prompts.parquet", PROMPTS_SCHEMA)
     truth = [Scene(sid, g.truth) for sid, g in zip(prompts["scene_id"], images)]
-    write_table(scenes_to_frame(truth, name, dict(zip(prompts["scene_id"], prompts["split"]))), data / "vlm_truth.parquet", LAYOUT_SCHEMA)
+    write_table(scenes_to_frame(truth, name, dict(zip(prompts["scene_id"], prompts["split"]))), data / "vlm_truth.parquet",
+                LAYOUT_SCHEMA)
     for sid, g in zip(prompts["scene_id"], images):
         g.image.save(data / "images" / f"{sid}.png")
     bad = data / "images" / f"{prompts['scene_id'].iloc[0]}.png"

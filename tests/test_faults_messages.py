@@ -64,7 +64,8 @@ RENDER_BAD = {
     "5,000-digit integer": ('{"scenes": [{"id": "s1", "objects": [{"category": "plate", "width": 1' + "0" * 5000
                             + ', "height": 0.2, "x": 0, "y": 0}]}]}', "not valid JSON: Exceeds the limit"),
     "4,000-digit integer": ('{"scenes": [{"id": "s1", "objects": [{"category": "plate", "width": 1' + "0" * 4000
-                            + ', "height": 0.2, "x": 0, "y": 0}]}]}', "field 'width' must be a finite number, got an integer of 4001 digits"),
+                            + ', "height": 0.2, "x": 0, "y": 0}]}]}',
+                            "field 'width' must be a finite number, got an integer of 4001 digits"),
     "UTF-16": (json.dumps({"scenes": [{"id": "s1", "objects": [PLATE]}]}).encode("utf-16"), "UTF-16"),
     "UTF-32": (json.dumps({"scenes": [{"id": "s1", "objects": [PLATE]}]}).encode("utf-32"), "UTF-32"),
     "not UTF-8": (b'{"scenes": [{"id": "\xff\xfe\xfa", "objects": []}]}', "not UTF-8"),

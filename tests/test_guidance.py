@@ -126,7 +126,8 @@ def test_with_support_a_batch_of_scenes_with_and_without_a_cup_projects_each_as_
     rng = np.random.default_rng(7)
     scenes = []
     for k in range(8):
-        objs = [SceneObject("plate", 0.26, 0.26, *rng.normal(0, 0.05, 2)), SceneObject("fork", 0.03, 0.18, *rng.normal(-0.12, 0.03, 2))]
+        objs = [SceneObject("plate", 0.26, 0.26, *rng.normal(0, 0.05, 2)),
+                SceneObject("fork", 0.03, 0.18, *rng.normal(-0.12, 0.03, 2))]
         if k % 3 != 2:  # most with a cup near (on the rim of, or off) its saucer
             sx, sy = rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2)
             objs += [SceneObject("saucer", 0.14, 0.14, sx, sy), SceneObject("cup", 0.11, 0.08, sx + rng.normal(0, 0.07), sy)]

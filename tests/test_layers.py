@@ -136,8 +136,10 @@ def test_stage_scripts_call_jobs_only():
 
 @pytest.mark.parametrize("planted, culprit", [
     ("from lvdiffusor.jobs.pipeline import stage_main\n", "lvdiffusor.sim.planted (sim) imports lvdiffusor.jobs.pipeline (jobs)"),
-    ("from lvdiffusor.diffusion import load_model\n", "lvdiffusor.sim.planted (sim) imports lvdiffusor.diffusion.model (diffusion)"),
-    ("def f():\n    from lvdiffusor.reporting import report\n", "lvdiffusor.sim.planted (sim) imports lvdiffusor.reporting.report (reporting)"),
+    ("from lvdiffusor.diffusion import load_model\n",
+     "lvdiffusor.sim.planted (sim) imports lvdiffusor.diffusion.model (diffusion)"),
+    ("def f():\n    from lvdiffusor.reporting import report\n",
+     "lvdiffusor.sim.planted (sim) imports lvdiffusor.reporting.report (reporting)"),
 ])
 def test_a_planted_upward_import_is_caught(tmp_path, planted, culprit):
     """The check fails on an upward import planted in a copy of the package (a library importing a

@@ -49,7 +49,8 @@ def scene(scene_id="s0", x_fork=-0.17):
 
 
 def test_the_key_is_the_sha256_of_the_canonical_request():
-    a = {"base_url": "u", "model": "m", "messages": [{"role": "user", "content": "hi"}], "temperature": 0.0, "seed": 0, "schema": {}}
+    a = {"base_url": "u", "model": "m", "messages": [{"role": "user", "content": "hi"}], "temperature": 0.0, "seed": 0,
+         "schema": {}}
     b = dict(reversed(list(a.items())))
     assert request_key(a) == request_key(b) and len(request_key(a)) == 64
     for change in ({"seed": 1}, {"model": "m2"}, {"base_url": "v"}, {"temperature": 0.5}, {"schema": {"x": 1}},

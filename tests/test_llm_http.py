@@ -41,7 +41,8 @@ def refusing_server(domains):
 
 
 def openai_cfg(base_url: str, **extra) -> dict:
-    return {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": base_url, "model": "lvd-rules", "api_key_env": "LVD_TEST_LLM_KEY",
+    return {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": base_url, "model": "lvd-rules",
+            "api_key_env": "LVD_TEST_LLM_KEY",
             "timeout": 10.0, "max_retries": 0, "temperature": 0.0, "seed": 0, "json_schema": True,
             "max_reasks": 1, "cache": "replay_or_call", "examples": "conf/llm/examples"} | extra
 

@@ -47,9 +47,11 @@ def workspace(tmp_path, root):
     shutil.copytree(root / "conf" / "llm" / "examples", tmp_path / "conf" / "llm" / "examples")
     paths = Paths(tmp_path, DOMAIN)
     split = {"s0": "train", "s1": "val", "s2": "test"}
-    write_table(scenes_to_frame(detected_scenes(), DOMAIN, split, list(DETECTIONS_SCHEMA)[9:]), paths.detections, DETECTIONS_SCHEMA)
+    write_table(scenes_to_frame(detected_scenes(), DOMAIN, split, list(DETECTIONS_SCHEMA)[9:]), paths.detections,
+                DETECTIONS_SCHEMA)
     prompts = pd.DataFrame([
-        {"scene_id": sid, "domain": DOMAIN, "split": sp, "seed": 5, "prompt": "p", "requested": json.dumps({"plate": 1, "fork": 1, "knife": 1})}
+        {"scene_id": sid, "domain": DOMAIN, "split": sp, "seed": 5, "prompt": "p",
+         "requested": json.dumps({"plate": 1, "fork": 1, "knife": 1})}
         for sid, sp in split.items()
     ])
     write_table(prompts, paths.prompts, PROMPTS_SCHEMA)
@@ -160,7 +162,8 @@ def test_refine_through_the_openai_backend_and_the_served_reasoner(workspace, ro
 
     srv = serve(list(domains.values()), port=0)
     try:
-        cfg = {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": srv.base_url, "model": "lvd-rules", "api_key_env": None,
+        cfg = {"_target_": "lvdiffusor.llm.client.OpenAIBackend", "name": "openai", "base_url": srv.base_url,
+               "model": "lvd-rules", "api_key_env": None,
                "timeout": 10.0, "max_retries": 0, "temperature": 0.0, "seed": 0, "json_schema": True,
                "max_reasks": 2, "cache": "replay_or_call", "examples": "conf/llm/examples"}
         m = load_stage(root, "refine").refine(cfg, dinner_left, workspace)

@@ -28,7 +28,8 @@ def test_repro_produces_every_output(smoke_repo):
             json.loads((smoke_repo / "reports" / "domains" / d / name).read_text())
         metrics = json.loads((smoke_repo / "reports" / "domains" / d / "metrics.json").read_text())
         assert set(metrics["test_sets"]) == {"pipeline", "benchmark"}
-        assert {"ours", "ours_unguided", "lookup", "dallebot", "rand_no_coll"} <= set(metrics["test_sets"]["benchmark"]["methods"])
+        assert {"ours", "ours_unguided", "lookup", "dallebot", "rand_no_coll"} <= set(
+            metrics["test_sets"]["benchmark"]["methods"])
     assert (smoke_repo / "reports" / "README.md").read_text().strip()
     headline = json.loads((smoke_repo / "reports" / "headline.json").read_text())
     assert set(headline["cs"]) == {"ol"}

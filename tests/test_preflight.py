@@ -12,7 +12,8 @@ from lvdiffusor.config import compose, to_dict
 
 
 def real_params(root, **extra):
-    return to_dict(compose(["vlm=sdxl", "detector=grounding_dino", "llm=openai", *extra.get("overrides", [])], config_dir=root / "conf"))
+    return to_dict(compose(["vlm=sdxl", "detector=grounding_dino", "llm=openai", *extra.get("overrides", [])],
+                           config_dir=root / "conf"))
 
 
 def test_embedded_defaults_need_nothing(params):

@@ -134,7 +134,8 @@ def test_cli_bad_scene_file_is_one_line(tmp_path, capsys, objects, message):
 def test_cli_nan_and_broken_files(tmp_path, capsys):
     src = tmp_path / "nan.json"
     src.write_text('{"scenes": [{"id": "s1", "objects": [{"category": "plate", "width": NaN, "height": 0.2}]}]}')
-    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(src), "--output", str(tmp_path / "o.png")])
+    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(src), "--output",
+                                   str(tmp_path / "o.png")])
     assert "NaN is not a finite number" in err and "nan.json" in err
     src.write_text("{not json")
     assert "not valid JSON" in _one_error_line(
@@ -153,12 +154,15 @@ def test_cli_bad_parquet_names_column_and_scene(tmp_path, capsys):
     path = tmp_path / "wrong.parquet"
     write_table(df.drop(columns=["x"]).assign(x=df["x"].astype(str)), path,
                 {**{k: v for k, v in LAYOUT_SCHEMA.items() if k != "x"}, "x": pa.string()})
-    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(path), "--output", str(tmp_path / "o.png")])
+    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(path), "--output",
+                                   str(tmp_path / "o.png")])
     assert "wrong.parquet" in err and "'x'" in err
     df.loc[df.index[4], "y"] = np.nan
     write_table(df, path, LAYOUT_SCHEMA)
-    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(path), "--output", str(tmp_path / "o.png")])
+    err = _one_error_line(capsys, ["render", "--domain", "dinner_vanilla", "--input", str(path), "--output",
+                                   str(tmp_path / "o.png")])
     assert "scene s2" in err and "'y'" in err
     write_table(df.assign(y=0.0), path, LAYOUT_SCHEMA)
-    err = _one_error_line(capsys, ["render", "--domain", "office_vanilla", "--input", str(path), "--output", str(tmp_path / "o.png")])
+    err = _one_error_line(capsys, ["render", "--domain", "office_vanilla", "--input", str(path), "--output",
+                                   str(tmp_path / "o.png")])
     assert "domain 'dinner_vanilla'" in err

@@ -264,7 +264,8 @@ def test_missing_domain_makes_claims_uncheckable_and_bad_files_are_named(tmp_pat
     data = json.loads(bad.read_text())
     del data["test_sets"]["pipeline"]["methods"]["ours"]["coverage"]
     write_json(bad, data)
-    with pytest.raises(ReportError, match=r"dinner_vanilla/metrics.json: test_sets.pipeline.methods.ours: missing field 'coverage'"):
+    with pytest.raises(ReportError,
+                       match=r"dinner_vanilla/metrics.json: test_sets.pipeline.methods.ours: missing field 'coverage'"):
         load_results({"dinner_vanilla": bad.parent})
     bad.write_text("{not json")
     with pytest.raises(ReportError, match="not valid JSON"):

@@ -28,7 +28,8 @@ def test_holds_compares_centres_and_stacking_boxes():
     assert not knife.holds(O("knife", 0.02, 0.2, 0.15, 0.0), plate, "left")
     assert not knife.holds(O("knife", 0.02, 0.2, 0.0, 0.0), plate, "right")  # level is not beside
     behind = Rule(kind="behind", object="bowl", anchor="plate")
-    assert behind.holds(O("bowl", 0.1, 0.1, 0.0, 0.2), plate, "right") and not behind.holds(O("bowl", 0.1, 0.1, 0.0, -0.2), plate, "right")
+    assert behind.holds(O("bowl", 0.1, 0.1, 0.0, 0.2), plate, "right") and not behind.holds(O("bowl", 0.1, 0.1, 0.0, -0.2),
+                                                                                            plate, "right")
     stacked = Rule(kind="stacked", object="cup", anchor="saucer")
     saucer = O("saucer", 0.14, 0.14, 0.3, 0.1)
     assert stacked.holds(O("cup", 0.1, 0.08, 0.35, 0.12), saucer, "left")

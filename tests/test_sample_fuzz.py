@@ -137,7 +137,8 @@ def test_deep_nesting_is_one_line(depth, opener, model_path, sampler_params, tmp
 GOOD_SCENES = {"scenes": [{"id": "s1", "objects": [{"category": "plate", "width": 0.26, "height": 0.26},
                                                    {"category": "fork", "width": 0.03, "height": 0.18}]}]}
 bad_value = st.one_of(numbers, st.just(math.nan), st.just(-1.0), st.just(0), st.just([0.9]), st.just([0.9, 0.6, 1.0]),
-                      st.just([math.inf, 0.6]), st.just(["0.9", "0.6"]), st.dictionaries(st.text(max_size=3), numbers, max_size=2))
+                      st.just([math.inf, 0.6]), st.just(["0.9", "0.6"]),
+                      st.dictionaries(st.text(max_size=3), numbers, max_size=2))
 # (where in the model file, the key): a mutation is a replaced value, or a removed key (None)
 OPTIONAL = ("eps", "fourier_scale")  # keys with a default in the model's code
 PLACES = [("", "workspace"), ("", "max_objects"), ("", "categories"), ("", "domain"), ("model", "sigma_min"),

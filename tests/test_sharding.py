@@ -30,12 +30,14 @@ def test_missing_shard_is_named(tmp_path):
 
 
 def test_merge_metrics_adds_counts():
-    m = merge_metrics([{"images": 2, "vlm": "procedural", "mistakes": {"a": 1}}, {"images": 3, "vlm": "procedural", "mistakes": {"a": 2, "b": 1}}])
+    m = merge_metrics([{"images": 2, "vlm": "procedural", "mistakes": {"a": 1}},
+                       {"images": 3, "vlm": "procedural", "mistakes": {"a": 2, "b": 1}}])
     assert m == {"images": 5, "vlm": "procedural", "mistakes": {"a": 3, "b": 1}}
 
 
 def digest(folder):
-    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.mark.slow

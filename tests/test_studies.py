@@ -51,7 +51,8 @@ folder, v, d, sizes = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
 n = int(dict(s.split("=") for s in sizes.split()).get(f"domains.{d}.sizes.train", 0))
 off = 0.01 if d.startswith("office") else 0.0
 def block(shift):
-    cov = {"ours": 0.02 + off + (1.0 / n if n else 0.0), "dallebot": 0.02 + off + shift * v, "ours_no_llm": 0.03 + off, "ours_no_vlm": 0.025 + off}
+    cov = {"ours": 0.02 + off + (1.0 / n if n else 0.0), "dallebot": 0.02 + off + shift * v,
+           "ours_no_llm": 0.03 + off, "ours_no_vlm": 0.025 + off}
     return {"methods": {k: {"coverage": {"mean": c}, "goal_distance": {"mean": 2 * c}, "functional_accuracy": {"mean": 0.9},
                             "collision_rate": {"mean": 0.0}} for k, c in cov.items()}}
 json.dump({"test_sets": {"benchmark": block(0.1), "pipeline": block(0.2)}}, open(f"{folder}/metrics.json", "w"))

@@ -109,8 +109,8 @@ def test_queued_sweep_compared(smoke_repo):
     text = json.dumps(show)
     assert "0.0001" in text and "0.0005" in text
     assert "headline.json" in text
-    table = run(["dvc", "exp", "show", "--only-changed", "--drop", "^(data|models|reports)/", "--no-pager"], smoke_repo, timeout=300,
-                env={"COLUMNS": "200"}).stdout
+    table = run(["dvc", "exp", "show", "--only-changed", "--drop", "^(data|models|reports)/", "--no-pager"], smoke_repo,
+                timeout=300, env={"COLUMNS": "200"}).stdout
     assert "cs.ol" in table and "…" not in table, table  # every changed column fits, none cut
     assert max(len(line) for line in table.splitlines()) <= 200, table
     exps = run(["dvc", "exp", "ls", "--name-only"], smoke_repo).stdout.split()

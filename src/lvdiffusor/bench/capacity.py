@@ -109,7 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"repulsion weight {(sampler.get('repulsion') or {}).get('weight', 0)}), "
           f"models {args.models or 'trained here'}, torch {torch.__version__}")
     lookup = run_methods(val, [LookupMethod(Lookup(domain, train))], domain, args.k, seeds[0], desc="lookup").scores["lookup"]
-    print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  goal distance {np.mean(lookup.goal_distance):.4f}  "
+    print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  "
+          f"goal distance {np.mean(lookup.goal_distance):.4f}  "
           f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
     if args.dallebot:
         from lvdiffusor.jobs.baselines import build_baselines

@@ -231,7 +231,8 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
             rows.append((spec, guided, runs[guided][0][1], len(bench_scenes) / sec,
                          *val_scores(model, val, domain, args.k, name, options, seed)))
     ref = next((r for r in rows if r[0] == "rk45" and not r[1]), rows[0])
-    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each, median of {args.repeats} runs; coverage, collision and functional "
+    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each, median of {args.repeats} runs; "
+          "coverage, collision and functional "
           f"accuracy: {len(val)} val scenes, K={args.k}; guidance: params.yaml's sampler.guidance):")
     for (spec, guided, nfe, lps, cs, coll, func), prev in zip(rows, [None] + rows[:-1]):
         cost = f", {prev[3] / lps:.2f}x the unguided time" if guided and prev is not None and prev[0] == spec else ""

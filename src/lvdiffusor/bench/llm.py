@@ -53,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # The embedded reasoner at the params' sampling settings (llm=rules), else the template.
     temperature, seed = (llm.temperature, llm.seed) if isinstance(llm, RulesConfig) else (0.0, 0)
     server = None if args.no_http else serve(domains, port=0)
-    print(f"{'domain':<18} {'scenes':>6} {'refine ms':>10} {'x budget':>9} {'text-only ms':>13} {'http ms':>8} {'http/embedded':>14}")
+    print(f"{'domain':<18} {'scenes':>6} {'refine ms':>10} {'x budget':>9} "
+          f"{'text-only ms':>13} {'http ms':>8} {'http/embedded':>14}")
     try:
         for domain in domains:
             prompts = make_prompts(domain, int(params.seed)).head(args.scenes)

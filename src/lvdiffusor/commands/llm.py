@@ -44,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, OverflowError, ValueError) as err:  # a host that is no address, one taken, ...
         reason = getattr(err, "strerror", None) or " ".join(str(err).split())[:200] or type(err).__name__
         raise LvdError(f"cannot listen on {args.host[:100]}:{port}: {reason}") from None
-    print(f"serving the rules reasoner as model {MODEL!r} at {server.base_url} ({len(domains)} domains); Ctrl-C stops", flush=True)
+    print(f"serving the rules reasoner as model {MODEL!r} at {server.base_url} ({len(domains)} domains); Ctrl-C stops",
+          flush=True)
     try:
         server.serve_forever()
     finally:

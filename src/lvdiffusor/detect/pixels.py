@@ -458,6 +458,7 @@ def load_prototypes(path: str | Path | None = None) -> dict:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise DetectorError(f"{path}: pixel prototypes not found; fit them with `python -m lvdiffusor.jobs.fit_prototypes`") from None
+        raise DetectorError(f"{path}: pixel prototypes not found; "
+                            "fit them with `python -m lvdiffusor.jobs.fit_prototypes`") from None
     except json.JSONDecodeError as err:
         raise DetectorError(f"{path}: not valid JSON: {err}") from None

@@ -10,7 +10,8 @@ dataset nearest to it are copied onto the test objects:
    the K best are taken, the best first (fewer than K candidates: they repeat in order);
 3. each test object takes the position of the training object it is matched to; a test object
    left without one (its category is missing from the layout) goes to the random spot, of
-   `tries`, that overlaps the placed boxes least (lvdiffusor.scene.free_spot), and every centre is clipped so its box lies inside the workspace.
+   `tries`, that overlaps the placed boxes least (lvdiffusor.scene.free_spot), and every centre is
+   clipped so its box lies inside the workspace.
 
 Nothing is learnt and nothing is random but step 3's placement, so Lookup's goals are a
 deterministic function of the training data.

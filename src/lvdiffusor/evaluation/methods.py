@@ -23,8 +23,9 @@ from lvdiffusor.names import FULL, NO_LLM, NO_VLM
 from lvdiffusor.scene import Scene
 
 # method key -> (dataset variant of its model, what it changes of params `sampler`, by
-# sampler_config.merge_sampler: None drops a key, a dict changes those keys of that block); ours_t1 is the model's own distribution with K
-# independent draws, so it has no repulsion between them either
+# sampler_config.merge_sampler: None drops a key, a dict changes those keys of that block);
+# ours_t1 is the model's own distribution with K independent draws, so it has no repulsion
+# between them either
 DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
     "ours": (FULL, {}),
     "ours_unguided": (FULL, {"guidance": None}),

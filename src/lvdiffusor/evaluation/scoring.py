@@ -70,7 +70,8 @@ def check_goals(key: str, scenes: Sequence[Scene], result: MethodResult, num_sam
         raise MetricError(f"method {key}: goals for {len(result.goals)} scenes, expected {len(scenes)}")
     for scene, g in zip(scenes, result.goals):
         if g.shape != (num_samples, len(scene), 2):
-            raise MetricError(f"method {key}: scene {scene.id}: goals of shape {g.shape}, expected ({num_samples}, {len(scene)}, 2)")
+            raise MetricError(f"method {key}: scene {scene.id}: goals of shape {g.shape}, "
+                              f"expected ({num_samples}, {len(scene)}, 2)")
         if not np.isfinite(g).all():
             raise MetricError(f"method {key}: scene {scene.id}: goals are not finite")
 

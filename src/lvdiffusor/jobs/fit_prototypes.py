@@ -72,7 +72,8 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.jobs.fit_prototypes", description="fit the pixel detector's per-category prototypes on rendered scenes")
+    parser = argparse.ArgumentParser(prog="python -m lvdiffusor.jobs.fit_prototypes",
+                                     description="fit the pixel detector's per-category prototypes on rendered scenes")
     parser.add_argument("--count", type=int, default=300, help="scenes rendered per scenario")
     parser.add_argument("--output", default=str(PROTOTYPES_FILE))
     args = parser.parse_args(argv)

@@ -33,6 +33,7 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
 from lvdiffusor.io import write_json, write_text
 from lvdiffusor.llm.refine import Outcome, Refiner, dump_transcript
+from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.scene import Scene, SceneObject
 
 DETECTION_META = ["prompt", "seed", "image_path", "vlm", "detector"]
@@ -52,7 +53,7 @@ def _extra(schema: dict) -> list[str]:
 
 
 # The Refiner's task behind each stage, which names its answer cache folder.
-TASKS = {"refine": "refine", "imagine_text_only": "layout"}
+TASKS = {"refine": REFINE, "imagine_text_only": LAYOUT}  # stage -> the LLM task it asks
 
 
 @dataclass

@@ -73,7 +73,8 @@ class _DeadlineStream:
         self._stream.close()
 
     def start_tls(self, ssl_context: Any, server_hostname: str | None = None, timeout: float | None = None) -> _DeadlineStream:
-        return _DeadlineStream(self._stream.start_tls(ssl_context, server_hostname, self._deadline.left(timeout, "ConnectTimeout")),
+        return _DeadlineStream(self._stream.start_tls(ssl_context, server_hostname,
+                                                      self._deadline.left(timeout, "ConnectTimeout")),
                                self._deadline)
 
     def get_extra_info(self, info: str) -> Any:
@@ -111,7 +112,8 @@ class _Deadline:
         return _DeadlineStream(stream, self)
 
     def connect_unix_socket(self, path: str, timeout: float | None = None, socket_options: Any = None) -> _DeadlineStream:
-        return _DeadlineStream(self._backend.connect_unix_socket(path, self.left(timeout, "ConnectTimeout"), socket_options), self)
+        return _DeadlineStream(self._backend.connect_unix_socket(path, self.left(timeout, "ConnectTimeout"), socket_options),
+                               self)
 
     def sleep(self, seconds: float) -> None:
         self._backend.sleep(seconds)
@@ -217,7 +219,8 @@ class OpenAIBackend:
             try:
                 return self._create(kwargs | {"response_format": fmt})
             except (self._openai.BadRequestError, self._openai.UnprocessableEntityError) as err:
-                log.warning("%s refused response_format (%s); asking in plain text from now on", redact_url(self.base_url), err.status_code)
+                log.warning("%s refused response_format (%s); asking in plain text from now on",
+                            redact_url(self.base_url), err.status_code)
                 self._structured = False
         return self._create(kwargs)
 

@@ -63,7 +63,8 @@ def load_example(folder: Path, domain: Domain) -> Example:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
         items = [
-            SceneObject(str(it["category"]), float(it["width"]), float(it["height"]), float(it["x"]), float(it["y"]), float(it.get("confidence", 1.0)))
+            SceneObject(str(it["category"]), float(it["width"]), float(it["height"]), float(it["x"]), float(it["y"]),
+                        float(it.get("confidence", 1.0)))
             for it in data["items"]
         ]
         answer = LayoutAnswer.model_validate(data["answer"])

@@ -40,6 +40,7 @@ from lvdiffusor.llm.protocol import (
     dump_answer,
     read_request,
 )
+from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.prompting import count_phrase
 
 # Bumped when the reasoner's answers change, so cached answers of an older reasoner miss.
@@ -153,11 +154,11 @@ class RulesReasoner:
         """Returns the answer to the refine or layout request that the messages carry, asked at
         `temperature` with `seed` like a chat model (0, the default: the deterministic answer)."""
         request = read_request(messages)
-        if request.task not in ("refine", "layout"):
+        if request.task not in (REFINE, LAYOUT):
             raise ProtocolError(f"the rules reasoner answers refine and layout requests, not {request.task!r}")
         domain = self.domain_for(request)
         items = request.items
-        if request.task == "layout":
+        if request.task == LAYOUT:
             kept, removed, rejection = list(range(len(items))), [], None
             unknown = [str(it["category"]) for it in items if str(it["category"]) not in domain.vocabulary]
             if unknown:
@@ -169,7 +170,7 @@ class RulesReasoner:
         if rejection is not None:
             return LayoutAnswer(requirements=requirements, objects=[], removed=removed, rejection=rejection)
         sizes = np.array([[float(items[k]["width"]), float(items[k]["height"])] for k in kept])
-        if request.task == "refine":
+        if request.task == REFINE:
             detected = np.array([[float(items[k]["x"]), float(items[k]["y"])] for k in kept])
             xy, how = placement.place(domain, cats, sizes, detected)
         else:

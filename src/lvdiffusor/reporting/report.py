@@ -436,9 +436,9 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
         f"{ev.get('dallebot', {}).get('max_attempts', 'n/a')} images per goal, a goal whose images all fail the "
         "filter scored as a Rand-No-Coll layout); **Rand-No-Coll** (random, collision-free, inside the workspace).",
         _seeds_line(first),
-        f"- Two test sets per domain: {TEST_SETS['pipeline']} ({sizes.get('pipeline', 'n/a')} configurations in the "
+        f"- Two test sets per domain: {TEST_SETS[PIPELINE]} ({sizes.get(PIPELINE, 'n/a')} configurations in the "
         "first domain; from the same generator as the training data, so ours is scored in-distribution) and "
-        f"{TEST_SETS['benchmark']} ({sizes.get('benchmark', 'n/a')} layouts written by hand from table-setting and "
+        f"{TEST_SETS[BENCHMARK]} ({sizes.get(BENCHMARK, 'n/a')} layouts written by hand from table-setting and "
         "desk-ergonomics guides, `benchmarks/README.md`; no generator made them).",
         f"- K = {first['num_samples']} goals per configuration. Coverage score: min over the K goals of the summed "
         "squared distance (m²) to the ground truth, same-category objects matched by the Hungarian algorithm; "
@@ -446,7 +446,8 @@ def _setup(results: Sequence[DomainResults], params: Mapping) -> list[str]:
         "- Significance: per test scene, each method's score averaged over the seeds; the Wilcoxon signed-rank test "
         "(scipy, two-sided) of ours against each method over the scenes. A claim that one method beats another holds "
         "only where p < 0.05 and it is closer in more scenes than not.",
-        f"- Sampler `{sampler.get('name')}` ({', '.join(f'{k}={v}' for k, v in sampler.items() if k not in ('name', 'guidance', 'repulsion'))}); "
+        f"- Sampler `{sampler.get('name')}` "
+        f"({', '.join(f'{k}={v}' for k, v in sampler.items() if k not in ('name', 'guidance', 'repulsion'))}); "
         f"guidance {', '.join(f'{k}={v}' for k, v in guidance.items()) or 'none'}; "
         + (f"repulsion between the K goals of a scene {', '.join(f'{k}={v}' for k, v in repulsion.items())}"
            if repulsion.get("weight") else "no repulsion between the K goals of a scene")
@@ -517,7 +518,8 @@ def _scaling(studies: Mapping[str, dict]) -> list[str]:
         run = "domains run at commit " + ", ".join(f"{d} {(commits.get(d) or 'n/a')[:10]}" for d in s["domains"])
     return out + ["![data scaling](scaling.png)", "",
                   f"Ours with {', '.join(f'{m:g}x' for m in s.get('multipliers', []))} the paper's training sizes "
-                  f"(`lvd study scaling`, seed {s.get('seed', 0)}, {run}), on the pipeline's test split and on the benchmark's layouts, each beside "
+                  f"(`lvd study scaling`, seed {s.get('seed', 0)}, {run}), on the pipeline's test split and on the "
+                  "benchmark's layouts, each beside "
                   "DALL-E-Bot-style's coverage on the same scenes (lower is better); single-goal distance, functional "
                   "accuracy and collision rate on the pipeline split; training seconds on the machine that ran it:", "",
                   markdown_table(["domain", "train data", "scenes", "coverage (m²)", "DALL-E-Bot-style",
@@ -535,7 +537,7 @@ def _scaling_verdicts(s: Mapping) -> list[str]:
         return f"at {', '.join(won)}" if won else "at no size tried"
 
     return [f"- {d}: ours beats DALL-E-Bot-style on the pipeline split {sizes([(r['multiplier'], r) for r in per])}, "
-            f"and on the benchmark's layouts {sizes([(r['multiplier'], r.get('benchmark')) for r in per])}."
+            f"and on the benchmark's layouts {sizes([(r['multiplier'], r.get(BENCHMARK)) for r in per])}."
             for d, per in s["domains"].items()]
 
 
@@ -622,7 +624,8 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
                 markdown_table(["Method (JS)"] + pairs, divergence_rows(t["methods"], pairs, "js")),
                 "KL depends on its probability floor where a method's density misses the test's; JS is bounded and "
                 "needs none. The claims above use JS, checked under every kernel std floor "
-                f"({', '.join(t['sensitivity']['js'])}); the KL sensitivity is in `reports/domains/{TABLE_ONE_DOMAIN}/metrics.json` "
+                f"({', '.join(t['sensitivity']['js'])}); the KL sensitivity is in "
+                f"`reports/domains/{TABLE_ONE_DOMAIN}/metrics.json` "
                 "(`sensitivity`).", ""]
     out += ["## What the simulation leaves out", "", SIMULATION_GAP, ""]
     out += _scaling(studies)

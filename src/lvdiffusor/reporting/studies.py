@@ -241,7 +241,8 @@ def draw_studies(studies: Mapping[str, dict], files: ReportFiles, titles: Mappin
             ax = fig.add_subplot(1, len(rates), k + 1)
             rows = e["rates"][rate]
             for (key, name), color in zip((("left_gap", "DALL-E-Bot-style − ours"), ("no_llm_gap", "w/o LLM − ours"),
-                                           ("no_vlm_gap", "w/o VLM − ours"), ("vanilla_gap", "DALL-E-Bot-style − ours (vanilla)")),
+                                           ("no_vlm_gap", "w/o VLM − ours"),
+                                           ("vanilla_gap", "DALL-E-Bot-style − ours (vanilla)")),
                                           ("C0", "C1", "C2", "C3")):
                 for test_set, style in ((BENCHMARK, "-"), (PIPELINE, ":")):
                     pts = [(r["value"], r["gaps"][test_set][key]) for r in rows

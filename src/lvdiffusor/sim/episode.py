@@ -152,6 +152,7 @@ def _measure(world: World, initial: Scene, goals: np.ndarray, rearranger: Rearra
         out.append(ObjectOutcome(
             o.category, float(goals[k][0]), float(goals[k][1]),
             float(pos[0]) if finite else math.nan, float(pos[1]) if finite else math.nan,
-            float(pos[2] - world.table_top) if finite else math.nan, err, math.degrees(tilt), success, knocked, left, rec.collisions, rec.moved_away, reason,
+            float(pos[2] - world.table_top) if finite else math.nan, err, math.degrees(tilt), success, knocked, left,
+            rec.collisions, rec.moved_away, reason,
         ))
     return out

@@ -5,7 +5,8 @@ its axis-aligned box: its silhouette touches all four sides, so the box of its p
 its footprint (a cup's box includes its handle). Long objects (cutlery, pens) lie along y.
 
 - table: wood with grain and plank seams (warm browns for dinner, oak to walnut for
-  office; never as light as the silver, white or grey objects), lit by a gradient and a vignette; soft shadows fall down-right of objects.
+  office; never as light as the silver, white or grey objects), lit by a gradient and a vignette;
+  soft shadows fall down-right of objects.
 - plate: ellipse in a light ceramic colour with a shaded rim and an inner well ring.
 - saucer: a smaller plate with a second small ring at its centre (where the cup stands).
 - bowl: saturated ceramic ellipse, dark inner wall, lighter bottom.
@@ -280,7 +281,8 @@ def _monitor(p: Painter, box):
     p.rect((x0, y0, x1, screen_end), fill=frame, radius=3)
     glow = _mix((40, 60, 100), (90, 120, 170), p.rng.random())
     p.rect((x0 + 3, y0 + 3, x1 - 3, screen_end - 3), fill=glow)
-    p.d.polygon([(x0 + w * 0.55, y0 + 3), (x0 + w * 0.7, y0 + 3), (x0 + w * 0.6, screen_end - 3), (x0 + w * 0.45, screen_end - 3)], fill=_shade(glow, 1.25))
+    p.d.polygon([(x0 + w * 0.55, y0 + 3), (x0 + w * 0.7, y0 + 3), (x0 + w * 0.6, screen_end - 3),
+                 (x0 + w * 0.45, screen_end - 3)], fill=_shade(glow, 1.25))
 
 
 def _keys(p: Painter, area, rows, cols, key_colour):
@@ -395,7 +397,8 @@ LAYER = {"napkin": 0, "notebook": 0, "book": 0, "laptop": 1, "plate": 1, "saucer
 SHADOW = {"glass": 50, "napkin": 70, "notebook": 80, "book": 90, "pen": 110}
 
 
-def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng: np.random.Generator, noise_sigma: float = 3.0) -> Image.Image:
+def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng: np.random.Generator,
+           noise_sigma: float = 3.0) -> Image.Image:
     """Returns the top-down RGB photo of `objects`, covering exactly the frame's workspace."""
     size = frame.size_px
     # The photo's conditions are drawn before any object, so that the table, light and noise

@@ -26,7 +26,8 @@ from lvdiffusor.vlm.config import ErrorRates, ProceduralConfig, load_vlm_config
 MISTAKES = ("missing_object", "duplicate_object", "unexpected_object", "ignore_handedness", "sloppy")
 
 
-def imagine_layout(parsed: ParsedPrompt, domain: Domain, rates: ErrorRates, rng: np.random.Generator) -> tuple[list[SceneObject], tuple[str, ...]]:
+def imagine_layout(parsed: ParsedPrompt, domain: Domain, rates: ErrorRates,
+                   rng: np.random.Generator) -> tuple[list[SceneObject], tuple[str, ...]]:
     """Returns the objects the VLM draws for a parsed prompt, and the mistakes it made."""
     categories = [c for c, n in parsed.counts.items() for _ in range(n)]
     mistakes: list[str] = []
