@@ -6,6 +6,7 @@ that names the file and the column when the schema does not match. Nothing is co
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -102,14 +103,19 @@ def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFr
     """Returns the parquet table at `path` after checking it holds `schema` exactly.
 
     Extra columns are kept; a missing column or one of another type raises SchemaError naming
-    the file and the column.
+    the file and the column. A file whose footer reads but whose data does not (corrupt pages:
+    "Corrupt snappy compressed data.") raises SchemaError "<path>: unreadable parquet: <reason>".
     """
     path = Path(path)
     if not path.exists():
         raise SchemaError(f"{path}: not found")
+    if not path.is_file():  # a FIFO would block the read forever; parquet needs a seekable file
+        raise SchemaError(f"{path}: not a regular file ({file_kind(path.stat().st_mode)}); a parquet table is a file")
     try:
         actual = pq.read_schema(path)
-    except (pa.ArrowInvalid, OSError) as err:
+    except MemoryError:
+        raise
+    except (pa.ArrowException, OSError) as err:
         raise SchemaError(f"{path}: not a readable parquet file: {err}") from None
     for name, typ in schema.items():
         idx = actual.get_field_index(name)
@@ -119,7 +125,22 @@ def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFr
             raise SchemaError(
                 f"{path}: column {name!r} has type {actual.field(idx).type}, expected {typ}"
             )
-    return pq.read_table(path).to_pandas()
+    try:
+        return pq.read_table(path).to_pandas()
+    except MemoryError:  # pyarrow's ArrowMemoryError too: no fault of the file
+        raise
+    except (pa.ArrowException, OSError) as err:  # ArrowInvalid, ArrowIOError (an OSError), ...
+        reason = " ".join(str(err).split()) or type(err).__name__  # pyarrow's reasons run over lines
+        raise SchemaError(f"{path}: unreadable parquet: {reason}") from None
+
+
+_FILE_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+               (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def file_kind(mode: int) -> str:
+    """Returns what a file of stat mode `mode` that is no regular file is ("a FIFO", "a directory", ...)."""
+    return next((name for test, name in _FILE_KINDS if test(mode)), "a special file")
 
 
 def _same_type(actual: pa.DataType, expected: pa.DataType) -> bool:

@@ -27,6 +27,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+from pydantic import BaseModel, ConfigDict, ValidationError
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
@@ -80,7 +81,8 @@ def check_variants(names) -> None:
     """Raises DatasetError unless params `variants` (what dvc.yaml iterates) are the variants the
     code builds, in its order."""
     if list(names) != list(VARIANTS):
-        raise DatasetError(f"params.yaml variants: must be {list(VARIANTS)} (lvdiffusor.dataset_variants.SOURCE_OF), got {list(names)}")
+        raise DatasetError(f"params.yaml variants: must be {list(VARIANTS)} (lvdiffusor.dataset_variants.SOURCE_OF), "
+                           f"got {list(names)}")
 
 
 def scene_order(scene_id: str) -> tuple:
@@ -145,13 +147,15 @@ def read_sources(paths: Mapping[str, str | Path], domain: Domain) -> Sources:
 def _check_against_prompts(df: pd.DataFrame, prompts: pd.DataFrame, path: Path, domain: Domain) -> None:
     other = df.loc[df["domain"] != domain.name]
     if not other.empty:
-        raise DatasetError(f"{path}: scene {other['scene_id'].iloc[0]} is of domain {other['domain'].iloc[0]!r}, not {domain.name!r}")
+        raise DatasetError(f"{path}: scene {other['scene_id'].iloc[0]} is of domain {other['domain'].iloc[0]!r}, "
+                           f"not {domain.name!r}")
     dup = df.duplicated(["scene_id", "object_index"])
     if dup.any():
         raise DatasetError(f"{path}: scene {df.loc[dup, 'scene_id'].iloc[0]}: object_index repeated")
     bad_split = ~df["split"].isin(SPLITS)
     if bad_split.any():
-        raise DatasetError(f"{path}: scene {df.loc[bad_split, 'scene_id'].iloc[0]}: split {df.loc[bad_split, 'split'].iloc[0]!r} is not one of {SPLITS}")
+        raise DatasetError(f"{path}: scene {df.loc[bad_split, 'scene_id'].iloc[0]}: "
+                           f"split {df.loc[bad_split, 'split'].iloc[0]!r} is not one of {SPLITS}")
     scenes = df.drop_duplicates("scene_id")
     unknown = scenes.loc[~scenes["scene_id"].isin(prompts.index)]
     if not unknown.empty:
@@ -229,13 +233,15 @@ def assemble(sources: Sources, domain: Domain) -> Assembly:
         shortfall[variant] = {split: sizes[split] - len(chosen[split]) for split in SPLITS}
         for split in ("train", "val"):
             if shortfall[variant][split] > 0:
-                warnings.append(f"warning: {domain.name} {variant}: {split} has {len(chosen[split])} usable scenes of {sizes[split]} wanted")
+                warnings.append(f"warning: {domain.name} {variant}: {split} has {len(chosen[split])} usable scenes "
+                                f"of {sizes[split]} wanted")
         frames = [_variant_frame(chosen[split], domain, variant, split) for split in SPLITS]
         tables[variant] = pd.concat(frames, ignore_index=True)
         picked[variant] = chosen
     dropped["test"] = {r: test_drops[r] for r in DROP_REASONS}
     if len(test) < sizes["test"]:  # one test split, shared by every variant: say it once
-        warnings.append(f"warning: {domain.name} test (refined, in every variant): {len(test)} usable scenes of {sizes['test']} wanted")
+        warnings.append(f"warning: {domain.name} test (refined, in every variant): {len(test)} usable scenes "
+                        f"of {sizes['test']} wanted")
     return Assembly(tables, picked, dropped, candidates, shortfall, warnings)
 
 
@@ -356,7 +362,8 @@ def dataset_statistics(assembly: Assembly, domain: Domain) -> dict:
         df = assembly.tables[variant]
         stats["split_scenes"] = {s: int(df.loc[df["split"] == s, "scene_id"].nunique()) for s in SPLITS}
         stats["source_scenes"] = assembly.candidates[variant]
-        stats["source_out_of_workspace_rate"] = _rate(assembly.dropped[variant]["outside_workspace"], assembly.candidates[variant])
+        stats["source_out_of_workspace_rate"] = _rate(assembly.dropped[variant]["outside_workspace"],
+                                                      assembly.candidates[variant])
         out["variants"][variant] = stats
     out["test"] = layout_statistics(assembly.scenes(FULL, ("test",)), domain)
     return out
@@ -373,8 +380,57 @@ def summary_line(stats: dict, domain: Domain) -> str:
     return f"dataset {domain.name}: " + "; ".join(parts)
 
 
+class _Figures(BaseModel):
+    # Strict: a count is an int (not "10", not true), a rate a number or null, as the stage writes them.
+    model_config = ConfigDict(strict=True)
+
+
+class _SplitScenes(_Figures):
+    train: int
+    val: int
+    test: int
+
+
+class _PerScene(_Figures):
+    mean: float | None
+    min: int | None
+    max: int | None
+
+
+class _VariantFigures(_Figures):
+    split_scenes: _SplitScenes
+    objects_per_scene: _PerScene
+    handedness_rate: float | None
+    functional_accuracy: float | None
+    no_overlap_rate: float | None
+    source_scenes: int
+    diversity_m: float | None
+
+
+class _DatasetFigures(_Figures):
+    variants: dict[str, _VariantFigures]
+    dropped: dict[str, dict[str, int]]
+
+
+def check_statistics(stats: object, where: str | Path) -> dict:
+    """Returns `stats` (what json.loads gave of the dataset.json at `where`) after checking it
+    holds what statistics_table reads; else raises DatasetError naming the file and the field."""
+    try:
+        _DatasetFigures.model_validate(stats)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        raise DatasetError(f"{where}: not the dataset statistics the dataset stage writes: {loc}: {first['msg']}") from None
+    missing = [v for v in stats["variants"] if v not in stats["dropped"]]  # type: ignore[index]
+    if missing:
+        raise DatasetError(f"{where}: not the dataset statistics the dataset stage writes: dropped.{missing[0]}: "
+                           "Field required")
+    return stats  # type: ignore[return-value]
+
+
 def statistics_table(stats_by_domain: Mapping[str, dict]) -> str:
-    """Returns a Markdown table of the per-variant figures of each domain's dataset.json."""
+    """Returns a Markdown table of the per-variant figures of each domain's dataset.json
+    (each checked by check_statistics)."""
     def pct(v: float | None) -> str:
         return "n/a" if v is None else f"{100 * v:.0f}%"
 
@@ -397,5 +453,5 @@ __all__ = [
     "VARIANTS", "DATASET_SCHEMA", "SOURCE_SCHEMAS", "DROP_REASONS", "MIN_OBJECTS", "DatasetError",
     "Assembly", "Sources", "assemble", "read_sources", "write_dataset", "read_variant", "unusable_reason",
     "layout_distance", "diversity", "layout_statistics", "dataset_statistics", "summary_line", "scene_order",
-    "statistics_table",
+    "statistics_table", "check_statistics",
 ]

@@ -25,7 +25,7 @@ from scipy.spatial.distance import cdist
 
 from lvdiffusor.data import SchemaError
 from lvdiffusor.dataset_variants import VARIANTS, read_variant
-from lvdiffusor.errors import LvdError
+from lvdiffusor.errors import LvdError, quote_id
 
 ENERGY_MAX_POINTS = 2000  # beyond this many positions, a fixed-seed subsample keeps it O(n^2) small
 MOVED_TOL_M = 1e-6  # float32 positions: below this an object has not moved
@@ -58,6 +58,33 @@ def _wanted(key: tuple[str, str], domain: str | None, variant: str | None) -> bo
     return (domain is None or key[0] == domain) and (variant is None or key[1] == variant)
 
 
+# The columns the diff groups, sorts and matches by: a null in one would drop rows silently or
+# fail deep in pandas. (A null position is a NaN, which read_variant's finiteness check names.)
+KEY_COLUMNS = ("scene_id", "domain", "split", "object_index", "category", "variant")
+# An object's identity in one file: a repeated one (a duplicated row) would be matched twice.
+OBJECT_KEY = ["domain", "scene_id", "object_index"]
+
+
+def check_keys(df: pd.DataFrame, where: str | Path) -> None:
+    """Raises SchemaError naming the file `where` and the column of the first null key, or the
+    scene whose object index is repeated (a duplicated row)."""
+    for column in KEY_COLUMNS:
+        null = df[column].isna().to_numpy()
+        if null.any():
+            row = int(np.flatnonzero(null)[0])
+            sid = df["scene_id"].iloc[row]
+            scene = f"row {row}" if pd.isna(sid) else f"scene {quote_id(str(sid))}"
+            n = int(null.sum())
+            raise SchemaError(f"{where}: {scene}: column {column!r} is null ({n} row{'s' * (n != 1)}); "
+                              "a dataset file holds no nulls")
+    counts = df.groupby(OBJECT_KEY, sort=False).size()
+    repeated = counts[counts > 1]
+    if len(repeated):
+        (_, sid, index), times = repeated.index[0], int(repeated.iloc[0])
+        raise SchemaError(f"{where}: scene {quote_id(str(sid))}: column 'object_index': {index} appears {times} times "
+                          "(duplicated rows?); each object of a scene has its own index")
+
+
 def load_path(path: Path, domain: str | None = None, variant: str | None = None) -> Version:
     """Returns the tables of a dataset folder ({variant}.parquet) or of one variant file."""
     files = [path] if path.is_file() else [path / f"{v}.parquet" for v in VARIANTS if (path / f"{v}.parquet").exists()]
@@ -66,6 +93,7 @@ def load_path(path: Path, domain: str | None = None, variant: str | None = None)
     tables: dict[tuple[str, str], pd.DataFrame] = {}
     for f in files:
         df = read_variant(f)
+        check_keys(df, f)
         tables.update(_split_by_domain(df, _variant_of(df, f)))
     return Version(str(path), {k: t for k, t in tables.items() if _wanted(k, domain, variant)})
 
@@ -109,13 +137,15 @@ def load_revision(rev: str, repo: Path, domain: str | None = None, variant: str 
                 local.write_bytes(data)
                 try:
                     df = read_variant(local)
+                    check_keys(df, local)
                 except SchemaError as err:
                     # Name the file as the user knows it (rev:path), not the scratch copy.
                     raise SchemaError(str(err).replace(str(local), f"{rev}:{rel}")) from None
                 tables[(d, v)] = df
     if not tables:
         which = f"data/{domain or '*'}/dataset/{variant or '*'}.parquet"
-        raise DiffError(f"revision {rev}: no dataset files {which} (committed as DVC outputs? in the DVC cache? `dvc fetch` brings them)")
+        raise DiffError(f"revision {rev}: no dataset files {which} "
+                        "(committed as DVC outputs? in the DVC cache? `dvc fetch` brings them)")
     return Version(rev, tables)
 
 
@@ -218,7 +248,8 @@ def format_diff(diff: dict, max_ids: int = 8) -> str:
             if ids:
                 more = f" ... (+{len(ids) - max_ids})" if len(ids) > max_ids else ""
                 lines.append(f"{name.replace('_ids', ''):<9}{' '.join(ids[:max_ids])}{more}")
-        header = f"{'category':<10}{'A':>6}{'B':>6}{'delta':>7}{'dx mean':>9}{'dy mean':>9}{'dx std':>8}{'dy std':>8}{'energy':>8}"
+        header = (f"{'category':<10}{'A':>6}{'B':>6}{'delta':>7}{'dx mean':>9}"
+                  f"{'dy mean':>9}{'dx std':>8}{'dy std':>8}{'energy':>8}")
         lines.append(header)
         for r in t["categories"]:
             lines.append(f"{r['category']:<10}{r['a']:>6}{r['b']:>6}{r['delta']:>+7}"

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from lvdiffusor.config import repo_root
-from lvdiffusor.dataset_variants import VARIANTS, statistics_table
+from lvdiffusor.data import file_kind
+from lvdiffusor.dataset_variants import VARIANTS, check_statistics, statistics_table
 from lvdiffusor.dataset_versions import diff_versions, format_diff, load_version, to_json
 from lvdiffusor.errors import LvdError
 from lvdiffusor.paths import Paths
@@ -53,14 +55,27 @@ def _stats(args: argparse.Namespace) -> int:
     for name in args.domain or list(load_params(root / "params.yaml").domain_names):
         path = Paths(root, name).domain_reports.dataset
         if path.exists():
-            try:
-                found[name] = json.loads(path.read_text(encoding="utf-8"))
-            except json.JSONDecodeError as err:
-                raise StatsError(f"{path}: not valid JSON: {err}") from None
+            found[name] = check_statistics(_read_json(path), path)
     if not found:
         raise StatsError(f"no reports/domains/<domain>/dataset.json under {root}: run the dataset stage (dvc repro)")
     print(statistics_table(found))
     return 0
+
+
+def _read_json(path: Path) -> object:
+    """Returns the JSON document at `path`; StatsError names the file when it is no JSON file."""
+    if not path.is_file():  # a FIFO would block the read forever
+        raise StatsError(f"{path}: not a regular file ({file_kind(path.stat().st_mode)})")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise StatsError(f"{path}: not valid JSON: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    except json.JSONDecodeError as err:
+        raise StatsError(f"{path}: not valid JSON: {err}") from None
+    except RecursionError:
+        raise StatsError(f"{path}: not valid JSON: nested too deeply") from None
+    except ValueError as err:  # e.g. an integer of more digits than int() takes
+        raise StatsError(f"{path}: not valid JSON: {' '.join(str(err).split())}") from None
 
 
 def run(args: argparse.Namespace) -> int:

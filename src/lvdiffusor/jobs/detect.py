@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import stat
 import sys
 import time
 import warnings
@@ -29,6 +31,7 @@ from lvdiffusor.data import (
     LAYOUT_SCHEMA,
     PROMPTS_SCHEMA,
     SchemaError,
+    file_kind,
     frame_to_scenes,
     read_table,
     scenes_to_frame,
@@ -50,16 +53,32 @@ def load_image(path: str | Path) -> Image.Image:
 
     An image of more pixels than PIL's decompression-bomb bound (Image.MAX_IMAGE_PIXELS, 89 M)
     is refused before it is decoded, like a corrupt one: a small file can claim gigapixels.
+    Only a regular file is an image: a FIFO (whose open would wait for a writer forever), a
+    device, a socket or a folder named X.png is refused unopened, as "not a regular file (a FIFO)".
     """
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
-                im.load()  # decode now: a truncated PNG fails here, not later
-                return im.convert("RGB")
-    except (OSError, UnidentifiedImageError, SyntaxError, ValueError,
-            Image.DecompressionBombError, Image.DecompressionBombWarning) as err:
+        _check_regular(path, os.stat(path).st_mode)
+        # O_NONBLOCK: should a FIFO take the file's place after the check, opening it does not wait.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+        with open(fd, "rb") as fh:
+            _check_regular(path, os.fstat(fh.fileno()).st_mode)
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", Image.DecompressionBombWarning)
+                with Image.open(fh) as im:
+                    im.load()  # decode now: a truncated PNG fails here, not later
+                    return im.convert("RGB")
+    except DetectorError:
+        raise
+    except UnidentifiedImageError:  # what PIL says of a path, not of the file object read here
+        raise DetectorError(f"{path}: unreadable image: cannot identify image file {str(path)!r}") from None
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError, Image.DecompressionBombWarning) as err:
         raise DetectorError(f"{path}: unreadable image: {err}") from None
+
+
+def _check_regular(path: str | Path, mode: int) -> None:
+    """Raises DetectorError unless `mode` is a regular file's, saying what the file is instead."""
+    if not stat.S_ISREG(mode):
+        raise DetectorError(f"{path}: unreadable image: not a regular file ({file_kind(mode)})")
 
 
 @dataclass
