@@ -17,6 +17,7 @@ from typing import Any, Callable
 from lvdiffusor.config import ConfigError, TopLevel, check_top_level, compose, load_params, repo_root, to_dict, to_yaml
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_text
+from lvdiffusor.quiet import import_quietly
 from lvdiffusor.redact import redact_text
 
 NAME = "params"
@@ -35,34 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. profile=smoke")
 
 
-def _import_quietly(module: str) -> None:
-    """Imports `module` with the line pybullet's C code prints on stderr at import ("pybullet
-    build time: ...") dropped: it would be a second line beside the one of an error."""
-    import importlib
-    import os
-    import sys
-    import tempfile
-
-    if module in sys.modules:
-        return
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as caught:
-        os.dup2(caught.fileno(), 2)
-        try:
-            importlib.import_module(module)
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            caught.seek(0)
-            rest = [line for line in caught.read().decode("utf-8", "replace").splitlines(keepends=True)
-                    if not line.startswith("pybullet build time:")]
-            sys.stderr.write("".join(rest))
-
-
 def block_validators() -> dict[str, Callable[[Any], Any]]:
     """Returns the validator of each block of params.yaml: the one its stages call."""
-    _import_quietly("lvdiffusor.sim.config")  # the sim package imports pybullet
+    import_quietly("lvdiffusor.sim.config")  # the sim package imports pybullet
     from lvdiffusor.detect.config import load_detector_config
     from lvdiffusor.diffusion.config import load_model_config
     from lvdiffusor.diffusion.sampler_config import load_sampler_config

@@ -152,23 +152,9 @@ def _cluttered_arrangement():
     """Returns sim.arrange.cluttered_arrangement and its ArrangementError, imported with the
     line pybullet's C code prints on stderr at import ("pybullet build time: ...") dropped: it
     would be a second line beside `lvd sample`'s one, and this command runs no simulation."""
-    import os
-    import tempfile
+    from lvdiffusor.quiet import import_quietly
 
-    if "lvdiffusor.sim.arrange" not in sys.modules:
-        sys.stderr.flush()
-        saved = os.dup(2)
-        with tempfile.TemporaryFile() as caught:
-            os.dup2(caught.fileno(), 2)
-            try:
-                import lvdiffusor.sim.arrange  # noqa: F401
-            finally:
-                os.dup2(saved, 2)
-                os.close(saved)
-                caught.seek(0)
-                rest = [line for line in caught.read().decode("utf-8", "replace").splitlines(keepends=True)
-                        if not line.startswith("pybullet build time:")]
-                sys.stderr.write("".join(rest))
+    import_quietly("lvdiffusor.sim.arrange")
     from lvdiffusor.sim.arrange import ArrangementError, cluttered_arrangement
 
     return cluttered_arrangement, ArrangementError
