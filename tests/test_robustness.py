@@ -266,6 +266,8 @@ def _runs_of(repo, stage_name):
 
     client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
     exp = client.get_experiment_by_name(f"lvdiffusor-{DOMAIN}")
+    if exp is None:  # no stage of the domain has opened a run yet
+        return client, []
     return client, client.search_runs([exp.experiment_id], f"tags.stage = '{stage_name}'")
 
 

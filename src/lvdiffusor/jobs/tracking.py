@@ -269,6 +269,17 @@ def fail_stale_runs(client: Any, exp_id: str, stage: str) -> list[str]:
     return stale
 
 
+def _fail_own_runs(client: Any, exp_id: str, stage: str) -> None:
+    """Marks FAILED the runs of `stage` that this process left RUNNING (by its pid and host)."""
+    query = (f"tags.stage = '{stage}' and attributes.status = 'RUNNING' and tags.`lvd.pid` = '{os.getpid()}' "
+             f"and tags.`lvd.host` = '{socket.gethostname()}'")
+    try:
+        for r in client.search_runs([exp_id], filter_string=query, max_results=100):
+            client.set_terminated(r.info.run_id, status="FAILED")
+    except Exception:  # the store itself failed; the next run of the stage marks it (fail_stale_runs)
+        pass
+
+
 @contextlib.contextmanager
 def signals_interrupt() -> Iterator[None]:
     """While the block runs, SIGTERM raises KeyboardInterrupt as Ctrl-C does, so that the
@@ -355,7 +366,14 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
     }
     status = "FAILED"
     with signals_interrupt():
-        _retry(lambda: mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags))
+        try:
+            _retry(lambda: mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags))
+        except BaseException:
+            # Interrupted inside start_run, after the store made the run but before it became the
+            # active one: mark this process's run FAILED, or it would stay RUNNING while we exit.
+            with _signals_ignored():
+                _fail_own_runs(mlflow.MlflowClient(), exp_id, stage)
+            raise
         try:
             run = Run(mlflow)
             run.log_params(logged)
