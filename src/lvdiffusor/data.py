@@ -6,7 +6,6 @@ that names the file and the column when the schema does not match. Nothing is co
 
 from __future__ import annotations
 
-import stat
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -16,7 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from lvdiffusor.errors import LvdError
-from lvdiffusor.io import atomic_path
+from lvdiffusor.io import atomic_path, file_kind
 from lvdiffusor.scene import Scene, SceneObject
 
 # The columns every layout table has, in this order.
@@ -132,15 +131,6 @@ def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFr
     except (pa.ArrowException, OSError) as err:  # ArrowInvalid, ArrowIOError (an OSError), ...
         reason = " ".join(str(err).split()) or type(err).__name__  # pyarrow's reasons run over lines
         raise SchemaError(f"{path}: unreadable parquet: {reason}") from None
-
-
-_FILE_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
-               (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-
-
-def file_kind(mode: int) -> str:
-    """Returns what a file of stat mode `mode` that is no regular file is ("a FIFO", "a directory", ...)."""
-    return next((name for test, name in _FILE_KINDS if test(mode)), "a special file")
 
 
 def _same_type(actual: pa.DataType, expected: pa.DataType) -> bool:

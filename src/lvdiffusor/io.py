@@ -65,6 +65,15 @@ def _naming_target(err: OSError, tmp: Path | None, target: Path) -> OSError:
     return OSError(err.errno, os.strerror(err.errno), str(name))
 
 
+_FILE_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+               (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def file_kind(mode: int) -> str:
+    """Returns what a file of stat mode `mode` that is no regular file is ("a FIFO", "a directory", ...)."""
+    return next((name for test, name in _FILE_KINDS if test(mode)), "a special file")
+
+
 STDOUT = "-"  # the path that means standard output (the commands' `--output -`)
 
 # Links followed before a chain counts as a loop (the kernel's own limit).

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from lvdiffusor.config import repo_root
-from lvdiffusor.data import file_kind
+from lvdiffusor.io import file_kind
 from lvdiffusor.dataset_variants import VARIANTS, check_statistics, statistics_table
 from lvdiffusor.dataset_versions import diff_versions, format_diff, load_version, to_json
 from lvdiffusor.errors import LvdError

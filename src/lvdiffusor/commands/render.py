@@ -225,9 +225,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{path}: not found")
     fits = min(MAX_PANELS, args.ncols * max_rows)
     if path.suffix == ".parquet":
-        if not path.is_file():
-            raise InputError(f"{path}: not a regular file (a parquet table is read from a file)")
-        scenes = load_table(path, domain)
+        scenes = load_table(path, domain)  # read_table refuses what is no regular file
         pick = _select([s.id for s in scenes], args.scene, args.max, path, fits, notes)
         drawn = [scenes[i] for i in pick]
         titles = [f"{quote_id(s.id)} ({s.meta.get('split', '')})" for s in drawn]

@@ -31,7 +31,6 @@ from lvdiffusor.data import (
     LAYOUT_SCHEMA,
     PROMPTS_SCHEMA,
     SchemaError,
-    file_kind,
     frame_to_scenes,
     read_table,
     scenes_to_frame,
@@ -40,7 +39,7 @@ from lvdiffusor.data import (
 from lvdiffusor.detect import OverlayPanel, make_detector, overlay_grid, score_scenes
 from lvdiffusor.detect.base import Detector, DetectorError, detect_all
 from lvdiffusor.domains import Domain
-from lvdiffusor.io import write_bytes, write_json
+from lvdiffusor.io import file_kind, write_bytes, write_json
 from lvdiffusor.jobs.pipeline import StageContext, stage_main
 from lvdiffusor.jobs.sharding import Shard, finish, merge_metrics, merge_tables, shard_folders
 from lvdiffusor.jobs.tracking import stage_run
