@@ -262,9 +262,9 @@ def test_a_decompression_bomb_is_skipped_and_counted(repo):
 
 
 def _runs_of(repo, stage_name):
-    import mlflow
+    from lvdiffusor.jobs.tracking import store_client
 
-    client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
+    client = store_client(f"sqlite:///{repo / 'mlflow.db'}")  # takes turns with the stage at making the tables
     exp = client.get_experiment_by_name(f"lvdiffusor-{DOMAIN}")
     if exp is None:  # no stage of the domain has opened a run yet
         return client, []

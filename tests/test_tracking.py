@@ -186,3 +186,33 @@ def test_logging_a_dataset_with_integer_columns_prints_no_schema_hint(tmp_path, 
             warnings.simplefilter("always")
             run.log_dataset(data, "dinner_vanilla/full")
     assert not [w for w in seen if "Inferred schema" in str(w.message)]
+
+
+_OPEN_AT = """
+import sys, time
+from lvdiffusor.jobs import tracking
+time.sleep(max(0.0, float(sys.argv[1]) - time.time()))
+with tracking.stage_run("prompts", "dinner_vanilla", {"tracking": {"uri": "mlflow.db"}}, logged={"k": sys.argv[2]}):
+    pass
+"""
+
+
+def test_processes_that_open_a_fresh_store_at_once_all_get_their_run(tmp_path):
+    """MLflow makes and migrates a new store's tables on first use; two processes doing so at once
+    collide ("duplicate column name"), which a stage and the reader beside it once did."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    mlflow = pytest.importorskip("mlflow")
+    env = {**os.environ, "LVD_TRACKING": "1", "LVD_ROOT": str(tmp_path), "MLFLOW_DISABLE_TELEMETRY": "true"}
+    env.pop("MLFLOW_TRACKING_URI", None)
+    at = time.time() + 15  # past every process's imports, so they reach the fresh store together
+    procs = [subprocess.Popen([sys.executable, "-c", _OPEN_AT, str(at), str(k)], cwd=tmp_path, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in range(4)]
+    errors = [p.communicate(timeout=300)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, errors
+    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("lvdiffusor-dinner_vanilla").experiment_id])
+    assert sorted(r.data.params["k"] for r in runs) == ["0", "1", "2", "3"]

@@ -5,7 +5,9 @@ Telemetry is off. Parallel writers (queued DVC experiments) can meet "database i
 every call into the store is retried with backoff; a store that cannot be written (read-only,
 corrupt) is one TrackingError line, without SQL. URLs in params and tags are redacted. A run
 ended by SIGTERM or Ctrl-C is marked FAILED; one left RUNNING by a killed process (SIGKILL)
-is marked FAILED by the next run of the same stage and domain on the same machine.
+is marked FAILED by the next run of the same stage and domain on the same machine. Processes
+that open a store file no one has made yet take turns (a lock file beside it): MLflow creates
+and migrates the tables on first use, and two doing so at once collide ("duplicate column").
 """
 
 from __future__ import annotations
@@ -50,6 +52,42 @@ def tracking_uri(params: Mapping | None = None, root: Path | None = None) -> str
     rel = ((params or {}).get("tracking") or {}).get("uri", "mlflow.db")
     path = Path(rel) if Path(rel).is_absolute() else root / rel
     return f"sqlite:///{path.resolve()}"
+
+
+@contextlib.contextmanager
+def _store_init_lock(uri: str) -> Iterator[None]:
+    """While the block runs, no other process of ours opens the SQLite store of `uri` for the
+    first time: an exclusive flock on `<db>.lock` beside it (nothing for other stores, and no
+    wait where the lock file cannot be made: a read-only store fails on its own, in one line)."""
+    if not uri.startswith("sqlite:///"):
+        yield
+        return
+    import fcntl
+
+    lock = Path(uri[len("sqlite:///"):] + ".lock")
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def store_client(uri: str | None = None) -> Any:
+    """Returns an MlflowClient of the store (default: tracking_uri()), its tables made, if this is
+    the store's first use, while no other process of ours makes them: for readers of the store
+    beside the stages (a report, a test)."""
+    import mlflow
+
+    uri = uri or tracking_uri()
+    with _store_init_lock(uri):
+        client = mlflow.MlflowClient(uri)
+        _retry(lambda: client.search_experiments(max_results=1))
+    return client
 
 
 def artifact_root(params: Mapping | None = None, root: Path | None = None) -> str:
@@ -347,7 +385,8 @@ def stage_run(stage: str, domain: str | None, params: Mapping, logged: Mapping |
                 raise
             return exp.experiment_id
 
-    exp_id = _retry(_experiment)
+    with _store_init_lock(tracking_uri(params)):  # the first use of the store makes and migrates its tables
+        exp_id = _retry(_experiment)
     dvc_exp = os.environ.get("DVC_EXP_NAME", "")
     hydra_job = os.environ.get("LVD_HYDRA_JOB", "")
     run_name = f"{stage}-{dvc_exp}" if dvc_exp else stage
