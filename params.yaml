@@ -1203,7 +1203,7 @@ train:
   lr: 0.0016
   batch_size: 64
   batching: random
-  steps: 2500
+  steps: 2000
   epochs: 2000
   patience_steps: 0
   warmup_steps: 200
@@ -1264,6 +1264,7 @@ sim:
   num_scenes: 10
   scene_seed: 2029
   max_steps_per_action: 2400
+  workers: 0
   repair_goals: true
   arm:
     scale: 1.2

@@ -89,14 +89,14 @@ decisions:
 
   - id: training_budget
     keys: [train.steps, train.lr, train.lr_schedule, train.batch_size]
-    value: 2,500 steps at batch 64, cosine from 1.6e-3
+    value: 2,000 steps at batch 64, cosine from 1.6e-3
     chosen_on: val
     commit: 0866b38
-    command: lvd bench capacity (one seed, K = 10; office_vanilla's 20 and dinner_vanilla's 60 val scenes)
-    figure: office_vanilla coverage 0.0459 at 38 s against 0.0490 for the plateau run (110 s); dinner_vanilla 0.0141 against 0.0141 for the paper's settings (166 s)
-    doc: docs/diffusion.md, "Training budget and capacity"
+    command: lvd bench capacity (one seed, K = 10; office_vanilla's 20 and dinner_vanilla's 60 val scenes); for the steps since issue 29, lvd bench capacity --domain D --dataset data/D/dataset/full.parquet --seeds 0,1,2 --repeats 2 --settings "base; train.steps=1500; train.steps=2000" on every domain
+    figure: office_vanilla coverage 0.0459 at 38 s against 0.0490 for the plateau run (110 s); dinner_vanilla 0.0141 against 0.0141 for the paper's settings (166 s). Since issue 29, 2,000 steps against 2,500 on the four val splits coverage 0.0172/0.0179/0.0396/0.0550 against 0.0171/0.0171/0.0404/0.0558 (sd 0.0009-0.0035), goal distance within 1%; 1,500 steps 4-11% longer goal distance everywhere
+    doc: docs/diffusion.md, "Training budget and capacity" and "2,000 steps instead of 2,500"
     status: kept
-    justification: every setting was compared on a val split, never on a test split.
+    justification: every setting was compared on a val split, never on a test split; 2,000 steps were taken for the repro's 30-minute budget once the val splits showed no difference beyond the sampling noise.
 
   - id: sigma_sampling
     keys: [train.sigma_sampling]

@@ -13,6 +13,7 @@ num_scenes: 10                    # test scenes the `execute` stage runs per dom
 # justified by a unit test on a constructed scene (tests/test_sim.py), never by this split's score.
 scene_seed: 2029
 max_steps_per_action: 2400        # step bound of every wait loop (10 s of simulated time)
+workers: 0                        # processes for the episodes (0: one per core); every episode is its own world, the same results with any number
 repair_goals: true                # move a sampled goal's overlapping boxes apart before executing (sim/goal_repair.py)
 arm:
   # UR10 kinematics (the paper's arm), lengths scaled so that one fixed mount reaches the

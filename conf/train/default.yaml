@@ -1,11 +1,12 @@
-# Training the score network (paper, appendix: Adam 2e-4, batch 16). Here a fixed budget of 2,500
-# steps at batch 64 with a cosine learning rate from 1.6e-3: on the val splits it matches the paper's
-# settings trained to their plateau at a sixth of the time (docs/diffusion.md, "Training budget").
+# Training the score network (paper, appendix: Adam 2e-4, batch 16). Here a fixed budget of 2,000
+# steps at batch 64 with a cosine learning rate from 1.6e-3: on the val splits 2,500 matched the
+# paper's settings trained to their plateau at a sixth of the time, and 2,000 matches 2,500 within
+# the sampling noise on all four val splits (docs/diffusion.md, "Training budget").
 # Training stops on the first of steps / epochs / plateau; nothing depends on the wall clock.
 lr: 1.6e-3
 batch_size: 64
 batching: random      # random batches, or by_size: scenes of one object count per batch (less padding, ~1.5x faster steps)
-steps: 2500             # optimizer steps: the budget, the same for every model (training time does not grow with the data)
+steps: 2000             # optimizer steps: the budget, the same for every model (training time does not grow with the data)
 epochs: 2000
 patience_steps: 0       # the plateau: stop when the val loss has not improved for this many steps (0: never)
 warmup_steps: 200       # linear learning-rate warm-up

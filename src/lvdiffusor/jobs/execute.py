@@ -38,6 +38,7 @@ from lvdiffusor.sim.episode import GoalError, InitialPoseError, check_goals, che
 from lvdiffusor.sim.goal_repair import repair_goals
 from lvdiffusor.sim.metrics import EpisodeResult
 from lvdiffusor.sim.render import gif_bytes
+from lvdiffusor.workers import map_tasks
 
 
 @dataclass
@@ -94,11 +95,22 @@ def prepare(scenes: Sequence[Scene], goals: Sequence[np.ndarray], domain: Domain
 
 def run_episodes(ready: Sequence[tuple[Scene, np.ndarray]], domain: Domain, cfg: SimConfig, seed: int, *,
             images: bool = False, gif_scene: int | None = None, gui: bool = False) -> list[EpisodeResult]:
-    """Returns one EpisodeResult per prepared scene, in order, with a progress bar."""
-    results = []
-    for k, (initial, goal) in enumerate(tqdm(ready, desc=f"execute {domain.name}", unit="scene", disable=None)):
-        results.append(run_episode(domain, initial, goal, cfg, seed, images=images, gif=(k == gif_scene), gui=gui))
-    return results
+    """Returns one EpisodeResult per prepared scene, in order, with a progress bar.
+
+    Every episode builds its own world from its arguments alone, so they run in sim.workers
+    processes (in this one with the GUI, which shows one world) with the same results."""
+    tasks = [(domain, initial, goal, cfg, seed, images, k == gif_scene) for k, (initial, goal) in enumerate(ready)]
+    if gui:
+        return [run_episode(domain, initial, goal, cfg, seed, images=images, gif=gif, gui=True)
+                for domain, initial, goal, cfg, seed, images, gif in tqdm(tasks, desc=f"execute {domain.name}",
+                                                                           unit="scene", disable=None)]
+    return map_tasks(_episode_task, tasks, cfg.workers, desc=f"execute {domain.name}")
+
+
+def _episode_task(task: tuple) -> EpisodeResult:
+    """run_episode() of one prepared scene, in a worker process."""
+    domain, initial, goal, cfg, seed, images, gif = task
+    return run_episode(domain, initial, goal, cfg, seed, images=images, gif=gif)
 
 
 def write_images(results: Sequence[EpisodeResult], folder: Path, frame_seconds: float) -> list[Path]:

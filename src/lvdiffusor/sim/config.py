@@ -79,6 +79,7 @@ class SimConfig(StrictBlock):
     num_scenes: int = Field(ge=1)
     scene_seed: int = Field(ge=0)
     max_steps_per_action: int = Field(ge=1)
+    workers: int = Field(ge=0)
     repair_goals: bool
     arm: ArmConfig
     ik: IKConfig
