@@ -221,6 +221,23 @@ def test_layout_distance_known_values():
     assert diversity([a, two]) == (None, 0)
 
 
+@pytest.mark.parametrize("count", [1, 2, 3, 7])  # 7 forks: past the permutations, matched pair by pair
+def test_diversity_is_the_mean_of_the_pairwise_layout_distances(count):
+    """diversity() computes a group's pairs at once (the best permutation per category); it is
+    the mean of layout_distance (Hungarian, pair by pair) over the same pairs."""
+    rng = np.random.default_rng(count)
+
+    def scene(k):
+        objs = [O("plate", 0.25, 0.25, *rng.uniform(-0.3, 0.3, 2)), O("knife", 0.02, 0.2, *rng.uniform(-0.3, 0.3, 2))]
+        objs += [O("fork", 0.02, 0.18, *rng.uniform(-0.3, 0.3, 2)) for _ in range(count)]
+        return Scene(f"s{k}", [objs[i] for i in rng.permutation(len(objs))])  # categories in any order
+
+    scenes = [scene(k) for k in range(9)]
+    pairwise = [layout_distance(scenes[i], scenes[j]) for i in range(9) for j in range(i + 1, 9)]
+    mean, pairs = diversity(scenes)
+    assert pairs == 36 and mean == pytest.approx(float(np.mean(pairwise)), rel=1e-12)
+
+
 
 def test_statistics_known_rates(small):
     scenes = [left_setting("a"), left_setting("b", dx=0.05), right_setting("c"), left_setting("d", dx=0.02)]

@@ -18,6 +18,8 @@ wholly inside the workspace. Unusable scenes are dropped and counted per reason.
 
 from __future__ import annotations
 
+import itertools
+
 import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
@@ -292,6 +294,37 @@ def layout_distance(a: Scene, b: Scene) -> float:
     return float(np.sqrt(np.mean(sq)))
 
 
+_MAX_PERMUTED = 5  # categories with more objects than this are matched by linear_sum_assignment, pair by pair
+
+
+def _group_distances(members: Sequence[Scene]) -> np.ndarray:
+    """Returns layout_distance(members[i], members[j]) for every pair i < j (np.triu_indices
+    order) of scenes with one multiset of categories, in arrays: per category, the matching of
+    the least total squared distance is the best of its objects' permutations, which is what
+    the Hungarian method of layout_distance finds."""
+    i, j = np.triu_indices(len(members), k=1)
+    per_object = []
+    for category in sorted(set(members[0].categories)):
+        pos = np.stack([m.positions()[m.of_category(category)] for m in members])  # (scenes, m, 2)
+        a, b = pos[i], pos[j]
+        m = pos.shape[1]
+        if m == 1:
+            per_object.append(((a - b) ** 2).sum(axis=2))
+        elif m <= _MAX_PERMUTED:
+            perms = np.array(list(itertools.permutations(range(m))))  # (m!, m)
+            sq = ((a[:, None, :, :] - b[:, perms, :]) ** 2).sum(axis=3)  # (pairs, m!, m)
+            best = sq.sum(axis=2).argmin(axis=1)
+            per_object.append(sq[np.arange(len(i)), best])
+        else:
+            rows = []
+            for pa_, pb_ in zip(a, b):
+                cost = ((pa_[:, None, :] - pb_[None, :, :]) ** 2).sum(axis=2)
+                r, c = linear_sum_assignment(cost)
+                rows.append(cost[r, c])
+            per_object.append(np.array(rows).reshape(len(i), m))
+    return np.sqrt(np.concatenate(per_object, axis=1).mean(axis=1))
+
+
 def diversity(scenes: Sequence[Scene]) -> tuple[float | None, int]:
     """Returns (mean pairwise layout distance in metres, number of pairs) over scenes with the
     same multiset of categories; (None, 0) when no two scenes share one."""
@@ -300,10 +333,10 @@ def diversity(scenes: Sequence[Scene]) -> tuple[float | None, int]:
         groups[tuple(sorted(s.categories))].append(s)
     total, pairs = 0.0, 0
     for members in groups.values():
-        for i in range(len(members)):
-            for j in range(i + 1, len(members)):
-                total += layout_distance(members[i], members[j])
-                pairs += 1
+        if len(members) > 1:
+            d = _group_distances(members)
+            total += float(d.sum())
+            pairs += len(d)
     return (total / pairs if pairs else None, pairs)
 
 
