@@ -12,6 +12,7 @@ stages:
       - src/lvdiffusor/data.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/pipeline.py
@@ -48,6 +49,7 @@ stages:
       - src/lvdiffusor/data.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/imagine.py
@@ -105,6 +107,7 @@ stages:
       - src/lvdiffusor/detect/sizes.py
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/detect.py
@@ -147,6 +150,7 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/pipeline.py
@@ -207,6 +211,7 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/imagine_text_only.py
@@ -267,6 +272,7 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/dataset.py
@@ -318,6 +324,7 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/pipeline.py
@@ -383,6 +390,7 @@ stages:
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/baselines.py
@@ -464,6 +472,7 @@ stages:
       - src/lvdiffusor/evaluation/scoring.py
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/evaluate.py
@@ -529,6 +538,7 @@ stages:
       - src/lvdiffusor/evaluation/testset.py
       - src/lvdiffusor/evaluation/treatment.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/compare.py
@@ -610,6 +620,7 @@ stages:
       - src/lvdiffusor/domains.py
       - src/lvdiffusor/errors.py
       - src/lvdiffusor/functional.py
+      - src/lvdiffusor/geometry.py
       - src/lvdiffusor/io.py
       - src/lvdiffusor/jobs/__init__.py
       - src/lvdiffusor/jobs/execute.py
@@ -684,6 +695,7 @@ stages:
     - src/lvdiffusor/evaluation/model_free.py
     - src/lvdiffusor/evaluation/scoring.py
     - src/lvdiffusor/functional.py
+    - src/lvdiffusor/geometry.py
     - src/lvdiffusor/io.py
     - src/lvdiffusor/jobs/__init__.py
     - src/lvdiffusor/jobs/pipeline.py

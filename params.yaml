@@ -14,6 +14,7 @@ domains:
         - 0.24
         - 0.28
         container: true
+        symmetry: full
       bowl:
         width:
         - 0.14
@@ -22,6 +23,7 @@ domains:
         - 0.14
         - 0.18
         container: true
+        symmetry: full
       fork:
         width:
         - 0.025
@@ -29,6 +31,7 @@ domains:
         height:
         - 0.17
         - 0.2
+        symmetry: pi
       knife:
         width:
         - 0.018
@@ -36,6 +39,7 @@ domains:
         height:
         - 0.2
         - 0.23
+        symmetry: pi
       spoon:
         width:
         - 0.035
@@ -43,6 +47,7 @@ domains:
         height:
         - 0.15
         - 0.18
+        symmetry: pi
       cup:
         width:
         - 0.1
@@ -50,6 +55,7 @@ domains:
         height:
         - 0.075
         - 0.09
+        symmetry: none
       glass:
         width:
         - 0.07
@@ -57,6 +63,7 @@ domains:
         height:
         - 0.07
         - 0.085
+        symmetry: full
       napkin:
         width:
         - 0.12
@@ -64,6 +71,7 @@ domains:
         height:
         - 0.15
         - 0.19
+        symmetry: pi
       saucer:
         width:
         - 0.13
@@ -72,6 +80,7 @@ domains:
         - 0.13
         - 0.15
         container: true
+        symmetry: full
     required:
       plate: 1
       fork: 1
@@ -182,6 +191,7 @@ domains:
         - 0.24
         - 0.28
         container: true
+        symmetry: full
       bowl:
         width:
         - 0.14
@@ -190,6 +200,7 @@ domains:
         - 0.14
         - 0.18
         container: true
+        symmetry: full
       fork:
         width:
         - 0.025
@@ -197,6 +208,7 @@ domains:
         height:
         - 0.17
         - 0.2
+        symmetry: pi
       knife:
         width:
         - 0.018
@@ -204,6 +216,7 @@ domains:
         height:
         - 0.2
         - 0.23
+        symmetry: pi
       spoon:
         width:
         - 0.035
@@ -211,6 +224,7 @@ domains:
         height:
         - 0.15
         - 0.18
+        symmetry: pi
       cup:
         width:
         - 0.1
@@ -218,6 +232,7 @@ domains:
         height:
         - 0.075
         - 0.09
+        symmetry: none
       glass:
         width:
         - 0.07
@@ -225,6 +240,7 @@ domains:
         height:
         - 0.07
         - 0.085
+        symmetry: full
       napkin:
         width:
         - 0.12
@@ -232,6 +248,7 @@ domains:
         height:
         - 0.15
         - 0.19
+        symmetry: pi
       saucer:
         width:
         - 0.13
@@ -240,6 +257,7 @@ domains:
         - 0.13
         - 0.15
         container: true
+        symmetry: full
     required:
       plate: 1
       fork: 1
@@ -349,6 +367,7 @@ domains:
         height:
         - 0.18
         - 0.24
+        symmetry: pi
       keyboard:
         width:
         - 0.4
@@ -356,6 +375,7 @@ domains:
         height:
         - 0.13
         - 0.16
+        symmetry: pi
       mouse:
         width:
         - 0.06
@@ -363,6 +383,7 @@ domains:
         height:
         - 0.1
         - 0.12
+        symmetry: pi
       laptop:
         width:
         - 0.3
@@ -370,6 +391,7 @@ domains:
         height:
         - 0.21
         - 0.24
+        symmetry: pi
       mug:
         width:
         - 0.1
@@ -377,6 +399,7 @@ domains:
         height:
         - 0.08
         - 0.095
+        symmetry: none
       notebook:
         width:
         - 0.15
@@ -384,6 +407,7 @@ domains:
         height:
         - 0.21
         - 0.28
+        symmetry: pi
       pen:
         width:
         - 0.012
@@ -391,6 +415,7 @@ domains:
         height:
         - 0.13
         - 0.15
+        symmetry: pi
       phone:
         width:
         - 0.07
@@ -398,6 +423,7 @@ domains:
         height:
         - 0.14
         - 0.16
+        symmetry: pi
       lamp:
         width:
         - 0.15
@@ -405,6 +431,7 @@ domains:
         height:
         - 0.15
         - 0.19
+        symmetry: pi
       book:
         width:
         - 0.15
@@ -412,6 +439,7 @@ domains:
         height:
         - 0.22
         - 0.26
+        symmetry: pi
     required:
       monitor: 1
       keyboard: 1
@@ -515,6 +543,7 @@ domains:
         height:
         - 0.18
         - 0.24
+        symmetry: pi
       keyboard:
         width:
         - 0.4
@@ -522,6 +551,7 @@ domains:
         height:
         - 0.13
         - 0.16
+        symmetry: pi
       mouse:
         width:
         - 0.06
@@ -529,6 +559,7 @@ domains:
         height:
         - 0.1
         - 0.12
+        symmetry: pi
       laptop:
         width:
         - 0.3
@@ -536,6 +567,7 @@ domains:
         height:
         - 0.21
         - 0.24
+        symmetry: pi
       mug:
         width:
         - 0.1
@@ -543,6 +575,7 @@ domains:
         height:
         - 0.08
         - 0.095
+        symmetry: none
       notebook:
         width:
         - 0.15
@@ -550,6 +583,7 @@ domains:
         height:
         - 0.21
         - 0.28
+        symmetry: pi
       pen:
         width:
         - 0.012
@@ -557,6 +591,7 @@ domains:
         height:
         - 0.13
         - 0.15
+        symmetry: pi
       phone:
         width:
         - 0.07
@@ -564,6 +599,7 @@ domains:
         height:
         - 0.14
         - 0.16
+        symmetry: pi
       lamp:
         width:
         - 0.15
@@ -571,6 +607,7 @@ domains:
         height:
         - 0.15
         - 0.19
+        symmetry: pi
       book:
         width:
         - 0.15
@@ -578,6 +615,7 @@ domains:
         height:
         - 0.22
         - 0.26
+        symmetry: pi
     required:
       monitor: 1
       keyboard: 1

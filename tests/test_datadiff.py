@@ -25,7 +25,7 @@ def table(scenes: dict[str, list[tuple[str, float, float]]], variant: str = "ful
     for sid, objs in scenes.items():
         for i, (cat, x, y) in enumerate(objs):
             rows.append({"scene_id": sid, "domain": DOMAIN, "split": split, "object_index": i, "category": cat,
-                         "width": 0.03, "height": 0.03, "x": x, "y": y, "variant": variant, "source": "refined",
+                         "width": 0.03, "height": 0.03, "x": x, "y": y, "yaw": 0.0, "variant": variant, "source": "refined",
                          "prompt": f"prompt {sid}", "seed": 0, "image_path": "", "backends": "llm=rules",
                          "removed": "", "moved": ""})
     return pd.DataFrame(rows, columns=list(DATASET_SCHEMA))

@@ -168,7 +168,7 @@ def dataset_frame(scenes: int = 3) -> pd.DataFrame:
     for s in range(scenes):
         for i, (cat, x) in enumerate((("plate", 0.0), ("fork", -0.2), ("knife", 0.2))):
             rows.append({"scene_id": f"s{s}", "domain": DOMAIN, "split": "train", "object_index": i, "category": cat,
-                         "width": 0.03, "height": 0.03, "x": x + 0.01 * s, "y": 0.0, "variant": "full",
+                         "width": 0.03, "height": 0.03, "x": x + 0.01 * s, "y": 0.0, "yaw": 0.0, "variant": "full",
                          "source": "refined", "prompt": f"prompt s{s}", "seed": s, "image_path": "",
                          "backends": "llm=rules", "removed": "", "moved": ""})
     return pd.DataFrame(rows, columns=list(DATASET_SCHEMA))

@@ -24,7 +24,7 @@ def tiny_repo(tmp_path_factory, params, dinner):
     for s, objs in enumerate([[("plate", 0.26, 0.26), ("fork", 0.03, 0.18)], [("bowl", 0.16, 0.16)]]):
         for k, (c, w, h) in enumerate(objs):
             rows.append({"scene_id": f"test{s}", "domain": dinner.name, "split": "test", "object_index": k,
-                         "category": c, "width": w, "height": h, "x": 0.0, "y": 0.0, "variant": "full",
+                         "category": c, "width": w, "height": h, "x": 0.0, "y": 0.0, "yaw": 0.0, "variant": "full",
                          "source": "refined", "prompt": "p", "seed": s, "image_path": "", "backends": "{}",
                          "removed": "[]", "moved": "[]"})
     write_table(pd.DataFrame(rows), paths.dataset("full"), DATASET_SCHEMA)

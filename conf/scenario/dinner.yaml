@@ -3,16 +3,18 @@ scenario: dinner
 workspace: {width: 0.9, height: 0.6}
 # Size ranges are (min, max) in metres of the axis-aligned top-down footprint.
 # `container`: something else may be set on it, so it is placed first (paper, Algorithm 1).
+# symmetry: the turns that leave an object the same (DESIGN.md section 5): full for a round
+# one, pi for a box-like one (a half turn), none where a handle or a front tells (a cup).
 vocabulary:
-  plate:  {width: [0.24, 0.28], height: [0.24, 0.28], container: true}
-  bowl:   {width: [0.14, 0.18], height: [0.14, 0.18], container: true}
-  fork:   {width: [0.025, 0.032], height: [0.17, 0.20]}
-  knife:  {width: [0.018, 0.024], height: [0.20, 0.23]}
-  spoon:  {width: [0.035, 0.042], height: [0.15, 0.18]}
-  cup:    {width: [0.10, 0.12], height: [0.075, 0.09]}
-  glass:  {width: [0.07, 0.085], height: [0.07, 0.085]}
-  napkin: {width: [0.12, 0.16], height: [0.15, 0.19]}
-  saucer: {width: [0.13, 0.15], height: [0.13, 0.15], container: true}
+  plate:  {width: [0.24, 0.28], height: [0.24, 0.28], container: true, symmetry: full}
+  bowl:   {width: [0.14, 0.18], height: [0.14, 0.18], container: true, symmetry: full}
+  fork:   {width: [0.025, 0.032], height: [0.17, 0.20], symmetry: pi}
+  knife:  {width: [0.018, 0.024], height: [0.20, 0.23], symmetry: pi}
+  spoon:  {width: [0.035, 0.042], height: [0.15, 0.18], symmetry: pi}
+  cup:    {width: [0.10, 0.12], height: [0.075, 0.09], symmetry: none}
+  glass:  {width: [0.07, 0.085], height: [0.07, 0.085], symmetry: full}
+  napkin: {width: [0.12, 0.16], height: [0.15, 0.19], symmetry: pi}
+  saucer: {width: [0.13, 0.15], height: [0.13, 0.15], container: true, symmetry: full}
 # What every scene asks for, and what it may add (probability, most copies).
 required: {plate: 1, fork: 1, knife: 1}
 optional:

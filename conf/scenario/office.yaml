@@ -1,17 +1,19 @@
 # The office-desk scenario. Shared by office_vanilla and office_lefthanded.
 scenario: office
 workspace: {width: 1.4, height: 0.8}
+# symmetry: the turns that leave an object the same (DESIGN.md section 5): full for a round
+# one, pi for a box-like one (a half turn), none where a handle or a front tells (a cup).
 vocabulary:
-  monitor:  {width: [0.50, 0.60], height: [0.18, 0.24]}
-  keyboard: {width: [0.40, 0.45], height: [0.13, 0.16]}
-  mouse:    {width: [0.06, 0.07], height: [0.10, 0.12]}
-  laptop:   {width: [0.30, 0.35], height: [0.21, 0.24]}
-  mug:      {width: [0.10, 0.12], height: [0.08, 0.095]}
-  notebook: {width: [0.15, 0.21], height: [0.21, 0.28]}
-  pen:      {width: [0.012, 0.016], height: [0.13, 0.15]}
-  phone:    {width: [0.07, 0.08], height: [0.14, 0.16]}
-  lamp:     {width: [0.15, 0.19], height: [0.15, 0.19]}
-  book:     {width: [0.15, 0.19], height: [0.22, 0.26]}
+  monitor:  {width: [0.50, 0.60], height: [0.18, 0.24], symmetry: pi}
+  keyboard: {width: [0.40, 0.45], height: [0.13, 0.16], symmetry: pi}
+  mouse:    {width: [0.06, 0.07], height: [0.10, 0.12], symmetry: pi}
+  laptop:   {width: [0.30, 0.35], height: [0.21, 0.24], symmetry: pi}
+  mug:      {width: [0.10, 0.12], height: [0.08, 0.095], symmetry: none}
+  notebook: {width: [0.15, 0.21], height: [0.21, 0.28], symmetry: pi}
+  pen:      {width: [0.012, 0.016], height: [0.13, 0.15], symmetry: pi}
+  phone:    {width: [0.07, 0.08], height: [0.14, 0.16], symmetry: pi}
+  lamp:     {width: [0.15, 0.19], height: [0.15, 0.19], symmetry: pi}
+  book:     {width: [0.15, 0.19], height: [0.22, 0.26], symmetry: pi}
 required: {monitor: 1, keyboard: 1, mouse: 1}
 optional:
   mug:      {p: 0.6, max_count: 1}

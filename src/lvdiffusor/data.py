@@ -29,7 +29,11 @@ LAYOUT_SCHEMA: dict[str, pa.DataType] = {
     "height": pa.float32(),
     "x": pa.float32(),
     "y": pa.float32(),
+    "yaw": pa.float32(),  # radians, counter-clockwise from +x (DESIGN.md section 5)
 }
+# The one column a table written before it may lack: such a table reads with yaw 0, the
+# axis-aligned boxes it described (so older dataset versions still diff and load).
+DEFAULT_ZERO = ("yaw",)
 
 # One row per prompt: the scene it seeds and the objects it asks for.
 PROMPTS_SCHEMA: dict[str, pa.DataType] = {
@@ -116,8 +120,12 @@ def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFr
         raise
     except (pa.ArrowException, OSError) as err:
         raise SchemaError(f"{path}: not a readable parquet file: {err}") from None
+    absent = []
     for name, typ in schema.items():
         idx = actual.get_field_index(name)
+        if idx < 0 and name in DEFAULT_ZERO:
+            absent.append(name)
+            continue
         if idx < 0:
             raise SchemaError(f"{path}: missing column {name!r}")
         if not _same_type(actual.field(idx).type, typ):
@@ -125,12 +133,15 @@ def read_table(path: str | Path, schema: Mapping[str, pa.DataType]) -> pd.DataFr
                 f"{path}: column {name!r} has type {actual.field(idx).type}, expected {typ}"
             )
     try:
-        return pq.read_table(path).to_pandas()
+        df = pq.read_table(path).to_pandas()
     except MemoryError:  # pyarrow's ArrowMemoryError too: no fault of the file
         raise
     except (pa.ArrowException, OSError) as err:  # ArrowInvalid, ArrowIOError (an OSError), ...
         reason = " ".join(str(err).split()) or type(err).__name__  # pyarrow's reasons run over lines
         raise SchemaError(f"{path}: unreadable parquet: {reason}") from None
+    for name in absent:
+        df[name] = np.zeros(len(df), dtype=np.float32)
+    return df
 
 
 def _same_type(actual: pa.DataType, expected: pa.DataType) -> bool:
@@ -165,6 +176,7 @@ def scenes_to_frame(
                 "height": o.height,
                 "x": o.x,
                 "y": o.y,
+                "yaw": o.yaw,
             }
             for c in columns:
                 if c == "confidence":
@@ -187,6 +199,7 @@ def frame_to_scenes(df: pd.DataFrame, meta_columns: Sequence[str] = ()) -> list[
     cat = df["category"].to_numpy()[order]
     cols = {c: df[c].to_numpy(dtype=np.float64)[order] for c in ("width", "height", "x", "y")}
     conf = df["confidence"].to_numpy(dtype=np.float64)[order] if "confidence" in df.columns else None
+    yaw = df["yaw"].to_numpy(dtype=np.float64)[order] if "yaw" in df.columns else None
     split = df["split"].to_numpy()[order]
     dom = df["domain"].to_numpy()[order]
     meta_arrays = {c: df[c].to_numpy()[order] for c in meta_columns}
@@ -203,6 +216,7 @@ def frame_to_scenes(df: pd.DataFrame, meta_columns: Sequence[str] = ()) -> list[
                 x=float(cols["x"][i]),
                 y=float(cols["y"][i]),
                 confidence=float(conf[i]) if conf is not None else 1.0,
+                yaw=float(yaw[i]) if yaw is not None else 0.0,
             )
             for i in range(a, b)
         ]
@@ -213,7 +227,7 @@ def frame_to_scenes(df: pd.DataFrame, meta_columns: Sequence[str] = ()) -> list[
     return scenes
 
 
-def check_finite(df: pd.DataFrame, path: str | Path, columns: Sequence[str] = ("width", "height", "x", "y")) -> None:
+def check_finite(df: pd.DataFrame, path: str | Path, columns: Sequence[str] = ("width", "height", "x", "y", "yaw")) -> None:
     """Raises SchemaError naming the scene and column of the first NaN or infinite value."""
     for c in columns:
         bad = ~np.isfinite(df[c].to_numpy(dtype=np.float64))

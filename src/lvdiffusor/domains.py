@@ -13,6 +13,7 @@ from pydantic import Field, model_validator
 from lvdiffusor.config import StrictBlock, validate_block
 from lvdiffusor.errors import LvdError
 from lvdiffusor.names import DINNER, OFFICE
+from lvdiffusor.geometry import Symmetry
 from lvdiffusor.scene import SceneObject, Workspace
 
 Handedness = Literal["left", "right"]
@@ -20,6 +21,7 @@ Handedness = Literal["left", "right"]
 class CategorySpec(StrictBlock):
     width: tuple[float, float]
     height: tuple[float, float]
+    symmetry: Symmetry  # the turns that leave the object the same (lvdiffusor.geometry)
     container: bool = False
 
     @model_validator(mode="after")
@@ -186,6 +188,10 @@ class Domain(StrictBlock):
     @property
     def containers(self) -> list[str]:
         return [c for c, spec in self.vocabulary.items() if spec.container]
+
+    def symmetry(self, category: str) -> str:
+        """Returns the category's rotational symmetry (full, pi or none)."""
+        return self.vocabulary[category].symmetry
 
 
 class DomainError(LvdError, ValueError):

@@ -1,8 +1,11 @@
 """The scene model every part shares (DESIGN.md section 3).
 
 Table frame: metres, origin at the centre of the workspace, +x to the user's right,
-+y away from the user. A pose is the centre (x, y) of an object's axis-aligned box and its
-size is (width along x, height along y).
++y away from the user. A pose is the centre (x, y) of an object's box and its yaw (radians,
+counter-clockwise, the angle of its width axis from +x; DESIGN.md section 5); its size is its own
+extents (width along its width axis, height across it). A yaw of 0, the default of an object
+read without one, is the axis-aligned box of width along x and height along y. The oriented
+geometry is lvdiffusor.geometry's; at yaw 0 these functions give the axis-aligned numbers.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
+
+from lvdiffusor import geometry
 
 
 @dataclass(frozen=True)
@@ -26,7 +31,9 @@ class Workspace:
         return np.array([self.width / 2.0, self.height / 2.0])
 
     def contains(self, obj: "SceneObject", tol: float = 1e-6) -> bool:
-        """Returns whether the object's whole box lies inside the workspace."""
+        """Returns whether the object's whole box (turned by its yaw) lies inside the workspace."""
+        if obj.yaw != 0.0:
+            return bool(geometry.inside([[obj.x, obj.y]], [[obj.width, obj.height]], obj.yaw, self.half_extent, tol)[0])
         hx, hy = self.width / 2.0, self.height / 2.0
         return (
             obj.x - obj.width / 2.0 >= -hx - tol
@@ -43,7 +50,8 @@ class Workspace:
 
 @dataclass(frozen=True)
 class SceneObject:
-    """One object: its category, its box size and (optionally) its centre."""
+    """One object: its category, its own extents, (optionally) its centre, and its yaw (0 when
+    not given: the axis-aligned box)."""
 
     category: str
     width: float
@@ -51,6 +59,7 @@ class SceneObject:
     x: float = math.nan
     y: float = math.nan
     confidence: float = 1.0
+    yaw: float = 0.0
 
     @property
     def has_pose(self) -> bool:
@@ -59,8 +68,14 @@ class SceneObject:
     def moved(self, x: float, y: float) -> "SceneObject":
         return replace(self, x=float(x), y=float(y))
 
+    def turned(self, yaw: float) -> "SceneObject":
+        return replace(self, yaw=float(yaw))
+
     def bounds(self) -> tuple[float, float, float, float]:
-        """Returns (x0, y0, x1, y1) of the box."""
+        """Returns (x0, y0, x1, y1) of the box, or of the axis-aligned box around it when turned."""
+        if self.yaw != 0.0:
+            hx, hy = geometry.aabb_half_extents([[self.width, self.height]], self.yaw)[0]
+            return (self.x - hx, self.y - hy, self.x + hx, self.y + hy)
         return (
             self.x - self.width / 2.0,
             self.y - self.height / 2.0,
@@ -90,6 +105,9 @@ class Scene:
     def sizes(self) -> np.ndarray:
         return np.array([[o.width, o.height] for o in self.objects], dtype=np.float64).reshape(-1, 2)
 
+    def yaws(self) -> np.ndarray:
+        return np.array([o.yaw for o in self.objects], dtype=np.float64)
+
     def with_positions(self, xy: np.ndarray) -> "Scene":
         objs = [o.moved(p[0], p[1]) for o, p in zip(self.objects, np.asarray(xy))]
         return Scene(self.id, objs, dict(self.meta))
@@ -99,7 +117,10 @@ class Scene:
 
 
 def overlap_area(a: SceneObject, b: SceneObject) -> float:
-    """Returns the area (m^2) shared by the boxes of a and b."""
+    """Returns the area (m^2) shared by the boxes of a and b (exact for turned boxes)."""
+    if a.yaw != 0.0 or b.yaw != 0.0:
+        return float(geometry.overlap_area([[a.x, a.y]], [[a.width, a.height]], a.yaw,
+                                           [[b.x, b.y]], [[b.width, b.height]], b.yaw)[0])
     ax0, ay0, ax1, ay1 = a.bounds()
     bx0, by0, bx1, by1 = b.bounds()
     w = min(ax1, bx1) - max(ax0, bx0)
@@ -138,8 +159,15 @@ def overlapping_pairs(
     return pairs
 
 
-def pairwise_overlap(xy: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """Returns the N x N matrix of overlap areas of boxes (vectorised, diagonal zero)."""
+def pairwise_overlap(xy: np.ndarray, sizes: np.ndarray, yaws: np.ndarray | None = None) -> np.ndarray:
+    """Returns the N x N matrix of overlap areas of boxes (vectorised, diagonal zero); exact for
+    turned boxes when `yaws` holds a yaw that is not 0."""
+    if yaws is not None and np.any(np.asarray(yaws) != 0.0):
+        n = len(xy)
+        i, j = np.triu_indices(n, k=1)
+        area = np.zeros((n, n))
+        area[i, j] = area[j, i] = geometry.overlap_area(xy[i], sizes[i], np.asarray(yaws)[i], xy[j], sizes[j], np.asarray(yaws)[j])
+        return area
     lo = xy - sizes / 2.0
     hi = xy + sizes / 2.0
     w = np.minimum(hi[:, None, 0], hi[None, :, 0]) - np.maximum(lo[:, None, 0], lo[None, :, 0])

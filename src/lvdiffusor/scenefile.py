@@ -1,7 +1,9 @@
 """Reading a scene file in DESIGN.md section 5's input format (`lvd sample`, `lvd execute`).
 
-`{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?}, ...]}]}`;
-x and y (the initial pose) are optional and come back as NaN when absent.
+`{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?, "yaw"?}, ...]}]}`;
+x and y (the initial pose) are optional and come back as NaN when absent; yaw (radians,
+counter-clockwise from +x) is optional and 0 when absent, so files from before orientation read
+as they did.
 
 An input file is read up to MAX_INPUT_BYTES (64 MB, far beyond any scene file a user writes):
 a larger file, or a device or FIFO that keeps giving bytes (/dev/zero), is refused after that
@@ -142,7 +144,7 @@ def read_scenes(path: Path) -> list[Scene]:
             for f, v in (("width", w), ("height", h)):
                 if v <= 0:
                     raise InputError(f"{where}: field {f!r} must be positive, got {v}")
-            x, y = (_number(o, where, f, False) for f in ("x", "y"))
-            objects.append(SceneObject(cat, w, h, x, y))
+            x, y, yaw = (_number(o, where, f, False) for f in ("x", "y", "yaw"))
+            objects.append(SceneObject(cat, w, h, x, y, yaw=0.0 if math.isnan(yaw) else yaw))
         scenes.append(Scene(sid, objects))
     return scenes
