@@ -166,3 +166,31 @@ def test_cli_bad_parquet_names_column_and_scene(tmp_path, capsys):
     err = _one_error_line(capsys, ["render", "--domain", "office_vanilla", "--input", str(path), "--output",
                                    str(tmp_path / "o.png")])
     assert "domain 'dinner_vanilla'" in err
+
+
+def test_a_turned_object_is_drawn_as_its_oriented_box_with_a_heading(tmp_path, dinner, capsys):
+    """A knife lying across the table (yaw pi/2) is drawn 0.21 m wide and 0.02 m deep, not as the
+    upright box; the cup (symmetry none) gets its notch on the +width side, the plate (full) none."""
+    import math
+
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon, Rectangle
+
+    from lvdiffusor.render import draw_scene
+
+    scene = Scene("t", [SceneObject("plate", 0.26, 0.26, 0.0, 0.0), SceneObject("knife", 0.02, 0.21, 0.0, 0.2, yaw=math.pi / 2),
+                        SceneObject("cup", 0.11, 0.08, 0.3, 0.0)])
+    ax = Figure().add_subplot()
+    draw_scene(ax, scene, dinner)
+    (knife,) = [p for p in ax.patches if isinstance(p, Polygon) and not isinstance(p, Rectangle)]
+    xy = knife.get_xy()
+    assert np.ptp(xy[:, 0]) == pytest.approx(0.21) and np.ptp(xy[:, 1]) == pytest.approx(0.02)
+    marks = [line.get_xydata() for line in ax.lines][1:]  # the first line is the user's edge
+    assert len(marks) == 2  # the knife's axis and the cup's notch; the plate has none
+    notch = marks[1]
+    assert notch[:, 0].max() == pytest.approx(0.3 + 0.055) and np.allclose(notch[:, 1], 0.0)
+    path = tmp_path / "turned.json"
+    path.write_text(json.dumps({"scenes": [{"id": "t", "objects": [
+        {"category": "knife", "width": 0.02, "height": 0.21, "x": 0.0, "y": 0.0, "yaw": "across"}]}]}))
+    assert main(["render", "--domain", "dinner_vanilla", "--input", str(path), "--output", str(tmp_path / "o.png")]) == 2
+    assert "field 'yaw' must be a finite number" in capsys.readouterr().err

@@ -1,5 +1,7 @@
-"""Top-down drawings of layouts: the workspace, each object's box coloured by category, the
-user's side marked. Used by `lvd render` and by the evaluation galleries.
+"""Top-down drawings of layouts: the workspace, each object's box coloured by category and turned
+by its yaw, the user's side marked. An object whose symmetry is not full carries a heading mark:
+a line along its width axis (pi: either way is the same object), or a notch on the +width side
+(none: the side a cup's handle is on). Used by `lvd render` and by the evaluation galleries.
 
 Figures are built on matplotlib's object API with the Agg canvas (no pyplot state), so drawing
 is safe inside stages and tests, and the pixel size of a grid is fixed by `grid_size_px`.
@@ -22,10 +24,11 @@ import matplotlib
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
+from matplotlib.patches import Polygon, Rectangle
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError, quote_id
+from lvdiffusor.geometry import corners
 from lvdiffusor.io import atomic_path
 from lvdiffusor.scene import Scene
 
@@ -152,24 +155,44 @@ def draw_scene(ax: Axes, scene: Scene, domain: Domain, title: str | None = None)
         if not obj.has_pose:
             unplaced += 1
             continue
-        bx0, by0, _, _ = obj.bounds()
         outside = not ws.contains(obj)
-        ax.add_patch(
-            Rectangle((bx0, by0), obj.width, obj.height,
-                      facecolor=category_colour(domain, obj.category), alpha=0.75,
-                      edgecolor=OUT_OF_WORKSPACE_COLOUR if outside else "black",
-                      linestyle="--" if outside else "-",
-                      linewidth=1.2 if outside else 0.6, zorder=2 + order)
-        )
+        style = dict(facecolor=category_colour(domain, obj.category), alpha=0.75,
+                     edgecolor=OUT_OF_WORKSPACE_COLOUR if outside else "black",
+                     linestyle="--" if outside else "-",
+                     linewidth=1.2 if outside else 0.6, zorder=2 + order)
+        if obj.yaw == 0.0:
+            bx0, by0, _, _ = obj.bounds()
+            ax.add_patch(Rectangle((bx0, by0), obj.width, obj.height, **style))
+        else:
+            ax.add_patch(Polygon(corners([[obj.x, obj.y]], [[obj.width, obj.height]], obj.yaw)[0], closed=True, **style))
+        _heading_mark(ax, obj, domain.symmetry(obj.category) if obj.category in domain.vocabulary else "full",
+                      zorder=2 + order)
         # Tall thin objects (cutlery, pens) read better with the label along their length.
+        turn = (90.0 if obj.height > 1.6 * obj.width else 0.0) + math.degrees(obj.yaw)
+        turn %= 180.0  # upright or reading from the left, never upside down
         ax.text(obj.x, obj.y, short_title(obj.category), ha="center", va="center", fontsize=6, parse_math=False,
-                rotation=90 if obj.height > 1.6 * obj.width else 0, zorder=100,
+                rotation=turn - 180.0 if turn > 90.0 else turn, zorder=100,
                 clip_on=True, color="black")
     if unplaced:
         ax.text(x1, y1, f"{unplaced} without pose", ha="right", va="top", fontsize=6,
                 color=OUT_OF_WORKSPACE_COLOUR)
     ax.set_title(short_title(title) if title is not None else quote_id(scene.id, MAX_TITLE_CHARS), fontsize=8,
                  parse_math=False)
+
+
+def _heading_mark(ax: Axes, obj, symmetry: str, zorder: int) -> None:
+    """Draws the heading of an object whose symmetry is not full: its width axis (pi), or a notch
+    from the centre to the middle of its +width side (none)."""
+    if symmetry == "full":
+        return
+    u = (math.cos(obj.yaw), math.sin(obj.yaw))
+    half = obj.width / 2.0
+    if symmetry == "pi":
+        xs, ys = [obj.x - 0.8 * half * u[0], obj.x + 0.8 * half * u[0]], [obj.y - 0.8 * half * u[1], obj.y + 0.8 * half * u[1]]
+    else:
+        xs, ys = [obj.x + 0.3 * half * u[0], obj.x + half * u[0]], [obj.y + 0.3 * half * u[1], obj.y + half * u[1]]
+    ax.plot(xs, ys, color="black", linewidth=1.0 if symmetry == "none" else 0.5, solid_capstyle="butt",
+            zorder=zorder + 0.5)
 
 
 def render_grid(

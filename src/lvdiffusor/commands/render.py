@@ -90,8 +90,9 @@ def _object(raw: Any, where: str, domain: Domain, size: tuple[float, float] | No
         w, h = size
     if w <= 0 or h <= 0:
         raise InputError(f"{where}: width and height must be positive")
+    yaw = _number(raw.get("yaw"), where, "yaw", False)  # absent: 0, the axis-aligned box
     obj = SceneObject(category, w, h, _number(raw.get("x"), where, "x", size is not None),
-                      _number(raw.get("y"), where, "y", size is not None))
+                      _number(raw.get("y"), where, "y", size is not None), yaw=0.0 if math.isnan(yaw) else yaw)
     _check_drawable(obj, where, domain)
     return obj
 
