@@ -572,3 +572,42 @@ def test_contact_sheet_tiles_in_order(tmp_path):
     sheet = contact_sheet(files, columns=3, gap=4)
     assert sheet.size == (38, 14)
     assert [sheet.getpixel(p) for p in [(0, 0), (14, 0), (28, 0), (0, 9), (14, 9)]] == [*colours, (255, 255, 255)]
+
+
+def _drawn_mask(objects, seed=0):
+    """Returns the pixels an object changes: the photo with it against the same photo without it
+    (the table, the light and the noise of a seed are drawn before any object)."""
+    from lvdiffusor.names import DINNER
+    from lvdiffusor.scene import Workspace
+
+    frame = PixelFrame.for_image(Workspace(0.9, 0.6), 360)
+    full = np.asarray(draw.render(objects, frame, DINNER, np.random.default_rng(seed), noise_sigma=0.0)).astype(int)
+    empty = np.asarray(draw.render([], frame, DINNER, np.random.default_rng(seed), noise_sigma=0.0)).astype(int)
+    return np.abs(full - empty).sum(axis=2) > 90, frame
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.35, -1.0, math.pi / 2])
+def test_a_turned_object_is_drawn_turned_about_its_centre(yaw):
+    """The pixels of a knife drawn at a yaw have their long axis at yaw + pi/2 (its height axis)
+    and their centre at its pose; at yaw 0 the knife stands along y as before."""
+    mask, frame = _drawn_mask([SceneObject("knife", 0.022, 0.21, 0.1, -0.05, yaw=yaw)])
+    v, u = np.nonzero(mask)
+    x, y = zip(*(frame.to_metres(a + 0.5, b + 0.5) for a, b in zip(u, v)))
+    pts = np.stack([np.array(x), np.array(y)], axis=1)
+    evals, evecs = np.linalg.eigh(np.cov(pts.T))
+    major = math.atan2(evecs[1, 1], evecs[0, 1])
+    off = (major - (yaw + math.pi / 2)) % math.pi
+    assert min(off, math.pi - off) < math.radians(3)
+    # Its extent along and across its axis: the box it was drawn in, centred on its pose.
+    along = np.array([math.cos(major), math.sin(major)])
+    across = np.array([-along[1], along[0]])
+    a, c = pts @ along, pts @ across
+    centre = along * (a.min() + a.max()) / 2 + across * (c.min() + c.max()) / 2
+    assert np.allclose(centre, [0.1, -0.05], atol=0.006)
+    assert np.ptp(a) == pytest.approx(0.21, abs=0.012) and np.ptp(c) == pytest.approx(0.022, abs=0.008)
+
+
+def test_a_glass_is_drawn_upright_whatever_its_yaw():
+    upright, _ = _drawn_mask([SceneObject("glass", 0.08, 0.08, 0.0, 0.0)])
+    turned, _ = _drawn_mask([SceneObject("glass", 0.08, 0.08, 0.0, 0.0, yaw=1.0)])
+    assert np.array_equal(upright, turned) and upright.sum() > 100

@@ -1,8 +1,11 @@
 """Drawing a top-down, photo-like picture of a table: the procedural VLM's renderer.
 
 The visual language (kept stable: the pixel detector is tuned against it). Every object fills
-its axis-aligned box: its silhouette touches all four sides, so the box of its pixels is
-its footprint (a cup's box includes its handle). Long objects (cutlery, pens) lie along y.
+its own box: its silhouette touches all four sides, so the box of its pixels is its footprint
+(a cup's box includes its handle). Upright (yaw 0), long objects (cutlery, pens) lie along y. A
+turned object is drawn upright on a layer of its own and turned by its yaw about its centre
+(premultiplied alpha, bicubic), its shadow the turned footprint; a glass, which shows the table
+through it and is round, is drawn upright whatever its yaw. At yaw 0 nothing of this runs.
 
 - table: wood with grain and plank seams (warm browns for dinner, oak to walnut for
   office; never as light as the silver, white or grey objects), lit by a gradient and a vignette;
@@ -414,6 +417,9 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
     mask = Image.new("L", half, 0)
     md = ImageDraw.Draw(mask)
     for o, (x0, y0, x1, y1) in zip(objects, boxes):
+        if _turned(o):
+            _turned_shadow(md, frame, o, shadow_offset, SHADOW.get(o.category, 130))
+            continue
         b = tuple(v / 2 for v in (x0 + shadow_offset[0], y0 + shadow_offset[1], x1 + shadow_offset[0], y1 + shadow_offset[1]))
         _shadow(md, o.category, b, SHADOW.get(o.category, 130))
     mask = mask.filter(ImageFilter.BoxBlur(1)).filter(ImageFilter.BoxBlur(1)).resize(size, Image.BILINEAR)
@@ -421,7 +427,11 @@ def render(objects: Sequence[SceneObject], frame: PixelFrame, scenario: str, rng
 
     painter = Painter(image, rng)
     for k in sorted(range(len(objects)), key=lambda k: LAYER.get(objects[k].category, 3)):
-        DRAWERS.get(objects[k].category, _generic)(painter, boxes[k])
+        drawer = DRAWERS.get(objects[k].category, _generic)
+        if _turned(objects[k]):
+            _draw_turned(painter, drawer, boxes[k], objects[k].yaw)
+        else:
+            drawer(painter, boxes[k])
 
     image = image.filter(ImageFilter.BoxBlur(0.5))  # the lens: softens the drawn edges
     return light.apply(image, size, noise_sigma)
@@ -464,6 +474,50 @@ class _Light:
             noise = _noise_image(size, float(sigma)).crop((dx, dy, dx + w, dy + h))
             lit = ImageChops.add(lit, noise, scale=1.0, offset=-128)
         return lit
+
+
+UPRIGHT = {"glass"}  # drawn upright whatever the yaw (round, and it shows the table through it)
+TURN_PAD_PX = 2  # room around a turned object's layer for its anti-aliased edge
+
+
+def _turned(o: SceneObject) -> bool:
+    return o.yaw != 0.0 and o.category not in UPRIGHT
+
+
+def _draw_turned(painter: Painter, drawer: Callable[[Painter, tuple], None], box, yaw: float) -> None:
+    """Draws one object upright on a transparent layer of its own, turns the layer by `yaw`
+    (counter-clockwise on the table, which the image shows with +y up) about the box's centre,
+    and lays it on the picture. The drawer's random choices are the upright drawing's."""
+    x0, y0, x1, y1 = box
+    pad = TURN_PAD_PX
+    size = (int(round(x1 - x0)) + 1 + 2 * pad, int(round(y1 - y0)) + 1 + 2 * pad)
+    layer = Image.new("RGBA", size, (0, 0, 0, 0))
+    drawer(Painter(layer, painter.rng), (pad, pad, pad + (x1 - x0), pad + (y1 - y0)))
+    # Premultiplied while turning: the transparent black around it must not darken its edge.
+    turned = layer.convert("RGBa").rotate(float(np.degrees(yaw)), resample=Image.BICUBIC, expand=True).convert("RGBA")
+    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    at = (int(round(cx - (turned.width - 1) / 2.0)), int(round(cy - (turned.height - 1) / 2.0)))
+    painter.image.paste(turned, at, turned)
+
+
+def _turned_shadow(md: ImageDraw.ImageDraw, frame: PixelFrame, o: SceneObject, offset, alpha: int) -> None:
+    """Draws a turned object's shadow footprint (half resolution): its turned box, or the
+    turned body of a cup or mug."""
+    from lvdiffusor.geometry import corners
+
+    ppm = frame.pixels_per_metre
+    if o.category in ("cup", "mug", *ROUND):
+        # The body: a disc of the box's smaller side, at the -width end for a cup or mug.
+        d = min(o.width, o.height)
+        shift = (o.width - d) / 2.0 if o.category in ("cup", "mug") else 0.0
+        cx, cy = o.x - shift * np.cos(o.yaw), o.y - shift * np.sin(o.yaw)
+        u, v = frame.to_pixels(cx, cy)
+        r = d * ppm / 2.0
+        md.ellipse(((u + offset[0] - r) / 2, (v + offset[1] - r) / 2, (u + offset[0] + r) / 2, (v + offset[1] + r) / 2),
+                   fill=alpha)
+        return
+    pts = [frame.to_pixels(px, py) for px, py in corners([[o.x, o.y]], [[o.width, o.height]], o.yaw)[0]]
+    md.polygon([((u + offset[0]) / 2, (v + offset[1]) / 2) for u, v in pts], fill=alpha)
 
 
 def _shadow(md: ImageDraw.ImageDraw, category: str, b, alpha: int) -> None:
