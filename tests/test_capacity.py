@@ -76,3 +76,32 @@ def test_repeats_sample_each_model_with_its_own_seeds(tmp_path, monkeypatch, cap
     assert "goal distance 0.0500" in line
     with pytest.raises(LvdError, match="--repeats"):
         main([*args, "--repeats", "0"])
+
+
+def test_score_on_a_hand_made_val_set_beside_the_val_split(tmp_path, monkeypatch, capsys):
+    """--score-on val --score-on benchmarks/val/D.json: each setting is scored on both scene sets
+    (one row each) with the same models; the hand-made set's scenes are the ones scored."""
+    from types import SimpleNamespace
+
+    from conftest import ROOT
+
+    scored = []
+
+    def fake_run(scenes, methods, domain, k, seed, desc=""):
+        scored.append((methods[0].key, len(scenes), getattr(scenes[0], "id", scenes[0])))
+        score = SimpleNamespace(coverage=[0.02], goal_distance=[0.04], rates={"functional_accuracy": 1.0, "collision_rate": 0.0})
+        return SimpleNamespace(scores={methods[0].key: score})
+
+    (tmp_path / "seed0.pt").write_bytes(b"")
+    monkeypatch.setattr("lvdiffusor.jobs.train.read_splits", lambda path, domain: (["a"], ["b"]))
+    monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: SimpleNamespace(score_net=torch.nn.Linear(2, 2)))
+    monkeypatch.setattr("lvdiffusor.evaluation.lookup.Lookup", lambda domain, train: None)
+    monkeypatch.setattr("lvdiffusor.evaluation.run_methods", fake_run)
+    val_set = str(ROOT / "benchmarks" / "val" / "dinner_lefthanded.json")
+    assert main(["--domain", "dinner_lefthanded", "--dataset", "d.parquet", "--models", str(tmp_path),
+                 "--score-on", "val", "--score-on", val_set]) == 0
+    assert scored[0] == ("lookup", 1, "b") and scored[1][:2] == ("lookup", 16)
+    assert scored[1][2].startswith("val-dinner_lefthanded-")
+    assert [s[:2] for s in scored[2:]] == [("ours", 1), ("ours", 16)]
+    out = capsys.readouterr().out.splitlines()
+    assert out[-2].startswith("  base [val split]") and out[-1].startswith(f"  base [{val_set}]")

@@ -2,8 +2,8 @@
 
 Each setting (overrides of params.yaml's `model`, `train` and `sampler` blocks) trains the `full`
 model of a domain on the same dataset file, with the same seeds, and is scored on that file's val
-split with the sampler of params.yaml (guidance included) and the setting's sampler overrides:
-coverage score, single-goal distance, functional accuracy and collision rate of K goals per val
+split (`--score-on FILE`: on a hand-made val set such as benchmarks/val/D.json instead, or beside
+it) with the sampler of params.yaml (guidance included) and the setting's sampler overrides: coverage score, single-goal distance, functional accuracy and collision rate of K goals per val
 scene, beside its training time and scenes/s measured in this run. Settings with the same model
 and train overrides share their trained models; with `--models DIR` the models are read from
 DIR/seedS.pt (what stage train wrote from that dataset) and settings may change only the sampler.
@@ -88,6 +88,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--k", type=int, default=10, help="goals per val scene")
     parser.add_argument("--dallebot", action="store_true",
                         help="also score DALL-E-Bot-style (params.yaml's VLM and detector) on the val scenes, per seed")
+    parser.add_argument("--score-on", action="append", default=None, metavar="val|FILE",
+                        help="the scenes to score on: the dataset's val split (`val`, the default) or a hand-made "
+                             "val set (benchmarks/val/D.json); repeatable, one row per setting and scene set. "
+                             "Training keeps the best weights on the dataset's val split either way")
     parser.add_argument("--repeats", type=int, default=1,
                         help="sampling runs per model (seeds seed + 1000 r); the coverage's spread over runs is printed")
     args = parser.parse_args(argv)
@@ -101,6 +105,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     train, val = read_splits(args.dataset, domain)
     if not val:
         raise LvdError(f"{args.dataset}: no val split to score on")
+    score_sets: dict[str, list] = {}
+    for name in args.score_on or ["val"]:
+        if name == "val":
+            score_sets["val split"] = val
+        else:
+            from lvdiffusor.evaluation.benchmark import load_val
+
+            score_sets[name] = load_val(name, domain)
     seeds = [int(s) for s in args.seeds.split(",")]
     sampler = to_dict(params.sampler)
     solver = sampler.pop("name")
@@ -108,21 +120,24 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"seeds {seeds}, K={args.k}, sampler {solver} (guided: {'guidance' in sampler}, "
           f"repulsion weight {(sampler.get('repulsion') or {}).get('weight', 0)}), "
           f"models {args.models or 'trained here'}, torch {torch.__version__}")
-    lookup = run_methods(val, [LookupMethod(Lookup(domain, train))], domain, args.k, seeds[0], desc="lookup").scores["lookup"]
-    print(f"  {'Lookup (reference)':44s} coverage {np.mean(lookup.coverage):.4f}  "
-          f"goal distance {np.mean(lookup.goal_distance):.4f}  "
-          f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
-    if args.dallebot:
-        from lvdiffusor.jobs.baselines import build_baselines
+    for where, scenes in score_sets.items():
+        tag = f" [{where}, {len(scenes)} scenes]" if len(score_sets) > 1 or where != "val split" else ""
+        lookup = run_methods(scenes, [LookupMethod(Lookup(domain, train))], domain, args.k, seeds[0],
+                             desc="lookup").scores["lookup"]
+        print(f"  {'Lookup (reference)' + tag:44s} coverage {np.mean(lookup.coverage):.4f}  "
+              f"goal distance {np.mean(lookup.goal_distance):.4f}  "
+              f"functional {lookup.rates['functional_accuracy']:.3f}  collision {lookup.rates['collision_rate']:.3f}")
+        if args.dallebot:
+            from lvdiffusor.jobs.baselines import build_baselines
 
-        bot = next(m for m in build_baselines(to_dict(params), domain) if m.key == "dallebot")
-        runs = [run_methods(val, [bot], domain, args.k, seed, desc="dallebot").scores[bot.key] for seed in seeds]
-        cov = [np.mean(s.coverage) for s in runs]
-        spread = f" (sd {np.std(cov):.4f} over {len(cov)} runs)" if len(cov) > 1 else ""
-        print(f"  {'DALL-E-Bot-style (reference)':44s} coverage {np.mean(cov):.4f}{spread}  "
-              f"goal distance {np.mean([np.mean(s.goal_distance) for s in runs]):.4f}  "
-              f"functional {np.mean([s.rates['functional_accuracy'] for s in runs]):.3f}  "
-              f"collision {np.mean([s.rates['collision_rate'] for s in runs]):.3f}", flush=True)
+            bot = next(m for m in build_baselines(to_dict(params), domain) if m.key == "dallebot")
+            runs = [run_methods(scenes, [bot], domain, args.k, seed, desc="dallebot").scores[bot.key] for seed in seeds]
+            cov = [np.mean(s.coverage) for s in runs]
+            spread = f" (sd {np.std(cov):.4f} over {len(cov)} runs)" if len(cov) > 1 else ""
+            print(f"  {'DALL-E-Bot-style (reference)' + tag:44s} coverage {np.mean(cov):.4f}{spread}  "
+                  f"goal distance {np.mean([np.mean(s.goal_distance) for s in runs]):.4f}  "
+                  f"functional {np.mean([s.rates['functional_accuracy'] for s in runs]):.3f}  "
+                  f"collision {np.mean([s.rates['collision_rate'] for s in runs]):.3f}", flush=True)
     trained: dict[str, tuple] = {}  # (model, train overrides, seed) -> (model, seconds, scenes/s, steps, parameters)
 
     def model_of(model_over: dict, train_over: dict, seed: int) -> tuple:
@@ -145,19 +160,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return trained[key]
 
     for label, model_over, train_over, sampler_over in settings:
-        rows = []
-        for seed in seeds:
-            model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
-            method = DiffusionMethod("ours", model, solver, merge_sampler(sampler, sampler_over), sample_goals)
-            for r in range(args.repeats):
-                s = run_methods(val, [method], domain, args.k, seed + 1000 * r, desc=label).scores["ours"]
-                rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],
-                             s.rates["collision_rate"], sec, rate, steps, parameters))
-        table = np.array(rows, dtype=float)
-        r = np.mean(table, axis=0)
-        cost = (f"models of {args.models}" if args.models is not None
-                else f"{r[6]:.0f} steps in {r[4]:.0f} s ({r[5]:.0f} scenes/s)")
-        spread = f" (sd {np.std(table[:, 0]):.4f} over {len(table)} runs)" if len(table) > 1 else ""
-        print(f"  {label:44s} coverage {r[0]:.4f}{spread}  goal distance {r[1]:.4f}  functional {r[2]:.3f}  "
-              f"collision {r[3]:.3f}  {cost}, {int(r[7])} parameters", flush=True)
+        for where, scenes in score_sets.items():
+            tag = f" [{where}]" if len(score_sets) > 1 or where != "val split" else ""
+            rows = []
+            for seed in seeds:
+                model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
+                method = DiffusionMethod("ours", model, solver, merge_sampler(sampler, sampler_over), sample_goals)
+                for r in range(args.repeats):
+                    s = run_methods(scenes, [method], domain, args.k, seed + 1000 * r, desc=label).scores["ours"]
+                    rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],
+                                 s.rates["collision_rate"], sec, rate, steps, parameters))
+            table = np.array(rows, dtype=float)
+            r = np.mean(table, axis=0)
+            cost = (f"models of {args.models}" if args.models is not None
+                    else f"{r[6]:.0f} steps in {r[4]:.0f} s ({r[5]:.0f} scenes/s)")
+            spread = f" (sd {np.std(table[:, 0]):.4f} over {len(table)} runs)" if len(table) > 1 else ""
+            print(f"  {label + tag:44s} coverage {r[0]:.4f}{spread}  goal distance {r[1]:.4f}  functional {r[2]:.3f}  "
+                  f"collision {r[3]:.3f}  {cost}, {int(r[7])} parameters", flush=True)
     return 0
