@@ -431,7 +431,7 @@ domains:
         height:
         - 0.15
         - 0.19
-        symmetry: pi
+        symmetry: full
       book:
         width:
         - 0.15
@@ -607,7 +607,7 @@ domains:
         height:
         - 0.15
         - 0.19
-        symmetry: pi
+        symmetry: full
       book:
         width:
         - 0.15
@@ -1216,6 +1216,8 @@ detector:
   max_misfit: 0.45
   size_scale: 0.05
   min_confidence: 0.3
+  turn_min_deg: 3.0
+  turn_min_gain: 0.15
   prototypes: null
 llm:
   _target_: lvdiffusor.llm.rules.RulesBackend.from_config

@@ -123,3 +123,67 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
     assert table["image_path"].iloc[0].startswith(f"data/{name}/images/")
     overlay = Image.open(tmp_path / "reports" / "domains" / name / "detections_overlay.png")
     assert overlay.width > 360 and overlay.height > 240
+
+
+def test_turning_changes_nothing_on_upright_tables(rendered, params, domains):
+    """The oriented reading is for turned blobs only: on the VLM's upright tables (every yaw 0)
+    the detections are exactly those of the detector with it switched off, yaw 0 included
+    (only a cup or mug may get a heading: the side its handle is on)."""
+    for name, (_, images) in rendered.items():
+        detector = make_detector(params.detector, domains[name])
+        with_turns = [detector.detect(g.image) for g in images]
+        detector._turned_box = lambda comp: None
+        detector._quarter_turned = lambda comp, seg, ppm: None
+        detector._merge_turned_fragments = lambda pieces, ppm: pieces
+        assert [detector.detect(g.image) for g in images] == with_turns, name
+        domain = domains[name]
+        assert all(o.yaw == 0.0 for objs in with_turns for o in objs if domain.symmetry(o.category) != "none")
+
+
+def _turned_tables(domain, count: int, seed: int):
+    """Returns `count` tables of four objects of the domain, each at a random yaw, 3 cm apart."""
+    import math
+
+    from lvdiffusor.functional import has_collision
+    from lvdiffusor.scene import Scene, SceneObject
+
+    rng = np.random.default_rng(seed)
+    tables = []
+    for _ in range(count):
+        objs = []
+        while len(objs) < 4:
+            c = str(rng.choice(domain.categories))
+            spec = domain.vocabulary[c]
+            hx, hy = domain.ws.width / 2 - 0.15, domain.ws.height / 2 - 0.15
+            o = SceneObject(c, rng.uniform(*spec.width), rng.uniform(*spec.height), rng.uniform(-hx, hx),
+                            rng.uniform(-hy, hy), yaw=rng.uniform(-math.pi, math.pi))
+            apart = [SceneObject(q.category, q.width + 0.03, q.height + 0.03, q.x, q.y, yaw=q.yaw) for q in objs + [o]]
+            if not has_collision(Scene("t", apart), domain) and domain.ws.contains(o):
+                objs.append(o)
+        tables.append(objs)
+    return tables
+
+
+@pytest.mark.parametrize("name,categories", [
+    ("dinner_vanilla", ("knife", "fork", "spoon", "napkin", "cup")),
+    ("office_vanilla", ("keyboard", "book", "notebook", "phone", "laptop", "monitor", "mug")),
+])
+def test_turned_objects_are_found_with_their_yaw(name, categories, params, domains):
+    """Objects drawn at random yaws (the renderer's turned drawing) are found at their pose with
+    their yaw: per category, most of them, a median yaw error (modulo the symmetry) under 3
+    degrees. Pens and a turned mouse are not read well yet (README, orientation)."""
+    from lvdiffusor.detect.metrics import yaw_errors
+    from lvdiffusor.scene import PixelFrame
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains[name]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 360)
+    rng = np.random.default_rng(11)
+    tables = _turned_tables(domain, 40, 5)
+    found = [detector.detect(render(objs, frame, domain.scenario, rng)) for objs in tables]
+    errors = yaw_errors(tables, found, {c: domain.symmetry(c) for c in domain.categories}, iou_threshold=0.3)
+    for c in categories:
+        drawn = sum(o.category == c for objs in tables for o in objs)
+        assert len(errors.get(c, [])) >= 0.6 * drawn, (c, len(errors.get(c, [])), drawn)
+        assert np.median(errors[c]) < 3.0, (c, np.median(errors[c]))

@@ -204,3 +204,25 @@ def test_turned_objects_collide_and_leave_the_workspace_as_their_boxes_do(dinner
     assert not out_of_workspace(Scene("d", [edge.turned(math.pi / 2)]), dinner)
     assert out_of_workspace(Scene("e", [edge.moved(0.0, -half_y + 0.02).turned(0.0)]), dinner)
     assert out_of_workspace(Scene("f", [edge.moved(0.0, -half_y + 0.06).turned(math.pi / 4)]), dinner)
+
+
+def test_the_min_area_rectangle_of_a_turned_box_is_that_box():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        xy, size, yaw = rng.uniform(-1, 1, 2), rng.uniform(0.1, 1.0, 2), rng.uniform(-math.pi, math.pi)
+        c = g.corners([xy], [size], [yaw])[0]
+        inner = xy + (rng.uniform(-0.5, 0.5, (40, 2)) * size) @ np.array(
+            [[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]])
+        centre, ext, angle = g.min_area_rect(np.concatenate([c, inner]))
+        assert np.allclose(centre, xy, atol=1e-9)
+        assert -math.pi / 4 < angle <= math.pi / 4
+        # The same rectangle: extents in some order, the angle a quarter turn away at most.
+        k = round((yaw - angle) / (math.pi / 2))
+        assert abs(yaw - angle - k * math.pi / 2) < 1e-9
+        assert np.allclose(sorted(ext), sorted(size), atol=1e-9)
+        assert np.allclose(ext, size if k % 2 == 0 else size[::-1], atol=1e-9)
+    # Pixel corners of an upright 5 x 3 box, and of a square: angle 0, the box itself.
+    u, v = np.meshgrid(np.arange(6), np.arange(4))
+    centre, ext, angle = g.min_area_rect(np.stack([u.ravel(), v.ravel()], axis=1))
+    assert angle == 0.0 and np.allclose(ext, [5, 3]) and np.allclose(centre, [2.5, 1.5])
+    assert g.min_area_rect([[0, 0], [1, 0], [1, 1], [0, 1]])[2] == 0.0

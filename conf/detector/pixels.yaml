@@ -14,6 +14,13 @@ atypical: 1.0            # colour cuts are tried on blobs whose features are fur
 max_misfit: 0.45         # a blob that still misfits by more is no object of the vocabulary
 size_scale: 0.05         # how strongly the size range outweighs the shape/colour features
 min_confidence: 0.3
+# Oriented boxes: a blob whose smallest enclosing rectangle is turned by at least turn_min_deg
+# from the image axes and smaller than its upright box by at least turn_min_gain (a share of
+# its area) is read as a turned object: classified upright (its pixels turned back), its yaw the
+# rectangle's angle plus the quarter turn that fits a category best. Any other blob is read as
+# before, upright, with the heading test of a cup or mug (handle left or right) on top.
+turn_min_deg: 3.0
+turn_min_gain: 0.15
 # Fitted per-category feature prototypes; null = the packaged pixel_prototypes.json
 # (refit with `python -m lvdiffusor.jobs.fit_prototypes` when the renderer's look changes).
 prototypes: null

@@ -12,7 +12,7 @@ vocabulary:
   notebook: {width: [0.15, 0.21], height: [0.21, 0.28], symmetry: pi}
   pen:      {width: [0.012, 0.016], height: [0.13, 0.15], symmetry: pi}
   phone:    {width: [0.07, 0.08], height: [0.14, 0.16], symmetry: pi}
-  lamp:     {width: [0.15, 0.19], height: [0.15, 0.19], symmetry: pi}
+  lamp:     {width: [0.15, 0.19], height: [0.15, 0.19], symmetry: full}  # drawn as its round shade: no heading to see
   book:     {width: [0.15, 0.19], height: [0.22, 0.26], symmetry: pi}
 required: {monitor: 1, keyboard: 1, mouse: 1}
 optional:

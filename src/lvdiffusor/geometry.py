@@ -221,3 +221,39 @@ def _clip(poly, valid, side):
     first = points[..., :1, :].expand_as(points)
     points = torch.where(kept.unsqueeze(-1), points, first)
     return points, kept
+
+
+def min_area_rect(points) -> tuple[np.ndarray, np.ndarray, float]:
+    """Returns (centre, extents, angle) of the smallest rectangle around 2-D points: its first
+    extent along the direction `angle` (radians, in (-pi/4, pi/4]), the second across it.
+
+    The rectangle has a side on an edge of the points' convex hull (Freeman and Shapira 1975),
+    so the hull's edge directions are the candidates (rotating calipers, all at once). Among
+    rectangles of equal area (a square's four sides), the angle nearest 0 wins: points on a
+    pixel grid that fill an upright box give that box."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.unique(np.asarray(points, dtype=np.float64).reshape(-1, 2), axis=0)
+    try:
+        hull = pts[ConvexHull(pts).vertices]
+    except (QhullError, ValueError):  # fewer than 3 points, or all on one line
+        hull = pts
+    edges = np.roll(hull, -1, axis=0) - hull
+    angles = np.arctan2(edges[:, 1], edges[:, 0]) if len(hull) > 1 else np.zeros(1)
+    angles = (angles + np.pi / 4) % (np.pi / 2) - np.pi / 4  # a rectangle repeats every quarter turn
+    angles = np.unique(np.concatenate([[0.0], angles]))
+    c, s = np.cos(angles), np.sin(angles)
+    along = hull @ np.stack([c, s])  # (points, angles)
+    across = hull @ np.stack([-s, c])
+    ext_a = along.max(axis=0) - along.min(axis=0)
+    ext_b = across.max(axis=0) - across.min(axis=0)
+    area = ext_a * ext_b
+    best = np.flatnonzero(area <= area.min() * (1 + 1e-9))
+    k = best[np.argmin(np.abs(angles[best]))]
+    mid_a = (along[:, k].max() + along[:, k].min()) / 2.0
+    mid_b = (across[:, k].max() + across[:, k].min()) / 2.0
+    centre = mid_a * np.array([c[k], s[k]]) + mid_b * np.array([-s[k], c[k]])
+    angle = float(angles[k])
+    if angle <= -np.pi / 4:  # the range's open end
+        angle += np.pi / 2
+    return centre, np.array([ext_a[k], ext_b[k]]), angle

@@ -25,6 +25,8 @@ class PixelsConfig(StrictBlock):
     max_misfit: float = Field(ge=0)
     size_scale: float = Field(gt=0)
     min_confidence: float = Field(ge=0, le=1)
+    turn_min_deg: float = Field(ge=0, le=45)  # a blob's smallest box turned by less is upright
+    turn_min_gain: float = Field(ge=0, lt=1)  # ... or one whose smallest box is not this much smaller than its upright box
     prototypes: str | None  # null: the packaged pixel_prototypes.json
 
 

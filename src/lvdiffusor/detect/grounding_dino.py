@@ -4,6 +4,12 @@ The text prompt is the vocabulary ("a plate. a fork. ..."). Boxes come back in p
 phrases that may be merged or sub-words; they are mapped onto the vocabulary (ties broken by
 how well the box's size fits each category), de-duplicated by per-class then cross-class NMS,
 and converted to metres in the table frame.
+
+Its boxes are axis-aligned, so it gives no yaw: every object comes back at yaw 0, and the class
+says so (`yaw_known = False`), which stage detect writes to detect.json (`yaw_known`) instead of
+yaw errors that would only measure the drawn turns. The way to a yaw, when it is wanted, is a
+mask per box (a segmenter such as SAM on each box) and the mask's second moments, as the pixel
+detector reads a round-ish blob's axis (detect/pixels.py, `_smallest_box`).
 """
 
 from __future__ import annotations
@@ -71,6 +77,7 @@ class GroundingDinoDetector:
     """The GroundingDINO backend; `model` and `processor` may be injected (tests, reuse)."""
 
     name = "grounding_dino"
+    yaw_known = False  # axis-aligned boxes: yaw 0 means unknown
 
     def __init__(
         self,

@@ -1,6 +1,7 @@
 """Detection quality against what the renderer drew: precision and recall at an IoU
 threshold, and category accuracy over the matched pairs, overall and on the truth objects that
-overlap no other truth object (the detector's target is stated on those).
+overlap no other truth object (the detector's target is stated on those); and the yaw error of
+the matched pairs of the right category, per category, modulo its symmetry.
 
 Matching is category-agnostic and one-to-one: the assignment that maximises the summed IoU
 (scipy.optimize.linear_sum_assignment) over the pairs whose IoU reaches the threshold.
@@ -9,12 +10,13 @@ Matching is category-agnostic and one-to-one: the assignment that maximises the 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.detect.nms import iou_matrix
+from lvdiffusor.geometry import angular_distance
 from lvdiffusor.scene import SceneObject, pairwise_overlap
 
 
@@ -107,3 +109,23 @@ def score_scenes(
     for t, d in zip(truths, detections):
         total.add(score_scene(t, d, iou_threshold))
     return total
+
+
+def yaw_errors(truths: Sequence[Sequence[SceneObject]], detections: Sequence[Sequence[SceneObject]],
+               symmetry: Mapping[str, str], iou_threshold: float = 0.5) -> dict[str, list[float]]:
+    """Returns {category: yaw errors in degrees} of the matched pairs whose category is right,
+    each the angular distance modulo the category's symmetry (0 for a round one)."""
+    out: dict[str, list[float]] = {}
+    for truth, found in zip(truths, detections):
+        for t, d, _ in match(truth, found, iou_threshold):
+            c = truth[t].category
+            if found[d].category == c:
+                out.setdefault(c, []).append(float(np.degrees(angular_distance(found[d].yaw, truth[t].yaw, symmetry[c]))))
+    return out
+
+
+def yaw_summary(errors: Mapping[str, Sequence[float]], within_deg: float = 5.0) -> dict[str, dict[str, float | int]]:
+    """Returns {category: {objects, median_deg, within_5deg}} of yaw_errors, categories in order."""
+    return {c: {"objects": len(e), "median_deg": float(np.median(e)),
+                f"within_{within_deg:g}deg": float(np.mean(np.asarray(e) <= within_deg))}
+            for c, e in errors.items() if len(e)}

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
 from PIL import Image, ImageDraw, ImageFont
 
 from lvdiffusor.domains import Domain
+from lvdiffusor.geometry import corners
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 
@@ -29,20 +31,33 @@ def _palette(n: int) -> list[tuple[int, int, int]]:
 
 
 def draw_panel(panel: OverlayPanel, domain: Domain, scale: float = 2.0) -> Image.Image:
-    """Returns the panel's image enlarged by `scale`, truth dashed-white, detections coloured."""
+    """Returns the panel's image enlarged by `scale`, truth in white, detections coloured; a
+    turned object's box is drawn turned (and a cup's or mug's heading as a line to its handle)."""
     frame = PixelFrame.for_image(domain.ws, panel.image.width)
     size = (round(panel.image.width * scale), round(panel.image.height * scale))
     canvas = panel.image.convert("RGB").resize(size, Image.Resampling.BILINEAR)
     draw = ImageDraw.Draw(canvas)
     font = ImageFont.load_default(size=max(10, round(6 * scale)))
     colours = dict(zip(domain.categories, _palette(len(domain.categories))))
+    def outline(obj, colour, width: int) -> None:
+        if obj.yaw == 0.0:
+            u0, v0, u1, v1 = (c * scale for c in frame.object_to_box(obj))
+            draw.rectangle((u0, v0, u1, v1), outline=colour, width=width)
+            return
+        pts = [tuple(c * scale for c in frame.to_pixels(x, y))
+               for x, y in corners([[obj.x, obj.y]], [[obj.width, obj.height]], obj.yaw)[0]]
+        draw.polygon(pts, outline=colour, width=width)
+        if obj.category in domain.vocabulary and domain.symmetry(obj.category) == "none":
+            tip = frame.to_pixels(obj.x + obj.width / 2 * math.cos(obj.yaw), obj.y + obj.width / 2 * math.sin(obj.yaw))
+            mid = frame.to_pixels(obj.x, obj.y)
+            draw.line([tuple(c * scale for c in mid), tuple(c * scale for c in tip)], fill=colour, width=width)
+
     for obj in panel.truth or ():
-        u0, v0, u1, v1 = (c * scale for c in frame.object_to_box(obj))
-        draw.rectangle((u0, v0, u1, v1), outline=(255, 255, 255), width=1)
+        outline(obj, (255, 255, 255), 1)
     for obj in panel.detections:
-        u0, v0, u1, v1 = (c * scale for c in frame.object_to_box(obj))
+        u0, v0, _, _ = (c * scale for c in frame.object_to_box(obj))
         colour = colours.get(obj.category, (255, 0, 0))
-        draw.rectangle((u0, v0, u1, v1), outline=colour, width=2)
+        outline(obj, colour, 2)
         text = f"{obj.category} {obj.confidence:.2f}"
         box = draw.textbbox((u0 + 2, v0 + 1), text, font=font)
         draw.rectangle(box, fill=colour)

@@ -17,7 +17,14 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    it; by two colour clusters), and a cut is kept when its pieces fit the vocabulary's sizes
    better. Pieces of one object drawn apart in a column (a fork's head above its handle) are
    merged when together they fit better; cuts are judged after that merge.
-4. Classification: the size in metres against the vocabulary's size ranges (a strong cue),
+4. Orientation: a blob whose smallest enclosing rectangle (lvdiffusor.geometry.min_area_rect of
+   its boundary pixels' corners) is turned away from the image axes, and smaller than its
+   upright box, is a turned object: its pixels are turned back upright (scipy.ndimage.rotate) and
+   classified in each of the four quarter turns; the best fit gives the category and the yaw
+   (the rectangle's angle and that quarter turn, folded by the category's symmetry). An upright
+   blob is read as before; only a cup or mug gets the half-turn test (its handle on the left is
+   yaw pi). Touching turned objects are cut only as well as the upright cuts allow.
+5. Classification: the size in metres against the vocabulary's size ranges (a strong cue),
    plus shape and colour features (fill ratio, fill of the four border bands, brightness,
    dark fraction, saturation, solidity) scored against per-category prototypes (mean and
    spread) fitted on rendered scenes whose seeds are disjoint from the tests'
@@ -28,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -41,6 +49,7 @@ from lvdiffusor.detect.blobs import Piece, dilate3, erode3, fill_holes, geometri
 from lvdiffusor.detect.config import PixelsConfig, load_detector_config
 from lvdiffusor.detect.sizes import log_size_ranges, size_misfit
 from lvdiffusor.domains import Domain
+from lvdiffusor.geometry import fold_yaw, min_area_rect
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
@@ -54,6 +63,7 @@ class Component:
     box: tuple[int, int, int, int]
     area: int
     features: np.ndarray  # in FEATURES order
+    piece: Piece | None = None  # its pixels (for the oriented box)
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,7 @@ class PixelDetector:
     """Segments and classifies the objects of a top-down image of the domain's workspace."""
 
     name = "pixels"
+    yaw_known = True  # oriented boxes: a detection's yaw is measured
     parallel = True  # a pure function of the image: stage detect may use worker processes
 
     def __init__(self, cfg: Mapping | PixelsConfig, domain: Domain, prototypes: Mapping | None = None):
@@ -92,6 +103,8 @@ class PixelDetector:
         self.atypical = cfg.atypical
         self.size_scale = cfg.size_scale
         self.gap_m = cfg.column_gap_m
+        self.turn_min = math.radians(cfg.turn_min_deg)
+        self.turn_gain = cfg.turn_min_gain
         protos = prototypes if prototypes is not None else load_prototypes(cfg.prototypes)
         if domain.scenario not in protos.get("scenarios", {}):
             raise DetectorError(
@@ -241,7 +254,53 @@ class PixelDetector:
                     best, best_after, best_merged = trial, after, merged
             if best is not None:
                 pieces, merged_now = best, best_merged
+        merged_now = self._merge_turned_fragments(merged_now, ppm)
         return [comps.get(p.sources) or self._component(p, seg, gray) for p in merged_now]
+
+    def _merge_turned_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
+        """Returns the pieces with those of one turned object drawn apart joined (a fork's head
+        beside its handle when the fork lies askew): two turned pieces at most column_gap_m
+        apart, turned alike (within 5 degrees), whose union's smallest box is turned alike too
+        and fits a category better than either piece does. Upright pieces are left to
+        _merge_fragments, so an upright table reads as it did."""
+        if len(pieces) < 2:
+            return pieces
+        boxes = {}
+        for p in pieces:
+            centre, ext, angle = _smallest_box(p)
+            u0, v0, u1, v1 = p.box
+            if abs(angle) >= self.turn_min and ext[0] * ext[1] <= (1.0 - self.turn_gain) * (u1 - u0) * (v1 - v0):
+                boxes[p.sources] = (ext, angle)
+        if len(boxes) < 2:
+            return pieces
+        gap = self.gap_m * ppm
+        tol = math.radians(5.0)
+
+        def alike(a: float, b: float) -> bool:
+            d = abs(a - b) % (math.pi / 2)
+            return min(d, math.pi / 2 - d) <= tol
+
+        def fit(ext) -> float:
+            size = np.array([sorted(ext)], float) / ppm
+            return float(min(self._size_misfit(size).min(), self._size_misfit(size[:, ::-1]).min()))
+
+        out = list(pieces)
+        changed = True
+        while changed:
+            changed = False
+            turned = [p for p in out if p.sources in boxes]
+            for a, b in itertools.combinations(turned, 2):
+                (ea, aa), (eb, ab) = boxes[a.sources], boxes[b.sources]
+                if not alike(aa, ab) or _box_gap(a, b) > gap:
+                    continue
+                union = Piece.union([a, b])
+                _, eu, au = _smallest_box(union)
+                if alike(au, aa) and fit(eu) < min(fit(ea), fit(eb)):
+                    out = [p for p in out if p is not a and p is not b] + [union]
+                    boxes[union.sources] = (eu, au)
+                    changed = True
+                    break
+        return out
 
     def _nested(self, pieces: list[Piece], ppm: float) -> bool:
         """Returns whether one piece's box lies mostly inside another's, unless the two fit
@@ -325,32 +384,11 @@ class PixelDetector:
         return out
 
     def _component(self, piece: Piece, seg: Segmentation, gray: np.ndarray) -> Component:
-        m = piece.mask
-        h, w = m.shape
-        qh, qw = max(h // 4, 1), max(w // 4, 1)
         v0, u0 = piece.v0, piece.u0
-        g = gray[v0 : v0 + h, u0 : u0 + w][m]
-        sat = seg.saturation[v0 : v0 + h, u0 : u0 + w][m]
-        area = len(g)
-        k90 = int(0.9 * (area - 1))
-        p90 = float(np.partition(g, k90)[k90]) + 1e-3
-        # The fractions of a boolean mask are counts over sizes: what .mean() computes
-        # (an exact float64 count divided once), without its float pass.
-        count = np.count_nonzero
-        feats = np.array(
-            [
-                area / m.size,
-                count(m[:qh]) / (qh * w),
-                count(m[-qh:]) / (qh * w),
-                count(m[:, :qw]) / (h * qw),
-                count(m[:, -qw:]) / (h * qw),
-                float(g.mean()),
-                count(g < 0.75 * p90) / area,
-                float(sat.mean()),
-                count(seg.solid[v0 : v0 + h, u0 : u0 + w] & m) / area,
-            ]
-        )
-        return Component(piece.box, area, feats)
+        h, w = piece.mask.shape
+        window = (slice(v0, v0 + h), slice(u0, u0 + w))
+        area, feats = _features(piece.mask, gray[window], seg.saturation[window], seg.solid[window])
+        return Component(piece.box, area, feats, piece)
 
     def _split(self, blob: Piece, seg: Segmentation, min_area: float) -> list[Piece]:
         """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
@@ -441,15 +479,230 @@ class PixelDetector:
         """Returns the objects found in the image (metres, table frame), best confidence first."""
         frame = PixelFrame.for_image(self.domain.ws, image.width)
         ppm = frame.pixels_per_metre
+        seg = self.segment(image)
         out = []
-        for comp in self.components(self.segment(image)):
-            found = self.classify(comp, ppm)
+        for comp in self.components(seg):
+            turned = self._turned_box(comp)
+            obj = self._detect_turned(comp, seg, frame, *turned) if turned is not None else None
+            if obj is not None:
+                out.append(obj)
+                continue
+            found = self._quarter_turned(comp, seg, ppm) or self.classify(comp, ppm)
             if found is None or found[1] < self.min_confidence:
                 continue
             u0, v0, u1, v1 = comp.box
             e = self.edge_px
-            out.append(frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1]))
+            obj = frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1])
+            if self.domain.symmetry(found[0]) == "none":
+                obj = self._headed(obj, comp, seg, frame)
+            out.append(obj)
         return sorted(out, key=lambda o: -o.confidence)
+
+    def _turned_box(self, comp: Component) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Returns the smallest box of a turned blob (centre, extents, angle in image pixels), or
+        None for an upright one (turned by less than turn_min_deg, or no smaller than its box)."""
+        if comp.piece is None:
+            return None
+        centre, ext, angle = _smallest_box(comp.piece)
+        u0, v0, u1, v1 = comp.box
+        if abs(angle) < self.turn_min or ext[0] * ext[1] > (1.0 - self.turn_gain) * (u1 - u0) * (v1 - v0):
+            return None
+        return centre, ext, angle
+
+    def _upright_patches(self, comp: Component, seg: Segmentation, angle: float) -> list[tuple[np.ndarray, ...]]:
+        """Returns the blob's (mask, gray, saturation, solid) turned back upright by its smallest
+        box's image angle, then by each quarter turn k = 0..3 (counter-clockwise on the table)."""
+        piece = comp.piece
+        pad = 2
+        h, w = piece.mask.shape
+        v0, u0 = piece.v0 - pad, piece.u0 - pad
+        H, W = seg.labels.shape
+        window = (slice(max(v0, 0), min(v0 + h + 2 * pad, H)), slice(max(u0, 0), min(u0 + w + 2 * pad, W)))
+        mask = np.zeros((window[0].stop - window[0].start, window[1].stop - window[1].start), dtype=bool)
+        mv, mu = piece.v0 - window[0].start, piece.u0 - window[1].start
+        mask[mv : mv + h, mu : mu + w] = piece.mask
+        deg = math.degrees(angle)  # ndimage turns counter-clockwise as shown; the image's v runs down
+        m = ndimage.rotate(mask.astype(np.float32), deg, order=1, reshape=True) > 0.5
+        if not m.any():
+            return []
+        g = ndimage.rotate(seg.gray[window], deg, order=1, reshape=True)
+        sat = ndimage.rotate(seg.saturation[window], deg, order=1, reshape=True)
+        solid = ndimage.rotate(seg.solid[window].astype(np.float32), deg, order=1, reshape=True) > 0.5
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        crop = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        arrays = (m[crop], g[crop], sat[crop], solid[crop])
+        return [tuple(np.ascontiguousarray(np.rot90(a, k)) for a in arrays) for k in range(4)]
+
+    def _detect_turned(self, comp: Component, seg: Segmentation, frame: PixelFrame, centre: np.ndarray,
+                       ext: np.ndarray, angle: float) -> SceneObject | None:
+        """Returns the object of a turned blob: the quarter turn of its upright pixels that a
+        category fits best, at the smallest box's centre, with that category's yaw; None when no
+        quarter turn fits a category that is not round within split_misfit (the blob is then
+        read upright)."""
+        ppm = frame.pixels_per_metre
+        best = None
+        for k, (m, g, sat, solid) in enumerate(self._upright_patches(comp, seg, angle)):
+            if not m.any():
+                continue
+            area, feats = _features(m, g, sat, solid)
+            upright = Component((0, 0, m.shape[1], m.shape[0]), area, feats)
+            misfit = self.misfit(upright, ppm)
+            s = self._scores(upright, misfit)
+            c = int(np.argmax(s))
+            # Only a reading that fits a category's size well, and one whose turn means something:
+            # a blob of touching objects can look turned too, and is read upright as before.
+            fits = misfit[c] <= self.split_misfit and self.domain.symmetry(self.domain.categories[c]) != "full"
+            if fits and (best is None or s[c] > best[0]):
+                p = np.exp(s - s.max())
+                conf = float(p[c] / p.sum()) * float(np.exp(-misfit[c] / 0.2))
+                best = (float(s[c]), k, c, conf, m.shape)
+        if best is None or best[3] < self.min_confidence:
+            return None
+        _, k, c, conf, (h, w) = best
+        category = self.domain.categories[c]
+        e = self.edge_px
+        # The blob's width axis lies at -angle on the table (v runs down); the quarter turn k
+        # that made it upright was counter-clockwise, so the object's own yaw is -angle - k pi/2.
+        yaw = -angle - k * math.pi / 2.0
+        if self.domain.symmetry(category) == "none":
+            centre, (w, h), yaw = _handle_heading(comp.piece)
+        x, y = frame.to_metres(float(centre[0]), float(centre[1]))
+        return SceneObject(category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
+                           confidence=conf, yaw=float(fold_yaw(yaw, self.domain.symmetry(category))))
+
+    def _quarter_turned(self, comp: Component, seg: Segmentation, ppm: float) -> tuple[str, float] | None:
+        """Returns (category, confidence) of an upright blob that a category of symmetry none fits
+        well (within split_misfit) a quarter turn away (a cup with its handle up or down), and
+        better than any category fits it as it is; None otherwise (then classify() reads it as
+        before)."""
+        none = [i for i, c in enumerate(self.domain.categories) if self.domain.symmetry(c) == "none"]
+        if not none or comp.piece is None:
+            return None
+        u0, v0, u1, v1 = comp.box
+        e2 = 2 * self.edge_px
+        turned_size = np.array([[v1 - v0 - e2, u1 - u0 - e2]], float) / ppm
+        if self._size_misfit(turned_size)[0, none].min() > self.split_misfit:
+            return None  # no cup or mug is that size turned: nothing to try
+        upright = self._scores(comp, self.misfit(comp, ppm)).max()
+        piece = comp.piece
+        h, w = piece.mask.shape
+        window = (slice(v0, v0 + h), slice(u0, u0 + w))
+        arrays = [piece.mask, seg.gray[window], seg.saturation[window], seg.solid[window]]
+        best = None
+        for k in (1, 3):
+            m, g, sat, solid = (np.ascontiguousarray(np.rot90(a, k)) for a in arrays)
+            area, feats = _features(m, g, sat, solid)
+            turned = Component((0, 0, m.shape[1], m.shape[0]), area, feats)
+            misfit = self.misfit(turned, ppm)
+            s = self._scores(turned, misfit)
+            c = max(none, key=lambda i: s[i])
+            if misfit[c] <= self.split_misfit and s[c] > upright and (best is None or s[c] > best[0]):
+                p = np.exp(s - s.max())
+                best = (s[c], self.domain.categories[c], float(p[c] / p.sum()) * float(np.exp(-misfit[c] / 0.2)))
+        return None if best is None else (best[1], best[2])
+
+    def _headed(self, obj: SceneObject, comp: Component, seg: Segmentation, frame: PixelFrame) -> SceneObject:
+        """Returns an upright blob's object of symmetry none (a cup, a mug) with its heading, the
+        direction of its handle: turned by it where it is turn_min_deg or more from the image
+        axes (its centre and extents then measured along it); else its box as it is, at the
+        quarter turn nearest the heading (its own width and height swapped at an odd one)."""
+        centre, (w, h), yaw = _handle_heading(comp.piece)
+        quarter = round(yaw / (math.pi / 2))
+        if abs(yaw - quarter * math.pi / 2) >= self.turn_min:
+            ppm, e = frame.pixels_per_metre, self.edge_px
+            x, y = frame.to_metres(float(centre[0]), float(centre[1]))
+            return SceneObject(obj.category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
+                               confidence=obj.confidence, yaw=float(fold_yaw(yaw, "none")))
+        if quarter % 2:
+            obj = SceneObject(obj.category, obj.height, obj.width, obj.x, obj.y, confidence=obj.confidence)
+        return obj.turned(float(fold_yaw(quarter * math.pi / 2, "none"))) if quarter % 4 else obj
+
+def _features(m: np.ndarray, gray: np.ndarray, saturation: np.ndarray, solid: np.ndarray) -> tuple[int, np.ndarray]:
+    """Returns (area, FEATURES) of a blob's mask `m` over its box's gray, saturation and solid
+    (foreground before hole filling) pixels."""
+    h, w = m.shape
+    qh, qw = max(h // 4, 1), max(w // 4, 1)
+    g = gray[m]
+    sat = saturation[m]
+    area = len(g)
+    k90 = int(0.9 * (area - 1))
+    p90 = float(np.partition(g, k90)[k90]) + 1e-3
+    # The fractions of a boolean mask are counts over sizes: what .mean() computes
+    # (an exact float64 count divided once), without its float pass.
+    count = np.count_nonzero
+    feats = np.array(
+        [
+            area / m.size,
+            count(m[:qh]) / (qh * w),
+            count(m[-qh:]) / (qh * w),
+            count(m[:, :qw]) / (h * qw),
+            count(m[:, -qw:]) / (h * qw),
+            float(g.mean()),
+            count(g < 0.75 * p90) / area,
+            float(sat.mean()),
+            count(solid & m) / area,
+        ]
+    )
+    return area, feats
+
+
+def _smallest_box(piece: Piece) -> tuple[np.ndarray, np.ndarray, float]:
+    """Returns the oriented box of a piece (image pixels: u right, v down): centre, extents
+    along and across its angle, and the angle in (-pi/4, pi/4].
+
+    The angle is min_area_rect's, of the corners of the piece's boundary pixels, for a blob
+    that fills that rectangle (a box-like object); for one that fills it less than an ellipse
+    fills its box and a bit (an ellipse, a spoon's bowl on its handle), the axis of its pixels'
+    second moments, which the outline's bumps do not tilt; the extents are then measured
+    along that axis."""
+    m = piece.mask
+    edge = m & ~ndimage.binary_erosion(m)
+    v, u = np.nonzero(edge)
+    corners = np.concatenate([np.stack([u + du, v + dv], axis=1) for du in (0, 1) for dv in (0, 1)]).astype(np.float64)
+    centre, ext, angle = min_area_rect(corners)
+    if np.count_nonzero(m) >= ROUNDISH_FILL * ext[0] * ext[1]:
+        return centre + (piece.u0, piece.v0), ext, angle
+    vv, uu = np.nonzero(m)
+    cov = np.cov(np.stack([uu, vv]).astype(np.float64))
+    evals, evecs = np.linalg.eigh(cov)
+    major = math.atan2(evecs[1, 1], evecs[0, 1])
+    angle = (major + math.pi / 4) % (math.pi / 2) - math.pi / 4
+    if angle <= -math.pi / 4:
+        angle += math.pi / 2
+    a = np.array([math.cos(angle), math.sin(angle)])
+    b = np.array([-a[1], a[0]])
+    pa, pb = corners @ a, corners @ b
+    centre = a * (pa.max() + pa.min()) / 2 + b * (pb.max() + pb.min()) / 2
+    return centre + (piece.u0, piece.v0), np.array([np.ptp(pa), np.ptp(pb)]), angle
+
+
+ROUNDISH_FILL = 0.82  # an ellipse fills pi/4 = 0.785 of its box
+
+
+def _box_gap(a: Piece, b: Piece) -> float:
+    """Returns the distance (pixels) between two pieces' boxes (0 where they touch or overlap)."""
+    au0, av0, au1, av1 = a.box
+    bu0, bv0, bu1, bv1 = b.box
+    du = max(bu0 - au1, au0 - bu1, 0)
+    dv = max(bv0 - av1, av0 - bv1, 0)
+    return math.hypot(du, dv)
+
+
+def _handle_heading(piece: Piece) -> tuple[np.ndarray, np.ndarray, float]:
+    """Returns the box centre (image pixels), extents and the table yaw of a round body with a handle (a
+    cup, a mug): the handle is the pixel farthest from the pixels' centroid, and the width
+    axis points from the body to it; the centre is the middle of the pixels' extents along
+    and across that axis, and its extents there (pixels)."""
+    v, u = np.nonzero(piece.mask)
+    pts = np.stack([u + 0.5, v + 0.5], axis=1).astype(np.float64)
+    d = pts - pts.mean(axis=0)
+    tip = d[np.argmax((d * d).sum(axis=1))]
+    a = tip / max(float(np.hypot(*tip)), 1e-9)
+    b = np.array([-a[1], a[0]])
+    pa, pb = pts @ a, pts @ b
+    centre = a * (pa.max() + pa.min()) / 2 + b * (pb.max() + pb.min()) / 2
+    extents = np.array([np.ptp(pa), np.ptp(pb)]) + 1.0  # pixel centres: one pixel more edge to edge
+    return centre + (piece.u0, piece.v0), extents, math.atan2(-a[1], a[0])  # v runs down: the table's y is -v
 
 
 def load_prototypes(path: str | Path | None = None) -> dict:

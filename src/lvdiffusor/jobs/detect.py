@@ -37,6 +37,7 @@ from lvdiffusor.data import (
     write_table,
 )
 from lvdiffusor.detect import OverlayPanel, make_detector, overlay_grid, score_scenes
+from lvdiffusor.detect.metrics import yaw_errors, yaw_summary
 from lvdiffusor.detect.base import Detector, DetectorError, detect_all
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import file_kind, write_bytes, write_json
@@ -190,7 +191,7 @@ def detect(params, domain: Domain, paths: Paths, shard: Shard | None = None) -> 
         finish(out, part)
         return {"images": run.images, "unreadable_images": len(run.unreadable), "images_per_s": run.images_per_s}
     write_table(frame, paths.detections, DETECTIONS_SCHEMA)
-    return _report(domain, paths, frame, truth, run)
+    return _report(domain, paths, frame, truth, run, _yaw_known(params))
 
 
 def merge(params, domain: Domain, paths: Paths, count: int) -> dict:
@@ -204,7 +205,7 @@ def merge(params, domain: Domain, paths: Paths, count: int) -> dict:
     stems = sorted(info["stems"], key=order.__getitem__)
     run = DetectionRun({stem: found.get(stem, []) for stem in stems}, sorted(info["unreadable"]),
                        sorted(info["empty"], key=order.__getitem__), info["seconds"])
-    return _report(domain, paths, frame, truth, run)
+    return _report(domain, paths, frame, truth, run, _yaw_known(params))
 
 
 def _frame(params, domain: Domain, paths: Paths, prompts, run: DetectionRun, detector: str):
@@ -219,12 +220,26 @@ def _frame(params, domain: Domain, paths: Paths, prompts, run: DetectionRun, det
     return scenes_to_frame(scenes, domain.name, prompts["split"].to_dict(), list(DETECTIONS_SCHEMA)[len(LAYOUT_SCHEMA):])
 
 
-def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun) -> dict:
+def _yaw_known(params) -> bool:
+    """Returns whether params.yaml's detector measures yaw (its class's `yaw_known`), without building it."""
+    from hydra.utils import get_class
+
+    return bool(getattr(get_class(str(params.detector["_target_"])), "yaw_known", False))
+
+
+def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun, yaw_known: bool) -> dict:
     """Returns the metrics of a run scored against the VLM's truth, after writing detect.json and the overlay."""
     ids = list(run.detections)
-    counts = score_scenes([truth.get(i, []) for i in ids], list(run.detections.values()))
+    truths = [truth.get(i, []) for i in ids]
+    counts = score_scenes(truths, list(run.detections.values()))
+    symmetry = {c: domain.symmetry(c) for c in domain.categories}
+    errors = yaw_errors(truths, list(run.detections.values()), symmetry)
     metrics = {
         **counts.summary(),
+        # Per category: the median yaw error (degrees, modulo its symmetry) of the matched
+        # objects of the right category, and the share within 5 degrees, against what was drawn.
+        "yaw_known": yaw_known,
+        "yaw": yaw_summary({c: errors[c] for c in domain.categories if c in errors}) if yaw_known else {},
         "images": run.images,
         "unreadable_images": len(run.unreadable),
         "scenes_without_detections": len(run.empty),
