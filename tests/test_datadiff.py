@@ -44,12 +44,29 @@ CHANGED = {
 }
 
 
+def test_diff_reports_the_turn_of_each_category_modulo_its_symmetry():
+    """Knives turned 10 degrees (and a half turn, which is the same knife), plates turned any
+    way (round): the knife's yaw shift is +10, the plate has none, and the turned objects are
+    the knives."""
+    a, b = table(BASE), table(BASE)
+    knife = b["category"] == "knife"
+    b.loc[knife, "yaw"] = np.radians(10.0) + np.array([0.0, np.pi])[: int(knife.sum())]
+    b.loc[b["category"] == "plate", "yaw"] = 1.0
+    d = diff_tables(a, b, {"knife": "pi", "plate": "full", "fork": "pi"})
+    cats = {r["category"]: r for r in d["categories"]}
+    assert cats["knife"]["yaw_shift_deg"] == pytest.approx(10.0, abs=1e-4)
+    assert cats["plate"]["yaw_shift_deg"] is None and cats["fork"]["yaw_shift_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert d["objects"]["turned"] == int(knife.sum()) == 2
+    # Without the symmetry (none), the half-turned knife counts as turned by 190 degrees too.
+    assert diff_tables(a, b)["objects"]["turned"] == 2 + int((b["category"] == "plate").sum())
+
+
 def test_diff_known_answer():
     d = diff_tables(table(BASE), table(CHANGED))
     assert d["scenes"] | {"per_split": None} == {"a": 3, "b": 3, "added": 1, "removed": 1, "added_ids": ["s4"],
                                                  "removed_ids": ["s3"], "per_split": None}
     # Objects: s3's two and s2's knife removed; s4's three and s2's spoon added; s1's fork moved.
-    assert d["objects"] == {"a": 8, "b": 9, "added": 4, "removed": 3, "moved": 1}
+    assert d["objects"] == {"a": 8, "b": 9, "added": 4, "removed": 3, "moved": 1, "turned": 0}
     cats = {r["category"]: r for r in d["categories"]}
     assert (cats["fork"]["a"], cats["fork"]["b"], cats["fork"]["delta"]) == (3, 3, 0)
     assert (cats["knife"]["delta"], cats["spoon"]["delta"]) == (0, 1)
@@ -146,7 +163,7 @@ def test_diff_between_two_git_revisions(tmp_path, monkeypatch, capsys):
     t = doc["tables"][0]
     assert (t["domain"], t["variant"]) == (DOMAIN, "full")
     assert t["scenes"]["added_ids"] == ["s4"] and t["scenes"]["removed_ids"] == ["s3"]
-    assert t["objects"] == {"a": 8, "b": 9, "added": 4, "removed": 3, "moved": 1}
+    assert t["objects"] == {"a": 8, "b": 9, "added": 4, "removed": 3, "moved": 1, "turned": 0}
     # A revision against the working tree's folder, as in the README workflow.
     assert main(["data", "diff", "v1", str(folder), "--variant", "full"]) == 0
     assert "added 1  removed 1" in capsys.readouterr().out

@@ -18,6 +18,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 import pandas as pd
@@ -26,9 +27,11 @@ from scipy.spatial.distance import cdist
 from lvdiffusor.data import SchemaError
 from lvdiffusor.dataset_variants import VARIANTS, read_variant
 from lvdiffusor.errors import LvdError, quote_id
+from lvdiffusor.geometry import angular_distance
 
 ENERGY_MAX_POINTS = 2000  # beyond this many positions, a fixed-seed subsample keeps it O(n^2) small
 MOVED_TOL_M = 1e-6  # float32 positions: below this an object has not moved
+TURNED_TOL = np.radians(1.0)  # an object whose yaw changed by more (modulo its symmetry) has turned
 
 
 class DiffError(LvdError, ValueError):
@@ -172,10 +175,23 @@ def energy_distance_2d(a: np.ndarray, b: np.ndarray, seed: int = 0) -> float:
 
 
 def _objects(df: pd.DataFrame) -> pd.DataFrame:
-    return df.set_index(["scene_id", "object_index", "category"])[["x", "y", "width", "height"]]
+    return df.set_index(["scene_id", "object_index", "category"])[["x", "y", "width", "height", "yaw"]]
 
 
-def _category_rows(a: pd.DataFrame, b: pd.DataFrame) -> list[dict]:
+def _circular_shift_deg(ya: np.ndarray, yb: np.ndarray, symmetry: str) -> float | None:
+    """Returns the turn (degrees) from the circular mean yaw of `ya` to that of `yb`, modulo the
+    symmetry (means of exp(i k yaw), k = 2 for pi, 1 for none); None for a round category, or
+    where a mean is undefined (yaws spread evenly round the circle)."""
+    k = {"none": 1.0, "pi": 2.0}.get(symmetry)
+    if k is None:
+        return None
+    ma, mb = np.exp(1j * k * ya).mean(), np.exp(1j * k * yb).mean()
+    if abs(ma) < 1e-9 or abs(mb) < 1e-9:
+        return None
+    return float(np.degrees(np.angle(mb / ma) / k))
+
+
+def _category_rows(a: pd.DataFrame, b: pd.DataFrame, symmetry: Mapping[str, str]) -> list[dict]:
     rows = []
     for c in sorted(set(a["category"]) | set(b["category"])):
         pa_ = a.loc[a["category"] == c, ["x", "y"]].to_numpy(np.float64)
@@ -186,16 +202,21 @@ def _category_rows(a: pd.DataFrame, b: pd.DataFrame) -> list[dict]:
             sa, sb = pa_.std(axis=0), pb_.std(axis=0)
             row.update(mean_shift_x=float(mb[0] - ma[0]), mean_shift_y=float(mb[1] - ma[1]),
                        std_change_x=float(sb[0] - sa[0]), std_change_y=float(sb[1] - sa[1]),
-                       energy_distance=energy_distance_2d(pa_, pb_))
+                       energy_distance=energy_distance_2d(pa_, pb_),
+                       yaw_shift_deg=_circular_shift_deg(a.loc[a["category"] == c, "yaw"].to_numpy(np.float64),
+                                                         b.loc[b["category"] == c, "yaw"].to_numpy(np.float64),
+                                                         symmetry.get(c, "none")))
         rows.append(row)
     return rows
 
 
-def diff_tables(a: pd.DataFrame | None, b: pd.DataFrame | None) -> dict:
-    """Returns what changed from table `a` to table `b` (either may be missing: None)."""
+def diff_tables(a: pd.DataFrame | None, b: pd.DataFrame | None, symmetry: Mapping[str, str] | None = None) -> dict:
+    """Returns what changed from table `a` to table `b` (either may be missing: None); a
+    category's yaw shift honours its symmetry in `symmetry` (none where it is not named)."""
     empty = pd.DataFrame({c: pd.Series(dtype=t) for c, t in
                           (("scene_id", str), ("split", str), ("object_index", "int16"), ("category", str),
-                           ("x", "float32"), ("y", "float32"), ("width", "float32"), ("height", "float32"))})
+                           ("x", "float32"), ("y", "float32"), ("width", "float32"), ("height", "float32"),
+                           ("yaw", "float32"))})
     a = empty if a is None else a
     b = empty if b is None else b
     sa, sb = set(a["scene_id"]), set(b["scene_id"])
@@ -204,6 +225,11 @@ def diff_tables(a: pd.DataFrame | None, b: pd.DataFrame | None) -> dict:
     moved = (np.hypot(ob.loc[common, "x"].to_numpy(np.float64) - oa.loc[common, "x"].to_numpy(np.float64),
                       ob.loc[common, "y"].to_numpy(np.float64) - oa.loc[common, "y"].to_numpy(np.float64))
              > MOVED_TOL_M)
+    symmetry = symmetry or {}
+    cats = common.get_level_values("category")
+    turn = np.array([angular_distance(yb, ya, symmetry.get(c, "none")) for ya, yb, c in
+                     zip(oa.loc[common, "yaw"].to_numpy(np.float64), ob.loc[common, "yaw"].to_numpy(np.float64), cats)])
+    turned = int((turn > TURNED_TOL).sum()) if len(turn) else 0
     splits = sorted(set(a["split"]) | set(b["split"]))
     per_split = {s: {"a": int(a.loc[a["split"] == s, "scene_id"].nunique()),
                      "b": int(b.loc[b["split"] == s, "scene_id"].nunique())} for s in splits}
@@ -211,12 +237,13 @@ def diff_tables(a: pd.DataFrame | None, b: pd.DataFrame | None) -> dict:
         "scenes": {"a": len(sa), "b": len(sb), "added": len(sb - sa), "removed": len(sa - sb),
                    "added_ids": sorted(sb - sa), "removed_ids": sorted(sa - sb), "per_split": per_split},
         "objects": {"a": len(oa), "b": len(ob), "added": int(len(ob.index.difference(oa.index))),
-                    "removed": int(len(oa.index.difference(ob.index))), "moved": int(moved.sum())},
-        "categories": _category_rows(a, b),
+                    "removed": int(len(oa.index.difference(ob.index))), "moved": int(moved.sum()),
+                    "turned": turned},
+        "categories": _category_rows(a, b, symmetry),
     }
 
 
-def diff_versions(a: Version, b: Version) -> dict:
+def diff_versions(a: Version, b: Version, symmetry: Mapping[str, str] | None = None) -> dict:
     """Returns {"a", "b", "tables": [{domain, variant, in_a, in_b, ...diff}]} for two versions."""
     keys = sorted(set(a.tables) | set(b.tables))
     if not keys:
@@ -225,7 +252,7 @@ def diff_versions(a: Version, b: Version) -> dict:
     for key in keys:
         ta, tb = a.tables.get(key), b.tables.get(key)
         out.append({"domain": key[0], "variant": key[1], "in_a": ta is not None, "in_b": tb is not None,
-                    **diff_tables(ta, tb)})
+                    **diff_tables(ta, tb, symmetry)})
     return {"a": a.label, "b": b.label, "tables": out}
 
 
@@ -241,7 +268,8 @@ def format_diff(diff: dict, max_ids: int = 8) -> str:
         sc, ob = t["scenes"], t["objects"]
         lines += ["", f"== {t['domain']} / {t['variant']}{where}",
                   f"scenes   A {sc['a']:>5}  B {sc['b']:>5}  added {sc['added']}  removed {sc['removed']}",
-                  f"objects  A {ob['a']:>5}  B {ob['b']:>5}  added {ob['added']}  removed {ob['removed']}  moved {ob['moved']}",
+                  f"objects  A {ob['a']:>5}  B {ob['b']:>5}  added {ob['added']}  removed {ob['removed']}  moved {ob['moved']}"
+                  f"  turned {ob['turned']}",
                   "splits   " + "  ".join(f"{s} {v['a']}->{v['b']}" for s, v in sc["per_split"].items())]
         for name in ("added_ids", "removed_ids"):
             ids = sc[name]
@@ -249,16 +277,18 @@ def format_diff(diff: dict, max_ids: int = 8) -> str:
                 more = f" ... (+{len(ids) - max_ids})" if len(ids) > max_ids else ""
                 lines.append(f"{name.replace('_ids', ''):<9}{' '.join(ids[:max_ids])}{more}")
         header = (f"{'category':<10}{'A':>6}{'B':>6}{'delta':>7}{'dx mean':>9}"
-                  f"{'dy mean':>9}{'dx std':>8}{'dy std':>8}{'energy':>8}")
+                  f"{'dy mean':>9}{'dx std':>8}{'dy std':>8}{'energy':>8}{'yaw':>7}")
         lines.append(header)
         for r in t["categories"]:
             lines.append(f"{r['category']:<10}{r['a']:>6}{r['b']:>6}{r['delta']:>+7}"
                          f"{_fmt(r.get('mean_shift_x')):>9}{_fmt(r.get('mean_shift_y')):>9}"
                          f"{_fmt(r.get('std_change_x')):>8}{_fmt(r.get('std_change_y')):>8}"
-                         f"{_fmt(r.get('energy_distance'), '.3f'):>8}")
+                         f"{_fmt(r.get('energy_distance'), '.3f'):>8}{_fmt(r.get('yaw_shift_deg'), '+.1f'):>7}")
     lines.append("")
     lines.append("positions in metres; dx/dy mean: shift of the category's mean (B - A); "
-                 "std: change of its spread; energy: 2-D energy distance")
+                 "std: change of its spread; energy: 2-D energy distance; yaw: turn of the category's "
+                 "circular mean yaw in degrees, modulo its symmetry (blank for a round one); turned: "
+                 "objects of both versions whose yaw changed by more than 1 degree")
     return "\n".join(lines)
 
 

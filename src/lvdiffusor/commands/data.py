@@ -42,9 +42,20 @@ def _diff(args: argparse.Namespace) -> int:
     repo = repo_root()
     a = load_version(args.a, repo, args.domain, args.variant)
     b = load_version(args.b, repo, args.domain, args.variant)
-    diff = diff_versions(a, b)
+    diff = diff_versions(a, b, _symmetries(repo))
     print(to_json(diff) if args.json else format_diff(diff))
     return 0
+
+
+def _symmetries(root: Path) -> dict[str, str]:
+    """Returns {category: symmetry} of every domain's vocabulary in params.yaml ({} without one)."""
+    from lvdiffusor.config import load_params
+
+    path = root / "params.yaml"
+    if not path.exists():
+        return {}
+    params = load_params(path)
+    return {c: spec["symmetry"] for d in params.domain_names for c, spec in params.domains[d].vocabulary.items()}
 
 
 def _stats(args: argparse.Namespace) -> int:
