@@ -85,10 +85,13 @@ def test_a_fifo_is_written_in_place(tmp_path, writer):
     try:
         WRITERS[writer](fifo, SCENES)
     finally:
-        if reader.is_alive():  # the writer never opened it: let the reader go
-            with open(fifo, "wb"):
-                pass
         reader.join(10)
+        if reader.is_alive():  # the writer never opened it: let the reader go
+            try:  # non-blocking: a reader that has just got its bytes and let go must not hang us
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:
+                pass
+            reader.join(10)
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
     assert json.loads(got[0]) == SCENES
     assert _leftovers(tmp_path, fifo) == []
