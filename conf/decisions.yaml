@@ -147,11 +147,11 @@ decisions:
     value: 396 (3x the paper's 132)
     chosen_on: pipeline_test
     commit: bcc90cc
-    command: lvd study scaling (seed 0, at 35ef5f7)
-    figure: 10x kept the rules more often on the pipeline's test split (0.963 against 0.947) but not on the benchmark (0.909 against 0.912; coverage 0.1669 against 0.1658), so 3x was kept
+    command: "issue 29: a 10x dataset (sizes.train=1320: prompts, imagine, detect, refine, imagine_text_only, dataset at 4c22912), then lvd bench capacity --domain dinner_lefthanded --dataset {3x,10x}/full.parquet --seeds 0,1,2 --repeats 2 --score-on val --score-on benchmarks/val/dinner_lefthanded.json (the two datasets' val and test splits are the same scenes)"
+    figure: "coverage level on both val sets: val split 0.0179 (sd 0.0012) at 3x against 0.0187 (sd 0.0027) at 10x, benchmarks/val 0.1550 (sd 0.0056) against 0.1553 (sd 0.0046); 10x shortens the single-goal distance (0.0685 -> 0.0632, 0.2462 -> 0.2354) and keeps the rules as often (0.995/0.998 against 1.000/0.996)"
     doc: docs/diffusion.md, "Data scaling"
-    status: to_redo_on_val
-    proposal: compare 3x and 10x on dinner_lefthanded's val split and on benchmarks/val/dinner_lefthanded.json with lvd bench capacity (3 seeds, --repeats 4), and keep whichever is closer there within the repro's time budget; the test-set figures of the study stay in the report as measured, not as the reason.
+    status: redone
+    justification: "re-chosen on val (issue 29): coverage, the paper's score, is the same at 3x and 10x on both val sets, and 10x would run the four data stages of the domain on 3.3x the prompts (imagine alone 58 s for its 3,007 images) in a repro already over its 30 minutes, so 3x stays. The study's test-set figures (bcc90cc) stay in the report as measured, not as the reason."
 
   - id: cup_rule
     keys: [domains.dinner_vanilla.rules, domains.dinner_lefthanded.rules]

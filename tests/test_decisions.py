@@ -65,7 +65,8 @@ def test_the_decisions_made_on_test_data_are_marked_with_a_proposal(decisions):
     tested = {d.id: d for d in decisions if d.chosen_on in TEST_SPLITS}
     assert set(tested) == ON_TEST_DATA
     assert all(d.status != "kept" and (d.proposal or d.status == "redone" and d.justification) for d in tested.values())
-    assert tested["dinner_lefthanded_data_size"].status == "to_redo_on_val"
+    redo = tested["dinner_lefthanded_data_size"]  # re-chosen on the val split and benchmarks/val (issue 29)
+    assert redo.status == "redone" and "benchmarks/val" in redo.command and "re-chosen on val" in redo.justification
     assert tested["cup_rule"].status == "redone" and "Emily Post" in tested["cup_rule"].justification
 
 

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from lvdiffusor.config import to_dict
-from lvdiffusor.data import PROMPTS_SCHEMA, read_table, scenes_to_frame, write_table
+from lvdiffusor.data import LAYOUT_SCHEMA, PROMPTS_SCHEMA, read_table, scenes_to_frame, write_table
 from lvdiffusor.dataset_variants import SOURCE_SCHEMAS
 from lvdiffusor.functional import is_functional
 from lvdiffusor.llm.batch import DETECTIONS_SCHEMA, REFINED_SCHEMA, REJECTIONS_SCHEMA, TEXT_ONLY_SCHEMA, summary_line
@@ -47,7 +47,7 @@ def workspace(tmp_path, root):
     shutil.copytree(root / "conf" / "llm" / "examples", tmp_path / "conf" / "llm" / "examples")
     paths = Paths(tmp_path, DOMAIN)
     split = {"s0": "train", "s1": "val", "s2": "test"}
-    write_table(scenes_to_frame(detected_scenes(), DOMAIN, split, list(DETECTIONS_SCHEMA)[9:]), paths.detections,
+    write_table(scenes_to_frame(detected_scenes(), DOMAIN, split, list(DETECTIONS_SCHEMA)[len(LAYOUT_SCHEMA):]), paths.detections,
                 DETECTIONS_SCHEMA)
     prompts = pd.DataFrame([
         {"scene_id": sid, "domain": DOMAIN, "split": sp, "seed": 5, "prompt": "p",
@@ -138,7 +138,7 @@ def test_a_replay_miss_ends_the_stage_with_one_line(workspace, root, params):
 
 def test_no_detections_give_empty_tables(workspace, root, params, dinner_left):
     stage = load_stage(root, "refine")
-    empty = scenes_to_frame([], DOMAIN, {}, list(DETECTIONS_SCHEMA)[9:])
+    empty = scenes_to_frame([], DOMAIN, {}, list(DETECTIONS_SCHEMA)[len(LAYOUT_SCHEMA):])
     write_table(empty, workspace.detections, DETECTIONS_SCHEMA)
     m = stage.refine(to_dict(params.llm), dinner_left, workspace)
     assert m["scenes_in"] == 0 and m["mean_displacement_m"] is None
