@@ -132,9 +132,9 @@ def test_turning_changes_nothing_on_upright_tables(rendered, params, domains):
     for name, (_, images) in rendered.items():
         detector = make_detector(params.detector, domains[name])
         with_turns = [detector.detect(g.image) for g in images]
-        detector._turned_box = lambda comp: None
+        detector._turned_box = lambda piece, box=None: None
         detector._quarter_turned = lambda comp, seg, ppm: None
-        detector._merge_turned_fragments = lambda pieces, ppm: pieces
+        detector._merge_turned_fragments = lambda pieces, ppm: (pieces, {p.sources: None for p in pieces})
         assert [detector.detect(g.image) for g in images] == with_turns, name
         domain = domains[name]
         assert all(o.yaw == 0.0 for objs in with_turns for o in objs if domain.symmetry(o.category) != "none")

@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
@@ -64,6 +64,7 @@ class Component:
     area: int
     features: np.ndarray  # in FEATURES order
     piece: Piece | None = None  # its pixels (for the oriented box)
+    turned: tuple[np.ndarray, np.ndarray, float] | None = None  # its smallest box when turned (_turned_box)
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,8 @@ class PixelDetector:
         self.gap_m = cfg.column_gap_m
         self.turn_min = math.radians(cfg.turn_min_deg)
         self.turn_gain = cfg.turn_min_gain
+        # The categories with a heading to read (a cup's handle): the only ones a quarter turn changes.
+        self._headed_categories = [i for i, c in enumerate(domain.categories) if domain.symmetry(c) == "none"]
         protos = prototypes if prototypes is not None else load_prototypes(cfg.prototypes)
         if domain.scenario not in protos.get("scenarios", {}):
             raise DetectorError(
@@ -254,25 +257,36 @@ class PixelDetector:
                     best, best_after, best_merged = trial, after, merged
             if best is not None:
                 pieces, merged_now = best, best_merged
-        merged_now = self._merge_turned_fragments(merged_now, ppm)
-        return [comps.get(p.sources) or self._component(p, seg, gray) for p in merged_now]
+        merged_now, turned = self._merge_turned_fragments(merged_now, ppm)
+        return [replace(comps[p.sources], turned=turned[p.sources]) if p.sources in comps
+                else self._component(p, seg, gray, turned[p.sources]) for p in merged_now]
 
-    def _merge_turned_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
+    def _turned_box(self, piece: Piece, box: tuple[np.ndarray, np.ndarray, float] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Returns the smallest box of a turned piece (centre, extents, angle in image pixels;
+        `box` when already measured), or None for an upright one: turned by less than
+        turn_min_deg, or no smaller than its upright box by turn_min_gain. A piece that fills
+        more of its upright box than that is upright without measuring (its smallest box holds
+        all its pixels)."""
+        h, w = piece.mask.shape
+        if np.count_nonzero(piece.mask) > (1.0 - self.turn_gain) * h * w:
+            return None
+        centre, ext, angle = box if box is not None else _smallest_box(piece)
+        if abs(angle) < self.turn_min or ext[0] * ext[1] > (1.0 - self.turn_gain) * h * w:
+            return None
+        return centre, ext, angle
+
+    def _merge_turned_fragments(self, pieces: list[Piece], ppm: float) -> tuple[list[Piece], dict]:
         """Returns the pieces with those of one turned object drawn apart joined (a fork's head
-        beside its handle when the fork lies askew): two turned pieces at most column_gap_m
-        apart, turned alike (within 5 degrees), whose union's smallest box is turned alike too
-        and fits a category better than either piece does. Upright pieces are left to
-        _merge_fragments, so an upright table reads as it did."""
-        if len(pieces) < 2:
-            return pieces
-        boxes = {}
-        for p in pieces:
-            centre, ext, angle = _smallest_box(p)
-            u0, v0, u1, v1 = p.box
-            if abs(angle) >= self.turn_min and ext[0] * ext[1] <= (1.0 - self.turn_gain) * (u1 - u0) * (v1 - v0):
-                boxes[p.sources] = (ext, angle)
+        beside its handle when the fork lies askew), and {piece.sources: _turned_box} of the
+        pieces returned. Joined are two turned pieces at most column_gap_m apart, turned alike
+        (within 5 degrees), whose union's smallest box is turned alike too and fits a category
+        better than either piece does. Upright pieces are left to _merge_fragments, so an
+        upright table reads as it did."""
+        turned = {p.sources: self._turned_box(p) for p in pieces}
+        boxes = {k: (b[1], b[2]) for k, b in turned.items() if b is not None}
         if len(boxes) < 2:
-            return pieces
+            return pieces, turned
         gap = self.gap_m * ppm
         tol = math.radians(5.0)
 
@@ -288,19 +302,20 @@ class PixelDetector:
         changed = True
         while changed:
             changed = False
-            turned = [p for p in out if p.sources in boxes]
-            for a, b in itertools.combinations(turned, 2):
+            for a, b in itertools.combinations([p for p in out if p.sources in boxes], 2):
                 (ea, aa), (eb, ab) = boxes[a.sources], boxes[b.sources]
                 if not alike(aa, ab) or _box_gap(a, b) > gap:
                     continue
                 union = Piece.union([a, b])
-                _, eu, au = _smallest_box(union)
+                measured = _smallest_box(union)
+                _, eu, au = measured
                 if alike(au, aa) and fit(eu) < min(fit(ea), fit(eb)):
                     out = [p for p in out if p is not a and p is not b] + [union]
                     boxes[union.sources] = (eu, au)
+                    turned[union.sources] = self._turned_box(union, measured)
                     changed = True
                     break
-        return out
+        return out, turned
 
     def _nested(self, pieces: list[Piece], ppm: float) -> bool:
         """Returns whether one piece's box lies mostly inside another's, unless the two fit
@@ -383,12 +398,10 @@ class PixelDetector:
             out.append(members[0] if len(members) == 1 else Piece.union(members))
         return out
 
-    def _component(self, piece: Piece, seg: Segmentation, gray: np.ndarray) -> Component:
-        v0, u0 = piece.v0, piece.u0
-        h, w = piece.mask.shape
-        window = (slice(v0, v0 + h), slice(u0, u0 + w))
-        area, feats = _features(piece.mask, gray[window], seg.saturation[window], seg.solid[window])
-        return Component(piece.box, area, feats, piece)
+    def _component(self, piece: Piece, seg: Segmentation, gray: np.ndarray,
+                   turned: tuple[np.ndarray, np.ndarray, float] | None = None) -> Component:
+        area, feats = _features(*_piece_arrays(piece, seg, gray))
+        return Component(piece.box, area, feats, piece, turned)
 
     def _split(self, blob: Piece, seg: Segmentation, min_area: float) -> list[Piece]:
         """Returns the pieces of the cut of a blob whose pieces fit the vocabulary best by
@@ -471,9 +484,7 @@ class PixelDetector:
         best = int(np.argmax(s))
         if misfit[best] > self.max_misfit:
             return None
-        p = np.exp(s - s.max())
-        confidence = float(p[best] / p.sum()) * float(np.exp(-misfit[best] / 0.2))
-        return self.domain.categories[best], confidence
+        return self.domain.categories[best], _confidence(s, misfit, best)
 
     def detect(self, image: Image.Image) -> list[SceneObject]:
         """Returns the objects found in the image (metres, table frame), best confidence first."""
@@ -482,8 +493,7 @@ class PixelDetector:
         seg = self.segment(image)
         out = []
         for comp in self.components(seg):
-            turned = self._turned_box(comp)
-            obj = self._detect_turned(comp, seg, frame, *turned) if turned is not None else None
+            obj = self._detect_turned(comp, seg, frame, *comp.turned) if comp.turned is not None else None
             if obj is not None:
                 out.append(obj)
                 continue
@@ -497,17 +507,6 @@ class PixelDetector:
                 obj = self._headed(obj, comp, seg, frame)
             out.append(obj)
         return sorted(out, key=lambda o: -o.confidence)
-
-    def _turned_box(self, comp: Component) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """Returns the smallest box of a turned blob (centre, extents, angle in image pixels), or
-        None for an upright one (turned by less than turn_min_deg, or no smaller than its box)."""
-        if comp.piece is None:
-            return None
-        centre, ext, angle = _smallest_box(comp.piece)
-        u0, v0, u1, v1 = comp.box
-        if abs(angle) < self.turn_min or ext[0] * ext[1] > (1.0 - self.turn_gain) * (u1 - u0) * (v1 - v0):
-            return None
-        return centre, ext, angle
 
     def _upright_patches(self, comp: Component, seg: Segmentation, angle: float) -> list[tuple[np.ndarray, ...]]:
         """Returns the blob's (mask, gray, saturation, solid) turned back upright by its smallest
@@ -542,8 +541,6 @@ class PixelDetector:
         ppm = frame.pixels_per_metre
         best = None
         for k, (m, g, sat, solid) in enumerate(self._upright_patches(comp, seg, angle)):
-            if not m.any():
-                continue
             area, feats = _features(m, g, sat, solid)
             upright = Component((0, 0, m.shape[1], m.shape[0]), area, feats)
             misfit = self.misfit(upright, ppm)
@@ -553,9 +550,7 @@ class PixelDetector:
             # a blob of touching objects can look turned too, and is read upright as before.
             fits = misfit[c] <= self.split_misfit and self.domain.symmetry(self.domain.categories[c]) != "full"
             if fits and (best is None or s[c] > best[0]):
-                p = np.exp(s - s.max())
-                conf = float(p[c] / p.sum()) * float(np.exp(-misfit[c] / 0.2))
-                best = (float(s[c]), k, c, conf, m.shape)
+                best = (float(s[c]), k, c, _confidence(s, misfit, c), m.shape)
         if best is None or best[3] < self.min_confidence:
             return None
         _, k, c, conf, (h, w) = best
@@ -575,7 +570,7 @@ class PixelDetector:
         well (within split_misfit) a quarter turn away (a cup with its handle up or down), and
         better than any category fits it as it is; None otherwise (then classify() reads it as
         before)."""
-        none = [i for i, c in enumerate(self.domain.categories) if self.domain.symmetry(c) == "none"]
+        none = self._headed_categories
         if not none or comp.piece is None:
             return None
         u0, v0, u1, v1 = comp.box
@@ -584,10 +579,7 @@ class PixelDetector:
         if self._size_misfit(turned_size)[0, none].min() > self.split_misfit:
             return None  # no cup or mug is that size turned: nothing to try
         upright = self._scores(comp, self.misfit(comp, ppm)).max()
-        piece = comp.piece
-        h, w = piece.mask.shape
-        window = (slice(v0, v0 + h), slice(u0, u0 + w))
-        arrays = [piece.mask, seg.gray[window], seg.saturation[window], seg.solid[window]]
+        arrays = _piece_arrays(comp.piece, seg, seg.gray)
         best = None
         for k in (1, 3):
             m, g, sat, solid = (np.ascontiguousarray(np.rot90(a, k)) for a in arrays)
@@ -597,8 +589,7 @@ class PixelDetector:
             s = self._scores(turned, misfit)
             c = max(none, key=lambda i: s[i])
             if misfit[c] <= self.split_misfit and s[c] > upright and (best is None or s[c] > best[0]):
-                p = np.exp(s - s.max())
-                best = (s[c], self.domain.categories[c], float(p[c] / p.sum()) * float(np.exp(-misfit[c] / 0.2)))
+                best = (s[c], self.domain.categories[c], _confidence(s, misfit, c))
         return None if best is None else (best[1], best[2])
 
     def _headed(self, obj: SceneObject, comp: Component, seg: Segmentation, frame: PixelFrame) -> SceneObject:
@@ -614,7 +605,7 @@ class PixelDetector:
             return SceneObject(obj.category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
                                confidence=obj.confidence, yaw=float(fold_yaw(yaw, "none")))
         if quarter % 2:
-            obj = SceneObject(obj.category, obj.height, obj.width, obj.x, obj.y, confidence=obj.confidence)
+            obj = replace(obj, width=obj.height, height=obj.width)
         return obj.turned(float(fold_yaw(quarter * math.pi / 2, "none"))) if quarter % 4 else obj
 
 def _features(m: np.ndarray, gray: np.ndarray, saturation: np.ndarray, solid: np.ndarray) -> tuple[int, np.ndarray]:
@@ -646,6 +637,20 @@ def _features(m: np.ndarray, gray: np.ndarray, saturation: np.ndarray, solid: np
     return area, feats
 
 
+def _piece_arrays(piece: Piece, seg: Segmentation, gray: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Returns a piece's (mask, gray, saturation, solid) over its box: what _features reads."""
+    h, w = piece.mask.shape
+    window = (slice(piece.v0, piece.v0 + h), slice(piece.u0, piece.u0 + w))
+    return piece.mask, gray[window], seg.saturation[window], seg.solid[window]
+
+
+def _confidence(scores: np.ndarray, misfit: np.ndarray, c: int) -> float:
+    """Returns the confidence of category c: its share of the softmax of the scores, times a
+    decay with its size misfit."""
+    p = np.exp(scores - scores.max())
+    return float(p[c] / p.sum()) * float(np.exp(-misfit[c] / 0.2))
+
+
 def _smallest_box(piece: Piece) -> tuple[np.ndarray, np.ndarray, float]:
     """Returns the oriented box of a piece (image pixels: u right, v down): centre, extents
     along and across its angle, and the angle in (-pi/4, pi/4].
@@ -656,9 +661,11 @@ def _smallest_box(piece: Piece) -> tuple[np.ndarray, np.ndarray, float]:
     second moments, which the outline's bumps do not tilt; the extents are then measured
     along that axis."""
     m = piece.mask
-    edge = m & ~ndimage.binary_erosion(m)
-    v, u = np.nonzero(edge)
-    corners = np.concatenate([np.stack([u + du, v + dv], axis=1) for du in (0, 1) for dv in (0, 1)]).astype(np.float64)
+    # The hull of the pixels' squares is the hull of each row's end squares: their corners.
+    rows = np.flatnonzero(m.any(axis=1))
+    left = m[rows].argmax(axis=1)
+    right = m.shape[1] - m[rows, ::-1].argmax(axis=1)
+    corners = np.concatenate([np.stack([u, rows + dv], axis=1) for u in (left, right) for dv in (0, 1)]).astype(np.float64)
     centre, ext, angle = min_area_rect(corners)
     if np.count_nonzero(m) >= ROUNDISH_FILL * ext[0] * ext[1]:
         return centre + (piece.u0, piece.v0), ext, angle
