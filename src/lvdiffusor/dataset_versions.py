@@ -226,10 +226,9 @@ def diff_tables(a: pd.DataFrame | None, b: pd.DataFrame | None, symmetry: Mappin
                       ob.loc[common, "y"].to_numpy(np.float64) - oa.loc[common, "y"].to_numpy(np.float64))
              > MOVED_TOL_M)
     symmetry = symmetry or {}
-    cats = common.get_level_values("category")
-    turn = np.array([angular_distance(yb, ya, symmetry.get(c, "none")) for ya, yb, c in
-                     zip(oa.loc[common, "yaw"].to_numpy(np.float64), ob.loc[common, "yaw"].to_numpy(np.float64), cats)])
-    turned = int((turn > TURNED_TOL).sum()) if len(turn) else 0
+    kinds = np.array([symmetry.get(c, "none") for c in common.get_level_values("category")], dtype=object)
+    ya, yb = oa.loc[common, "yaw"].to_numpy(np.float64), ob.loc[common, "yaw"].to_numpy(np.float64)
+    turned = sum(int((angular_distance(yb[kinds == k], ya[kinds == k], k) > TURNED_TOL).sum()) for k in set(kinds))
     splits = sorted(set(a["split"]) | set(b["split"]))
     per_split = {s: {"a": int(a.loc[a["split"] == s, "scene_id"].nunique()),
                      "b": int(b.loc[b["split"] == s, "scene_id"].nunique())} for s in splits}

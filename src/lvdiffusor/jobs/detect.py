@@ -232,14 +232,16 @@ def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun,
     ids = list(run.detections)
     truths = [truth.get(i, []) for i in ids]
     counts = score_scenes(truths, list(run.detections.values()))
-    symmetry = {c: domain.symmetry(c) for c in domain.categories}
-    errors = yaw_errors(truths, list(run.detections.values()), symmetry)
+    yaw = {}
+    if yaw_known:
+        errors = yaw_errors(truths, list(run.detections.values()), {c: domain.symmetry(c) for c in domain.categories})
+        yaw = yaw_summary({c: errors[c] for c in domain.categories if c in errors})
     metrics = {
         **counts.summary(),
         # Per category: the median yaw error (degrees, modulo its symmetry) of the matched
         # objects of the right category, and the share within 5 degrees, against what was drawn.
         "yaw_known": yaw_known,
-        "yaw": yaw_summary({c: errors[c] for c in domain.categories if c in errors}) if yaw_known else {},
+        "yaw": yaw,
         "images": run.images,
         "unreadable_images": len(run.unreadable),
         "scenes_without_detections": len(run.empty),

@@ -42,6 +42,7 @@ from typing import Callable, Sequence
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw, ImageFilter
 
+from lvdiffusor.geometry import corners
 from lvdiffusor.names import DINNER, OFFICE
 from lvdiffusor.scene import PixelFrame, SceneObject
 
@@ -502,11 +503,9 @@ def _draw_turned(painter: Painter, drawer: Callable[[Painter, tuple], None], box
 
 def _turned_shadow(md: ImageDraw.ImageDraw, frame: PixelFrame, o: SceneObject, offset, alpha: int) -> None:
     """Draws a turned object's shadow footprint (half resolution): its turned box, or the
-    turned body of a cup or mug."""
-    from lvdiffusor.geometry import corners
-
+    turned body of a round one (a cup's or mug's)."""
     ppm = frame.pixels_per_metre
-    if o.category in ("cup", "mug", *ROUND):
+    if o.category in ROUND:
         # The body: a disc of the box's smaller side, at the -width end for a cup or mug.
         d = min(o.width, o.height)
         shift = (o.width - d) / 2.0 if o.category in ("cup", "mug") else 0.0
