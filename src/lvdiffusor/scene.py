@@ -166,7 +166,8 @@ def pairwise_overlap(xy: np.ndarray, sizes: np.ndarray, yaws: np.ndarray | None 
         n = len(xy)
         i, j = np.triu_indices(n, k=1)
         area = np.zeros((n, n))
-        area[i, j] = area[j, i] = geometry.overlap_area(xy[i], sizes[i], np.asarray(yaws)[i], xy[j], sizes[j], np.asarray(yaws)[j])
+        yaws = np.asarray(yaws)
+        area[i, j] = area[j, i] = geometry.overlap_area(xy[i], sizes[i], yaws[i], xy[j], sizes[j], yaws[j])
         return area
     lo = xy - sizes / 2.0
     hi = xy + sizes / 2.0

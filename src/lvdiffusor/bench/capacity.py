@@ -3,15 +3,16 @@
 Each setting (overrides of params.yaml's `model`, `train` and `sampler` blocks) trains the `full`
 model of a domain on the same dataset file, with the same seeds, and is scored on that file's val
 split (`--score-on FILE`: on a hand-made val set such as benchmarks/val/D.json instead, or beside
-it) with the sampler of params.yaml (guidance included) and the setting's sampler overrides: coverage score, single-goal distance, functional accuracy and collision rate of K goals per val
-scene, beside its training time and scenes/s measured in this run. Settings with the same model
-and train overrides share their trained models; with `--models DIR` the models are read from
+it) with the sampler of params.yaml (guidance included) and the setting's sampler overrides:
+coverage score, single-goal distance, functional accuracy and collision rate of K goals per val
+scene, beside its training time and scenes/s measured in this run. Settings with the same model and
+train overrides share their trained models; with `--models DIR` the models are read from
 DIR/seedS.pt (what stage train wrote from that dataset) and settings may change only the sampler.
 `--repeats R` samples each model R times (sampling seeds seed, seed + 1000, ...): the scores are
 means over models and repeats, and the spread of the coverage over those runs is printed, so a
 difference between settings can be set against the noise of the sampling. Lookup's scores on the
-same scenes are printed as a reference, and with `--dallebot` DALL-E-Bot-style's (one run per
-seed). Never the test split: settings are chosen here, and the test split only reports the choice.
+same scenes are printed as a reference, and with `--dallebot` DALL-E-Bot-style's (one run per seed).
+Never the test split: settings are chosen here, and the test split only reports the choice.
 
     lvd bench capacity --domain office_vanilla --dataset data/office_vanilla/dataset/full.parquet \\
         --settings "base; model.hidden=96; model.layers=3; model.attention_heads=4; train.lr_schedule=cosine"
