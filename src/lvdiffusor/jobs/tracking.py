@@ -20,6 +20,7 @@ import re
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -331,10 +332,34 @@ def signals_interrupt() -> Iterator[None]:
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
     previous = signal.signal(signal.SIGTERM, interrupt)
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _redeliver_swallowed(previous_hook)
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         signal.signal(signal.SIGTERM, previous)
+
+
+def _redeliver_swallowed(previous_hook: Any) -> Any:
+    """Returns an unraisable hook that delivers again an interrupt which Python swallowed: a
+    signal that lands while a finalizer or a weakref callback runs (the garbage collector, at any
+    moment) raises its KeyboardInterrupt there, where it can only be printed and ignored, and the
+    stage would go on waiting (a refine on an LLM that never answers: for llm.timeout). The
+    signal is raised again a moment later, from a thread, so that the main thread takes it
+    outside the finalizer."""
+
+    def hook(unraisable: Any) -> None:
+        err = unraisable.exc_value
+        if isinstance(err, KeyboardInterrupt):
+            which = signal.SIGTERM if err.args == ("SIGTERM",) else signal.SIGINT
+            timer = threading.Timer(0.05, signal.raise_signal, args=(which,))
+            timer.daemon = True
+            timer.start()
+            return
+        previous_hook(unraisable)
+
+    return hook
 
 
 @contextlib.contextmanager
