@@ -36,12 +36,21 @@ def test_samples_follow_the_contract(tmp_path, small_model_path, dinner, capsys)
         for layout in scene["samples"]:
             assert [o["category"] for o in layout] == [o["category"] for o in given["objects"]]
             for o, g in zip(layout, given["objects"]):
-                assert set(o) == {"category", "x", "y"} and math.isfinite(o["x"])
+                assert set(o) == {"category", "x", "y", "yaw"} and math.isfinite(o["x"])
+                assert o["yaw"] == g.get("yaw", 0.0)  # positions only: each goal keeps its input yaw
                 assert abs(o["x"]) + g["width"] / 2 <= dinner.ws.width / 2 + 1e-5
                 assert abs(o["y"]) + g["height"] / 2 <= dinner.ws.height / 2 + 1e-5
     assert "2 scenes x 3 samples" in capsys.readouterr().out
     rc, out2 = _sample(tmp_path, doc, small_model_path, "--seed", "4")
     assert json.loads(out2.read_text()) == res  # seeded
+
+
+def test_a_sample_keeps_each_objects_input_yaw(tmp_path, small_model_path):
+    doc = {"scenes": [{"id": "s1", "objects": [PLATE, {**FORK, "yaw": 0.25}]}]}
+    rc, out = _sample(tmp_path, doc, small_model_path)
+    assert rc == 0
+    layouts = json.loads(out.read_text())["scenes"][0]["samples"]
+    assert {tuple(o["yaw"] for o in layout) for layout in layouts} == {(0.0, 0.25)}
 
 
 BAD = {

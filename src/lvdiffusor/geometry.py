@@ -66,6 +66,13 @@ def _boxes(xy, size, yaw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return xy, size, yaw
 
 
+def _footprint(yaw: np.ndarray) -> np.ndarray:
+    """Returns the yaw of each box's footprint: a rectangle is the same one after a half turn, so a
+    cup turned to face the left hand (yaw pi) covers exactly its upright box (folded to 0, which
+    takes the axis-aligned formulas)."""
+    return fold_yaw(yaw, "pi")
+
+
 def axes(yaw) -> tuple[np.ndarray, np.ndarray]:
     """Returns the unit width axis (cos, sin) and height axis (-sin, cos) of each yaw, (N, 2) each."""
     yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
@@ -86,7 +93,7 @@ def aabb_half_extents(size, yaw) -> np.ndarray:
     """Returns the (N, 2) half extents of the axis-aligned boxes around N oriented boxes
     (exactly size / 2 at yaw 0)."""
     size = np.asarray(size, dtype=np.float64).reshape(-1, 2)
-    yaw = np.broadcast_to(np.asarray(yaw, dtype=np.float64), (len(size),))
+    yaw = _footprint(np.broadcast_to(np.asarray(yaw, dtype=np.float64), (len(size),)))
     c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
     aligned = yaw == 0.0
     half_x = np.where(aligned, size[:, 0] / 2.0, (c * size[:, 0] + s * size[:, 1]) / 2.0)
@@ -123,10 +130,11 @@ def overlaps(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b, eps: float = 0.0) -> np.n
 def overlap_area(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b) -> np.ndarray:
     """Returns the exact area (m^2) shared by each pair of boxes (a[i], b[i]).
 
-    Pairs where both yaws are 0 take the axis-aligned formula (the points-only contract's
-    numbers, to the bit); the others shapely's polygon intersection."""
+    Pairs where both footprints are upright (yaw 0 or a half turn) take the axis-aligned formula
+    (the points-only contract's numbers, to the bit); the others shapely's polygon intersection."""
     xa, sa, ya = _boxes(xy_a, size_a, yaw_a)
     xb, sb, yb = _boxes(xy_b, size_b, yaw_b)
+    ya, yb = _footprint(ya), _footprint(yb)
     out = np.zeros(len(xa))
     aligned = (ya == 0.0) & (yb == 0.0)
     if aligned.any():

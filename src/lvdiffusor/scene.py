@@ -108,6 +108,15 @@ class Scene:
     def yaws(self) -> np.ndarray:
         return np.array([o.yaw for o in self.objects], dtype=np.float64)
 
+    def footprints(self) -> np.ndarray:
+        """Returns the (width, height) of the axis-aligned box around each object as turned: its
+        own extents at yaw 0 or a half turn (to the bit), larger in between."""
+        sizes = self.sizes()
+        yaws = self.yaws()
+        if not np.any(yaws != 0.0):
+            return sizes
+        return 2.0 * geometry.aabb_half_extents(sizes, yaws)
+
     def with_positions(self, xy: np.ndarray) -> "Scene":
         objs = [o.moved(p[0], p[1]) for o, p in zip(self.objects, np.asarray(xy))]
         return Scene(self.id, objs, dict(self.meta))

@@ -3,10 +3,12 @@
     lvd sample --domain D --input scenes.json --num-samples K --output out.json
                [--seed S] [--solver NAME] [--model PATH] [--allow-unfinished]
 
-Input `{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?}]}]}`;
-output `{"scenes": [{"id": "s1", "samples": [[{"category", "x", "y"}, ...], ...]}]}`, objects in
-input order, K samples per scene, written atomically. The default model is where `dvc repro`
-puts it (models/D/full/seed0.pt). Bad input exits non-zero with one line naming the scene and field.
+Input `{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?, "yaw"?}]}]}`;
+output `{"scenes": [{"id": "s1", "samples": [[{"category", "x", "y", "yaw"}, ...], ...]}]}`, objects in
+input order, K samples per scene, written atomically. The model places positions only (orientation
+part 2 is to come): each goal's `yaw` is its object's input yaw (0 where the input gives none).
+The default model is where `dvc repro` puts it (models/D/full/seed0.pt). Bad input exits non-zero
+with one line naming the scene and field.
 The checkpoint of a training that has not ended (a killed `lvd train`) is refused in one line
 naming the `lvd train --resume` that finishes it; --allow-unfinished samples from it all the same,
 with a warning line on stderr.
@@ -39,7 +41,8 @@ from lvdiffusor.names import FULL
 from lvdiffusor.scenefile import MAX_INPUT_TEXT, InputError, read_scenes
 
 NAME = "sample"
-HELP = "goal layouts for scenes from a domain's trained diffusion model"
+HELP = ("goal layouts for scenes from a domain's trained diffusion model (positions; each goal's yaw is "
+        "its object's input yaw, 0 when the input gives none, until the model learns orientation)")
 MAX_SAMPLES = 10_000
 # Layouts solved in one call: a few MB of solver state, and enough for the network's batching.
 BATCH_LAYOUTS = 10_000
@@ -222,7 +225,8 @@ def run(args: argparse.Namespace) -> int:
             nfe += goals.nfe
             for scene, xy in zip(group, goals.positions):
                 yield {"id": scene.id, "samples": [
-                    [{"category": o.category, "x": round(float(p[0]), 6), "y": round(float(p[1]), 6)}
+                    [{"category": o.category, "x": round(float(p[0]), 6), "y": round(float(p[1]), 6),
+                      "yaw": round(float(o.yaw), 6)}
                      for o, p in zip(scene.objects, layout)]
                     for layout in xy]}
 

@@ -44,7 +44,8 @@ def isolated(truth: Sequence[SceneObject], min_area: float = 1e-6) -> np.ndarray
         return np.zeros(0, dtype=bool)
     xy = np.array([[o.x, o.y] for o in truth], dtype=np.float64)
     wh = np.array([[o.width, o.height] for o in truth], dtype=np.float64)
-    return ~(pairwise_overlap(xy, wh) > min_area).any(axis=1)
+    yaws = np.array([o.yaw for o in truth], dtype=np.float64)
+    return ~(pairwise_overlap(xy, wh, yaws) > min_area).any(axis=1)
 
 
 @dataclass

@@ -128,7 +128,10 @@ def pad_scenes(scenes: Sequence[Scene], vocabulary: Sequence[str], half_extent: 
         k = counts[s]
         pos = np.nan_to_num(scene.positions(), nan=0.0)
         x[s, :k] = pos / scale
-        sizes[s, :k] = scene.sizes() / scale
+        # The model places positions only (orientation part 2 is to come): it places each object's
+        # footprint, the axis-aligned box around it as turned, so that its guidance keeps turned
+        # boxes apart too. At yaw 0 (and a half turn) that is the object's own box.
+        sizes[s, :k] = scene.footprints() / scale
         cats[s, :k] = [index[c] for c in scene.categories]
         mask[s, :k] = True
     return PaddedScenes(torch.from_numpy(x), torch.from_numpy(sizes), torch.from_numpy(cats),

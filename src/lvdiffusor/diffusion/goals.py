@@ -138,7 +138,7 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
         block = xy[s * num_samples:(s + 1) * num_samples, :n]
         if not np.isfinite(block).all():
             raise FloatingPointError(f"scene {scene.id}: the solver {solver!r} produced non-finite positions")
-        sizes = scene.sizes()
+        sizes = scene.footprints()
         out.append(np.stack([model.workspace.clip_centres(k, sizes) for k in block]))
     return GoalSamples(out, int(nfe))
 

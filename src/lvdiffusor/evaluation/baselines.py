@@ -44,7 +44,7 @@ class RandNoColl:
 
     def layout(self, scene: Scene, rng: np.random.Generator) -> np.ndarray:
         """Returns N x 2 centres: every box inside the workspace, no two boxes overlapping."""
-        sizes = scene.sizes()
+        sizes = scene.footprints()  # the boxes around turned objects: positions only
         limit = self.domain.ws.half_extent - sizes / 2.0
         if (limit < 0).any():
             i = int(np.argwhere(limit < 0)[0, 0])
@@ -186,7 +186,7 @@ class DalleBot:
             if reason is None:
                 xy = match_detections(scene, detections)
                 # Same contract as the diffusion goals: centres clipped so the test boxes fit.
-                xy = self.domain.ws.clip_centres(xy, scene.sizes())
+                xy = self.domain.ws.clip_centres(xy, scene.footprints())
                 return xy, DalleBotRecord(a + 1, True, time.perf_counter() - start, reasons)
             reasons.append(reason)
         xy = self.fallback.layout(scene, np.random.default_rng([seed, self.max_attempts]))

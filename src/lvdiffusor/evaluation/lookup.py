@@ -128,12 +128,12 @@ class Lookup:
         for i, j in pairs.items():
             xy[i] = (layout.objects[j].x, layout.objects[j].y)
         known = ~np.isnan(xy[:, 0])
-        xy[known] = self.domain.ws.clip_centres(xy[known], scene.sizes()[known])
+        xy[known] = self.domain.ws.clip_centres(xy[known], scene.footprints()[known])
         return xy
 
     def _fill(self, scene: Scene, xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Returns xy with the unmatched (NaN) objects placed where they overlap nothing placed."""
-        sizes = scene.sizes()
+        sizes = scene.footprints()
         known = ~np.isnan(xy[:, 0])
         xy = xy.copy()
         for i in np.flatnonzero(~known):

@@ -34,7 +34,7 @@ def repair_goal(domain: Domain, scene: Scene, goal: np.ndarray) -> Repair:
     goal = np.asarray(goal, dtype=float)
     if not has_collision(scene.with_positions(goal), domain):
         return Repair(goal, False, 0.0, "collision-free")
-    xy, how = place(domain, scene.categories, scene.sizes(), goal)
+    xy, how = place(domain, scene.categories, scene.footprints(), goal)
     if xy is None:  # nothing fits: execute the sample as it is and let the episode count it
         return Repair(goal, False, 0.0, how)
     return Repair(xy, True, float(np.linalg.norm(xy - goal, axis=1).mean()), how)
