@@ -188,6 +188,7 @@ stages:
       - domains.${item}.companions
       - domains.${item}.max_objects
       - domains.${item}.rules
+      - domains.${item}.orientation_rules
       - domains.${item}.stacking
       outs:
       - data/${item}/refined.parquet
@@ -249,6 +250,7 @@ stages:
       - domains.${item}.companions
       - domains.${item}.max_objects
       - domains.${item}.rules
+      - domains.${item}.orientation_rules
       - domains.${item}.stacking
       outs:
       - data/${item}/text_only.parquet
@@ -293,6 +295,7 @@ stages:
       - domains.${item}.vocabulary
       - domains.${item}.max_objects
       - domains.${item}.rules
+      - domains.${item}.orientation_rules
       - domains.${item}.sizes
       - domains.${item}.handedness
       - domains.${item}.stacking

@@ -162,6 +162,25 @@ domains:
     - kind: stacked
       object: cup
       anchor: saucer
+    orientation_rules:
+    - kind: aligned
+      object: fork
+      tolerance_deg: 10
+    - kind: parallel_to
+      object: knife
+      anchor: fork
+      tolerance_deg: 10
+    - kind: parallel_to
+      object: spoon
+      anchor: knife
+      tolerance_deg: 10
+    - kind: aligned
+      object: napkin
+      tolerance_deg: 10
+    - kind: faces
+      object: cup
+      side: dominant
+      tolerance_deg: 10
     kl_pairs:
     - - plate
       - fork
@@ -339,6 +358,25 @@ domains:
     - kind: stacked
       object: cup
       anchor: saucer
+    orientation_rules:
+    - kind: aligned
+      object: fork
+      tolerance_deg: 10
+    - kind: parallel_to
+      object: knife
+      anchor: fork
+      tolerance_deg: 10
+    - kind: parallel_to
+      object: spoon
+      anchor: knife
+      tolerance_deg: 10
+    - kind: aligned
+      object: napkin
+      tolerance_deg: 10
+    - kind: faces
+      object: cup
+      side: dominant
+      tolerance_deg: 10
     kl_pairs:
     - - plate
       - fork
@@ -515,6 +553,23 @@ domains:
       object: laptop
       anchor: keyboard
       side: non_dominant
+    orientation_rules:
+    - kind: aligned
+      object: keyboard
+      tolerance_deg: 10
+    - kind: aligned
+      object: monitor
+      tolerance_deg: 10
+    - kind: aligned
+      object: laptop
+      tolerance_deg: 10
+    - kind: aligned
+      object: mouse
+      tolerance_deg: 10
+    - kind: faces
+      object: mug
+      side: dominant
+      tolerance_deg: 10
     kl_pairs:
     - - keyboard
       - mouse
@@ -691,6 +746,23 @@ domains:
       object: laptop
       anchor: keyboard
       side: non_dominant
+    orientation_rules:
+    - kind: aligned
+      object: keyboard
+      tolerance_deg: 10
+    - kind: aligned
+      object: monitor
+      tolerance_deg: 10
+    - kind: aligned
+      object: laptop
+      tolerance_deg: 10
+    - kind: aligned
+      object: mouse
+      tolerance_deg: 10
+    - kind: faces
+      object: mug
+      side: dominant
+      tolerance_deg: 10
     kl_pairs:
     - - keyboard
       - mouse
@@ -709,6 +781,7 @@ domains:
 vlm:
   _target_: lvdiffusor.vlm.procedural.ProceduralVlm
   name: procedural
+  orientations: false
   pixels_per_metre: 400
   noise_sigma: 3.0
   batch_size: 16
@@ -720,6 +793,10 @@ vlm:
     sloppy: 0.35
     jitter: 0.02
     sloppy_scatter: 0.08
+    askew: 0.05
+    askew_deg:
+    - 12
+    - 40
   conventions:
     dinner:
       sources:
@@ -731,7 +808,9 @@ vlm:
       - 'Martha Stewart Living, How to Set a Table (casual): soup bowl set on the
         dinner plate, napkin under the fork'
       - 'Photo collections browsed, not counted: Unsplash and Pexels searches ''place
-        setting top view'', ''table setting flat lay'''
+        setting top view'', ''table setting flat lay'' (cutlery along the diner''s
+        line of sight; a cup''s handle turned to the right, towards 4 o''clock; the
+        dessert spoon above the plate lies across it)'
       root:
         category: plate
         x:
@@ -743,6 +822,9 @@ vlm:
         size:
         - 0.26
         - 0.26
+        yaw:
+        - 0
+        - 0
       repeat_gap:
       - 0.02
       - 0.008
@@ -762,6 +844,9 @@ vlm:
           dy:
           - 0.0
           - 0.012
+          yaw:
+          - 0
+          - 2.5
         knife:
         - p: 1.0
           at: beside
@@ -777,6 +862,9 @@ vlm:
           dy:
           - 0.0
           - 0.012
+          yaw:
+          - 0
+          - 2.5
         spoon:
         - p: 0.85
           at: beside
@@ -793,6 +881,9 @@ vlm:
           dy:
           - 0.0
           - 0.012
+          yaw:
+          - 0
+          - 2.5
         - p: 0.15
           at: above
           anchor:
@@ -807,6 +898,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 90
+          - 4
         napkin:
         - p: 0.65
           at: beside
@@ -823,6 +917,9 @@ vlm:
           dy:
           - 0.0
           - 0.015
+          yaw:
+          - 0
+          - 3
         - p: 0.35
           at: resting
           anchor:
@@ -837,6 +934,9 @@ vlm:
           dy:
           - 0.0
           - 0.015
+          yaw:
+          - 0
+          - 5
         glass:
         - p: 0.7
           at: above
@@ -853,6 +953,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 0
         - p: 0.3
           at: above
           anchor:
@@ -867,6 +970,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 0
         bowl:
         - p: 0.45
           at: resting
@@ -882,6 +988,9 @@ vlm:
           dy:
           - 0.0
           - 0.01
+          yaw:
+          - 0
+          - 0
         - p: 0.55
           at: above
           anchor:
@@ -896,6 +1005,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 0
         saucer:
         - p: 1.0
           at: beside
@@ -912,6 +1024,9 @@ vlm:
           dy:
           - 0.09
           - 0.03
+          yaw:
+          - 0
+          - 0
         cup:
         - p: 1.0
           at: resting
@@ -927,6 +1042,9 @@ vlm:
           dy:
           - 0.0
           - 0.004
+          yaw:
+          - -30
+          - 12
         - p: 0.0
           at: beside
           anchor:
@@ -942,6 +1060,9 @@ vlm:
           dy:
           - 0.09
           - 0.03
+          yaw:
+          - -30
+          - 12
     office:
       sources:
       - 'OSHA, Computer Workstations eTool: monitor directly in front of the user
@@ -953,7 +1074,11 @@ vlm:
         other things used often within easy reach'
       - 'Photo collections browsed, not counted: Unsplash and Pexels searches ''desk
         setup top view'', ''workspace flat lay'' (the phone by the mouse, a pen on
-        the notebook, the mug behind the mouse, the lamp in a back corner)'
+        the notebook, the mug behind the mouse, the lamp in a back corner; keyboard
+        and screens square to the user, a phone, a book or a pen often at an angle,
+        the mug''s handle to the mousing hand)'
+      - 'Handwriting guides (the Zaner-Bloser method among them): a right-handed writer
+        slants the paper, its top turned to the left'
       root:
         category: keyboard
         x:
@@ -965,6 +1090,9 @@ vlm:
         size:
         - 0.42
         - 0.14
+        yaw:
+        - 0
+        - 1.5
       repeat_gap:
       - 0.03
       - 0.01
@@ -984,6 +1112,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 1.5
         mouse:
         - p: 1.0
           at: beside
@@ -999,6 +1130,9 @@ vlm:
           dy:
           - 0.0
           - 0.015
+          yaw:
+          - 4
+          - 5
         notebook:
         - p: 0.6
           at: beside
@@ -1014,6 +1148,9 @@ vlm:
           dy:
           - 0.02
           - 0.03
+          yaw:
+          - 0
+          - 6
         - p: 0.4
           at: beside
           anchor:
@@ -1029,6 +1166,9 @@ vlm:
           dy:
           - 0.03
           - 0.03
+          yaw:
+          - 15
+          - 10
         pen:
         - p: 0.55
           at: resting
@@ -1044,6 +1184,9 @@ vlm:
           dy:
           - 0.0
           - 0.02
+          yaw:
+          - 0
+          - 10
         - p: 0.45
           at: beside
           anchor:
@@ -1059,6 +1202,9 @@ vlm:
           dy:
           - 0.0
           - 0.02
+          yaw:
+          - 0
+          - 8
         phone:
         - p: 0.5
           at: beside
@@ -1075,6 +1221,9 @@ vlm:
           dy:
           - 0.0
           - 0.02
+          yaw:
+          - 0
+          - 12
         - p: 0.5
           at: beside
           anchor:
@@ -1089,6 +1238,9 @@ vlm:
           dy:
           - 0.0
           - 0.02
+          yaw:
+          - 0
+          - 12
         mug:
         - p: 0.7
           at: above
@@ -1105,6 +1257,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - -20
+          - 20
         - p: 0.3
           at: beside
           anchor:
@@ -1119,6 +1274,9 @@ vlm:
           dy:
           - 0.05
           - 0.04
+          yaw:
+          - -20
+          - 20
         laptop:
         - p: 0.7
           at: beside
@@ -1134,6 +1292,9 @@ vlm:
           dy:
           - -0.01
           - 0.02
+          yaw:
+          - 0
+          - 3
         - p: 0.3
           at: beside
           anchor:
@@ -1148,6 +1309,9 @@ vlm:
           dy:
           - -0.01
           - 0.02
+          yaw:
+          - 0
+          - 3
         lamp:
         - p: 0.65
           at: corner
@@ -1162,6 +1326,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 0
         - p: 0.35
           at: corner
           anchor: []
@@ -1175,6 +1342,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 0
         book:
         - p: 0.6
           at: corner
@@ -1189,6 +1359,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 10
         - p: 0.4
           at: corner
           anchor: []
@@ -1202,6 +1375,9 @@ vlm:
           dy:
           - 0.0
           - 0.0
+          yaw:
+          - 0
+          - 10
 detector:
   _target_: lvdiffusor.detect.pixels.PixelDetector
   name: pixels

@@ -207,3 +207,25 @@ decisions:
     doc: conf/detector/pixels.yaml
     status: kept
     justification: no split was scored to choose them; the record says so rather than claim a measurement.
+
+  - id: orientation_rules
+    keys: [domains.dinner_vanilla.orientation_rules, domains.dinner_lefthanded.orientation_rules, domains.office_vanilla.orientation_rules, domains.office_lefthanded.orientation_rules]
+    value: "dinner: fork aligned, knife parallel to the fork, spoon parallel to the knife, napkin aligned, cup facing the dominant hand; office: keyboard, monitor, laptop and mouse aligned, mug facing the dominant hand; each within 10 degrees"
+    chosen_on: cited_source
+    commit: this change (issue 30, refine)
+    command: none (no split was scored to choose them)
+    figure: none; the 10 degrees is issue 30's own measure of an object lying at its convention
+    doc: conf/scenario/dinner.yaml and office.yaml, orientation_rules
+    status: kept
+    justification: "the kinds follow the conventions the scenarios' sources give (cutlery laid straight, pointing away from the diner, knife and spoon beside the fork: Emily Post's table setting guides; keyboard and monitor straight in front of the user: OSHA's computer workstations eTool; a cup's handle to the drinking hand); a book, a phone, a pad and a pen get no rule because the photos show them at an angle."
+
+  - id: vlm_orientations
+    keys: [vlm.orientations, vlm.errors.askew, vlm.errors.askew_deg]
+    value: "off (every object drawn upright); with it on, each mode's yaw and spread of conf/vlm/procedural.yaml and an askew turn of 12-40 degrees for 5% of the objects"
+    chosen_on: none
+    commit: this change (issue 30, imagine)
+    command: "lvd bench images --count 120 --repeats 1 --prompts-seed 777001 --orientations off|on (prompts seed 777001, which no pipeline run uses)"
+    figure: "recall and category accuracy, orientations off -> on: dinner_vanilla 0.809/0.961 -> 0.728/0.906, dinner_lefthanded 0.812/0.951 -> 0.757/0.889, office_vanilla 0.851/0.997 -> 0.836/0.955, office_lefthanded 0.873/0.987 -> 0.809/0.940"
+    doc: conf/vlm/procedural.yaml, orientations
+    status: kept
+    justification: "the yaws and spreads are judgement from the sources and photos named in the conventions, scored on no split; the switch stays off until the pixel detector reads turned objects within issue 30's bound (recall and category accuracy within 1 point of upright), which these figures show it does not yet."

@@ -295,7 +295,7 @@ def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small, capsys, 
     assert main(["data", "stats"]) == 0
     table = capsys.readouterr().out.splitlines()
     assert table[0].startswith("| domain | variant |") and len(table) == 5
-    assert table[3].startswith(f"| {DOMAIN} | no_llm | 3/2/2 | 3.0 (3-3) | 0% | 0% | 100% | 2 of 9 |")
+    assert table[3].startswith(f"| {DOMAIN} | no_llm | 3/2/2 | 3.0 (3-3) | 0% | 0% | 100% | 100% | 2 of 9 |")
     # A bad input table ends the stage with one line naming the file.
     (data / "refined.parquet").write_bytes(b"not parquet")
     out = subprocess.run([sys.executable, str(root / "stages" / "dataset.py"), "--domain", DOMAIN],

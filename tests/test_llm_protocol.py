@@ -163,7 +163,8 @@ def test_the_schema_is_strict(dinner_left):
     assert schema["additionalProperties"] is False
     assert set(schema["required"]) == {"requirements", "objects", "removed", "rejection"}
     kept = schema["$defs"]["KeptItem"]
-    assert kept["additionalProperties"] is False and set(kept["required"]) == {"id", "category", "width", "height", "x", "y"}
+    assert kept["additionalProperties"] is False
+    assert set(kept["required"]) == {"id", "category", "width", "height", "x", "y", "yaw_deg"}
     with pytest.raises(AnswerError, match="objects.0.x"):
         parse_answer(bad(o0__x="left of the fork"))
     with pytest.raises(AnswerError, match="must be a JSON object"):
@@ -204,7 +205,7 @@ def test_each_scenario_and_handedness_has_its_own_checked_example(domains):
     for domain in domains.values():
         example = load_example(EXAMPLES, domain)
         paths.add(example.path.name)
-        kept = Scene("ex", [example.items[o.id].moved(o.x, o.y) for o in example.answer.objects])
+        kept = Scene("ex", [example.items[o.id].moved(o.x, o.y).turned(o.yaw) for o in example.answer.objects])
         assert is_functional(kept, domain) and not has_collision(kept, domain)
         assert example.answer.removed or len(example.items) == len(example.answer.objects)
         user, assistant = example.pair("layout", domain)
@@ -213,7 +214,7 @@ def test_each_scenario_and_handedness_has_its_own_checked_example(domains):
 
 
 def test_a_broken_example_is_named(tmp_path, dinner_left):
-    text = (EXAMPLES / "dinner_left.yaml").read_text().replace("x: 0.21,  y: -0.05}", "x: 0.5,  y: -0.05}")
+    text = (EXAMPLES / "dinner_left.yaml").read_text().replace("x: 0.21,  y: -0.05,", "x: 0.5,  y: -0.05,")
     (tmp_path / "dinner_left.yaml").write_text(text)
     with pytest.raises(ExampleError, match=r"dinner_left\.yaml: the answer breaks the protocol: .*leaves the workspace"):
         load_example(tmp_path, dinner_left)

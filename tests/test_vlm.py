@@ -127,6 +127,8 @@ def test_error_rates_are_roughly_honoured(vlm_cfg, dinner_left, office, photos):
             for m in mistakes:
                 seen[m] += 1
         for m in MISTAKES:
+            if m == "askew":
+                continue  # a rate per object, not per scene: tests/test_vlm_orientation.py
             p = getattr(rates, m) if (m != "ignore_handedness" or domain.handedness == "left") else 0.0
             tol = 4.5 * math.sqrt(max(p * (1 - p), 0.01) / n)  # loose: a fair run fails ~1 in 10^5
             assert abs(seen[m] / n - p) <= tol, (domain.name, m, seen[m] / n, p)

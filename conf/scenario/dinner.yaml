@@ -47,5 +47,14 @@ rules:
   - {kind: side, object: saucer, anchor: plate, side: dominant}
   - {kind: side, object: cup, anchor: plate, side: dominant}      # with or without its saucer: the drinking side
   - {kind: stacked, object: cup, anchor: saucer}
+# Orientation rules (kinds: aligned: square to the user, yaw 0; parallel_to: the anchor's yaw;
+# faces: the heading, a cup's handle, to the `side` hand), each within tolerance_deg, modulo the
+# object's symmetry. Not part of the functional accuracy (the paper's score is positions).
+orientation_rules:
+  - {kind: aligned, object: fork, tolerance_deg: 10}
+  - {kind: parallel_to, object: knife, anchor: fork, tolerance_deg: 10}
+  - {kind: parallel_to, object: spoon, anchor: knife, tolerance_deg: 10}
+  - {kind: aligned, object: napkin, tolerance_deg: 10}
+  - {kind: faces, object: cup, side: dominant, tolerance_deg: 10}
 # Pairs whose relative positions the marginal KL compares (paper, Table I).
 kl_pairs: [[plate, fork], [plate, knife], [plate, spoon]]

@@ -40,4 +40,13 @@ rules:
   - {kind: side, object: lamp, anchor: keyboard, side: non_dominant}
   - {kind: side, object: book, anchor: keyboard, side: non_dominant}
   - {kind: side, object: laptop, anchor: keyboard, side: non_dominant}
+# Orientation rules (see conf/scenario/dinner.yaml): keyboard and screens square to the user, the
+# mouse pointing away from them, the mug's handle to the mousing hand. A book, a phone, a pad or a
+# pen may lie turned.
+orientation_rules:
+  - {kind: aligned, object: keyboard, tolerance_deg: 10}
+  - {kind: aligned, object: monitor, tolerance_deg: 10}
+  - {kind: aligned, object: laptop, tolerance_deg: 10}
+  - {kind: aligned, object: mouse, tolerance_deg: 10}
+  - {kind: faces, object: mug, side: dominant, tolerance_deg: 10}
 kl_pairs: [[keyboard, mouse], [keyboard, mug], [monitor, keyboard]]

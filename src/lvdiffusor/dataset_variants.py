@@ -19,7 +19,7 @@ wholly inside the workspace. Unusable scenes are dropped and counted per reason.
 from __future__ import annotations
 
 import itertools
-
+import math
 import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
@@ -48,7 +48,7 @@ from lvdiffusor.data import (
 )
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
-from lvdiffusor.functional import check_rules, has_collision, out_of_workspace
+from lvdiffusor.functional import check_orientation, check_rules, has_collision, orientation_cases, out_of_workspace
 from lvdiffusor.names import FULL, NO_LLM, NO_VLM, VARIANTS
 from lvdiffusor.scene import Scene
 
@@ -340,6 +340,11 @@ def diversity(scenes: Sequence[Scene]) -> tuple[float | None, int]:
     return (total / pairs if pairs else None, pairs)
 
 
+# How near an object's yaw must be to its orientation rule's to count as keeping the convention
+# (`within_10deg_rate`; issue 30's measure, whatever each rule's own tolerance).
+NEAR_CONVENTION = math.radians(10.0)
+
+
 def _rate(hits: int, n: int) -> float | None:
     return hits / n if n else None
 
@@ -347,7 +352,9 @@ def _rate(hits: int, n: int) -> float | None:
 def layout_statistics(scenes: Sequence[Scene], domain: Domain) -> dict:
     """Returns counts, objects per scene, rule rates, overlap and diversity of `scenes`.
 
-    `rules.<label>` is the share of the scenes where the rule applies that keep it;
+    `rules.<label>` is the share of the scenes where the rule applies that keep it (likewise
+    `orientation_rules.<label>`, each within its tolerance); `within_10deg_rate` the share of the
+    objects under an orientation rule that lie within 10 degrees of its yaw (modulo symmetry);
     `handedness_rate` the share of scenes keeping every side rule; `functional_accuracy` the share
     keeping every applicable rule (lvdiffusor.functional.is_functional).
     """
@@ -356,11 +363,20 @@ def layout_statistics(scenes: Sequence[Scene], domain: Domain) -> dict:
     applies: Counter = Counter()
     side_labels = {r.label() for r in domain.rules if r.is_side}
     functional = handed = no_overlap = outside = 0
+    turned, near = 0, 0  # objects under an orientation rule, and those within 10 degrees of its yaw
     for s in tqdm(scenes, desc=f"statistics {domain.name}", disable=None, leave=False):
         results = check_rules(s, domain)
         for label, ok in results.items():
             applies[label] += 1
             kept[label] += ok
+        for label, ok in check_orientation(s, domain).items():
+            applies[label] += 1
+            kept[label] += ok
+        for rule, objs, anchor in orientation_cases(s, domain):
+            sym = domain.symmetry(rule.object)
+            errors = [rule.yaw_error(s.objects[i], anchor, domain.handedness, sym) for i in objs]
+            turned += len(errors)
+            near += sum(e <= NEAR_CONVENTION + 1e-12 for e in errors)
         functional += all(results.values())
         handed += all(ok for label, ok in results.items() if label in side_labels)
         no_overlap += not has_collision(s, domain)
@@ -373,6 +389,8 @@ def layout_statistics(scenes: Sequence[Scene], domain: Domain) -> dict:
                               "min": min(sizes, default=None), "max": max(sizes, default=None)},
         "category_counts": {c: sum(s.categories.count(c) for s in scenes) for c in domain.categories},
         "rules": {r.label(): _rate(kept[r.label()], applies[r.label()]) for r in domain.rules},
+        "orientation_rules": {r.label(): _rate(kept[r.label()], applies[r.label()]) for r in domain.orientation_rules},
+        "within_10deg_rate": _rate(near, turned),
         "functional_accuracy": _rate(functional, n),
         "handedness_rate": _rate(handed, n),
         "no_overlap_rate": _rate(no_overlap, n),
@@ -438,6 +456,7 @@ class _VariantFigures(_Figures):
     no_overlap_rate: float | None
     source_scenes: int
     diversity_m: float | None
+    within_10deg_rate: float | None = None  # absent from a dataset.json of before orientation
 
 
 class _DatasetFigures(_Figures):
@@ -468,8 +487,8 @@ def statistics_table(stats_by_domain: Mapping[str, dict]) -> str:
         return "n/a" if v is None else f"{100 * v:.0f}%"
 
     lines = ["| domain | variant | train/val/test | objects/scene | handedness | functional accuracy | no overlap | "
-             "dropped (source) | diversity (m) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "yaw within 10° of its rule | dropped (source) | diversity (m) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, stats in stats_by_domain.items():
         for variant, s in stats["variants"].items():
             sp, ops = s["split_scenes"], s["objects_per_scene"]
@@ -478,7 +497,7 @@ def statistics_table(stats_by_domain: Mapping[str, dict]) -> str:
             mean = "n/a" if ops["mean"] is None else f"{ops['mean']:.1f} ({ops['min']}-{ops['max']})"
             lines.append(f"| {name} | {variant} | {sp['train']}/{sp['val']}/{sp['test']} | {mean} | "
                          f"{pct(s['handedness_rate'])} | {pct(s['functional_accuracy'])} | {pct(s['no_overlap_rate'])} | "
-                         f"{dropped} of {s['source_scenes']} | {div} |")
+                         f"{pct(s.get('within_10deg_rate'))} | {dropped} of {s['source_scenes']} | {div} |")
     return "\n".join(lines)
 
 

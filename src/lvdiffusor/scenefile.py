@@ -2,7 +2,7 @@
 
 `{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?, "yaw"?}, ...]}]}`;
 x and y (the initial pose) are optional and come back as NaN when absent; yaw (radians,
-counter-clockwise from +x) is optional and 0 when absent, so files from before orientation read
+counter-clockwise from +x, within one turn) is optional and 0 when absent, so files from before orientation read
 as they did.
 
 An input file is read up to MAX_INPUT_BYTES (64 MB, far beyond any scene file a user writes):
@@ -145,6 +145,9 @@ def read_scenes(path: Path) -> list[Scene]:
                 if v <= 0:
                     raise InputError(f"{where}: field {f!r} must be positive, got {v}")
             x, y, yaw = (_number(o, where, f, False) for f in ("x", "y", "yaw"))
+            if abs(yaw) > 2.0 * math.pi + 1e-9:  # NaN (absent) passes: yaw 0
+                raise InputError(f"{where}: field 'yaw' is in radians, within one turn (|yaw| <= 6.2832), "
+                                 f"got {shown_value(o['yaw'])}" + (" (degrees?)" if abs(yaw) <= 360 else ""))
             objects.append(SceneObject(cat, w, h, x, y, yaw=0.0 if math.isnan(yaw) else yaw))
         scenes.append(Scene(sid, objects))
     return scenes

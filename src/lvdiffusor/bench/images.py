@@ -1,7 +1,13 @@
-"""`lvd bench images [--count N] [--domain D] [--repeats R]`: images/s of imagine, of detect,
-and of the two together, at the default resolution (params.yaml's vlm and detector groups),
-and the detector's precision, recall and category accuracy on those images against what the
-procedural VLM drew (IoU >= 0.5; overall and on objects that overlap no other).
+"""`lvd bench images [--count N] [--domain D] [--repeats R] [--prompts-seed S] [--orientations on|off]`:
+images/s of imagine, of detect, and of the two together, at the default resolution (params.yaml's
+vlm and detector groups), and the detector's precision, recall and category accuracy on those
+images against what the procedural VLM drew (IoU >= 0.5; overall and on objects that overlap no
+other). `--prompts-seed` draws the prompts with another seed than params.yaml's (one no pipeline
+run uses, for measuring without touching the pipeline's test scenes); `--orientations` draws with
+the procedural VLM's orientations on or off whatever params.yaml says:
+
+    lvd bench images --count 120 --repeats 1 --prompts-seed 777001 --orientations off
+    lvd bench images --count 120 --repeats 1 --prompts-seed 777001 --orientations on
 
 Each figure is the median of R timed passes over the same N prompts, after one warm-up pass
 (which fills the renderer's texture caches), all measured in this one run, per wall-clock
@@ -47,15 +53,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--count", type=int, default=40, help="images per pass")
     parser.add_argument("--domain", action="append", help="a domain (repeatable; default: all four)")
     parser.add_argument("--repeats", type=int, default=3, help="timed passes (the median is printed)")
+    parser.add_argument("--prompts-seed", type=int, default=None, help="the prompts' seed (default: params.yaml seed)")
+    parser.add_argument("--orientations", choices=("on", "off"), default=None,
+                        help="the procedural VLM's vlm.orientations (default: params.yaml's)")
     args = parser.parse_args(argv)
     params = load_params()
     total_images, total_seconds, total_cpu = 0, 0.0, 0.0
     for name in args.domain or list(params.domain_names):
         domain = load_domain(params, name)
-        table = make_prompts(domain, int(params.seed))
+        table = make_prompts(domain, int(params.seed) if args.prompts_seed is None else args.prompts_seed)
         prompts = table["prompt"].head(args.count).tolist()
         seeds = table["seed"].head(args.count).tolist()
-        vlm = make_vlm(to_dict(params.vlm), domain)
+        vlm_cfg = to_dict(params.vlm)
+        if args.orientations is not None:
+            if vlm_cfg.get("name") != "procedural":
+                parser.error(f"--orientations is the procedural VLM's; params.yaml's vlm is {vlm_cfg.get('name')!r}")
+            vlm_cfg["orientations"] = args.orientations == "on"
+        vlm = make_vlm(vlm_cfg, domain)
         detector = make_detector(to_dict(params.detector), domain)
         generated = vlm.generate(prompts, seeds)
         images = [g.image for g in generated]

@@ -30,7 +30,7 @@ from lvdiffusor.data import (  # noqa: F401  (re-exported: the stages import the
     write_table,
 )
 from lvdiffusor.domains import Domain
-from lvdiffusor.functional import check_rules, has_collision, is_functional, out_of_workspace
+from lvdiffusor.functional import check_orientation, check_rules, has_collision, is_functional, out_of_workspace
 from lvdiffusor.io import write_json, write_text
 from lvdiffusor.llm.refine import Outcome, Refiner, dump_transcript
 from lvdiffusor.names import LAYOUT, REFINE
@@ -115,20 +115,24 @@ class Batch:
             m["detected_functional_accuracy"] = _rate(self.inputs, lambda s: is_functional(s, domain))
             m["detected_collision_rate"] = _rate(self.inputs, lambda s: has_collision(s, domain))
             m["rules"] = rule_keeping(self.inputs, [o.scene for o in self.outcomes], domain)
+            m["orientation_rules"] = rule_keeping(self.inputs, [o.scene for o in self.outcomes], domain, orientation=True)
         return m
 
 
-def rule_keeping(before: Sequence[Scene], after: Sequence[Scene | None], domain: Domain) -> dict[str, dict[str, Any]]:
+def rule_keeping(before: Sequence[Scene], after: Sequence[Scene | None], domain: Domain,
+                 orientation: bool = False) -> dict[str, dict[str, Any]]:
     """Returns, per functional rule (in the domain's order), how the scenes kept it before and
     after refinement: `detected_scenes` / `detected_kept`, the scenes it applies to among the
     inputs and the share that keep it; `refined_scenes` / `refined_kept`, the same among the
     accepted outputs; `broken` the accepted scenes whose input broke it, and `repaired` the
     share of those whose output keeps it (None where none broke it). `after[i]` is the output
-    of `before[i]`, None where the scene was rejected."""
-    rows: dict[str, dict[str, list[bool]]] = {r.label(): {"before": [], "after": [], "repaired": []} for r in domain.rules}
+    of `before[i]`, None where the scene was rejected. With `orientation`, the same of the
+    orientation rules (functional.check_orientation)."""
+    rules, check = (domain.orientation_rules, check_orientation) if orientation else (domain.rules, check_rules)
+    rows: dict[str, dict[str, list[bool]]] = {r.label(): {"before": [], "after": [], "repaired": []} for r in rules}
     for src, out in zip(before, after, strict=True):
-        kept_before = check_rules(src, domain)
-        kept_after = check_rules(out, domain) if out is not None else {}
+        kept_before = check(src, domain)
+        kept_after = check(out, domain) if out is not None else {}
         for label, ok in kept_before.items():
             rows[label]["before"].append(ok)
             if not ok and label in kept_after:

@@ -7,6 +7,11 @@ replay the LLM step without calling an LLM.
 
 Modes: `call` always asks the backend (and refreshes the entry), `replay` never does (a miss is
 an error), `replay_or_call` asks only on a miss.
+
+Each entry records the protocol version it was asked in (llm.protocol.PROTOCOL). A new version
+changes the requests' text, so an older cache misses whole; a replay that misses says when the
+folder holds entries of an older version (version 1: objects without yaw), which must be asked
+again.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from typing import Any, Mapping
 
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_text
+from lvdiffusor.llm.protocol import PROTOCOL
 
 MODES = ("call", "replay", "replay_or_call")
 
@@ -63,9 +69,12 @@ class AnswerCache:
         if not path.exists():
             self.misses += 1
             if self.mode == "replay":
+                older = self._older_protocol()
                 raise CacheError(
                     f"{self.folder}: no cached answer for {what} (key {key[:12]}); llm.cache=replay never "
                     "calls the LLM: set llm.cache=replay_or_call to ask it"
+                    + (f". The folder holds answers of protocol {older}, asked before protocol {PROTOCOL} "
+                       "(objects with a yaw): their requests differ, so every one misses" if older else "")
                 )
             return None
         try:
@@ -76,9 +85,21 @@ class AnswerCache:
         self.hits += 1
         return answer
 
+    def _older_protocol(self, sample: int = 20) -> int | None:
+        """Returns the protocol version of entries in the folder older than PROTOCOL (1 where an
+        entry records none), looking at up to `sample` of them; None when they are current."""
+        for path in sorted(self.folder.glob("*.json"))[:sample] if self.folder is not None else []:
+            try:
+                version = int(json.loads(path.read_text(encoding="utf-8")).get("protocol", 1))
+            except (OSError, ValueError, TypeError, AttributeError):
+                continue
+            if version < PROTOCOL:
+                return version
+        return None
+
     def put(self, key: str, answer: Mapping[str, Any], model: str, base_url: str) -> None:
         """Stores a validated answer under `key` (atomically)."""
         if self.folder is None:
             return
-        entry = {"key": key, "model": model, "base_url": base_url, "answer": dict(answer)}
+        entry = {"key": key, "model": model, "base_url": base_url, "protocol": PROTOCOL, "answer": dict(answer)}
         write_text(self.path(key), json.dumps(entry, sort_keys=True, allow_nan=False) + "\n")

@@ -8,6 +8,7 @@ format. The text-only task uses the same example, restricted to its kept objects
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,7 +65,7 @@ def load_example(folder: Path, domain: Domain) -> Example:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
         items = [
             SceneObject(str(it["category"]), float(it["width"]), float(it["height"]), float(it["x"]), float(it["y"]),
-                        float(it.get("confidence", 1.0)))
+                        float(it.get("confidence", 1.0)), math.radians(float(it.get("yaw_deg", 0.0))))
             for it in data["items"]
         ]
         answer = LayoutAnswer.model_validate(data["answer"])

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
+from lvdiffusor.geometry import aabb_half_extents
 from lvdiffusor.names import DINNER, LAYOUT, LLM_TASKS, OFFICE, ORDER, REFINE
 from lvdiffusor.scene import SceneObject
 
@@ -30,6 +31,11 @@ TASKS = LLM_TASKS
 
 # Coordinates and sizes travel with 0.1 mm resolution: finer digits are noise to a model.
 DIGITS = 4
+# Yaws travel in degrees (a model reads 90 more surely than 1.5708), to 0.1 degree.
+YAW_DIGITS = 1
+# The protocol's version, in every cache entry: 2 gave every object a yaw. A cache of an older
+# version misses whole (its requests' text differs), and a replay says so.
+PROTOCOL = 2
 # A size may differ from the item's by rounding only.
 SIZE_TOLERANCE = 1e-3
 # A box may poke out of the workspace by rounding only.
@@ -66,6 +72,15 @@ class KeptItem(_Answer):
     height: float
     x: float
     y: float
+    # Degrees, counter-clockwise from the table's +x. The schema sent to a model requires it
+    # (answer_schema); an answer without it (a model that ignores the schema, a cache entry of
+    # protocol 1) reads as 0, as a missing yaw does everywhere.
+    yaw_deg: float = Field(default=0.0, ge=-360.0, le=360.0)
+
+    @property
+    def yaw(self) -> float:
+        """The yaw in radians (the scene model's unit)."""
+        return math.radians(self.yaw_deg)
 
 
 class RemovedItem(_Answer):
@@ -84,8 +99,15 @@ class LayoutAnswer(_Answer):
 
 
 def answer_schema() -> dict[str, Any]:
-    """Returns the JSON schema of LayoutAnswer, in the strict form structured outputs accept."""
-    return LayoutAnswer.model_json_schema()
+    """Returns the JSON schema of LayoutAnswer, in the strict form structured outputs accept:
+    every property required, no defaults."""
+    schema = LayoutAnswer.model_json_schema()
+    for block in [schema, *schema.get("$defs", {}).values()]:
+        if "properties" in block:
+            block["required"] = list(block["properties"])
+            for prop in block["properties"].values():
+                prop.pop("default", None)
+    return schema
 
 
 class _BlockModel(BaseModel):
@@ -101,6 +123,7 @@ class _BlockItem(_BlockModel):
     x: float | None = None
     y: float | None = None
     confidence: float | None = Field(default=None, ge=0, le=1)
+    yaw_deg: float | None = Field(default=None, ge=-360, le=360)
 
 
 class _BlockUser(_BlockModel):
@@ -149,6 +172,7 @@ class Request:
                 float(it.get("x", math.nan)),
                 float(it.get("y", math.nan)),
                 float(it.get("confidence", 1.0)),
+                math.radians(float(it.get("yaw_deg", 0.0))),
             )
             for it in self.items
         ]
@@ -158,13 +182,19 @@ def _r(v: float) -> float:
     return round(float(v), DIGITS)
 
 
+def yaw_degrees(yaw: float) -> float:
+    """Returns a yaw (radians) as the protocol's degrees, in [-180, 180), to YAW_DIGITS."""
+    deg = round(math.degrees(math.remainder(float(yaw), 2.0 * math.pi)), YAW_DIGITS)
+    return -180.0 if deg >= 180.0 else deg + 0.0  # + 0.0: no -0.0 in the JSON
+
+
 def items_block(task: Task, domain: Domain, objects: Sequence[SceneObject]) -> dict[str, Any]:
     """Returns the JSON the user message carries: the task, the user, the workspace, the items."""
     items = []
     for i, o in enumerate(objects):
         item: dict[str, Any] = {"id": i, "category": o.category, "width": _r(o.width), "height": _r(o.height)}
         if task == REFINE:
-            item.update(x=_r(o.x), y=_r(o.y), confidence=round(float(o.confidence), 3))
+            item.update(x=_r(o.x), y=_r(o.y), yaw_deg=yaw_degrees(o.yaw), confidence=round(float(o.confidence), 3))
         items.append(item)
     return {
         "task": task,
@@ -183,16 +213,19 @@ def system_message(domain: Domain) -> str:
         f"You arrange objects on a {SCENARIO_WORDS[domain.scenario]} for a robot that will set it up. "
         f"The workspace is a {w} m x {h} m rectangle seen from above. Coordinates are metres in the "
         "table frame: origin at the centre of the workspace, +x to the user's right, +y away from "
-        "the user (the far side). An object's pose (x, y) is the centre of its axis-aligned box; "
-        "its width is along x and its height along y. "
+        "the user (the far side). An object's pose is (x, y, yaw_deg): the centre of its box and the "
+        "angle in degrees, counter-clockwise, of its width axis from +x; its width is its own extent "
+        "along that axis and its height across it, so at yaw_deg 0 the width lies along x (a fork "
+        "pointing away from the user, a keyboard facing them) and at 90 along y. A cup's or a "
+        "mug's handle is at the end of its +width axis (yaw_deg 0: the handle to the right). "
         "Reason in two phases. Phase 1: state the detailed functional requirements of the expected "
         "arrangement for this user. Phase 2: infer the types and quantities of objects the "
         "functional scene needs, delete the redundant items and reposition the remaining ones "
         "into a coordinate-level layout that keeps the phase 1 requirements. "
         "Answer with one compact JSON object and nothing else, with exactly these fields: "
         '"requirements" (string, phase 1), '
-        '"objects" (the kept items: id, category, width, height, x, y; ids, categories and sizes '
-        "exactly as given), "
+        '"objects" (the kept items: id, category, width, height, x, y, yaw_deg; ids, categories and '
+        "sizes exactly as given), "
         '"removed" (id and reason of every deleted item), '
         '"rejection" (null, or the reason when no functional layout can be made from the items). '
         "Every item appears exactly once, in objects or in removed. No two boxes overlap, except an "
@@ -209,12 +242,12 @@ def user_message(block: Mapping[str, Any]) -> str:
         intro = (
             f"User information: the {scenario} is for a {hand}-handed user (dominant hand: {hand}).\n"
             "These items were detected in a generated top-down image of the scene, each with its "
-            "box (centre x, y and width, height in metres) and category:\n"
+            "box (centre x, y and width, height in metres, yaw_deg in degrees) and category:\n"
         )
         phase2 = (
             "Phase 2: infer the types and quantities of objects this functional scene needs, "
-            "delete the redundant and unexpected items, and reposition the remaining ones so that "
-            "they keep the requirements, staying as close to their detected positions as the "
+            "delete the redundant and unexpected items, and reposition and turn the remaining ones so "
+            "that they keep the requirements, staying as close to their detected poses as the "
             "requirements allow. Sizes stay as detected."
         )
     else:
@@ -224,8 +257,8 @@ def user_message(block: Mapping[str, Any]) -> str:
             "category; no positions are given:\n"
         )
         phase2 = (
-            "Phase 2: keep every listed object and give each a position, so that the layout keeps "
-            "the requirements. Sizes stay as given; removed is empty."
+            "Phase 2: keep every listed object and give each a position and a yaw, so that the layout "
+            "keeps the requirements. Sizes stay as given; removed is empty."
         )
     return (
         intro
@@ -404,7 +437,7 @@ def check_layout(answer: LayoutAnswer, request: Request, domain: Domain) -> None
                 f"objects.{k}: item {o.id} changed size from {item['width']} x {item['height']} "
                 f"to {o.width} x {o.height}; sizes stay as given"
             )
-        w, h = float(item["width"]), float(item["height"])
+        w, h = (float(v) for v in aabb_half_extents([item["width"], item["height"]], o.yaw)[0] * 2.0)
         if (
             o.x - w / 2 < -hx - WORKSPACE_TOLERANCE
             or o.x + w / 2 > hx + WORKSPACE_TOLERANCE

@@ -92,8 +92,9 @@ class Refiner:
         kept = []
         for n, o in enumerate(answer.objects):
             src = scene.objects[o.id]
-            kept.append(SceneObject(src.category, src.width, src.height, o.x, o.y, src.confidence))
-            outcome.moved[str(n)] = {"from": o.id, "dx": round(o.x - src.x, 4), "dy": round(o.y - src.y, 4)}
+            kept.append(SceneObject(src.category, src.width, src.height, o.x, o.y, src.confidence, o.yaw))
+            outcome.moved[str(n)] = {"from": o.id, "dx": round(o.x - src.x, 4), "dy": round(o.y - src.y, 4),
+                                     "dyaw_deg": round(math.degrees(math.remainder(o.yaw - src.yaw, 2 * math.pi)), 1)}
         outcome.removed = [
             {"id": r.id, "category": scene.objects[r.id].category, "reason": r.reason} for r in answer.removed
         ]
@@ -111,7 +112,7 @@ class Refiner:
         outcome, answer = self._exchange(LAYOUT, scene_id, objects)
         if answer is None:
             return outcome
-        placed = [objects[o.id].moved(o.x, o.y) for o in answer.objects]
+        placed = [objects[o.id].moved(o.x, o.y).turned(o.yaw) for o in answer.objects]
         outcome.scene = Scene(scene_id, placed, dict(meta or {}) | {"llm": self.backend.label})
         return outcome
 

@@ -12,7 +12,14 @@ rejection, "missing required object: fork": inventing an object would put a size
 position into the dataset that no image showed.
 
 A layout request (an object list, no image: the w/o-VLM ablation) is answered with the
-canonical arrangement. Asked at temperature > 0, like a chat model, its choices (the root's
+canonical arrangement.
+
+Orientation (the domain's `orientation_rules`): an object whose rule it breaks is turned to the
+rule's yaw (square to the user, parallel to its anchor, its handle to the hand); one that keeps
+it, or has no rule, keeps its detected yaw (a layout's objects without a rule lie at yaw 0).
+The placement then keeps apart the axis-aligned boxes around the turned ones.
+
+Asked at temperature > 0, like a chat model, its choices (the root's
 place, gaps, offsets, the order within a column) are sampled from a generator seeded by the
 backend's seed and the request, so an answer is reproducible and the cache key (which holds
 both) keeps its meaning; temperature 0 gives the deterministic template. Refinement stays
@@ -23,17 +30,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from lvdiffusor import placement
+from lvdiffusor import geometry, placement
 from lvdiffusor.domains import Domain
 from lvdiffusor.llm.protocol import (
     DIGITS,
     SCENARIO_WORDS,
     KeptItem,
     LayoutAnswer,
+    yaw_degrees,
     ProtocolError,
     RemovedItem,
     Request,
@@ -42,9 +51,10 @@ from lvdiffusor.llm.protocol import (
 )
 from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.prompting import count_phrase
+from lvdiffusor.scene import SceneObject
 
 # Bumped when the reasoner's answers change, so cached answers of an older reasoner miss.
-VERSION = "1"
+VERSION = "2"
 
 
 def _a(noun: str) -> str:
@@ -68,6 +78,8 @@ def requirements_text(domain: Domain, present: Sequence[str] | None = None) -> s
     for c, partner in domain.companions.items():
         parts.append(f"{_a(c).capitalize()} comes with {_a(partner)}.")
     parts += [r.sentence(hand) for r in domain.rules if r.object in keep and r.anchor in keep]
+    parts += [r.sentence(hand) for r in domain.orientation_rules
+              if r.object in keep and (r.anchor is None or r.anchor in keep)]
     stack = [f"a {c} on its {s}" for c, s in domain.stacking.items()]
     parts.append(
         "No two objects overlap" + (f" except {', '.join(stack)}" if stack else "")
@@ -126,6 +138,30 @@ def select_items(domain: Domain, items: Sequence[Mapping[str, Any]]) -> tuple[li
     return kept, removed, None
 
 
+def orient(domain: Domain, categories: Sequence[str], yaws: Sequence[float]) -> np.ndarray:
+    """Returns the yaw (radians) of each object: its detected yaw where it keeps every
+    orientation rule of its category, else the broken rule's target (rules in their order, so a
+    parallel_to rule reads its anchor's yaw after the anchor's own rule has turned it; every
+    instance against the first instance of the anchor, as functional.check_orientation reads it)."""
+    out = np.array(yaws, dtype=np.float64)
+    first: dict[str, int] = {}
+    for n, c in enumerate(categories):
+        first.setdefault(c, n)
+    for rule in domain.orientation_rules:
+        anchor = None
+        if rule.anchor is not None:
+            if rule.anchor not in first:
+                continue
+            a = first[rule.anchor]
+            anchor = SceneObject(rule.anchor, 1.0, 1.0, yaw=float(out[a]))
+        sym = domain.symmetry(rule.object)
+        for n, c in enumerate(categories):
+            obj = SceneObject(c, 1.0, 1.0, yaw=float(out[n]))
+            if c == rule.object and not rule.holds(obj, anchor, domain.handedness, sym):
+                out[n] = float(geometry.fold_yaw(rule.target_yaw(domain.handedness, anchor), sym))
+    return out
+
+
 def sampling_rng(messages: Sequence[Mapping[str, Any]], seed: int) -> np.random.Generator:
     """Returns the generator of one request's sampled choices: seeded by `seed` and the
     request's text, so the same request gives the same answer (the cache key holds both) and
@@ -170,11 +206,16 @@ class RulesReasoner:
         if rejection is not None:
             return LayoutAnswer(requirements=requirements, objects=[], removed=removed, rejection=rejection)
         sizes = np.array([[float(items[k]["width"]), float(items[k]["height"])] for k in kept])
+        given = [math.radians(float(items[k].get("yaw_deg", 0.0))) for k in kept]
+        yaws = orient(domain, cats, given)
+        # The placement keeps apart the axis-aligned boxes around the objects as turned (their own
+        # boxes at yaw 0 or a half turn).
+        footprints = 2.0 * geometry.aabb_half_extents(sizes, yaws)
         if request.task == REFINE:
             detected = np.array([[float(items[k]["x"]), float(items[k]["y"])] for k in kept])
-            xy, how = placement.place(domain, cats, sizes, detected)
+            xy, how = placement.place(domain, cats, footprints, detected)
         else:
-            xy, how = placement.place(domain, cats, sizes, None, sampling_rng(messages, seed), temperature)
+            xy, how = placement.place(domain, cats, footprints, None, sampling_rng(messages, seed), temperature)
         if xy is None:
             return LayoutAnswer(requirements=requirements, objects=[], removed=removed, rejection=how)
         objects = [
@@ -185,6 +226,7 @@ class RulesReasoner:
                 height=float(items[k]["height"]),
                 x=round(float(xy[n, 0]), DIGITS),
                 y=round(float(xy[n, 1]), DIGITS),
+                yaw_deg=yaw_degrees(yaws[n]),
             )
             for n, k in enumerate(kept)
         ]
@@ -197,7 +239,7 @@ class RulesReasoner:
 
 # The fields of a domain that the reasoner's answers depend on.
 _READ = {"name", "scenario", "handedness", "vocabulary", "workspace", "required", "optional", "companions",
-         "max_objects", "rules", "stacking"}
+         "max_objects", "rules", "orientation_rules", "stacking"}
 
 
 def source_digest(domains: Sequence[Domain] = ()) -> str:
@@ -217,7 +259,7 @@ def source_digest(domains: Sequence[Domain] = ()) -> str:
     from lvdiffusor import functional, prompting
 
     h = hashlib.sha256()
-    for module in (placement, domains_module, functional, prompting):
+    for module in (placement, domains_module, functional, prompting, geometry):
         h.update(Path(module.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     for d in sorted(domains, key=lambda d: d.name):

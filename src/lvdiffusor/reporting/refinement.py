@@ -15,6 +15,11 @@ def _share(v: float | None) -> str:
     return "-" if v is None else f"{v:.2f}"
 
 
+def _rate(v) -> str:
+    """Returns an error rate as the report states it: a number, or a range (askew_deg: 12-40)."""
+    return f"{v:g}" if isinstance(v, (int, float)) else "-".join(f"{float(x):g}" for x in v)
+
+
 def rule_rows(rules: Mapping[str, Mapping]) -> list[list[str]]:
     """Returns one table row per rule: its label, the scenes it applies to as detected, the share
     that keep it, the accepted scenes that broke it and the share refinement repaired, and the
@@ -36,12 +41,14 @@ def refinement_section(refines: Sequence[tuple[str, Mapping | None]], rates: Map
         "The procedural VLM lays out its photos by its own conventions (`conf/vlm/procedural.yaml`, "
         "`conventions`: etiquette and ergonomics guides and photo collections, never the project's rules), "
         "and makes a real VLM's mistakes at the rates it is given"
-        + (" (" + ", ".join(f"{k} {v:g}" for k, v in rates.items()) + ")" if rates else "")
+        + (" (" + ", ".join(f"{k} {_rate(v)}" for k, v in rates.items()) + ")" if rates else "")
         + ". So its layouts keep each functional rule only as often as its photos do. Per rule: the detected "
         "scenes that have both of its objects, the share of them that keep it (*as detected*, what refinement is "
         "given), the accepted scenes that broke it and the share of those the LLM's refinement repaired, and the "
         "share of refined scenes that keep it. The last column is what the dataset `full` trains on, and the "
-        "first share is about what `no_llm` trains on."
+        "first share is about what `no_llm` trains on. The orientation rules (`_aligned`, `_parallel_to_`, "
+        "`_faces_`: yaws within their tolerance) follow the position rules in each table; they are not part of "
+        "the functional accuracy."
     )
     lines.append("")
     for title, refine in refines:
@@ -56,5 +63,5 @@ def refinement_section(refines: Sequence[tuple[str, Mapping | None]], rates: Map
         lines.append("")
         lines.append(markdown_table(
             ["rule", "scenes", "kept as detected", "broken (accepted)", "repaired", "kept after refinement"],
-            rule_rows(refine["rules"])))
+            rule_rows(refine["rules"]) + rule_rows(refine.get("orientation_rules") or {})))
     return lines

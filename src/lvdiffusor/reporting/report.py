@@ -766,15 +766,17 @@ def _dataset_table(results: Sequence[DomainResults]) -> str:
     rows = []
     for r in results:
         if r.dataset is None:
-            rows.append([r.name, "missing", "", "", "", ""])
+            rows.append([r.name, "missing", "", "", "", "", ""])
             continue
         variants = dict(r.dataset.get("variants", {}))
         if "test" in r.dataset:
             variants["test"] = r.dataset["test"]
         for v, s in variants.items():
             rows.append([r.name, v, _fmt(s.get("scenes")), _fmt(s.get("functional_accuracy"), 3),
-                         _fmt(s.get("handedness_rate"), 3), _fmt(s.get("diversity_m"), 3)])
-    return markdown_table(["Domain", "variant", "scenes", "functional accuracy", "handedness rate", "diversity (m)"], rows)
+                         _fmt(s.get("handedness_rate"), 3), _fmt(s.get("within_10deg_rate"), 3),
+                         _fmt(s.get("diversity_m"), 3)])
+    return markdown_table(["Domain", "variant", "scenes", "functional accuracy", "handedness rate",
+                           "yaw within 10° of its rule", "diversity (m)"], rows)
 
 
 SIMULATION_GAP = (

@@ -12,7 +12,9 @@ from lvdiffusor.vlm.base import VlmSetupError
 
 
 class ErrorRates(StrictBlock):
-    """Per-scene probabilities of each mistake, and the position noise of every object (m)."""
+    """Per-scene probabilities of each mistake, the position noise of every object (m), and the
+    per-object probability of a turn no photo convention gives (`askew`: a knife askew, a keyboard
+    turned), by a magnitude drawn uniformly from `askew_deg` (degrees), either way."""
 
     missing_object: float = Field(ge=0, le=1)
     duplicate_object: float = Field(ge=0, le=1)
@@ -21,9 +23,18 @@ class ErrorRates(StrictBlock):
     sloppy: float = Field(ge=0, le=1)
     jitter: float = Field(ge=0)
     sloppy_scatter: float = Field(ge=0)
+    askew: float = Field(ge=0, le=1)
+    askew_deg: tuple[float, float]
+
+    @model_validator(mode="after")
+    def _askew_range(self) -> "ErrorRates":
+        lo, hi = self.askew_deg
+        if not 0 <= lo <= hi <= 180:
+            raise ValueError(f"askew_deg must satisfy 0 <= min <= max <= 180, got {lo}, {hi}")
+        return self
 
 
-Spread = tuple[float, float]  # (mean, standard deviation) of a normal draw, metres
+Spread = tuple[float, float]  # (mean, standard deviation) of a normal draw, metres (degrees for a yaw)
 
 
 class PhotoMode(StrictBlock):
@@ -37,6 +48,10 @@ class PhotoMode(StrictBlock):
     clearance between the boxes (to the edges for a corner). Sides and `dx` are of the canonical
     right-handed photo; a left-handed one is its mirror. `anchor` lists categories tried in order
     (the first one drawn is used); a mode none of whose anchors is drawn passes to the next mode.
+    `yaw` (degrees, counter-clockwise from +x, of the canonical photo) is how the object lies: 0
+    upright (cutlery along the line of sight, a keyboard square to the user), 90 across (a dessert
+    spoon above the plate); a round object's is ignored. The placement keeps apart the axis-aligned
+    boxes around the turned objects.
     """
 
     p: float = Field(ge=0, le=1)
@@ -46,6 +61,7 @@ class PhotoMode(StrictBlock):
     gap: Spread
     dx: Spread
     dy: Spread
+    yaw: Spread
 
     @model_validator(mode="after")
     def _shape(self) -> "PhotoMode":
@@ -53,7 +69,7 @@ class PhotoMode(StrictBlock):
             raise ValueError("`side` is required for at=beside and at=corner, and only for them")
         if (self.at == "corner") == bool(self.anchor):
             raise ValueError("`anchor` lists categories for every `at` but corner, which has none")
-        if min(self.gap[1], self.dx[1], self.dy[1]) < 0:
+        if min(self.gap[1], self.dx[1], self.dy[1], self.yaw[1]) < 0:
             raise ValueError("a spread's standard deviation must be >= 0")
         return self
 
@@ -61,12 +77,13 @@ class PhotoMode(StrictBlock):
 class PhotoRoot(StrictBlock):
     """The object a photo is composed around (the plate, the keyboard): its centre's x and the
     clearance of its near edge to the front of the workspace, and the size assumed for it where
-    a scene lacks it (the others are still placed around where it would be)."""
+    a scene lacks it (the others are still placed around where it would be), and its yaw (degrees)."""
 
     category: str
     x: Spread
     front_gap: Spread
     size: tuple[float, float]
+    yaw: Spread
 
 
 class PhotoConventions(StrictBlock):
@@ -96,6 +113,9 @@ class PhotoConventions(StrictBlock):
 
 class ProceduralConfig(StrictBlock):
     name: Literal["procedural"]
+    # Draw each object at its photo yaw, with the turning mistakes (true), or every object upright
+    # (false: exactly what the VLM drew before yaws existed).
+    orientations: bool
     pixels_per_metre: float = Field(gt=0)
     noise_sigma: float = Field(ge=0)
     batch_size: int = Field(ge=1)

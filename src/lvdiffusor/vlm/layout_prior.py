@@ -9,16 +9,22 @@ napkin beside the fork or under it), so scenes are diverse and, like a real text
 keep the project's rules only as often as photos happen to. The handedness it draws comes from the
 words it was given, never from the domain being generated for. This module reads no rule: the
 LLM's refinement is what brings a layout to the rules, and the refine stage measures how much.
+
+Each object lies at the yaw its mode gives (drawn from its own generator, so that turning objects
+changes no other draw); the placement keeps apart the axis-aligned boxes around the turned ones
+(their footprints). A left-handed photo mirrors the yaws too (yaw -> pi - yaw).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+import math
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from lvdiffusor.domains import Domain
+from lvdiffusor.geometry import aabb_half_extents, fold_yaw
 from lvdiffusor.scene import Workspace, free_spot, pairwise_overlap
 from lvdiffusor.vlm.config import PhotoConventions, PhotoMode
 
@@ -47,11 +53,28 @@ def sample_sizes(categories: Sequence[str], domain: Domain, rng: np.random.Gener
 
 @dataclass
 class TidyLayout:
-    """The centres of a tidy photo's objects, and the pairs (upper, lower) that rest on each
-    other on purpose (a fork on its napkin, a bowl on the plate): the relaxation keeps them."""
+    """The centres and yaws (radians) of a tidy photo's objects, and the pairs (upper, lower) that
+    rest on each other on purpose (a fork on its napkin, a bowl on the plate): the relaxation
+    keeps them."""
 
     xy: np.ndarray
     resting: list[tuple[int, int]] = field(default_factory=list)
+    yaw: np.ndarray | None = None
+
+    def yaws(self) -> np.ndarray:
+        return self.yaw if self.yaw is not None else np.zeros(len(self.xy))
+
+
+def footprints(sizes: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """Returns the (width, height) of the axis-aligned box around each turned object."""
+    return 2.0 * aabb_half_extents(sizes, yaws)
+
+
+def mirror_yaws(yaws: np.ndarray, symmetries: Sequence[str]) -> np.ndarray:
+    """Returns the yaws of the mirror image in x (a left-handed photo of a right-handed one), each
+    folded by its object's symmetry (an upright keyboard stays at 0, a cup's handle turns left)."""
+    mirrored = math.pi - np.asarray(yaws, dtype=np.float64)
+    return np.array([float(fold_yaw(y, s)) + 0.0 for y, s in zip(mirrored, symmetries)])
 
 
 def tidy_layout(
@@ -61,19 +84,36 @@ def tidy_layout(
     ws: Workspace,
     handedness: str,
     rng: np.random.Generator,
+    turn_rng: np.random.Generator | None = None,
+    symmetry: Mapping[str, str] | None = None,
 ) -> TidyLayout:
     """Returns a tidy arrangement of the objects as photos of this scenario show them, for the
     given hand: the root (plate, keyboard) near the front, then each object by one of its modes,
-    in the conventions' order. Objects the conventions have no place for go to the freest spot."""
+    in the conventions' order. Objects the conventions have no place for go to the freest spot.
+
+    Yaws come from `turn_rng` (None: every object upright); an object whose `symmetry` is full
+    (round) stays at yaw 0."""
     cats = list(categories)
     sizes = np.asarray(sizes, dtype=np.float64)
     n = len(cats)
     xy = np.zeros((n, 2))
+    yaw = np.zeros(n)
+    fps = sizes.copy()  # the footprints: the axis-aligned boxes around the objects as turned
     placed = np.zeros(n, dtype=bool)
     resting: list[tuple[int, int]] = []
+    round_ = {c for c, sym in (symmetry or {}).items() if sym == "full"}
+
+    def turn(i: int, spread: Sequence[float]) -> None:
+        if turn_rng is None or cats[i] in round_:
+            return
+        yaw[i] = float(fold_yaw(math.radians(_draw(turn_rng, spread)), "none"))
+        fps[i] = footprints(sizes[i : i + 1], yaw[i : i + 1])[0]
+
     root = photos.root
     r = cats.index(root.category) if root.category in cats else None
-    root_wh = sizes[r] if r is not None else np.asarray(root.size, dtype=np.float64)
+    if r is not None:
+        turn(r, root.yaw)
+    root_wh = fps[r] if r is not None else np.asarray(root.size, dtype=np.float64)
     root_xy = np.array([_draw(rng, root.x), -ws.height / 2 + max(_draw(rng, root.front_gap), 0.0) + root_wh[1] / 2])
     if r is not None:
         xy[r], placed[r] = root_xy, True
@@ -82,35 +122,41 @@ def tidy_layout(
         for name in names:
             drawn = [k for k, c in enumerate(cats) if c == name and placed[k]]
             if drawn:
-                return xy[drawn[0]], sizes[drawn[0]], drawn[0]
+                return xy[drawn[0]], fps[drawn[0]], drawn[0]
             if name == root.category:  # not in this scene: the others still lie around its place
                 return root_xy, root_wh, None
         return None
 
     for name, modes in photos.objects.items():
         previous: int | None = None
+        first_mode = modes[0]
         for i in (k for k, c in enumerate(cats) if c == name and not placed[k]):
-            if previous is not None:  # a second one lies beside the first
+            if previous is not None:  # a second one lies beside the first, as the first lies
                 side = 1.0 if modes[0].side != "left" else -1.0
-                xy[i] = _beside(xy[previous], sizes[previous], sizes[i], side, _gap(rng, photos.repeat_gap),
-                                xy[previous, 1], xy, sizes, placed)
+                turn(i, first_mode.yaw)
+                xy[i] = _beside(xy[previous], fps[previous], fps[i], side, _gap(rng, photos.repeat_gap),
+                                xy[previous, 1], xy, fps, placed)
             else:
                 chosen = _choose(modes, rng, anchor_of)
                 if chosen is None:
                     continue
                 mode, anchor = chosen
-                xy[i], rests_on = _place(mode, anchor, sizes[i], ws, xy, sizes, placed, rng)
+                first_mode = mode
+                turn(i, mode.yaw)
+                xy[i], rests_on = _place(mode, anchor, fps[i], ws, xy, fps, placed, rng)
                 if rests_on is not None:
                     resting.append((i, rests_on))
             placed[i] = True
             previous = i
     for i in np.flatnonzero(~placed):
-        xy[i] = free_spot(sizes[i], xy[placed], sizes[placed], ws, rng)
+        xy[i] = free_spot(fps[i], xy[placed], fps[placed], ws, rng)
         placed[i] = True
-    xy = ws.clip_centres(xy, sizes)
+    xy = ws.clip_centres(xy, fps)
     if handedness == "left":
         xy[:, 0] = -xy[:, 0]
-    return TidyLayout(xy, resting)
+        if turn_rng is not None:
+            yaw = mirror_yaws(yaw, [(symmetry or {}).get(c, "none") for c in cats])
+    return TidyLayout(xy, resting, yaw)
 
 
 def _draw(rng: np.random.Generator, spread: Sequence[float]) -> float:
