@@ -160,18 +160,17 @@ def test_a_bad_answer_yaw_is_refused_with_its_field(bad):
 # ----------------------------------------------------------------------------- the reasoner
 
 
-def test_orient_turns_only_what_breaks_a_rule(domains):
+def test_orient_squares_up_what_a_rule_covers_and_keeps_the_rest(domains):
     office = domains["office_vanilla"]
     cats = ["keyboard", "mouse", "phone", "mug", "monitor"]
     yaws = orient(office, cats, [4 * DEG, 18 * DEG, 25 * DEG, math.pi, 0.0])
-    assert yaws == pytest.approx([4 * DEG, 0.0, 25 * DEG, 0.0, 0.0])  # the keyboard is within tolerance
+    assert yaws == pytest.approx([0.0, 0.0, 25 * DEG, 0.0, 0.0])  # the phone has no rule
     dinner = domains["dinner_lefthanded"]
     yaws = orient(dinner, ["fork", "knife", "spoon", "cup"], [14 * DEG, 0.0, 3 * DEG, 0.0])
-    # The fork is turned square; the knife and the spoon keep their yaws, parallel to it within 10 degrees.
-    assert yaws == pytest.approx([0.0, 0.0, 3 * DEG, -math.pi])
-    yaws = orient(dinner, ["fork", "knife", "spoon"], [5 * DEG, 30 * DEG, 30 * DEG])
-    # The knife follows the fork, and the spoon the knife as turned.
-    assert yaws == pytest.approx([5 * DEG, 5 * DEG, 5 * DEG])
+    assert yaws == pytest.approx([0.0, 0.0, 0.0, -math.pi])
+    # The knife follows the fork as squared up, and the spoon the knife.
+    yaws = orient(dinner, ["knife", "spoon"], [30 * DEG, 40 * DEG])  # no fork: the knife keeps its yaw
+    assert yaws == pytest.approx([30 * DEG, 30 * DEG])
 
 
 def _refiner(domain):

@@ -2,8 +2,8 @@
 # left (and a second one on the right), the lamp on the dominant side, and a plate that does
 # not belong on a desk. The answer keeps one mouse and moves it right of the keyboard, moves the
 # lamp to the non-dominant side, and keeps every size.
-# Orientation: the keyboard, 4 degrees off square, keeps its yaw (within the 10-degree tolerance);
-# the mouse (18 degrees) is turned square; the mug's handle pointed left and is turned right.
+# Orientation: the keyboard (4 degrees off) and the mouse (18 degrees) are squared up to the user;
+# the mug's handle pointed left and is turned right.
 scenario: office
 handedness: right
 items:
@@ -25,7 +25,7 @@ answer:
     1.4 m x 0.8 m desk.
   objects:
     - {id: 0, category: monitor,  width: 0.55,  height: 0.2,  x: 0.05,  y: 0.25, yaw_deg: 0}
-    - {id: 1, category: keyboard, width: 0.43,  height: 0.14, x: 0.0,   y: -0.12, yaw_deg: 4}
+    - {id: 1, category: keyboard, width: 0.43,  height: 0.14, x: 0.0,   y: -0.12, yaw_deg: 0}
     - {id: 2, category: mouse,    width: 0.065, height: 0.11, x: 0.3,   y: -0.12, yaw_deg: 0}
     - {id: 4, category: mug,      width: 0.11,  height: 0.09, x: 0.45,  y: 0.1, yaw_deg: 0}
     - {id: 5, category: notebook, width: 0.18,  height: 0.25, x: -0.45, y: -0.1, yaw_deg: 0}

@@ -14,10 +14,10 @@ position into the dataset that no image showed.
 A layout request (an object list, no image: the w/o-VLM ablation) is answered with the
 canonical arrangement.
 
-Orientation (the domain's `orientation_rules`): an object whose rule it breaks is turned to the
-rule's yaw (square to the user, parallel to its anchor, its handle to the hand); one that keeps
-it, or has no rule, keeps its detected yaw (a layout's objects without a rule lie at yaw 0).
-The placement then keeps apart the axis-aligned boxes around the turned ones.
+Orientation (the domain's `orientation_rules`): an object a rule covers is set to the rule's yaw
+(square to the user, parallel to its anchor, its handle to the hand); one without a rule keeps
+its detected yaw (a layout's lie at yaw 0). The placement then keeps apart the axis-aligned boxes
+around the turned ones.
 
 Asked at temperature > 0, like a chat model, its choices (the root's
 place, gaps, offsets, the order within a column) are sampled from a generator seeded by the
@@ -139,10 +139,12 @@ def select_items(domain: Domain, items: Sequence[Mapping[str, Any]]) -> tuple[li
 
 
 def orient(domain: Domain, categories: Sequence[str], yaws: Sequence[float]) -> np.ndarray:
-    """Returns the yaw (radians) of each object: its detected yaw where it keeps every
-    orientation rule of its category, else the broken rule's target (rules in their order, so a
-    parallel_to rule reads its anchor's yaw after the anchor's own rule has turned it; every
-    instance against the first instance of the anchor, as functional.check_orientation reads it)."""
+    """Returns the yaw (radians) of each object: its orientation rule's yaw for an object that a
+    rule covers (squared up whether or not it was within the rule's tolerance: a detected
+    heading a few degrees off is the detector's noise as often as the photo's), else its
+    detected yaw. Rules apply in their order, so a parallel_to rule reads its anchor's yaw after
+    the anchor's own rule has set it; every instance against the first instance of the anchor,
+    as functional.check_orientation reads it."""
     out = np.array(yaws, dtype=np.float64)
     first: dict[str, int] = {}
     for n, c in enumerate(categories):
@@ -152,13 +154,11 @@ def orient(domain: Domain, categories: Sequence[str], yaws: Sequence[float]) -> 
         if rule.anchor is not None:
             if rule.anchor not in first:
                 continue
-            a = first[rule.anchor]
-            anchor = SceneObject(rule.anchor, 1.0, 1.0, yaw=float(out[a]))
-        sym = domain.symmetry(rule.object)
+            anchor = SceneObject(rule.anchor, 1.0, 1.0, yaw=float(out[first[rule.anchor]]))
+        target = float(geometry.fold_yaw(rule.target_yaw(domain.handedness, anchor), domain.symmetry(rule.object)))
         for n, c in enumerate(categories):
-            obj = SceneObject(c, 1.0, 1.0, yaw=float(out[n]))
-            if c == rule.object and not rule.holds(obj, anchor, domain.handedness, sym):
-                out[n] = float(geometry.fold_yaw(rule.target_yaw(domain.handedness, anchor), sym))
+            if c == rule.object:
+                out[n] = target + 0.0
     return out
 
 
