@@ -101,6 +101,12 @@ def aabb_half_extents(size, yaw) -> np.ndarray:
     return np.stack([half_x, half_y], axis=-1)
 
 
+def footprints(size, yaw) -> np.ndarray:
+    """Returns the (N, 2) width and height of the axis-aligned boxes around N oriented boxes (their
+    own extents at yaw 0 and a half turn, to the bit): what a positions-only placement keeps apart."""
+    return 2.0 * aabb_half_extents(size, yaw)
+
+
 def inside(xy, size, yaw, half_extent, tol: float = 1e-6) -> np.ndarray:
     """Returns, per box, whether it lies wholly inside the axis-aligned workspace of
     `half_extent` (2,) centred on the origin."""

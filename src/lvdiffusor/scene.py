@@ -115,7 +115,7 @@ class Scene:
         yaws = self.yaws()
         if not np.any(yaws != 0.0):
             return sizes
-        return 2.0 * geometry.aabb_half_extents(sizes, yaws)
+        return geometry.footprints(sizes, yaws)
 
     def with_positions(self, xy: np.ndarray) -> "Scene":
         objs = [o.moved(p[0], p[1]) for o, p in zip(self.objects, np.asarray(xy))]

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
-from lvdiffusor.geometry import aabb_half_extents
+from lvdiffusor.geometry import footprints
 from lvdiffusor.names import DINNER, LAYOUT, LLM_TASKS, OFFICE, ORDER, REFINE
 from lvdiffusor.scene import SceneObject
 
@@ -437,7 +437,7 @@ def check_layout(answer: LayoutAnswer, request: Request, domain: Domain) -> None
                 f"objects.{k}: item {o.id} changed size from {item['width']} x {item['height']} "
                 f"to {o.width} x {o.height}; sizes stay as given"
             )
-        w, h = (float(v) for v in aabb_half_extents([item["width"], item["height"]], o.yaw)[0] * 2.0)
+        w, h = (float(v) for v in footprints([item["width"], item["height"]], o.yaw)[0])
         if (
             o.x - w / 2 < -hx - WORKSPACE_TOLERANCE
             or o.x + w / 2 > hx + WORKSPACE_TOLERANCE

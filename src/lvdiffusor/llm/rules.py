@@ -210,7 +210,7 @@ class RulesReasoner:
         yaws = orient(domain, cats, given)
         # The placement keeps apart the axis-aligned boxes around the objects as turned (their own
         # boxes at yaw 0 or a half turn).
-        footprints = 2.0 * geometry.aabb_half_extents(sizes, yaws)
+        footprints = geometry.footprints(sizes, yaws)
         if request.task == REFINE:
             detected = np.array([[float(items[k]["x"]), float(items[k]["y"])] for k in kept])
             xy, how = placement.place(domain, cats, footprints, detected)

@@ -24,7 +24,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.geometry import aabb_half_extents, fold_yaw
+from lvdiffusor.geometry import fold_yaw, footprints
 from lvdiffusor.scene import Workspace, free_spot, pairwise_overlap
 from lvdiffusor.vlm.config import PhotoConventions, PhotoMode
 
@@ -63,11 +63,6 @@ class TidyLayout:
 
     def yaws(self) -> np.ndarray:
         return self.yaw if self.yaw is not None else np.zeros(len(self.xy))
-
-
-def footprints(sizes: np.ndarray, yaws: np.ndarray) -> np.ndarray:
-    """Returns the (width, height) of the axis-aligned box around each turned object."""
-    return 2.0 * aabb_half_extents(sizes, yaws)
 
 
 def mirror_yaws(yaws: np.ndarray, symmetries: Sequence[str]) -> np.ndarray:

@@ -66,7 +66,7 @@ def imagine_layout(parsed: ParsedPrompt, domain: Domain, photos: PhotoConvention
     xy = tidy.xy
     yaw = (_turned(categories, tidy.yaws(), u[4] < rates.sloppy, symmetry, rates, turn_rng, mistakes)
            if turn_rng is not None else tidy.yaws())
-    fps = layout_prior.footprints(sizes, yaw)
+    fps = geometry.footprints(sizes, yaw)
     ws = domain.ws
     if u[4] < rates.sloppy:
         # Sloppy: scattered far from the prior, overlaps left as they fall.
