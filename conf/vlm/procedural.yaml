@@ -3,13 +3,13 @@
 _target_: lvdiffusor.vlm.procedural.ProceduralVlm   # the class this block builds (Hydra instantiate)
 name: procedural
 # Draw each object at its photo `yaw` (below) with the turning mistakes, or every object upright.
-# Off for now (issue 30): the pixel detector does not yet read turned objects as well as upright
-# ones. On 120 photos per domain of prompts seed 777001 (`lvd bench images --count 120 --repeats 1
-# --prompts-seed 777001 --orientations off|on`), recall and category accuracy fall from
-# 0.809/0.961 to 0.728/0.906 (dinner_vanilla), 0.812/0.951 to 0.757/0.889 (dinner_lefthanded),
-# 0.851/0.997 to 0.836/0.955 (office_vanilla), 0.873/0.987 to 0.809/0.940 (office_lefthanded):
-# sloppy scenes at any yaw cost most of the recall, knives and napkins a few degrees off most of
-# the accuracy. `false` draws exactly what the VLM drew before yaws existed.
+# Off for now (issue 30): the pixel detector does not yet read turned photos within a point of
+# upright ones. On 120 photos per domain of prompts seed 777001 (`lvd bench images --count 120
+# --repeats 1 --prompts-seed 777001 --orientations off|on`), recall and category accuracy go from
+# 0.800/0.958 to 0.759/0.938 (dinner_vanilla), 0.811/0.953 to 0.800/0.932 (dinner_lefthanded),
+# 0.863/0.990 to 0.868/0.986 (office_vanilla), 0.877/0.986 to 0.837/0.982 (office_lefthanded):
+# most of the loss is in sloppy scenes, whose objects lie at any yaw and touch at any angle.
+# `false` draws exactly what the VLM drew before yaws existed.
 orientations: false
 pixels_per_metre: 400     # dinner 360x240 px, office 560x320 px
 noise_sigma: 3.0          # sensor noise, std in 8-bit levels

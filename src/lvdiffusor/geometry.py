@@ -247,11 +247,11 @@ def min_area_rect(points) -> tuple[np.ndarray, np.ndarray, float]:
     pixel grid that fill an upright box give that box."""
     from scipy.spatial import ConvexHull, QhullError
 
-    pts = np.unique(np.asarray(points, dtype=np.float64).reshape(-1, 2), axis=0)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     try:
         hull = pts[ConvexHull(pts).vertices]
-    except (QhullError, ValueError):  # fewer than 3 points, or all on one line
-        hull = pts
+    except (QhullError, ValueError):  # fewer than 3 distinct points, or all on one line
+        hull = np.unique(pts, axis=0)
     edges = np.roll(hull, -1, axis=0) - hull
     angles = np.arctan2(edges[:, 1], edges[:, 0]) if len(hull) > 1 else np.zeros(1)
     angles = (angles + np.pi / 4) % (np.pi / 2) - np.pi / 4  # a rectangle repeats every quarter turn

@@ -21,9 +21,12 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    its boundary pixels' corners) is turned away from the image axes, and smaller than its
    upright box, is a turned object: its pixels are turned back upright (scipy.ndimage.rotate) and
    classified in each of the four quarter turns; the best fit gives the category and the yaw
-   (the rectangle's angle and that quarter turn, folded by the category's symmetry). An upright
-   blob is read as before; only a cup or mug gets the half-turn test (its handle on the left is
-   yaw pi). Touching turned objects are cut only as well as the upright cuts allow.
+   (the rectangle's angle and that quarter turn, folded by the category's symmetry). Any other
+   blob is read on its upright box and, when its smallest box is turned at all, along that box
+   with its pixels turned back (a knife 3 degrees off is as wide upright as a fork), each as it
+   lies, a half turn and a quarter turn away: the best fit wins, the upright box on a tie. A cup
+   or mug gets its heading from its handle. Cuts and merges judge a piece by its upright or its
+   smallest box, either way round, so a turned piece is not cut for misfitting upright.
 5. Classification: the size in metres against the vocabulary's size ranges (a strong cue),
    plus shape and colour features (fill ratio, fill of the four border bands, brightness,
    dark fraction, saturation, solidity) scored against per-category prototypes (mean and
@@ -49,7 +52,7 @@ from lvdiffusor.detect.blobs import Piece, dilate3, erode3, fill_holes, geometri
 from lvdiffusor.detect.config import PixelsConfig, load_detector_config
 from lvdiffusor.detect.sizes import log_size_ranges, size_misfit
 from lvdiffusor.domains import Domain
-from lvdiffusor.geometry import fold_yaw, min_area_rect
+from lvdiffusor.geometry import angular_distance, fold_yaw, min_area_rect
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
@@ -107,7 +110,8 @@ class PixelDetector:
         self.turn_min = math.radians(cfg.turn_min_deg)
         self.turn_gain = cfg.turn_min_gain
         # The categories with a heading to read (a cup's handle): the only ones a quarter turn changes.
-        self._headed_categories = [i for i, c in enumerate(domain.categories) if domain.symmetry(c) == "none"]
+        # The categories a quarter turn changes (all but the round ones).
+        self._turnable_categories = [i for i, c in enumerate(domain.categories) if domain.symmetry(c) != "full"]
         protos = prototypes if prototypes is not None else load_prototypes(cfg.prototypes)
         if domain.scenario not in protos.get("scenarios", {}):
             raise DetectorError(
@@ -123,6 +127,7 @@ class PixelDetector:
         self.std = np.array([table[c]["std"] for c in domain.categories], dtype=np.float64)
         self._log_ranges = log_size_ranges(domain)  # size_misfit's, computed once
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._smallest: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, float]] = {}
 
     # --- segmentation -----------------------------------------------------------------------
 
@@ -216,6 +221,7 @@ class PixelDetector:
         fragments of one object (a fork's head above its handle) merged."""
         ppm = seg.labels.shape[1] / self.domain.ws.width
         min_area = self.min_area_m2 * ppm * ppm
+        self._smallest = {}  # this image's pieces' smallest boxes (_box_of), by piece
         gray = seg.gray
         # Every blob's area from one pass over the labels, instead of a mask per label.
         areas = np.bincount(seg.labels.ravel(), minlength=seg.count + 1)
@@ -261,6 +267,13 @@ class PixelDetector:
         return [replace(comps[p.sources], turned=turned[p.sources]) if p.sources in comps
                 else self._component(p, seg, gray, turned[p.sources]) for p in merged_now]
 
+    def _box_of(self, piece: Piece) -> tuple[np.ndarray, np.ndarray, float]:
+        """Returns _smallest_box(piece), measured once per piece of the image in hand."""
+        box = self._smallest.get(piece.sources)
+        if box is None:
+            box = self._smallest[piece.sources] = _smallest_box(piece)
+        return box
+
     def _turned_box(self, piece: Piece, box: tuple[np.ndarray, np.ndarray, float] | None = None
                     ) -> tuple[np.ndarray, np.ndarray, float] | None:
         """Returns the smallest box of a turned piece (centre, extents, angle in image pixels;
@@ -271,7 +284,7 @@ class PixelDetector:
         h, w = piece.mask.shape
         if np.count_nonzero(piece.mask) > (1.0 - self.turn_gain) * h * w:
             return None
-        centre, ext, angle = box if box is not None else _smallest_box(piece)
+        centre, ext, angle = box if box is not None else self._box_of(piece)
         if abs(angle) < self.turn_min or ext[0] * ext[1] > (1.0 - self.turn_gain) * h * w:
             return None
         return centre, ext, angle
@@ -307,7 +320,7 @@ class PixelDetector:
                 if not alike(aa, ab) or _box_gap(a, b) > gap:
                     continue
                 union = Piece.union([a, b])
-                measured = _smallest_box(union)
+                measured = self._box_of(union)
                 _, eu, au = measured
                 if alike(au, aa) and fit(eu) < min(fit(ea), fit(eb)):
                     out = [p for p in out if p is not a and p is not b] + [union]
@@ -338,8 +351,7 @@ class PixelDetector:
 
     def _stacked(self, top: Piece, base: Piece, ppm: float) -> bool:
         """Returns whether `top` fits a category that the domain lets stand on one `base` fits."""
-        sizes = np.array([top.box[2:], base.box[2:]], float) - np.array([top.box[:2], base.box[:2]], float)
-        misfit = self._size_misfit((sizes - 2 * self.edge_px) / ppm)
+        misfit = np.stack([self._piece_fit(top, ppm), self._piece_fit(base, ppm)])
         cats = self.domain.categories
         return any(
             misfit[0, cats.index(t)] <= self.good_fit and misfit[1, cats.index(b)] <= self.good_fit
@@ -354,7 +366,31 @@ class PixelDetector:
         """Returns the worst size misfit among the merged pieces that hold any of `members`."""
         ids = {i for m in members for i in m.sources}
         width_px = round(ppm * self.domain.ws.width)
-        return self._boxes_misfit([p.box for p in merged if ids & set(p.sources)], width_px)
+        return self._pieces_misfit([p for p in merged if ids & set(p.sources)], width_px)
+
+    def _piece_fit(self, piece: Piece, ppm: float) -> np.ndarray:
+        """Returns the (C,) size misfit of a piece by its upright box, or by its smallest box where
+        that fits better (a cup turned on its saucer), either way round."""
+        u0, v0, u1, v1 = piece.box
+        fit = self._either_misfit((np.array([u1 - u0, v1 - v0], float) - 2 * self.edge_px) / ppm)[0]
+        if fit.min() > self.good_fit and np.count_nonzero(piece.mask) < 0.97 * piece.mask.size:
+            fit = np.minimum(fit, self._either_misfit((self._box_of(piece)[1] - 2 * self.edge_px) / ppm)[0])
+        return fit
+
+    def _pieces_misfit(self, pieces: list[Piece], width_px: int) -> float:
+        """Returns the worst over pieces of each piece's best size misfit over the vocabulary, by
+        its upright box or by its smallest box when that is turned (a knife askew cut off a
+        plate fits a knife only along its own axes), either way round (0 for no piece)."""
+        if not pieces:
+            return 0.0
+        ppm = width_px / self.domain.ws.width
+        b = np.array([p.box for p in pieces], dtype=float)
+        fits = self._either_misfit((b[:, 2:] - b[:, :2] - 2 * self.edge_px) / ppm).min(axis=1)
+        for i in np.flatnonzero(fits > self.good_fit):  # only a piece its upright box misfits is measured turned
+            if np.count_nonzero(pieces[i].mask) < 0.97 * pieces[i].mask.size:
+                ext = self._box_of(pieces[i])[1]
+                fits[i] = min(fits[i], self._either_misfit((ext - 2 * self.edge_px) / ppm).min())
+        return float(fits.max())
 
     def _boxes_misfit(self, boxes: list[tuple[int, int, int, int]], width_px: int) -> float:
         """Returns the worst over pixel boxes of each box's best size misfit over the
@@ -364,12 +400,18 @@ class PixelDetector:
         ppm = width_px / self.domain.ws.width
         b = np.array(boxes, dtype=float)
         size = (b[:, 2:] - b[:, :2] - 2 * self.edge_px) / ppm
-        return float(self._size_misfit(size).min(axis=1).max())
+        return float(self._either_misfit(size).min(axis=1).max())
+
+    def _either_misfit(self, sizes: np.ndarray) -> np.ndarray:
+        """Returns the (N, C) size misfit of boxes as they lie or a quarter turn away, the better
+        (a knife lying across the image is as good a knife): how cuts and merges judge pieces."""
+        sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
+        return np.minimum(self._size_misfit(sizes), self._size_misfit(sizes[:, ::-1]))
 
     def _merge_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
         """Returns the pieces with those of one object drawn apart joined: stacked in a
-        column, a few pixels apart, and together of a size that fits the vocabulary better
-        than either alone."""
+        column or lying in a row, a few pixels apart, and together of a size that fits the
+        vocabulary better than either alone."""
         n = len(pieces)
         if n < 2:
             return pieces
@@ -378,16 +420,21 @@ class PixelDetector:
         gap = self.gap_m * ppm
         # The pairs (a, b) to consider, as (n, n) arrays, a the row: b starts just below a
         # and the two overlap enough in u. np.nonzero lists them in the (a, b) loop order.
+        # Or b starts just right of a and the two overlap enough in v: an object lying across
+        # the image (a knife at a quarter turn, its handle apart from its blade).
         u0, v0, u1, v1 = boxes.T
-        below = (v1[:, None] <= v0[None, :] + 1) & (v0[None, :] - v1[:, None] <= gap)
-        overlap = np.minimum(u1[:, None], u1[None, :]) - np.maximum(u0[:, None], u0[None, :])
-        width = u1 - u0
-        wide = ~(overlap < 0.6 * np.minimum(width[:, None], width[None, :]))
-        np.fill_diagonal(below, False)
-        pa, pb = np.nonzero(below & wide)
+        pairs = np.zeros((n, n), dtype=bool)
+        for a0, a1, b0, b1 in ((v0, v1, u0, u1), (u0, u1, v0, v1)):
+            after = (a1[:, None] <= a0[None, :] + 1) & (a0[None, :] - a1[:, None] <= gap)
+            overlap = np.minimum(b1[:, None], b1[None, :]) - np.maximum(b0[:, None], b0[None, :])
+            span = b1 - b0
+            pairs |= after & ~(overlap < 0.6 * np.minimum(span[:, None], span[None, :]))
+        np.fill_diagonal(pairs, False)
+        pa, pb = np.nonzero(pairs)
         group = list(range(n))
         if len(pa):
-            union = np.stack([np.maximum(u1[pa], u1[pb]) - np.minimum(u0[pa], u0[pb]), v1[pb] - v0[pa]], axis=1) / ppm
+            union = np.stack([np.maximum(u1[pa], u1[pb]) - np.minimum(u0[pa], u0[pb]),
+                              np.maximum(v1[pa], v1[pb]) - np.minimum(v0[pa], v0[pb])], axis=1) / ppm
             better = self._size_misfit(union).min(axis=1) < np.minimum(mis[pa], mis[pb])
             for a, b in zip(pa[better].tolist(), pb[better].tolist()):
                 ga, gb = group[a], group[b]
@@ -416,7 +463,7 @@ class PixelDetector:
             parts = [Piece.crop(blob.v0, blob.u0, q) for q in cut if np.count_nonzero(q) >= min_area]
             if len(parts) < 2:
                 continue
-            fit = self._boxes_misfit([p.box for p in parts], seg.labels.shape[1])
+            fit = self._pieces_misfit(parts, seg.labels.shape[1])
             if fit < best_fit:
                 best, best_fit = parts, fit
                 if fit == 0.0:
@@ -489,7 +536,6 @@ class PixelDetector:
     def detect(self, image: Image.Image) -> list[SceneObject]:
         """Returns the objects found in the image (metres, table frame), best confidence first."""
         frame = PixelFrame.for_image(self.domain.ws, image.width)
-        ppm = frame.pixels_per_metre
         seg = self.segment(image)
         out = []
         for comp in self.components(seg):
@@ -497,40 +543,24 @@ class PixelDetector:
             if obj is not None:
                 out.append(obj)
                 continue
-            found = self._quarter_turned(comp, seg, ppm) or self.classify(comp, ppm)
-            if found is None or found[1] < self.min_confidence:
-                continue
-            u0, v0, u1, v1 = comp.box
-            e = self.edge_px
-            obj = frame.box_to_object(found[0], u0 + e, v0 + e, u1 - e, v1 - e, confidence=found[1])
-            if self.domain.symmetry(found[0]) == "none":
-                obj = self._headed(obj, comp, seg, frame)
-            out.append(obj)
+            obj = self._read_upright(comp, seg, frame)
+            if obj is not None:
+                out.append(obj)
         return sorted(out, key=lambda o: -o.confidence)
 
-    def _upright_patches(self, comp: Component, seg: Segmentation, angle: float) -> list[tuple[np.ndarray, ...]]:
-        """Returns the blob's (mask, gray, saturation, solid) turned back upright by its smallest
-        box's image angle, then by each quarter turn k = 0..3 (counter-clockwise on the table)."""
+    def _upright_patches(self, comp: Component, seg: Segmentation, angle: float) -> list[np.ndarray]:
+        """Returns the blob's mask turned back upright by its smallest box's image angle, then by
+        each quarter turn k = 0..3 (counter-clockwise on the table). Only the mask is turned: the
+        colour features are the blob's own pixels' either way (_turned_component)."""
         piece = comp.piece
-        pad = 2
-        h, w = piece.mask.shape
-        v0, u0 = piece.v0 - pad, piece.u0 - pad
-        H, W = seg.labels.shape
-        window = (slice(max(v0, 0), min(v0 + h + 2 * pad, H)), slice(max(u0, 0), min(u0 + w + 2 * pad, W)))
-        mask = np.zeros((window[0].stop - window[0].start, window[1].stop - window[1].start), dtype=bool)
-        mv, mu = piece.v0 - window[0].start, piece.u0 - window[1].start
-        mask[mv : mv + h, mu : mu + w] = piece.mask
+        mask = np.pad(piece.mask, 2).astype(np.float32)
         deg = math.degrees(angle)  # ndimage turns counter-clockwise as shown; the image's v runs down
-        m = ndimage.rotate(mask.astype(np.float32), deg, order=1, reshape=True) > 0.5
+        m = ndimage.rotate(mask, deg, order=1, reshape=True) > 0.5
         if not m.any():
             return []
-        g = ndimage.rotate(seg.gray[window], deg, order=1, reshape=True)
-        sat = ndimage.rotate(seg.saturation[window], deg, order=1, reshape=True)
-        solid = ndimage.rotate(seg.solid[window].astype(np.float32), deg, order=1, reshape=True) > 0.5
         rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
-        crop = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-        arrays = (m[crop], g[crop], sat[crop], solid[crop])
-        return [tuple(np.ascontiguousarray(np.rot90(a, k)) for a in arrays) for k in range(4)]
+        m = m[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        return [np.ascontiguousarray(np.rot90(m, k)) for k in range(4)]
 
     def _detect_turned(self, comp: Component, seg: Segmentation, frame: PixelFrame, centre: np.ndarray,
                        ext: np.ndarray, angle: float) -> SceneObject | None:
@@ -540,9 +570,8 @@ class PixelDetector:
         read upright)."""
         ppm = frame.pixels_per_metre
         best = None
-        for k, (m, g, sat, solid) in enumerate(self._upright_patches(comp, seg, angle)):
-            area, feats = _features(m, g, sat, solid)
-            upright = Component((0, 0, m.shape[1], m.shape[0]), area, feats)
+        for k, m in enumerate(self._upright_patches(comp, seg, angle)):
+            upright = _turned_component(comp, m)
             misfit = self.misfit(upright, ppm)
             s = self._scores(upright, misfit)
             c = int(np.argmax(s))
@@ -565,32 +594,82 @@ class PixelDetector:
         return SceneObject(category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
                            confidence=conf, yaw=float(fold_yaw(yaw, self.domain.symmetry(category))))
 
-    def _quarter_turned(self, comp: Component, seg: Segmentation, ppm: float) -> tuple[str, float] | None:
-        """Returns (category, confidence) of an upright blob that a category of symmetry none fits
-        well (within split_misfit) a quarter turn away (a cup with its handle up or down), and
-        better than any category fits it as it is; None otherwise (then classify() reads it as
-        before)."""
-        none = self._headed_categories
-        if not none or comp.piece is None:
-            return None
+    def _read_upright(self, comp: Component, seg: Segmentation, frame: PixelFrame) -> SceneObject | None:
+        """Returns the object of a blob the turned reading left (None when it is no object).
+
+        Two boxes are read: its upright box, and its smallest box when that is turned at all
+        (a knife two degrees off is as wide upright as a fork; a mouse turned by half a quarter
+        fills its upright box as well as its own, so no area gain tells it is turned). Each is
+        classified as the blob lies, a half turn away, and a quarter turn either way for the
+        categories a quarter turn changes (a dessert spoon across the top of the plate, a knife
+        on its side, a cup with its handle up): the best score wins, the upright box on a tie.
+        A cup or mug then gets its heading (_headed); a round object keeps its upright box."""
+        ppm, e = frame.pixels_per_metre, self.edge_px
         u0, v0, u1, v1 = comp.box
-        e2 = 2 * self.edge_px
-        turned_size = np.array([[v1 - v0 - e2, u1 - u0 - e2]], float) / ppm
-        if self._size_misfit(turned_size)[0, none].min() > self.split_misfit:
-            return None  # no cup or mug is that size turned: nothing to try
-        upright = self._scores(comp, self.misfit(comp, ppm)).max()
-        arrays = _piece_arrays(comp.piece, seg, seg.gray)
+        boxes = [(np.array([(u0 + u1) / 2, (v0 + v1) / 2]), np.array([u1 - u0, v1 - v0], float), 0.0)]
+        readings = [[(0, comp)]]  # per box: (quarter turn k, the component as classified)
+        if comp.piece is not None and self._turnable_categories:
+            readings[0] += [(k, _turned_component(comp, np.rot90(comp.piece.mask, k))) for k in (1, 2, 3)]
+            centre, ext, angle = self._box_of(comp.piece)
+            # Along its smallest box if that box is smaller or long (a fork's, measured on its
+            # pixels' axis, may be neither smaller nor square): never a round thing's any-angle box.
+            if abs(angle) >= SLIGHT_MIN and (ext.prod() < (u1 - u0) * (v1 - v0) or ext.max() >= 1.3 * ext.min()):
+                # Its pixels turned back by the box's angle: the shape features of a thin object
+                # change with the slightest turn (a knife 3 degrees off fills two thirds of its box).
+                patches = self._upright_patches(comp, seg, angle)
+                if patches:
+                    boxes.append((centre, ext, angle))
+                    readings.append([(k, _turned_component(comp, m)) for k, m in enumerate(patches)])
         best = None
-        for k in (1, 3):
-            m, g, sat, solid = (np.ascontiguousarray(np.rot90(a, k)) for a in arrays)
-            area, feats = _features(m, g, sat, solid)
-            turned = Component((0, 0, m.shape[1], m.shape[0]), area, feats)
-            misfit = self.misfit(turned, ppm)
-            s = self._scores(turned, misfit)
-            c = max(none, key=lambda i: s[i])
-            if misfit[c] <= self.split_misfit and s[c] > upright and (best is None or s[c] > best[0]):
-                best = (s[c], self.domain.categories[c], _confidence(s, misfit, c))
-        return None if best is None else (best[1], best[2])
+        for b, (_, ext, _) in enumerate(boxes):
+            size = np.maximum(ext - 2 * e, 1.0) / ppm
+            for k, turned in readings[b]:
+                misfit = self._size_misfit(size[::-1] if k % 2 else size)[0]
+                s = self._scores(turned, misfit)
+                cats = self._turnable_categories if k else range(len(s))
+                c = max(cats, key=lambda i: s[i])
+                if k % 2 and misfit[c] > self.split_misfit:
+                    continue  # a quarter turn only for a category it fits well
+                if best is None or s[c] > best[0]:
+                    best = (float(s[c]), b, k, c, misfit, s, size)
+        _, b, k, c, misfit, s, size = best
+        if misfit[c] > self.max_misfit:
+            return None
+        conf = _confidence(s, misfit, c)
+        if conf < self.min_confidence:
+            return None
+        category = self.domain.categories[c]
+        symmetry = self.domain.symmetry(category)
+        if symmetry == "none":
+            obj = frame.box_to_object(category, u0 + e, v0 + e, u1 - e, v1 - e, confidence=conf)
+            return self._headed(obj, comp, seg, frame)
+        if symmetry == "full" or (b == 0 and k % 2 == 0):
+            return frame.box_to_object(category, u0 + e, v0 + e, u1 - e, v1 - e, confidence=conf)
+        centre, _, angle = boxes[b]
+        width, height = size[::-1] if k % 2 else size
+        x, y = frame.to_metres(float(centre[0]), float(centre[1]))
+        # As in _detect_turned: the width axis lies at -angle on the table (v runs down), and the
+        # quarter turn k that made the blob upright was counter-clockwise.
+        yaw = fold_yaw(-angle - k * math.pi / 2.0, symmetry)
+        return SceneObject(category, float(width), float(height), x, y, confidence=conf, yaw=float(yaw))
+
+    def features_at(self, comp: Component, seg: Segmentation, yaw: float) -> np.ndarray:
+        """Returns the shape/colour features of a blob as the classifier reads it when it reads it
+        right, for an object lying at `yaw` (table radians): its pixels turned upright, by the
+        quarter turn nearest that yaw when it is within SLIGHT_MIN of one, else by its smallest
+        box's angle and the quarter turn that brings the object's own axes upright
+        (lvdiffusor.jobs.fit_prototypes fits the prototypes on these)."""
+        quarter = round(yaw / (math.pi / 2))
+        if comp.piece is None:
+            return comp.features
+        if abs(yaw - quarter * math.pi / 2) < SLIGHT_MIN:
+            return _turned_component(comp, np.rot90(comp.piece.mask, -quarter % 4)).features
+        angle = self._box_of(comp.piece)[2]
+        patches = self._upright_patches(comp, seg, angle)
+        if not patches:
+            return comp.features
+        k = min(range(4), key=lambda j: float(angular_distance(-angle - j * math.pi / 2, yaw, "none")))
+        return _turned_component(comp, patches[k]).features
 
     def _headed(self, obj: SceneObject, comp: Component, seg: Segmentation, frame: PixelFrame) -> SceneObject:
         """Returns an upright blob's object of symmetry none (a cup, a mug) with its heading, the
@@ -611,8 +690,6 @@ class PixelDetector:
 def _features(m: np.ndarray, gray: np.ndarray, saturation: np.ndarray, solid: np.ndarray) -> tuple[int, np.ndarray]:
     """Returns (area, FEATURES) of a blob's mask `m` over its box's gray, saturation and solid
     (foreground before hole filling) pixels."""
-    h, w = m.shape
-    qh, qw = max(h // 4, 1), max(w // 4, 1)
     g = gray[m]
     sat = saturation[m]
     area = len(g)
@@ -621,20 +698,30 @@ def _features(m: np.ndarray, gray: np.ndarray, saturation: np.ndarray, solid: np
     # The fractions of a boolean mask are counts over sizes: what .mean() computes
     # (an exact float64 count divided once), without its float pass.
     count = np.count_nonzero
-    feats = np.array(
-        [
-            area / m.size,
-            count(m[:qh]) / (qh * w),
-            count(m[-qh:]) / (qh * w),
-            count(m[:, :qw]) / (h * qw),
-            count(m[:, -qw:]) / (h * qw),
-            float(g.mean()),
-            count(g < 0.75 * p90) / area,
-            float(sat.mean()),
-            count(solid & m) / area,
-        ]
-    )
-    return area, feats
+    colour = [float(g.mean()), count(g < 0.75 * p90) / area, float(sat.mean()), count(solid & m) / area]
+    return area, np.concatenate([_shape_features(m), colour])
+
+
+def _shape_features(m: np.ndarray) -> np.ndarray:
+    """Returns the shape features of a mask (FEATURES' first five): its fill of its box and the
+    fills of the box's four border bands (a quarter of its height or width each)."""
+    h, w = m.shape
+    qh, qw = max(h // 4, 1), max(w // 4, 1)
+    count = np.count_nonzero
+    return np.array([count(m) / m.size, count(m[:qh]) / (qh * w), count(m[-qh:]) / (qh * w),
+                     count(m[:, :qw]) / (h * qw), count(m[:, -qw:]) / (h * qw)])
+
+
+def _turned_component(comp: Component, mask: np.ndarray) -> Component:
+    """Returns the component of a blob as classified turned: `mask`, its mask turned (a quarter
+    turn, or back upright), gives the box and the shape features; the colour features are the
+    blob's own (a turn moves its pixels, not their colours)."""
+    shape = _shape_features(mask)
+    return Component((0, 0, mask.shape[1], mask.shape[0]), comp.area,
+                     np.concatenate([shape, comp.features[len(shape):]]), comp.piece)
+
+
+SLIGHT_MIN = math.radians(0.5)  # a smallest box turned by less reads as its upright box
 
 
 def _piece_arrays(piece: Piece, seg: Segmentation, gray: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -4,7 +4,8 @@ For each scenario it renders the train prompts of its vanilla domain drawn with 
 prompts seed no test and no pipeline run uses; the scene seeds are stored with the result so
 tests can check they are disjoint), segments each image, matches the components to what the
 renderer drew (IoU >= 0.5, objects that overlap no other only), and keeps per category the
-mean and spread of each shape/colour feature, plus the blur's widening of the boxes (edge_px).
+mean and spread of each shape/colour feature as the classifier reads the object when it reads it
+right (PixelDetector.features_at: its pixels turned upright by its drawn yaw), plus the blur's widening of the boxes (edge_px).
 The result is pixel_prototypes.json beside pixels.py.
 """
 
@@ -48,14 +49,19 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
     edges: list[float] = []
     for gen in images:
         frame = PixelFrame.for_image(domain.ws, gen.image.width)
-        comps = detector.components(detector.segment(gen.image))
+        seg = detector.segment(gen.image)
+        comps = detector.components(seg)
         boxes = [frame.box_to_object("?", *c.box) for c in comps]
         truth = gen.truth or []
         alone = isolated(truth)
         for t, d, _ in match(truth, boxes):
             if not alone[t]:
                 continue
-            feats[truth[t].category].append(comps[d].features)
+            # Features as the classifier reads the object when it reads it right: its pixels
+            # turned upright by the yaw it was drawn at.
+            feats[truth[t].category].append(detector.features_at(comps[d], seg, truth[t].yaw))
+            if truth[t].yaw != 0.0:
+                continue  # the blur's widening, from upright boxes only (a turned one's is wider)
             edges.append((boxes[d].width - truth[t].width) * frame.pixels_per_metre / 2)
             edges.append((boxes[d].height - truth[t].height) * frame.pixels_per_metre / 2)
     table = {}
