@@ -151,6 +151,23 @@ def test_seed_draws_the_cluttered_start_when_poses_are_absent(dinner, cfg):
     assert a.success and c.success
 
 
+def test_cluttered_starts_keep_turned_objects_apart(dinner, cfg):
+    """Objects with a yaw and no pose (a refined scene of part 1's datasets) start apart as turned:
+    the packing keeps the boxes around them apart, so the oriented overlap check never rejects
+    the start it drew."""
+    from lvdiffusor.sim.arrange import initial_arrangement
+    from lvdiffusor.sim.episode import check_initial
+
+    objs = [SceneObject("plate", 0.26, 0.26), SceneObject("napkin", 0.14, 0.18, yaw=0.6),
+            SceneObject("fork", 0.03, 0.19, yaw=0.8), SceneObject("knife", 0.022, 0.22, yaw=-0.7),
+            SceneObject("spoon", 0.04, 0.17, yaw=2.3), SceneObject("cup", 0.11, 0.08, yaw=-0.5),
+            SceneObject("saucer", 0.14, 0.14), SceneObject("glass", 0.08, 0.08)]
+    for seed in range(40):
+        start = initial_arrangement(Scene("t", objs), dinner, cfg.arrangement, seed)
+        check_initial(dinner, start)
+        assert [o.yaw for o in start.objects] == [o.yaw for o in objs]
+
+
 def test_a_failed_grasp_fails_that_object_only(dinner, cfg, monkeypatch):
     from lvdiffusor.sim.suction import SuctionGripper
 

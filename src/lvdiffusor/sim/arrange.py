@@ -26,11 +26,12 @@ def cluttered_arrangement(scene: Scene, domain: Domain, cfg: ArrangementConfig, 
     """Returns the scene with random initial poses packed into the centre of the workspace.
 
     Objects are placed largest first, uniformly inside a central region (cfg.region of the
-    workspace), keeping cfg.gap between boxes; the region grows to the whole workspace when
-    they do not fit.
+    workspace), keeping cfg.gap between boxes (the axis-aligned box around each as turned, so
+    that objects with a yaw keep apart too; at yaw 0 its own box); the region grows to the whole
+    workspace when they do not fit.
     """
     ws = domain.ws
-    sizes = scene.sizes()
+    sizes = scene.footprints()
     order = np.argsort(-sizes[:, 0] * sizes[:, 1], kind="stable")
     for region in np.linspace(cfg.region, 1.0, 5):
         placed: dict[int, np.ndarray] = {}
