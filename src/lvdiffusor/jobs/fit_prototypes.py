@@ -81,7 +81,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m lvdiffusor.jobs.fit_prototypes",
                                      description="fit the pixel detector's per-category prototypes on rendered scenes")
     parser.add_argument("--count", type=int, default=300, help="scenes rendered per scenario")
-    parser.add_argument("--output", default=str(PROTOTYPES_FILE))
+    parser.add_argument("--output", default=str(PROTOTYPES_FILE),
+                        help="where to write (default: pixel_prototypes.json beside the imported pixels.py)")
     args = parser.parse_args(argv)
     params = load_params()
     result: dict = {
@@ -106,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fit {domain.scenario}: {len(seeds)} scenes, edge {edge:.2f} px, "
               + ", ".join(f"{c} {v['n']}" for c, v in table.items()))
     write_json(args.output, result)
+    print(f"wrote {args.output}")  # by default the package's own copy, wherever it was imported from
     return 0
 
 
