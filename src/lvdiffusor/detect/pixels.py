@@ -378,29 +378,11 @@ class PixelDetector:
         return fit
 
     def _pieces_misfit(self, pieces: list[Piece], width_px: int) -> float:
-        """Returns the worst over pieces of each piece's best size misfit over the vocabulary, by
-        its upright box or by its smallest box when that is turned (a knife askew cut off a
-        plate fits a knife only along its own axes), either way round (0 for no piece)."""
-        if not pieces:
-            return 0.0
+        """Returns the worst over pieces of each piece's best size misfit over the vocabulary
+        (_piece_fit: a knife askew cut off a plate fits a knife only along its own axes; 0 for
+        no piece)."""
         ppm = width_px / self.domain.ws.width
-        b = np.array([p.box for p in pieces], dtype=float)
-        fits = self._either_misfit((b[:, 2:] - b[:, :2] - 2 * self.edge_px) / ppm).min(axis=1)
-        for i in np.flatnonzero(fits > self.good_fit):  # only a piece its upright box misfits is measured turned
-            if np.count_nonzero(pieces[i].mask) < 0.97 * pieces[i].mask.size:
-                ext = self._box_of(pieces[i])[1]
-                fits[i] = min(fits[i], self._either_misfit((ext - 2 * self.edge_px) / ppm).min())
-        return float(fits.max())
-
-    def _boxes_misfit(self, boxes: list[tuple[int, int, int, int]], width_px: int) -> float:
-        """Returns the worst over pixel boxes of each box's best size misfit over the
-        vocabulary (0 for no box), all boxes scored in one array."""
-        if not boxes:
-            return 0.0
-        ppm = width_px / self.domain.ws.width
-        b = np.array(boxes, dtype=float)
-        size = (b[:, 2:] - b[:, :2] - 2 * self.edge_px) / ppm
-        return float(self._either_misfit(size).min(axis=1).max())
+        return max((float(self._piece_fit(p, ppm).min()) for p in pieces), default=0.0)
 
     def _either_misfit(self, sizes: np.ndarray) -> np.ndarray:
         """Returns the (N, C) size misfit of boxes as they lie or a quarter turn away, the better
@@ -523,15 +505,6 @@ class PixelDetector:
         shape = -0.5 * (z**2).sum(axis=1) - np.log(self.std).sum(axis=1)
         size = -((misfit / self.size_scale) ** 2)
         return size + shape
-
-    def classify(self, comp: Component, ppm: float) -> tuple[str, float] | None:
-        """Returns (category, confidence) of a component, or None when it is no object."""
-        misfit = self.misfit(comp, ppm)
-        s = self._scores(comp, misfit)  # the misfit once, not again inside scores()
-        best = int(np.argmax(s))
-        if misfit[best] > self.max_misfit:
-            return None
-        return self.domain.categories[best], _confidence(s, misfit, best)
 
     def detect(self, image: Image.Image) -> list[SceneObject]:
         """Returns the objects found in the image (metres, table frame), best confidence first."""
