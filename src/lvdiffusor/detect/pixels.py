@@ -308,8 +308,7 @@ class PixelDetector:
             return min(d, math.pi / 2 - d) <= tol
 
         def fit(ext) -> float:
-            size = np.array([sorted(ext)], float) / ppm
-            return float(min(self._size_misfit(size).min(), self._size_misfit(size[:, ::-1]).min()))
+            return float(self._either_misfit(np.asarray(ext, float) / ppm).min())
 
         out = list(pieces)
         changed = True
