@@ -69,6 +69,7 @@ stages:
       - src/lvdiffusor/vlm/procedural.py
       - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
+      - conf/vlm/conventions
       - data/${item}/prompts.parquet
       params:
       - vlm
@@ -416,6 +417,7 @@ stages:
       - src/lvdiffusor/vlm/procedural.py
       - src/lvdiffusor/vlm/sdxl.py
       - src/lvdiffusor/workers.py
+      - conf/vlm/conventions
       - benchmarks
       - data/${item}/dataset
       params:

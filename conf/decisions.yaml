@@ -221,7 +221,7 @@ decisions:
 
   - id: vlm_orientations
     keys: [vlm.orientations, vlm.errors.askew, vlm.errors.askew_deg]
-    value: "off (every object drawn upright); with it on, each mode's yaw and spread of conf/vlm/procedural.yaml and an askew turn of 12-40 degrees for 5% of the objects"
+    value: "off (every object drawn upright); with it on, each mode's yaw and spread of conf/vlm/conventions/photos.yaml and an askew turn of 12-40 degrees for 5% of the objects"
     chosen_on: none
     commit: this change (issue 30, imagine)
     command: "lvd bench images --count 120 --repeats 1 --prompts-seed 777001 --orientations off|on (prompts seed 777001, which no pipeline run uses)"

@@ -198,3 +198,30 @@ def test_dvc_lock_holds_only_stages_that_dvc_yaml_defines():
     defined = stage_names(ROOT, yaml.safe_load((ROOT / "params.yaml").read_text())["domain_names"])
     locked = set(yaml.load((ROOT / "dvc.lock").read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))["stages"])
     assert locked - defined == set()
+
+
+# params.yaml keys whose value names a file or folder (from the project root) that a stage reads
+# through them: DVC tracks the file by its hash only if the stage lists it among its deps.
+PATH_KEYS = ("vlm.conventions", "llm.examples")
+
+
+def test_files_that_params_name_are_deps_of_the_stages_that_read_them():
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    spec = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    checked = set()
+    for name, stage in spec.items():
+        body = stage.get("do", stage)
+        declared = [p for p in body.get("params", []) if isinstance(p, str)]
+        deps = [d for d in body.get("deps", [])]
+        for key in PATH_KEYS:
+            if not any(key == d or key.startswith(d + ".") for d in declared):
+                continue
+            value = params
+            for part in key.split("."):
+                value = value[part]
+            assert (ROOT / value).exists(), f"params.yaml {key}: {value} does not exist"
+            covered = [d for d in deps if value == d or value.startswith(d.rstrip("/") + "/")]
+            assert covered, f"stage {name} reads {key} ({value}) but does not list it among its deps"
+            checked.add((name, key))
+    # the check reached the stages that draw (vlm) and those that ask the LLM (llm)
+    assert {("imagine", "vlm.conventions"), ("baselines", "vlm.conventions"), ("refine", "llm.examples")} <= checked

@@ -255,6 +255,37 @@ def test_bad_error_rates_are_named(vlm_cfg, dinner):
         make_vlm({"_target_": "lvdiffusor.vlm.procedural.ProceduralVlm", "name": "dalle"}, dinner)
 
 
+def test_photo_conventions_come_from_the_file_params_name(vlm_cfg, dinner, tmp_path):
+    """params.yaml names the conventions' file (DVC tracks it by its hash); the file's blocks are what
+    the VLM lays out by, an inline mapping works as well, and a bad file is one line naming it."""
+    import yaml
+
+    assert vlm_cfg["conventions"] == "conf/vlm/conventions/photos.yaml"
+    text = (ROOT / vlm_cfg["conventions"]).read_text()
+    inline = yaml.safe_load(text)
+    assert load_vlm_config(vlm_cfg).conventions == load_vlm_config({**vlm_cfg, "conventions": inline}).conventions
+    rows = sample(dinner, 4)
+    drawn = [make_vlm({**vlm_cfg, "conventions": c}, dinner).generate(list(rows.prompt), [int(s) for s in rows.seed])
+             for c in (vlm_cfg["conventions"], inline)]
+    assert [g.truth for g in drawn[0]] == [g.truth for g in drawn[1]]
+    assert [png_bytes(g.image) for g in drawn[0]] == [png_bytes(g.image) for g in drawn[1]]
+    # an absolute path of another world: a fork that photos put on the right
+    moved = yaml.safe_load(text)
+    moved["dinner"]["objects"]["fork"][0]["side"] = "right"
+    (tmp_path / "mine.yaml").write_text(yaml.safe_dump(moved))
+    mine = load_vlm_config({**vlm_cfg, "conventions": str(tmp_path / "mine.yaml")}).conventions
+    assert mine["dinner"].objects["fork"][0].side == "right"
+    with pytest.raises(VlmSetupError, match=r"vlm.conventions: .*nowhere.yaml: file not found"):
+        make_vlm({**vlm_cfg, "conventions": "conf/vlm/conventions/nowhere.yaml"}, dinner)
+    (tmp_path / "broken.yaml").write_text("dinner: [unclosed\n")
+    with pytest.raises(VlmSetupError, match=r"broken.yaml: not a readable YAML file"):
+        make_vlm({**vlm_cfg, "conventions": str(tmp_path / "broken.yaml")}, dinner)
+    moved["dinner"]["objects"]["fork"][0]["p"] = "often"
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(moved))
+    with pytest.raises(VlmSetupError, match=r"bad.yaml: dinner.objects.fork.0.p: "):
+        make_vlm({**vlm_cfg, "conventions": str(tmp_path / "bad.yaml")}, dinner)
+
+
 def test_prompts_and_seeds_must_pair(vlm_cfg, dinner):
     with pytest.raises(VlmError, match="2 prompts but 1 seeds"):
         make_vlm(vlm_cfg, dinner).generate([DINNER_PROMPT, DINNER_PROMPT], [1])

@@ -38,8 +38,8 @@ def refinement_section(refines: Sequence[tuple[str, Mapping | None]], rates: Map
     VLM's error rates (conf/vlm/procedural.yaml `errors`, stated beside the table)."""
     lines = ["## What refinement repairs", ""]
     lines.append(
-        "The procedural VLM lays out its photos by its own conventions (`conf/vlm/procedural.yaml`, "
-        "`conventions`: etiquette and ergonomics guides and photo collections, never the project's rules), "
+        "The procedural VLM lays out its photos by its own conventions (`conf/vlm/conventions/photos.yaml`: "
+        "etiquette and ergonomics guides and photo collections, never the project's rules), "
         "and makes a real VLM's mistakes at the rates it is given"
         + (" (" + ", ".join(f"{k} {_rate(v)}" for k, v in rates.items()) + ")" if rates else "")
         + ". So its layouts keep each functional rule only as often as its photos do. Per rule: the detected "

@@ -3,11 +3,12 @@ key required, so the YAML is the one home of the defaults and a misspelt key is 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, TypeAdapter, ValidationError, field_validator, model_validator
 
-from lvdiffusor.config import StrictBlock, validate_choice
+from lvdiffusor.config import StrictBlock, repo_root, validate_choice
 from lvdiffusor.vlm.base import VlmSetupError
 
 
@@ -120,7 +121,15 @@ class ProceduralConfig(StrictBlock):
     noise_sigma: float = Field(ge=0)
     batch_size: int = Field(ge=1)
     errors: ErrorRates
-    conventions: dict[str, PhotoConventions]  # scenario -> its photo conventions
+    # scenario -> its photo conventions; in params.yaml the YAML file that holds them (relative to
+    # the project root: conf/vlm/conventions/photos.yaml), so that DVC tracks their ~600 lines by a
+    # hash rather than copying them into dvc.lock for every stage that draws
+    conventions: dict[str, PhotoConventions]
+
+    @field_validator("conventions", mode="before")
+    @classmethod
+    def _conventions_file(cls, value: Any) -> Any:
+        return read_conventions(value) if isinstance(value, (str, Path)) else value
 
 
 class SdxlConfig(StrictBlock):
@@ -142,6 +151,29 @@ class SdxlConfig(StrictBlock):
 
 
 CONFIGS = {"procedural": ProceduralConfig, "sdxl": SdxlConfig}
+
+
+def read_conventions(path: str | Path, root: Path | None = None) -> dict[str, PhotoConventions]:
+    """Returns the photo conventions of a YAML file (relative paths from the project root),
+    checked; a missing, unreadable or malformed file raises ValueError naming it and the field."""
+    import yaml
+
+    file = Path(path)
+    if not file.is_absolute():
+        file = (root or repo_root()) / file
+    try:
+        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ValueError(f"{path}: not a readable YAML file: {' '.join(str(err).split())[:200]}") from None
+    if not isinstance(data, dict) or not data:
+        raise ValueError(f"{path}: must map each scenario to its photo conventions")
+    try:
+        return TypeAdapter(dict[str, PhotoConventions]).validate_python(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        raise ValueError(f"{path}: {'.'.join(str(p) for p in first['loc'])}: {first['msg']}") from None
 
 
 def load_vlm_config(block: Any) -> ProceduralConfig | SdxlConfig:

@@ -1,7 +1,7 @@
 """A rough prior of "tidy" scenes: where the procedural VLM puts each object it draws.
 
-The prior is the stand-in's own world: the photo conventions of conf/vlm/procedural.yaml
-(`conventions`, one block per scenario), written from etiquette and ergonomics guides and photo
+The prior is the stand-in's own world: the photo conventions of conf/vlm/conventions/photos.yaml
+(the file `vlm.conventions` names, one block per scenario), written from etiquette and ergonomics guides and photo
 collections, never from the project's functional rules. Photos are composed right-handed (the
 canonical place setting and desk), then mirrored for a left-handed one; every position is drawn
 with the spread the conventions give, and an object has several modes where photos differ (the

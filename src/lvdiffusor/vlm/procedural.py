@@ -2,7 +2,7 @@
 
 It is told what a text-to-image model is told, the prompt text and a seed, and nothing else:
 `parse_prompt` reads the counts, the objects and the functional words; the layout comes from
-a prior of tidy photos (`layout_prior`, from the photo conventions of conf/vlm/procedural.yaml,
+a prior of tidy photos (`layout_prior`, from the photo conventions of conf/vlm/conventions/photos.yaml,
 which read no functional rule); the picture is drawn by `draw.render`. It
 makes the mistakes the paper observes of real VLMs, at the rates of conf/vlm/procedural.yaml:
 an object missing or duplicated, an object nobody asked for, sloppy placement with overlaps
