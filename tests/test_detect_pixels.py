@@ -142,8 +142,9 @@ def test_upright_tables_read_upright(rendered, params, domains):
         assert all(d <= math.radians(5.0) for d in off), (name, max(off))
 
 
-def _turned_tables(domain, count: int, seed: int):
-    """Returns `count` tables of four objects of the domain, each at a random yaw, 3 cm apart."""
+def _turned_tables(domain, count: int, seed: int, quarters: bool = False):
+    """Returns `count` tables of four objects of the domain, each at a random yaw (a random quarter
+    turn with `quarters`), 3 cm apart."""
     import math
 
     from lvdiffusor.functional import has_collision
@@ -158,7 +159,8 @@ def _turned_tables(domain, count: int, seed: int):
             spec = domain.vocabulary[c]
             hx, hy = domain.ws.width / 2 - 0.15, domain.ws.height / 2 - 0.15
             o = SceneObject(c, rng.uniform(*spec.width), rng.uniform(*spec.height), rng.uniform(-hx, hx),
-                            rng.uniform(-hy, hy), yaw=rng.uniform(-math.pi, math.pi))
+                            rng.uniform(-hy, hy),
+                            yaw=int(rng.integers(4)) * math.pi / 2 if quarters else rng.uniform(-math.pi, math.pi))
             apart = [SceneObject(q.category, q.width + 0.03, q.height + 0.03, q.x, q.y, yaw=q.yaw) for q in objs + [o]]
             if not has_collision(Scene("t", apart), domain) and domain.ws.contains(o):
                 objs.append(o)
@@ -189,3 +191,25 @@ def test_turned_objects_are_found_with_their_yaw(name, categories, params, domai
         drawn = sum(o.category == c for objs in tables for o in objs)
         assert len(errors.get(c, [])) >= 0.6 * drawn, (c, len(errors.get(c, [])), drawn)
         assert np.median(errors[c]) < 3.0, (c, np.median(errors[c]))
+        if domain.symmetry(c) == "none":  # the handle's direction: read from all its pixels, not its tip
+            assert np.median(errors[c]) < 1.5 and np.percentile(errors[c], 90) < 5.0, (c, sorted(errors[c]))
+
+
+@pytest.mark.parametrize("name,category", [("dinner_vanilla", "cup"), ("office_vanilla", "mug")])
+def test_a_handle_at_a_quarter_turn_reads_at_that_quarter(name, category, params, domains):
+    """A cup or mug drawn with its handle square to the image (every upright photo, and a quarter
+    turn of it) is read with that yaw, not a few degrees off it (the handle's tip pixel, which the
+    heading followed before, gave a median error over 5 degrees on upright photos)."""
+    from lvdiffusor.detect.metrics import yaw_errors
+    from lvdiffusor.scene import PixelFrame
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains[name]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 360)
+    rng = np.random.default_rng(12)
+    tables = _turned_tables(domain, 40, 6, quarters=True)
+    found = [detector.detect(render(objs, frame, domain.scenario, rng)) for objs in tables]
+    errors = yaw_errors(tables, found, {c: domain.symmetry(c) for c in domain.categories}, iou_threshold=0.3)[category]
+    assert len(errors) >= 15, len(errors)
+    assert np.mean(np.asarray(errors) < 0.5) >= 0.9, sorted(errors)
