@@ -213,3 +213,26 @@ def test_a_handle_at_a_quarter_turn_reads_at_that_quarter(name, category, params
     errors = yaw_errors(tables, found, {c: domain.symmetry(c) for c in domain.categories}, iou_threshold=0.3)[category]
     assert len(errors) >= 15, len(errors)
     assert np.mean(np.asarray(errors) < 0.5) >= 0.9, sorted(errors)
+
+
+def test_a_lone_turned_box_is_not_cut_by_colour(params, domains, monkeypatch):
+    """A keyboard or a book lying askew fills its upright box as none does, so it looked like a
+    merge of two objects and was cut by colour (and the cut judged and refused) on every photo: a
+    blob that fills its smallest box is judged read turned back, where it is what it is. Its
+    colours are its own pixels' either way, so what lies on it is still cut off by colour."""
+    from lvdiffusor.detect import pixels
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["office_vanilla"]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 560)
+    cuts = []
+    split = pixels.PixelDetector._colour_split
+    monkeypatch.setattr(pixels.PixelDetector, "_colour_split", lambda self, *a, **k: cuts.append(1) or split(self, *a, **k))
+    for category, yaw in (("keyboard", 0.35), ("book", -0.6), ("notebook", 1.1)):
+        spec = domain.vocabulary[category]
+        obj = SceneObject(category, float(np.mean(spec.width)), float(np.mean(spec.height)), 0.0, 0.0, yaw=yaw)
+        found = detector.detect(render([obj], frame, domain.scenario, np.random.default_rng(3)))
+        assert [o.category for o in found] == [category], (category, found)
+    assert not cuts, f"{len(cuts)} colour cuts of lone objects"

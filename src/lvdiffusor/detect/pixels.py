@@ -239,7 +239,7 @@ class PixelDetector:
                 continue  # too small to hold two objects
             split = self._split(blob, seg, min_area)
             comp = comps[blob.sources] = self._component(blob, seg, gray)
-            colours = (2, 3) if self._atypical(comp) or self._may_carry(blob, ppm) else ()
+            colours = (2, 3) if self._atypical_as_read(comp, seg) or self._may_carry(blob, ppm) else ()
             # The colour cuts are made only when judged: once a cut fits perfectly (a misfit
             # is >= 0, so `after < best_after` cannot hold again) no later cut can replace it.
             cuts = itertools.chain([split], (self._colour_split(blob, seg, min_area, k) for k in colours))
@@ -455,6 +455,19 @@ class PixelDetector:
         """Returns whether a blob looks like no category (a likely merge of two objects)."""
         z2 = (((comp.features[None, :] - self.mean) / self.std) ** 2).mean(axis=1)
         return bool(z2.min() > self.atypical)
+
+    def _atypical_as_read(self, comp: Component, seg: Segmentation) -> bool:
+        """Returns whether a blob looks like no category however it is read: on its upright box,
+        and, where it is a turned box-like blob (its smallest box turned, and filled as an ellipse
+        does not fill its box), along that box turned back at each quarter turn (a
+        keyboard askew fills its upright box as no keyboard does, but read turned back it is a
+        keyboard). Its colours are its own pixels' either way, so a fork on a napkin stays atypical."""
+        if not self._atypical(comp):
+            return False
+        _, ext, angle = self._box_of(comp.piece)
+        if abs(angle) < SLIGHT_MIN or np.count_nonzero(comp.piece.mask) < ROUNDISH_FILL * ext[0] * ext[1]:
+            return True  # upright, or not one box-like object (two objects together rarely fill their box)
+        return all(self._atypical(_turned_component(comp, m)) for m in self._upright_patches(comp, seg, angle))
 
     def _colour_split(self, blob: Piece, seg: Segmentation, min_area: float, k: int = 2) -> list[Piece]:
         """Returns the pieces of a blob cut by colour (k clusters of its pixels: a fork on a
