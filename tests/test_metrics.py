@@ -16,7 +16,9 @@ from lvdiffusor.evaluation.metrics import (
     kde_on_grid,
     kl_divergence,
     marginal_kl,
+    goal_scores,
     matching_distance,
+    matching_distances,
     mean_goal_distance,
     out_of_workspace_rate,
     pair_name,
@@ -85,6 +87,22 @@ def test_coverage_rejects_goals_of_the_wrong_shape():
         coverage_score(gt, np.zeros((2, 4, 2)))
     with pytest.raises(MetricError, match="scene s"):
         coverage_score(gt, np.zeros((0, 3, 2)))
+
+
+def test_all_samples_at_once_equal_each_sample_alone_to_the_bit():
+    """matching_distances does the one-object categories for every sample at once: the same sums
+    in the same order as matching_distance, so the scores of every run stay what they were."""
+    rng = np.random.default_rng(5)
+    cats = ["plate", "fork", "fork", "knife", "glass", "cup", "cup", "cup"]
+    for _ in range(50):
+        n = int(rng.integers(1, len(cats) + 1))
+        gt = Scene("r", [obj(c, PLATE, *rng.uniform(-0.4, 0.4, 2)) for c in rng.permutation(cats)[:n]])
+        samples = rng.uniform(-0.45, 0.45, (int(rng.integers(1, 12)), n, 2))
+        one_by_one = [matching_distance(gt, s) for s in samples]
+        assert matching_distances(gt, samples).tolist() == one_by_one
+        assert goal_scores(gt, samples) == (min(one_by_one), float(np.mean(one_by_one)))
+    with pytest.raises(MetricError, match=r"scene s: goals have shape \(4, 2\), expected \(3, 2\)"):
+        matching_distances(setting(), np.zeros((2, 4, 2)))
 
 
 def test_summarise_gives_population_mean_and_std():

@@ -50,12 +50,34 @@ def matching_distance(gt: Scene, xy: np.ndarray) -> float:
     return total
 
 
-def coverage_score(gt: Scene, samples: np.ndarray) -> float:
-    """Returns CS_i = min over the K samples (K x N x 2) of the matching distance to `gt`."""
+def matching_distances(gt: Scene, samples: np.ndarray) -> np.ndarray:
+    """Returns the (K,) matching distances of K x N x 2 samples to `gt`, each equal to
+    matching_distance(gt, samples[k]) to the bit: the same sums in the same order, with the
+    categories that hold one object (most) done for all K samples at once; only those with
+    several are matched by the Hungarian algorithm, sample by sample."""
     samples = np.asarray(samples, dtype=np.float64)
     if samples.ndim != 3 or samples.shape[0] == 0:
         raise MetricError(f"scene {gt.id}: expected K x {len(gt)} x 2 goals, got {samples.shape}")
-    return min(matching_distance(gt, s) for s in samples)
+    if samples.shape[1:] != (len(gt), 2):
+        raise MetricError(f"scene {gt.id}: goals have shape {samples.shape[1:]}, expected ({len(gt)}, 2)")
+    truth = gt.positions()
+    totals = np.zeros(len(samples))
+    for category in dict.fromkeys(gt.categories):
+        idx = gt.of_category(category)
+        if len(idx) == 1:
+            totals += np.sum((truth[idx[0]] - samples[:, idx[0], :]) ** 2, axis=-1)
+            continue
+        for k, xy in enumerate(samples):
+            diff = truth[idx][:, None, :] - xy[idx][None, :, :]
+            cost = np.sum(diff**2, axis=-1)
+            rows, cols = linear_sum_assignment(cost)
+            totals[k] += float(cost[rows, cols].sum())
+    return totals
+
+
+def coverage_score(gt: Scene, samples: np.ndarray) -> float:
+    """Returns CS_i = min over the K samples (K x N x 2) of the matching distance to `gt`."""
+    return float(matching_distances(gt, samples).min())
 
 
 def mean_goal_distance(gt: Scene, samples: np.ndarray) -> float:
@@ -64,10 +86,13 @@ def mean_goal_distance(gt: Scene, samples: np.ndarray) -> float:
     The coverage score forgives a method whose goals are right only now and then (the min over
     K picks the lucky one); this is the number a robot executing one goal would meet.
     """
-    samples = np.asarray(samples, dtype=np.float64)
-    if samples.ndim != 3 or samples.shape[0] == 0:
-        raise MetricError(f"scene {gt.id}: expected K x {len(gt)} x 2 goals, got {samples.shape}")
-    return float(np.mean([matching_distance(gt, s) for s in samples]))
+    return float(np.mean(matching_distances(gt, samples)))
+
+
+def goal_scores(gt: Scene, samples: np.ndarray) -> tuple[float, float]:
+    """Returns (coverage_score, mean_goal_distance) of the samples, from one pass over them."""
+    d = matching_distances(gt, samples)
+    return float(d.min()), float(np.mean(d))
 
 
 def goal_scenes(gt: Scene, samples: np.ndarray) -> list[Scene]:

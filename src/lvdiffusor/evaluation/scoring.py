@@ -19,10 +19,9 @@ from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.metrics import (
     MetricError,
     collision_rate,
-    coverage_score,
     functional_accuracy,
     goal_scenes,
-    mean_goal_distance,
+    goal_scores,
     out_of_workspace_rate,
 )
 from lvdiffusor.evaluation.model_free import GoalMethod, MethodResult
@@ -106,9 +105,10 @@ def score_goals(scenes: Sequence[Scene], goals: Sequence[np.ndarray], domain: Do
     """Returns the scores of one method's goals (per scene K x N_i x 2) on `scenes`: run_methods'
     scoring of the goals as emitted, and lvdiffusor.evaluation.treatment's of the treated goals."""
     layouts = [g for s, xy in zip(scenes, goals) for g in goal_scenes(s, xy)]
+    scores = [goal_scores(s, g) for s, g in zip(scenes, goals)]
     return MethodScores(
-        [coverage_score(s, g) for s, g in zip(scenes, goals)],
-        [mean_goal_distance(s, g) for s, g in zip(scenes, goals)],
+        [cs for cs, _ in scores],
+        [md for _, md in scores],
         layout_rates(layouts, domain),
         time_per_goal_s,
         extras,
