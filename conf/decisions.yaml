@@ -225,7 +225,7 @@ decisions:
     chosen_on: none
     commit: this change (issue 30, imagine)
     command: "lvd bench images --count 120 --repeats 1 --prompts-seed 777001 --orientations off|on (prompts seed 777001, which no pipeline run uses)"
-    figure: "recall and category accuracy, orientations off -> on, with the detector reading along smallest boxes and quarter turns (this change; prototypes fitted on upright photos): dinner_vanilla 0.800/0.958 -> 0.759/0.938, dinner_lefthanded 0.811/0.953 -> 0.800/0.932, office_vanilla 0.863/0.990 -> 0.868/0.986, office_lefthanded 0.877/0.986 -> 0.837/0.982 (before them, at 725611b: 0.809/0.961 -> 0.728/0.906, 0.812/0.951 -> 0.757/0.889, 0.851/0.997 -> 0.836/0.955, 0.873/0.987 -> 0.809/0.940)"
+    figure: "recall and category accuracy, orientations off -> on, with the detector reading along smallest boxes and quarter turns (this change; prototypes fitted on upright photos): dinner_vanilla 0.800/0.958 -> 0.759/0.938, dinner_lefthanded 0.811/0.953 -> 0.800/0.932, office_vanilla 0.863/0.990 -> 0.869/0.986, office_lefthanded 0.877/0.986 -> 0.839/0.982 (at d51a1a9; 0.868 and 0.837 at df871a6) (before them, at 725611b: 0.809/0.961 -> 0.728/0.906, 0.812/0.951 -> 0.757/0.889, 0.851/0.997 -> 0.836/0.955, 0.873/0.987 -> 0.809/0.940)"
     doc: conf/vlm/procedural.yaml, orientations
     status: kept
     justification: "the yaws and spreads are judgement from the sources and photos named in the conventions, scored on no split; the switch stays off until the pixel detector reads turned objects within issue 30's bound (recall and category accuracy within 1 point of upright), which these figures show it does not yet."

@@ -7,7 +7,7 @@ name: procedural
 # upright ones. On 120 photos per domain of prompts seed 777001 (`lvd bench images --count 120
 # --repeats 1 --prompts-seed 777001 --orientations off|on`), recall and category accuracy go from
 # 0.800/0.958 to 0.759/0.938 (dinner_vanilla), 0.811/0.953 to 0.800/0.932 (dinner_lefthanded),
-# 0.863/0.990 to 0.868/0.986 (office_vanilla), 0.877/0.986 to 0.837/0.982 (office_lefthanded):
+# 0.863/0.990 to 0.869/0.986 (office_vanilla), 0.877/0.986 to 0.839/0.982 (office_lefthanded):
 # most of the loss is in sloppy scenes, whose objects lie at any yaw and touch at any angle.
 # `false` draws exactly what the VLM drew before yaws existed.
 orientations: false
