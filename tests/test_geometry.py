@@ -226,3 +226,29 @@ def test_the_min_area_rectangle_of_a_turned_box_is_that_box():
     centre, ext, angle = g.min_area_rect(np.stack([u.ravel(), v.ravel()], axis=1))
     assert angle == 0.0 and np.allclose(ext, [5, 3]) and np.allclose(centre, [2.5, 1.5])
     assert g.min_area_rect([[0, 0], [1, 0], [1, 1], [0, 1]])[2] == 0.0
+
+
+def test_overlapping_pairs_of_a_scene_at_once_equal_its_pairs_one_by_one():
+    """scene.overlapping_pairs computes every pair's area in one pass (shapely once for the turned
+    ones): the pairs it finds are those overlap_area finds pair by pair, on scenes of upright,
+    half-turned and turned boxes, touching, apart and on top of each other, stacking pairs exempt."""
+    from lvdiffusor.scene import SceneObject, overlap_area, overlapping_pairs
+
+    rng = np.random.default_rng(9)
+    allowed = {"cup": "saucer"}
+    cats = ["plate", "cup", "saucer", "fork", "knife"]
+    found = 0
+    for _ in range(300):
+        objs = []
+        for _ in range(int(rng.integers(0, 9))):
+            yaw = float(rng.choice([0.0, 0.0, math.pi, math.pi / 2, rng.uniform(-math.pi, math.pi)]))
+            w, h = rng.uniform(0.02, 0.3, 2)
+            x, y = np.round(rng.uniform(-0.3, 0.3, 2), 2)  # on a grid: boxes that touch exactly
+            objs.append(SceneObject(str(rng.choice(cats)), float(w), float(h), float(x), float(y), yaw=yaw))
+        one_by_one = [(i, j) for i in range(len(objs)) for j in range(i + 1, len(objs))
+                      if allowed.get(objs[i].category) != objs[j].category
+                      and allowed.get(objs[j].category) != objs[i].category
+                      and overlap_area(objs[i], objs[j]) > 1e-5]
+        assert overlapping_pairs(objs, allowed) == one_by_one
+        found += len(one_by_one)
+    assert found > 300  # the scenes overlap often enough to tell

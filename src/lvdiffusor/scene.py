@@ -157,15 +157,38 @@ def overlapping_pairs(
     are intended stacking, not collisions.
     """
     allowed = allowed or {}
-    pairs = []
+    cats = [o.category for o in objects]
+    ii, jj = [], []
     for i in range(len(objects)):
         for j in range(i + 1, len(objects)):
-            a, b = objects[i], objects[j]
-            if allowed.get(a.category) == b.category or allowed.get(b.category) == a.category:
-                continue
-            if overlap_area(a, b) > min_area:
-                pairs.append((i, j))
-    return pairs
+            if allowed.get(cats[i]) != cats[j] and allowed.get(cats[j]) != cats[i]:
+                ii.append(i)
+                jj.append(j)
+    if not ii:
+        return []
+    area = _pair_overlap_areas(objects, np.array(ii), np.array(jj))
+    return [(i, j) for i, j, s in zip(ii, jj, area.tolist()) if s > min_area]
+
+
+def _pair_overlap_areas(objects: Sequence[SceneObject], ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
+    """Returns overlap_area(objects[i], objects[j]) of each pair, to the bit, for all pairs at once:
+    the pairs of two upright boxes by overlap_area's own arithmetic on arrays, the others by one
+    call of geometry.overlap_area (shapely's intersections of all of them in one call)."""
+    xy = np.array([(o.x, o.y) for o in objects], dtype=np.float64)
+    size = np.array([(o.width, o.height) for o in objects], dtype=np.float64)
+    yaw = np.array([o.yaw for o in objects], dtype=np.float64)
+    out = np.zeros(len(ii))
+    upright = (yaw[ii] == 0.0) & (yaw[jj] == 0.0)
+    if upright.any():
+        a, b = ii[upright], jj[upright]
+        lo, hi = xy - size / 2.0, xy + size / 2.0
+        w = np.minimum(hi[a, 0], hi[b, 0]) - np.maximum(lo[a, 0], lo[b, 0])
+        h = np.minimum(hi[a, 1], hi[b, 1]) - np.maximum(lo[a, 1], lo[b, 1])
+        out[upright] = np.maximum(w, 0.0) * np.maximum(h, 0.0)
+    if not upright.all():
+        a, b = ii[~upright], jj[~upright]
+        out[~upright] = geometry.overlap_area(xy[a], size[a], yaw[a], xy[b], size[b], yaw[b])
+    return out
 
 
 def pairwise_overlap(xy: np.ndarray, sizes: np.ndarray, yaws: np.ndarray | None = None) -> np.ndarray:
