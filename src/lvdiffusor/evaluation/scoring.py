@@ -140,17 +140,26 @@ def goals_from_frame(df: pd.DataFrame, scenes: dict[str, Sequence[Scene]]) -> di
     for (test_set, key), block in df.groupby(["test_set", "method"], sort=False):
         if test_set not in scenes:
             raise MetricError(f"goals of test set {test_set!r}, which is not among {sorted(scenes)}")
-        by_scene = {sid: g for sid, g in block.groupby("scene_id", sort=False)}
+        # One sort of the block by (scene, sample, object), then a slice per scene: the rows of a
+        # scene in (sample, object) order, as sorting each scene's rows on its own gives them.
+        sid = block["scene_id"].to_numpy(dtype=object)
+        sample = block["sample"].to_numpy()
+        order = np.lexsort((block["object_index"].to_numpy(), sample, sid.astype(str)))
+        sid, sample = sid[order], sample[order]
+        xy = block[["x", "y"]].to_numpy(np.float64)[order]
+        starts = np.flatnonzero(np.r_[True, sid[1:] != sid[:-1]])
+        ends = np.r_[starts[1:], len(sid)]
+        by_scene = {sid[s]: (s, e) for s, e in zip(starts, ends)}
         arrays = []
         for scene in scenes[test_set]:
-            g = by_scene.get(scene.id)
-            if g is None:
+            span = by_scene.get(scene.id)
+            if span is None:
                 raise MetricError(f"{test_set}: method {key}: no goals for scene {scene.id}")
-            g = g.sort_values(["sample", "object_index"])
-            k = int(g["sample"].max()) + 1
-            if len(g) != k * len(scene):
-                raise MetricError(f"{test_set}: method {key}: scene {scene.id}: {len(g)} goal rows, "
+            s, e = span
+            k = int(sample[s:e].max()) + 1
+            if e - s != k * len(scene):
+                raise MetricError(f"{test_set}: method {key}: scene {scene.id}: {e - s} goal rows, "
                                   f"expected {k} samples x {len(scene)} objects")
-            arrays.append(g[["x", "y"]].to_numpy(np.float64).reshape(k, len(scene), 2))
+            arrays.append(xy[s:e].reshape(k, len(scene), 2))
         out.setdefault(test_set, {})[key] = arrays
     return out
