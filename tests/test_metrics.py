@@ -317,3 +317,23 @@ def test_a_kernel_beyond_the_grids_edge_is_summed_over_every_pair(dinner):
 
     far = _RegularisedKDE(np.random.default_rng(4).normal([0.99, 0.0], 0.004, size=(100, 2)).T, "scott", 0.002)
     assert _windowed_density(far, relative_grid(dinner, 128)) is None
+
+
+def test_goals_read_back_from_their_table_in_scene_order_and_bad_tables_are_named():
+    from types import SimpleNamespace
+
+    from lvdiffusor.evaluation.scoring import goals_frame, goals_from_frame
+
+    rng = np.random.default_rng(2)
+    scenes = [setting(), two_forks(), Scene("third", [obj("plate", PLATE, 0.0, 0.0)])]
+    goals = {m: [rng.uniform(-0.4, 0.4, (int(rng.integers(1, 5)), len(s), 2)) for s in scenes] for m in ("ours", "lookup")}
+    df = goals_frame({"pipeline": SimpleNamespace(scenes=scenes, goals=goals)})
+    shuffled = df.sample(frac=1.0, random_state=0)  # the rows in any order
+    back = goals_from_frame(shuffled, {"pipeline": scenes})["pipeline"]
+    assert all(np.array_equal(a, b) for m in goals for a, b in zip(goals[m], back[m]))
+    with pytest.raises(MetricError, match="method ours: no goals for scene two-forks"):
+        goals_from_frame(df[~((df.method == "ours") & (df.scene_id == "two-forks"))], {"pipeline": scenes})
+    with pytest.raises(MetricError, match=r"method lookup: scene s: \d+ goal rows, expected \d+ samples x 3 objects"):
+        goals_from_frame(df.drop(df.index[(df.method == "lookup") & (df.scene_id == "s")][:1]), {"pipeline": scenes})
+    with pytest.raises(MetricError, match="test set 'val'"):
+        goals_from_frame(df.assign(test_set="val"), {"pipeline": scenes})
