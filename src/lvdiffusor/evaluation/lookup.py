@@ -86,12 +86,29 @@ class Lookup:
         self.domain = domain
         self.train = list(train)
         self.multisets = [Counter(s.categories) for s in self.train]
+        # The same multisets as counts (layouts x categories), so that a test scene's multiset
+        # distance to every layout is one array operation rather than one Counter sum per layout.
+        self._columns = {c: k for k, c in enumerate(dict.fromkeys(c for m in self.multisets for c in m))}
+        self._counts = np.zeros((len(self.train), len(self._columns)), dtype=np.int64)
+        for row, m in enumerate(self.multisets):
+            for c, n in m.items():
+                self._counts[row, self._columns[c]] = n
         self.tries = tries
+
+    def multiset_distances(self, scene: Scene) -> np.ndarray:
+        """Returns multiset_distance(scene's categories, layout's) for every training layout."""
+        want = np.zeros(len(self._columns), dtype=np.int64)
+        unseen = 0  # objects of a category no layout holds: each one to drop, whatever the layout
+        for c in scene.categories:
+            if c in self._columns:
+                want[self._columns[c]] += 1
+            else:
+                unseen += 1
+        return np.abs(self._counts - want).sum(axis=1) + unseen
 
     def neighbours(self, scene: Scene, k: int) -> list[Neighbour]:
         """Returns the (at most) k nearest training layouts that give distinct goals, the nearest first."""
-        want = Counter(scene.categories)
-        dist = np.array([multiset_distance(want, m) for m in self.multisets])
+        dist = self.multiset_distances(scene)
         chosen: list[Neighbour] = []
         keys: list[np.ndarray] = []
         for d in np.unique(dist):  # the same objects first, then one object more or fewer, ...
