@@ -133,6 +133,16 @@ def overlaps(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b, eps: float = 0.0) -> np.n
     return hit
 
 
+def aligned_overlap_area(xy_a: np.ndarray, size_a: np.ndarray, xy_b: np.ndarray, size_b: np.ndarray) -> np.ndarray:
+    """Returns the area shared by each pair of upright boxes (a[i], b[i]), (N, 2) arrays each: the
+    axis-aligned formula, with scene.overlap_area's arithmetic (the same numbers to the bit)."""
+    a0, a1 = xy_a - size_a / 2.0, xy_a + size_a / 2.0
+    b0, b1 = xy_b - size_b / 2.0, xy_b + size_b / 2.0
+    w = np.minimum(a1[:, 0], b1[:, 0]) - np.maximum(a0[:, 0], b0[:, 0])
+    h = np.minimum(a1[:, 1], b1[:, 1]) - np.maximum(a0[:, 1], b0[:, 1])
+    return np.maximum(w, 0.0) * np.maximum(h, 0.0)
+
+
 def overlap_area(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b) -> np.ndarray:
     """Returns the exact area (m^2) shared by each pair of boxes (a[i], b[i]).
 
@@ -144,11 +154,7 @@ def overlap_area(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b) -> np.ndarray:
     out = np.zeros(len(xa))
     aligned = (ya == 0.0) & (yb == 0.0)
     if aligned.any():
-        a0, a1 = xa[aligned] - sa[aligned] / 2.0, xa[aligned] + sa[aligned] / 2.0
-        b0, b1 = xb[aligned] - sb[aligned] / 2.0, xb[aligned] + sb[aligned] / 2.0
-        w = np.minimum(a1[:, 0], b1[:, 0]) - np.maximum(a0[:, 0], b0[:, 0])
-        h = np.minimum(a1[:, 1], b1[:, 1]) - np.maximum(a0[:, 1], b0[:, 1])
-        out[aligned] = np.maximum(w, 0.0) * np.maximum(h, 0.0)
+        out[aligned] = aligned_overlap_area(xa[aligned], sa[aligned], xb[aligned], sb[aligned])
     rest = ~aligned
     if rest.any():
         import shapely

@@ -172,8 +172,8 @@ def overlapping_pairs(
 
 def _pair_overlap_areas(objects: Sequence[SceneObject], ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
     """Returns overlap_area(objects[i], objects[j]) of each pair, to the bit, for all pairs at once:
-    the pairs of two upright boxes by overlap_area's own arithmetic on arrays, the others by one
-    call of geometry.overlap_area (shapely's intersections of all of them in one call)."""
+    the pairs of two upright boxes by geometry.aligned_overlap_area, the others by one call of
+    geometry.overlap_area (shapely's intersections of all of them in one call)."""
     xy = np.array([(o.x, o.y) for o in objects], dtype=np.float64)
     size = np.array([(o.width, o.height) for o in objects], dtype=np.float64)
     yaw = np.array([o.yaw for o in objects], dtype=np.float64)
@@ -181,10 +181,7 @@ def _pair_overlap_areas(objects: Sequence[SceneObject], ii: np.ndarray, jj: np.n
     upright = (yaw[ii] == 0.0) & (yaw[jj] == 0.0)
     if upright.any():
         a, b = ii[upright], jj[upright]
-        lo, hi = xy - size / 2.0, xy + size / 2.0
-        w = np.minimum(hi[a, 0], hi[b, 0]) - np.maximum(lo[a, 0], lo[b, 0])
-        h = np.minimum(hi[a, 1], hi[b, 1]) - np.maximum(lo[a, 1], lo[b, 1])
-        out[upright] = np.maximum(w, 0.0) * np.maximum(h, 0.0)
+        out[upright] = geometry.aligned_overlap_area(xy[a], size[a], xy[b], size[b])
     if not upright.all():
         a, b = ii[~upright], jj[~upright]
         out[~upright] = geometry.overlap_area(xy[a], size[a], yaw[a], xy[b], size[b], yaw[b])
