@@ -89,16 +89,31 @@ def test_coverage_rejects_goals_of_the_wrong_shape():
         coverage_score(gt, np.zeros((0, 3, 2)))
 
 
+def _one_goal_distance(gt: Scene, xy: np.ndarray) -> float:
+    """The matching distance as it was computed before matching_distances, one goal at a time: a
+    Hungarian matching per category, its cost summed in the categories' order."""
+    from scipy.optimize import linear_sum_assignment
+
+    truth, total = gt.positions(), 0.0
+    for category in dict.fromkeys(gt.categories):
+        idx = gt.of_category(category)
+        cost = np.sum((truth[idx][:, None, :] - xy[idx][None, :, :]) ** 2, axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        total += float(cost[rows, cols].sum())
+    return total
+
+
 def test_all_samples_at_once_equal_each_sample_alone_to_the_bit():
     """matching_distances does the one-object categories for every sample at once: the same sums
-    in the same order as matching_distance, so the scores of every run stay what they were."""
+    in the same order as one goal at a time, so the scores of every run stay what they were."""
     rng = np.random.default_rng(5)
     cats = ["plate", "fork", "fork", "knife", "glass", "cup", "cup", "cup"]
     for _ in range(50):
         n = int(rng.integers(1, len(cats) + 1))
         gt = Scene("r", [obj(c, PLATE, *rng.uniform(-0.4, 0.4, 2)) for c in rng.permutation(cats)[:n]])
         samples = rng.uniform(-0.45, 0.45, (int(rng.integers(1, 12)), n, 2))
-        one_by_one = [matching_distance(gt, s) for s in samples]
+        one_by_one = [_one_goal_distance(gt, s) for s in samples]
+        assert [matching_distance(gt, s) for s in samples] == one_by_one
         assert matching_distances(gt, samples).tolist() == one_by_one
         assert goal_scores(gt, samples) == (min(one_by_one), float(np.mean(one_by_one)))
     with pytest.raises(MetricError, match=r"scene s: goals have shape \(4, 2\), expected \(3, 2\)"):

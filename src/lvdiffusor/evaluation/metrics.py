@@ -39,22 +39,14 @@ def matching_distance(gt: Scene, xy: np.ndarray) -> float:
     xy = np.asarray(xy, dtype=np.float64)
     if xy.shape != (len(gt), 2):
         raise MetricError(f"scene {gt.id}: goals have shape {xy.shape}, expected ({len(gt)}, 2)")
-    truth = gt.positions()
-    total = 0.0
-    for category in dict.fromkeys(gt.categories):
-        idx = gt.of_category(category)
-        diff = truth[idx][:, None, :] - xy[idx][None, :, :]
-        cost = np.sum(diff**2, axis=-1)
-        rows, cols = linear_sum_assignment(cost)
-        total += float(cost[rows, cols].sum())
-    return total
+    return float(matching_distances(gt, xy[None])[0])
 
 
 def matching_distances(gt: Scene, samples: np.ndarray) -> np.ndarray:
-    """Returns the (K,) matching distances of K x N x 2 samples to `gt`, each equal to
-    matching_distance(gt, samples[k]) to the bit: the same sums in the same order, with the
-    categories that hold one object (most) done for all K samples at once; only those with
-    several are matched by the Hungarian algorithm, sample by sample."""
+    """Returns the (K,) matching distances (matching_distance) of K x N x 2 samples to `gt`: the
+    categories that hold one object (most) for all K samples at once, only those with several
+    matched by the Hungarian algorithm, sample by sample; the per-category costs are summed in
+    the categories' order."""
     samples = np.asarray(samples, dtype=np.float64)
     if samples.ndim != 3 or samples.shape[0] == 0:
         raise MetricError(f"scene {gt.id}: expected K x {len(gt)} x 2 goals, got {samples.shape}")

@@ -150,12 +150,11 @@ def furthest_behind(test_scenes: Sequence[Scene], goals: Mapping[str, Sequence[n
     ours' coverage, the rival's coverage) of the test scenes where ours' coverage score is furthest
     above `rival`'s, the worst first: where ours loses most, or, where it is closer in every scene,
     where it comes nearest to losing. The closest goal is the one the coverage score takes."""
-    from lvdiffusor.evaluation.metrics import matching_distance
+    from lvdiffusor.evaluation.metrics import matching_distances
 
     rows = []
     for i, scene in enumerate(test_scenes):
-        dist = {key: [matching_distance(scene, g) for g in np.asarray(goals[key][i], dtype=np.float64)]
-                for key in (ours, rival)}
+        dist = {key: matching_distances(scene, goals[key][i]).tolist() for key in (ours, rival)}
         a, b = int(np.argmin(dist[ours])), int(np.argmin(dist[rival]))
         rows.append((i, a, b, dist[ours][a], dist[rival][b]))
     rows.sort(key=lambda r: (-(r[3] - r[4]), r[0]))
