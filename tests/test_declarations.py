@@ -212,7 +212,7 @@ def test_files_that_params_name_are_deps_of_the_stages_that_read_them():
     for name, stage in spec.items():
         body = stage.get("do", stage)
         declared = [p for p in body.get("params", []) if isinstance(p, str)]
-        deps = [d for d in body.get("deps", [])]
+        deps = body.get("deps", [])
         for key in PATH_KEYS:
             if not any(key == d or key.startswith(d + ".") for d in declared):
                 continue

@@ -26,7 +26,6 @@ deterministic function of the training data.
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -72,11 +71,6 @@ def match_objects(test: Scene, layout: Scene) -> tuple[float, dict[int, int]]:
     return float(sum(cost[i, j] for i, j in pairs.items())), pairs
 
 
-def multiset_distance(a: Counter, b: Counter) -> int:
-    """Returns how many objects must be added or dropped to turn multiset a into b."""
-    return sum(((a - b) + (b - a)).values())
-
-
 class Lookup:
     """K nearest training layouts per test configuration, mapped onto its objects."""
 
@@ -85,18 +79,18 @@ class Lookup:
             raise BaselineError(f"domain {domain.name}: Lookup needs training layouts, got none")
         self.domain = domain
         self.train = list(train)
-        self.multisets = [Counter(s.categories) for s in self.train]
-        # The same multisets as counts (layouts x categories), so that a test scene's multiset
-        # distance to every layout is one array operation rather than one Counter sum per layout.
-        self._columns = {c: k for k, c in enumerate(dict.fromkeys(c for m in self.multisets for c in m))}
+        # Each layout's multiset of categories as counts (layouts x categories), so that a test
+        # scene's distance to every layout is one array operation.
+        self._columns = {c: k for k, c in enumerate(dict.fromkeys(c for s in self.train for c in s.categories))}
         self._counts = np.zeros((len(self.train), len(self._columns)), dtype=np.int64)
-        for row, m in enumerate(self.multisets):
-            for c, n in m.items():
-                self._counts[row, self._columns[c]] = n
+        for row, s in enumerate(self.train):
+            for c in s.categories:
+                self._counts[row, self._columns[c]] += 1
         self.tries = tries
 
     def multiset_distances(self, scene: Scene) -> np.ndarray:
-        """Returns multiset_distance(scene's categories, layout's) for every training layout."""
+        """Returns, for every training layout, how many objects must be added or dropped to turn the
+        scene's multiset of categories into the layout's."""
         want = np.zeros(len(self._columns), dtype=np.int64)
         unseen = 0  # objects of a category no layout holds: each one to drop, whatever the layout
         for c in scene.categories:
