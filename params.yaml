@@ -823,6 +823,7 @@ llm:
   max_reasks: 2
   cache: replay_or_call
   examples: conf/llm/examples
+  workers: 0
 model:
   name: graph_score
   hidden: 128

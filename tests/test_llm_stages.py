@@ -179,3 +179,31 @@ def test_refine_through_the_openai_backend_and_the_served_reasoner(workspace, ro
     load_stage(root, "refine").refine(to_dict(params.llm), dinner_left, embedded)
     same = read_table(embedded.refined, REFINED_SCHEMA)
     assert refined[["x", "y"]].to_numpy().tolist() == same[["x", "y"]].to_numpy().tolist()
+
+
+def test_the_embedded_reasoner_gives_the_same_answers_in_parallel_processes(params, root, tmp_path):
+    """refine and imagine_text_only answer their scenes in llm.workers processes: the same layouts,
+    transcripts and cache entries as one process (each answer is seeded by its request alone)."""
+    from lvdiffusor.domains import load_domain
+    from lvdiffusor.llm import make_llm
+    from lvdiffusor.llm.batch import MIN_PARALLEL, layout_prompts, refine_scenes
+    from lvdiffusor.prompting import make_prompts
+
+    domain = load_domain(params, "office_lefthanded")
+    prompts = make_prompts(domain, 4242).head(MIN_PARALLEL + 8)
+    runs = {}
+    for workers in (1, 2):
+        cache = tmp_path / f"cache{workers}"
+        refiner = make_llm({**to_dict(params.llm), "workers": workers}, domain, cache_root=cache,
+                           examples_dir=root / "conf/llm/examples")
+        laid = layout_prompts(refiner, prompts)
+        # The text-only layouts, moved off their places, are scenes to refine.
+        moved = [Scene(s.id, [o.moved(o.x + 0.05, o.y) for o in s.objects], dict(s.meta)) for s in laid.scenes]
+        refined = refine_scenes(refiner, moved)
+        entries = sorted(p.name for p in cache.rglob("*.json"))
+        runs[workers] = (laid.frame(TEXT_ONLY_SCHEMA), refined.frame(REFINED_SCHEMA), entries,
+                         [{k: v for k, v in r.items() if k != "seconds"} for r in laid.transcript() + refined.transcript()])
+    assert len(runs[1][0]["scene_id"].unique()) == MIN_PARALLEL + 8
+    pd.testing.assert_frame_equal(runs[1][0], runs[2][0])
+    pd.testing.assert_frame_equal(runs[1][1], runs[2][1])
+    assert runs[1][2] == runs[2][2] and runs[1][3] == runs[2][3]

@@ -12,3 +12,4 @@ seed: 0                 # with the request's text, seeds those choices (both are
 max_reasks: 2
 cache: replay_or_call   # call | replay (fail on a miss) | replay_or_call
 examples: conf/llm/examples   # in-context examples, one per scenario and handedness
+workers: 0              # the processes refine and imagine_text_only answer their scenes in (0: one per core); the same answers with any number

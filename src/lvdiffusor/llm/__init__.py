@@ -53,6 +53,8 @@ def make_llm(
         cache_root=cache_root,
         cache_mode=cfg.cache,
         max_reasks=cfg.max_reasks,
+        # The embedded reasoner answers in parallel processes; an endpoint, or a backend given, one request at a time.
+        workers=getattr(cfg, "workers", 1) if backend is None else 1,
     )
 
 

@@ -9,11 +9,12 @@ rejections with their reasons, the transcript records and the metrics of reports
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -35,6 +36,7 @@ from lvdiffusor.io import write_json, write_text
 from lvdiffusor.llm.refine import Outcome, Refiner, dump_transcript
 from lvdiffusor.names import LAYOUT, REFINE
 from lvdiffusor.scene import Scene, SceneObject
+from lvdiffusor.workers import map_tasks, resolve_workers
 
 DETECTION_META = ["prompt", "seed", "image_path", "vlm", "detector"]
 
@@ -171,11 +173,47 @@ def _rate(scenes: Sequence[Scene], test) -> float | None:
 def refine_scenes(refiner: Refiner, scenes: Sequence[Scene], desc: str = "refine") -> Batch:
     """Returns the Batch of refining each detected scene (one fresh exchange per scene)."""
     batch = Batch("refine", refiner.domain.name, inputs=list(scenes))
-    t0 = time.perf_counter()
-    for scene in tqdm(scenes, desc=desc, disable=None, unit="scene"):
-        batch.outcomes.append(refiner.refine(scene))
-    batch.seconds = time.perf_counter() - t0
+    batch.outcomes, batch.seconds = answer_all(refiner, _refine_one, list(scenes), desc)
     return batch
+
+
+def answer_all(refiner: Refiner, answer: Callable[[Refiner, Any], Outcome], items: Sequence[Any],
+               desc: str) -> tuple[list[Outcome], float]:
+    """Returns [answer(refiner, item) for item in items] and the seconds they took, summed over the
+    processes that answered them: refiner.workers processes (lvdiffusor.workers), each given
+    contiguous chunks of the items, or this one. Each answer is seeded by its request alone and
+    each cache entry is its own file, so the outcomes are the same with any number of processes.
+    Fewer than MIN_PARALLEL items are answered here: starting the processes would take longer.
+    `answer` must be a module-level function (it is pickled by reference, with the refiner)."""
+    n = resolve_workers(refiner.workers, len(items)) if len(items) >= MIN_PARALLEL else 1
+    if n == 1:
+        t0 = time.perf_counter()
+        outcomes = [answer(refiner, item) for item in tqdm(items, desc=desc, disable=None, unit="scene")]
+        return outcomes, time.perf_counter() - t0
+    size = max(1, math.ceil(len(items) / (CHUNKS_PER_WORKER * n)))
+    chunks = [(refiner, answer, items[k : k + size]) for k in range(0, len(items), size)]
+    done = map_tasks(_answer_chunk, chunks, n, desc=f"{desc} ({len(items)} scenes in {len(chunks)} chunks)")
+    return [o for outcomes, _ in done for o in outcomes], sum(seconds for _, seconds in done)
+
+
+MIN_PARALLEL = 32
+CHUNKS_PER_WORKER = 4  # chunks enough that the processes end together, few enough that each pickles little
+
+
+def _answer_chunk(task: tuple) -> tuple[list[Outcome], float]:
+    """The outcomes of one chunk of answer_all() and the seconds they took, in a worker process."""
+    refiner, answer, items = task
+    t0 = time.perf_counter()
+    outcomes = [answer(refiner, item) for item in items]
+    return outcomes, time.perf_counter() - t0
+
+
+def _refine_one(refiner: Refiner, scene: Scene) -> Outcome:
+    return refiner.refine(scene)
+
+
+def _layout_one(refiner: Refiner, item: tuple[str, list[SceneObject], dict]) -> Outcome:
+    return refiner.layout_from_objects(*item)
 
 
 def text_only_objects(requested: dict[str, int], domain: Domain, seed: int) -> list[SceneObject]:
@@ -210,13 +248,12 @@ def layout_prompts(refiner: Refiner, prompts: pd.DataFrame, where: str = "prompt
     """Returns the Batch of asking for a layout of each prompt's objects, with no image."""
     domain = refiner.domain
     batch = Batch("imagine_text_only", domain.name)
-    t0 = time.perf_counter()
-    rows: Iterable = prompts.itertuples(index=False)
-    for row in tqdm(rows, total=len(prompts), desc=desc, disable=None, unit="scene"):
+    items = []
+    for row in prompts.itertuples(index=False):
         objects = text_only_objects(requested_of(row, domain, where), domain, int(row.seed))
         meta = {"prompt": row.prompt, "seed": int(row.seed), "split": row.split, "domain": domain.name}
-        batch.outcomes.append(refiner.layout_from_objects(str(row.scene_id), objects, meta))
-    batch.seconds = time.perf_counter() - t0
+        items.append((str(row.scene_id), objects, meta))
+    batch.outcomes, batch.seconds = answer_all(refiner, _layout_one, items, desc)
     return batch
 
 

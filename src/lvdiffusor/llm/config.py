@@ -25,6 +25,9 @@ class RulesConfig(StrictBlock):
     max_reasks: int = Field(ge=0)
     cache: CacheMode
     examples: str
+    # The processes a stage's scenes are answered in (0: one per core): each request's answer is
+    # seeded by the request alone, so the same answers with any number of them.
+    workers: int = Field(ge=0)
 
 
 # The name of an environment variable (what a shell can export).

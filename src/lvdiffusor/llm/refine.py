@@ -68,8 +68,11 @@ class Refiner:
         cache_root: Path | None = None,
         cache_mode: str = "replay_or_call",
         max_reasks: int = 2,
+        workers: int = 1,
     ):
         self.backend = backend
+        # The processes lvdiffusor.llm.batch answers a stage's scenes in (0: one per core; 1: here).
+        self.workers = int(workers)
         self.domain = domain
         self.example = example
         if int(max_reasks) < 0:
