@@ -5,6 +5,7 @@ detect stage end to end on a temporary tree with a truncated PNG."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -236,3 +237,25 @@ def test_a_lone_turned_box_is_not_cut_by_colour(params, domains, monkeypatch):
         found = detector.detect(render([obj], frame, domain.scenario, np.random.default_rng(3)))
         assert [o.category for o in found] == [category], (category, found)
     assert not cuts, f"{len(cuts)} colour cuts of lone objects"
+
+
+def test_a_fork_lying_across_the_image_is_one_fork(params, domains):
+    """A fork drawn a quarter turn from upright (the dessert fork above the plate, a sloppy
+    table's) is drawn as its head beside its handle, a few pixels apart. The two lie in a row, and
+    their union fits a fork only read a quarter turn away: judged as it lay, it fitted nothing, the
+    two were never joined, and no fork was found in any such photo."""
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["dinner_vanilla"]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 360)
+    spec = domain.vocabulary["fork"]
+    found = []
+    for k in range(8):
+        rng = np.random.default_rng(100 + k)
+        fork = SceneObject("fork", float(rng.uniform(*spec.width)), float(rng.uniform(*spec.height)),
+                           float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)),
+                           yaw=math.pi / 2 + math.radians(float(rng.uniform(-1.0, 1.0))))
+        found.append([o.category for o in detector.detect(render([fork], frame, domain.scenario, rng))])
+    assert sum(cats == ["fork"] for cats in found) >= 7, found

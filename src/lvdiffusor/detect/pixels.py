@@ -405,18 +405,24 @@ class PixelDetector:
         # the image (a knife at a quarter turn, its handle apart from its blade).
         u0, v0, u1, v1 = boxes.T
         pairs = np.zeros((n, n), dtype=bool)
+        in_row = np.zeros((n, n), dtype=bool)
         for a0, a1, b0, b1 in ((v0, v1, u0, u1), (u0, u1, v0, v1)):
             after = (a1[:, None] <= a0[None, :] + 1) & (a0[None, :] - a1[:, None] <= gap)
             overlap = np.minimum(b1[:, None], b1[None, :]) - np.maximum(b0[:, None], b0[None, :])
             span = b1 - b0
-            pairs |= after & ~(overlap < 0.6 * np.minimum(span[:, None], span[None, :]))
+            found = after & ~(overlap < 0.6 * np.minimum(span[:, None], span[None, :]))
+            in_row |= found & ~pairs
+            pairs |= found
         np.fill_diagonal(pairs, False)
         pa, pb = np.nonzero(pairs)
         group = list(range(n))
         if len(pa):
             union = np.stack([np.maximum(u1[pa], u1[pb]) - np.minimum(u0[pa], u0[pb]),
                               np.maximum(v1[pa], v1[pb]) - np.minimum(v0[pa], v0[pb])], axis=1) / ppm
-            better = self._size_misfit(union).min(axis=1) < np.minimum(mis[pa], mis[pb])
+            # A row's union may be an object lying across (a fork's head beside its handle): it
+            # fits as it lies or a quarter turn away; a column's fits as it lies.
+            fit = np.where(in_row[pa, pb], self._either_misfit(union).min(axis=1), self._size_misfit(union).min(axis=1))
+            better = fit < np.minimum(mis[pa], mis[pb])
             for a, b in zip(pa[better].tolist(), pb[better].tolist()):
                 ga, gb = group[a], group[b]
                 group = [ga if g == gb else g for g in group]
