@@ -420,9 +420,12 @@ class PixelDetector:
             union = np.stack([np.maximum(u1[pa], u1[pb]) - np.minimum(u0[pa], u0[pb]),
                               np.maximum(v1[pa], v1[pb]) - np.minimum(v0[pa], v0[pb])], axis=1) / ppm
             # A row's union may be an object lying across (a fork's head beside its handle): it
-            # fits as it lies or a quarter turn away; a column's fits as it lies.
-            fit = np.where(in_row[pa, pb], self._either_misfit(union).min(axis=1), self._size_misfit(union).min(axis=1))
-            better = fit < np.minimum(mis[pa], mis[pb])
+            # fits as it lies or a quarter turn away (_either_misfit); a column's fits as it lies.
+            fit = self._size_misfit(union)
+            row = in_row[pa, pb]
+            if row.any():
+                fit[row] = np.minimum(fit[row], self._size_misfit(union[row][:, ::-1]))
+            better = fit.min(axis=1) < np.minimum(mis[pa], mis[pb])
             for a, b in zip(pa[better].tolist(), pb[better].tolist()):
                 ga, gb = group[a], group[b]
                 group = [ga if g == gb else g for g in group]
