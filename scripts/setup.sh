@@ -17,6 +17,9 @@ if ! .venv/bin/python -c "import torch" 2>/dev/null; then
   .venv/bin/python -m pip install -q "torch==2.13.0"
 fi
 .venv/bin/python -m pip install -q -e ".[dev]"
+# The package's bytecode, once: where PYTHONDONTWRITEBYTECODE is set (CI machines do), every stage and
+# worker process would otherwise compile the package again (about 0.25 s each, 100-odd per dvc repro).
+.venv/bin/python -m compileall -q src/lvdiffusor >/dev/null
 # Experiments need a git identity; set a local one only where none exists.
 if git rev-parse --git-dir >/dev/null 2>&1; then
   git config user.name >/dev/null || git config user.name "lvdiffusor"

@@ -1,96 +1,41 @@
-"""dvc.yaml declares exactly what each stage reads of the code: every module of src/lvdiffusor that
-the stage script imports (transitively, lazy imports and package __init__ files included) is a
-dependency, and no other module is."""
+"""dvc.yaml declares exactly what each stage reads of the code: each stage depends on its script's
+record (data/code/NAME.json, stage code), which holds every module of src/lvdiffusor that the
+script imports (transitively, lazy imports and package __init__ files included) and no other
+module; and the params it reads."""
 
 from __future__ import annotations
 
-import ast
-import functools
+import hashlib
 from pathlib import Path
 
 import pytest
 import yaml
+
+from lvdiffusor import closure
+from lvdiffusor.errors import LvdError
+from lvdiffusor.jobs import code as code_job
+from lvdiffusor.paths import code_record, code_records
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
 
 
 def _module_file(name: str) -> Path | None:
-    base = SRC / Path(*name.split("."))
-    if (base / "__init__.py").exists():
-        return base / "__init__.py"
-    if base.with_suffix(".py").exists():
-        return base.with_suffix(".py")
-    return None
+    return closure.module_file(SRC, name)
 
 
-@functools.cache
 def _lazy_exports(package: str) -> dict[str, str]:
-    """Returns a package's PEP 562 exports (`_EXPORTS` in its __init__: name -> module of the
-    package), which `from package import name` imports on first use; {} for other modules."""
-    f = _module_file(package)
-    if f is None or f.name != "__init__.py":
-        return {}
-    for node in ast.parse(f.read_text(encoding="utf-8")).body:
-        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
-        if any(isinstance(t, ast.Name) and t.id == "_EXPORTS" for t in targets):
-            return ast.literal_eval(node.value)
-    return {}
+    return closure.lazy_exports(SRC, package)
 
 
 def _imports(path: Path) -> set[str]:
     """Returns the lvdiffusor modules a file imports (names of modules, not of attributes)."""
-    names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.Import):
-            names |= {a.name for a in node.names if a.name.split(".")[0] == "lvdiffusor"}
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0 and node.module.split(".")[0] == "lvdiffusor":
-            names.add(node.module)
-            names |= {f"{node.module}.{a.name}" for a in node.names if _module_file(f"{node.module}.{a.name}")}
-            lazy = _lazy_exports(node.module)
-            names |= {f"{node.module}.{lazy[a.name]}" for a in node.names if a.name in lazy}
-    return names
-
-
-# The backend factories, which build the class that their config group's `_target_` names
-# (lvdiffusor.config.instantiate): a script that imports one may run every backend of the group.
-FACTORIES = {"lvdiffusor.vlm": "vlm", "lvdiffusor.detect": "detector", "lvdiffusor.llm": "llm"}
-
-
-@functools.cache
-def group_targets(group: str) -> tuple[str, ...]:
-    """Returns the modules of the `_target_`s of conf/<group>/*.yaml."""
-    out = []
-    for f in sorted((ROOT / "conf" / group).glob("*.yaml")):
-        target = (yaml.safe_load(f.read_text()) or {}).get("_target_")
-        if target:
-            parts = target.split(".")
-            out.append(next(".".join(parts[:k]) for k in range(len(parts), 0, -1) if _module_file(".".join(parts[:k]))))
-    return tuple(out)
-
-
-def _file_imports(path: Path) -> set[str]:
-    """_imports(path), and for a backend factory's package the modules of its group's targets."""
-    names = _imports(path)
-    for package, group in FACTORIES.items():
-        if path == _module_file(package):
-            names |= set(group_targets(group))
-    return names
+    return closure.imports(SRC, path)
 
 
 def import_closure(script: Path) -> set[Path]:
     """Returns the files of src/lvdiffusor that running `script` may execute."""
-    seen: set[Path] = set()
-    todo = [script]
-    while todo:
-        for name in _file_imports(todo.pop()):
-            parts = name.split(".")
-            for k in range(1, len(parts) + 1):  # a package's __init__ runs before its modules
-                f = _module_file(".".join(parts[:k]))
-                if f is not None and f not in seen:
-                    seen.add(f)
-                    todo.append(f)
-    return seen
+    return closure.import_closure(script, ROOT)
 
 
 def _stages() -> list[tuple[str, Path, list[str]]]:
@@ -99,20 +44,66 @@ def _stages() -> list[tuple[str, Path, list[str]]]:
     for name, stage in spec.items():
         body = stage.get("do", stage)
         script = ROOT / body["cmd"].split()[1]
-        out.append((name, script, [d for d in body.get("deps", []) if d.startswith("src/")]))
+        out.append((name, script, list(body.get("deps", []))))
     return out
 
 
-@pytest.mark.parametrize("name,script,deps", _stages(), ids=[s[0] for s in _stages()])
-def test_code_deps_are_the_import_closure(name, script, deps):
-    declared = {ROOT / d for d in deps}
-    closure = import_closure(script)
-    missing = sorted(str(f.relative_to(ROOT)) for f in closure if not any(f == d or d in f.parents for d in declared))
-    assert not missing, f"stage {name} imports modules dvc.yaml does not list as deps: {missing}"
-    files = {f for d in declared for f in ([d] if d.is_file() else d.rglob("*.py"))}
-    extra = sorted(str(f.relative_to(ROOT)) for f in files - closure)
-    assert not extra, f"stage {name} lists deps it never imports (edits there rerun it for nothing): {extra}"
-    assert (ROOT / "stages" / script.name) in {ROOT / d for d in _body(name).get("deps", [])}, f"{name}: its script"
+def _pipeline_stages() -> list[tuple[str, Path, list[str]]]:
+    return [s for s in _stages() if s[1].name != code_job.SCRIPT]
+
+
+@pytest.mark.parametrize("name,script,deps", _pipeline_stages(), ids=[s[0] for s in _pipeline_stages()])
+def test_each_stage_depends_on_its_scripts_code_record_and_on_no_code_file(name, script, deps):
+    record = str(code_record(ROOT, script).relative_to(ROOT))
+    assert record in deps, f"stage {name}: its code record {record} is not among its deps"
+    listed = [d for d in deps if d.startswith(("src/", "stages/"))]
+    assert not listed, f"stage {name} lists code files itself; its record {record} stands for them: {listed}"
+
+
+@pytest.mark.parametrize("name,script,deps", _pipeline_stages(), ids=[s[0] for s in _pipeline_stages()])
+def test_the_code_record_holds_the_script_and_its_import_closure(name, script, deps):
+    record = code_job.code_record_of(ROOT, script)
+    assert record["script"] == str(script.relative_to(ROOT))
+    files = {ROOT / f for f in record["files"]}
+    assert files == {script} | import_closure(script), f"stage {name}"
+    for f, digest in record["files"].items():
+        assert digest == hashlib.sha256((ROOT / f).read_bytes()).hexdigest(), f
+
+
+def test_the_code_stage_depends_on_everything_the_walk_reads():
+    """Stage code reads the scripts, the package's sources and the backend groups' `_target_`s: an
+    edit to any of them reruns it (and then what the records that changed describe)."""
+    (code,) = [s for s in _stages() if s[1].name == code_job.SCRIPT]
+    body = _body(code[0])
+    assert set(body["deps"]) == {"stages", "src/lvdiffusor", *(f"conf/{g}" for g in closure.FACTORIES.values())}
+    assert body["outs"] == [str(code_records(ROOT).relative_to(ROOT))]
+    assert "params" not in body, "stage code reads no params"
+
+
+def test_code_records_change_with_the_closure_only_and_are_rewritten_byte_for_byte(tmp_path):
+    """A record is a function of its files' bytes: written again with nothing edited, every record
+    is the same file (DVC reruns nothing); an edit of a module reruns the stages whose closure holds
+    it, and an edit of one outside it reruns none."""
+    import shutil
+
+    for part in ("stages", "src/lvdiffusor", "conf"):
+        shutil.copytree(ROOT / part, tmp_path / part, ignore=shutil.ignore_patterns("__pycache__"))
+    first = {p: p.read_bytes() for p in code_job.write_code_records(tmp_path)}
+    assert {p.name for p in first} == {s[1].stem + ".json" for s in _pipeline_stages()}
+    assert {p: p.read_bytes() for p in code_job.write_code_records(tmp_path)} == first
+    (tmp_path / "src/lvdiffusor/sim/world.py").write_text("# edited\n", encoding="utf-8")
+    changed = sorted(p.stem for p in code_job.write_code_records(tmp_path) if p.read_bytes() != first[p])
+    assert changed == ["compare", "execute"]  # the executor, and the goal repair that compare's treatment borrows
+    written = {p: p.read_bytes() for p in first}
+    (tmp_path / "src/lvdiffusor/sim/world.py").write_text("def broken(:\n", encoding="utf-8")
+    with pytest.raises(LvdError, match=r"sim/world.py: not valid Python \(line 1\)"):
+        code_job.write_code_records(tmp_path)
+    assert {p: p.read_bytes() for p in first} == written  # a failed write leaves the records as they were
+    (tmp_path / "src/lvdiffusor/sim/world.py").unlink()
+    (tmp_path / "src/lvdiffusor/sim/world.py").mkdir()
+    with pytest.raises(LvdError, match="sim/world.py: cannot read it"):
+        code_job.write_code_records(tmp_path)
+    assert {p: p.read_bytes() for p in first} == written
 
 
 def _body(name: str) -> dict:

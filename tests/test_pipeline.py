@@ -60,7 +60,9 @@ def test_every_params_key_a_stage_reads_is_declared(smoke_repo):
             stage = argv[0].removeprefix("stages/").removesuffix(".py")
             domain = argv[argv.index("--domain") + 1] if "--domain" in argv else None
             reads[f"{stage}@{domain}" if domain else stage] = (keys, domain)
-    assert set(reads) == stage_names(smoke_repo, DOMAINS)  # every stage ran and read params
+    from lvdiffusor.jobs.code import STAGE as CODE_STAGE
+
+    assert set(reads) == stage_names(smoke_repo, DOMAINS) - {CODE_STAGE}  # every stage ran and read params (code reads none)
     undeclared = {}
     for name, (keys, domain) in reads.items():
         declared = declared_params(name.split("@")[0], domain, dvc_yaml=smoke_repo / "dvc.yaml")

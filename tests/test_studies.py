@@ -231,13 +231,19 @@ def test_read_at_names_the_ref_and_path_of_bad_json(repo):
 
 
 DVC_YAML = """stages:
+  code:
+    cmd: python stages/code.py
+    deps:
+    - stages
+    - src/lvdiffusor
+    outs:
+    - data/code
   make:
     foreach: [a, b]
     do:
       cmd: python stages/make.py --domain ${item}
       deps:
-      - stages/make.py
-      - src/pkg/one.py
+      - data/code/make.json
       outs:
       - data/${item}/made.json
   compare:
@@ -245,7 +251,7 @@ DVC_YAML = """stages:
     do:
       cmd: python stages/compare.py --domain ${item}
       deps:
-      - stages/compare.py
+      - data/code/compare.json
       - data/${item}
       outs:
       - reports/${item}/metrics.json:
@@ -255,27 +261,31 @@ DVC_YAML = """stages:
     do:
       cmd: python stages/execute.py
       deps:
-      - stages/execute.py
+      - data/code/execute.json
       - data/${item}/made.json
   report:
     cmd: python stages/report.py
     deps:
-    - stages/report.py
+    - data/code/report.json
     - reports
 """
+SOURCES = {"stages/code.py": "", "stages/make.py": "import lvdiffusor.one\n", "stages/compare.py": "", "stages/execute.py": "",
+           "stages/report.py": "", "src/lvdiffusor/__init__.py": "", "src/lvdiffusor/one.py": "# one\n"}
 
 
 def test_the_code_a_study_measures_is_that_of_compare_and_the_stages_upstream(tmp_path):
-    for f in ("stages/make.py", "src/pkg/one.py", "stages/compare.py", "stages/execute.py", "stages/report.py"):
+    """A stage's code is its script and the modules it imports (what stage code records); stage code
+    itself, which feeds every stage its record, is not a stage a study measures."""
+    for f, text in SOURCES.items():
         (tmp_path / f).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / f).write_text(f"# {f}\n")
+        (tmp_path / f).write_text(text or f"# {f}\n")
     (tmp_path / "dvc.yaml").write_text(DVC_YAML)
     assert studies.upstream_stages(tmp_path) == ["compare", "make"]  # not execute or report, which read, not feed
     before = studies.stage_code(tmp_path)
     assert set(before) == {"compare", "make"}
     (tmp_path / "stages/execute.py").write_text("# changed, and no point runs it\n")
     assert studies.stage_code(tmp_path) == before
-    (tmp_path / "src/pkg/one.py").write_text("# changed\n")
+    (tmp_path / "src/lvdiffusor/one.py").write_text("# changed\n")
     after = studies.stage_code(tmp_path)
     assert after["compare"] == before["compare"] and after["make"] != before["make"]
     assert studies.changed_stages({"code": before}, after) == ["make"]
@@ -284,6 +294,8 @@ def test_the_code_a_study_measures_is_that_of_compare_and_the_stages_upstream(tm
             "since. Its numbers describe that code, not today's; rerun the study.")
     assert studies.staleness({"provenance": {"a": {"commit": "1", "dirty": False, "code": after}}}, after) is None
     assert "records no hash of the code" in studies.staleness({"commit": "1"}, after)
+    (tmp_path / "src/lvdiffusor/one.py").unlink()
+    assert studies.stage_code(tmp_path)["make"] not in (before["make"], after["make"])  # a missing module counts as missing
     (tmp_path / "dvc.yaml").write_text("stages: [")
     with pytest.raises(studies.StudyError, match="dvc.yaml: cannot read its stages"):
         studies.stage_code(tmp_path)

@@ -80,8 +80,11 @@ def test_every_stage_logs_exactly_what_dvc_yaml_declares(params):
 
     from lvdiffusor.config import declared_params, flatten, select_params
 
+    from lvdiffusor.jobs.code import STAGE as CODE_STAGE
+
     stages = yaml.safe_load((Path(__file__).resolve().parents[1] / "dvc.yaml").read_text())["stages"]
-    for stage in stages:
+    assert "params" not in stages[CODE_STAGE], "stage code reads no params and logs no run"
+    for stage in set(stages) - {CODE_STAGE}:
         keys = declared_params(stage, "office_lefthanded")
         assert keys and all("${" not in k for k in keys), stage
         flat = flatten(select_params(params, keys))

@@ -33,7 +33,7 @@ def _changed(repo) -> set[str]:
 def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
     """Issue 10's promise: after a repro, an edit marks the stages that read what it changed, and no others."""
     import yaml
-    from test_declarations import ROOT, _stages, import_closure
+    from test_declarations import ROOT, _pipeline_stages, import_closure
 
     assert _changed(smoke_repo) == set(), "the smoke repro leaves nothing to rerun"
     params = smoke_repo / "params.yaml"
@@ -47,18 +47,24 @@ def test_dvc_status_marks_exactly_what_an_edit_affects(smoke_repo):
         params.write_text(original)
 
     domains = cfg["domain_names"]
-    # scene.py, which every stage imports, and modules only some stages import
+    # scene.py, which every stage imports, and modules only some stages import. A code edit first
+    # marks stage code, whose records (seconds to write) then mark the stages that import the module.
     for module in ("scene.py", "sim/planner.py"):
         path = smoke_repo / "src" / "lvdiffusor" / module
         code = path.read_text()
-        readers = {name for name, script, _ in _stages() if ROOT / path.relative_to(smoke_repo) in import_closure(script)}
+        readers = {name for name, script, _ in _pipeline_stages()
+                   if ROOT / path.relative_to(smoke_repo) in import_closure(script)}
         expected = {s for s in stage_names(smoke_repo, domains) if s.split("@")[0] in readers}
         assert expected, module
         path.write_text(code + "\n# an edit\n")
         try:
+            assert _changed(smoke_repo) == {"code"}, module
+            run(["dvc", "repro", "code"], smoke_repo, timeout=300)
             assert _changed(smoke_repo) == expected, module
         finally:
             path.write_text(code)
+            run(["dvc", "repro", "code"], smoke_repo, timeout=300)
+        assert _changed(smoke_repo) == set(), module
 
 
 def test_hydra_multirun_on_a_stage(smoke_repo):

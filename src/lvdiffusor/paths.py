@@ -220,3 +220,13 @@ def decisions_record(root: Path) -> Path:
 def decisions_doc(root: Path) -> Path:
     """Returns docs/decisions.md, the Markdown rendering of decisions_record (reporting/decisions.py)."""
     return Path(root) / "docs" / "decisions.md"
+
+
+def code_records(root: Path) -> Path:
+    """Returns data/code/, where stage `code` writes each stage script's code record (lvdiffusor.jobs.code)."""
+    return Path(root) / "data" / "code"
+
+
+def code_record(root: Path, script: str | Path) -> Path:
+    """Returns the code record of stage script `script` (stages/NAME.py -> data/code/NAME.json)."""
+    return code_records(root) / f"{Path(script).stem}.json"

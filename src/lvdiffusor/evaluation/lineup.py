@@ -2,8 +2,8 @@
 
 Kept apart from lvdiffusor.evaluation.methods and .model_free, which need no model: stage
 `baselines` imports the model-free baselines from .model_free, without the diffusion package, so
-that an edit to sampling or to the line-up does not rerun it (dvc.yaml's code deps are each
-stage's import closure).
+that an edit to sampling or to the line-up does not rerun it (a stage's code is its script's
+import closure, lvdiffusor.closure).
 """
 
 from __future__ import annotations

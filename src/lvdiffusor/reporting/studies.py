@@ -39,7 +39,7 @@ import numpy as np
 
 from lvdiffusor.errors import LvdError
 from lvdiffusor.names import BENCHMARK, ERROR_RATES, PIPELINE, SCALING
-from lvdiffusor.paths import Paths, ReportFiles
+from lvdiffusor.paths import Paths, ReportFiles, code_records
 
 
 class StudyError(LvdError, RuntimeError):
@@ -82,6 +82,7 @@ def run_experiment(root: Path, name: str, overrides: Sequence[str], targets: Seq
 # of every stage upstream of it in dvc.yaml.
 STUDY_TARGET = "compare"
 DVC_FILE = "dvc.yaml"
+CODE_RECORDS = code_records(Path("")).as_posix()  # stage code's records: data/code
 
 
 def _dvc_stages(root: Path) -> dict[str, dict]:
@@ -97,8 +98,18 @@ def _dvc_stages(root: Path) -> dict[str, dict]:
     def paths(entries) -> list[str]:
         return [(next(iter(e)) if isinstance(e, dict) else str(e)).replace("${item}", "D") for e in entries or []]
 
-    return {name: {"deps": paths(body.get("do", body).get("deps")), "outs": paths(body.get("do", body).get("outs"))}
-            for name, body in stages.items()}
+    out = {}
+    for name, body in stages.items():
+        body = body.get("do", body)
+        cmd = str(body.get("cmd", "")).split()
+        out[name] = {"deps": [d for d in paths(body.get("deps")) if not _is_code_record(d)],
+                     "outs": paths(body.get("outs")), "script": cmd[1] if len(cmd) > 1 else None}
+    return out
+
+
+def _is_code_record(dep: str) -> bool:
+    """Whether `dep` is a record of stage `code` (data/code/...), which describes code, not data."""
+    return dep == CODE_RECORDS or dep.startswith(CODE_RECORDS + "/")
 
 
 def upstream_stages(root: Path, target: str = STUDY_TARGET) -> list[str]:
@@ -123,14 +134,18 @@ def upstream_stages(root: Path, target: str = STUDY_TARGET) -> list[str]:
 
 def stage_code(root: Path, target: str = STUDY_TARGET) -> dict[str, str]:
     """Returns, for `target` and each stage upstream of it, the sha256 of its code as it is in `root`
-    now: the .py files dvc.yaml declares as its deps (their paths and bytes; a missing file counts
-    as missing)."""
+    now: its script and the modules the script may import (lvdiffusor.closure, what stage `code`
+    records: their paths and bytes; a missing file counts as missing)."""
+    from lvdiffusor.closure import stage_files
+
     root = Path(root)
     stages = _dvc_stages(root)
     out = {}
     for name in upstream_stages(root, target):
         h = hashlib.sha256()
-        for dep in sorted(d for d in stages[name]["deps"] if d.endswith(".py")):
+        script = stages[name]["script"]
+        files = stage_files(root / script, root) if script and (root / script).is_file() else [script or name]
+        for dep in files:
             f = root / dep
             h.update(f"{dep}\0{hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else 'missing'}\n".encode())
         out[name] = h.hexdigest()
