@@ -80,6 +80,31 @@ def test_score_scene_exact_counts():
     assert s["category_accuracy_isolated"] == pytest.approx(0.5)
 
 
+def test_per_category_counts_what_each_drawn_category_was_read_as():
+    """Stage detect's breakdown: a cup and its saucer read as one bowl lose the cup (unmatched) and
+    read the saucer as a bowl; counts follow the totals' matching, summed over scenes."""
+    from lvdiffusor.jobs.detect import per_category
+
+    scenes = [
+        [box("saucer", 0, 0, 1, 1), box("cup", 0.3, 0.3, 0.7, 0.6), box("fork", 3, 3, 4, 4)],
+        [box("saucer", 0, 0, 1, 1), box("cup", 0.3, 0.3, 0.7, 0.6)],
+    ]
+    found = [
+        [box("bowl", 0, 0, 1, 1), box("spoon", 3, 3, 4, 4)],
+        [box("saucer", 0, 0, 1, 1), box("cup", 0.3, 0.3, 0.7, 0.6), box("plate", 8, 8, 9, 9)],
+    ]
+    out = per_category(scenes, found, ["plate", "cup", "saucer", "fork", "bowl"])
+    assert list(out) == ["cup", "saucer", "fork"]  # the vocabulary's order, drawn categories only
+    assert out["cup"] == {"drawn": 2, "matched": 1, "correct": 1, "recall": 0.5, "category_accuracy": 1.0, "read_as": {}}
+    assert out["saucer"] == {"drawn": 2, "matched": 2, "correct": 1, "recall": 1.0, "category_accuracy": 0.5,
+                             "read_as": {"bowl": 1}}
+    assert out["fork"]["read_as"] == {"spoon": 1} and out["fork"]["category_accuracy"] == 0.0
+    total = score_scenes(scenes, found)
+    assert sum(c["drawn"] for c in out.values()) == total.truth
+    assert sum(c["matched"] for c in out.values()) == total.matched
+    assert sum(c["correct"] for c in out.values()) == total.correct
+
+
 def test_score_scenes_sums_and_handles_empty():
     t = [[box("fork", 0, 0, 1, 1)], []]
     d = [[], [box("fork", 0, 0, 1, 1)]]

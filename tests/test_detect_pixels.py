@@ -112,6 +112,9 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
     assert metrics["images"] == 5 and metrics["unreadable_images"] == 1
     assert metrics["scenes_without_detections"] == 1
     assert metrics["recall_isolated"] >= 0.6  # the bare table's truth counts as missed
+    per = metrics["per_category"]
+    assert sum(c["drawn"] for c in per.values()) == metrics["truth"]
+    assert sum(c["correct"] for c in per.values()) == metrics["correct"]
     import pyarrow as pa
     import pyarrow.parquet as pq
 

@@ -6,7 +6,8 @@ Hydra group `detector` names, and measures it against what the procedural VLM dr
 
 Reads data/D/images/*.png and data/D/prompts.parquet (provenance: prompt, seed, split), and
 data/D/vlm_truth.parquet only to score the detector. Writes data/D/detections.parquet,
-reports/domains/D/detect.json and reports/domains/D/detections_overlay.png.
+reports/domains/D/detect.json (precision, recall and category accuracy, in total and per drawn
+category with what each was read as; the yaw errors) and reports/domains/D/detections_overlay.png.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from lvdiffusor.data import (
     write_table,
 )
 from lvdiffusor.detect import OverlayPanel, make_detector, overlay_grid, score_scenes
-from lvdiffusor.detect.metrics import yaw_errors, yaw_summary
+from lvdiffusor.detect.metrics import match, yaw_errors, yaw_summary
 from lvdiffusor.detect.base import Detector, DetectorError, detect_all
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import file_kind, write_bytes, write_json
@@ -227,6 +228,31 @@ def _yaw_known(params) -> bool:
     return bool(getattr(get_class(str(params.detector["_target_"])), "yaw_known", False))
 
 
+def per_category(truths, detections, categories) -> dict[str, dict]:
+    """Returns, per drawn category (in `categories`' order, those drawn at least once): how many
+    objects were drawn, matched (matching as in the totals: one to one, IoU 0.5, category-blind),
+    matched with the right category, and read as each other category, with the recall and the
+    category accuracy. The totals hide where a category is lost (a cup on its saucer read as one
+    bowl)."""
+    drawn: dict[str, int] = {}
+    matched: dict[str, int] = {}
+    read: dict[str, dict[str, int]] = {}
+    for truth, found in zip(truths, detections):
+        for o in truth:
+            drawn[o.category] = drawn.get(o.category, 0) + 1
+        for t, d, _ in match(truth, found):
+            c = truth[t].category
+            matched[c] = matched.get(c, 0) + 1
+            read.setdefault(c, {})[found[d].category] = read.get(c, {}).get(found[d].category, 0) + 1
+    out = {}
+    for c in [c for c in categories if c in drawn]:
+        m, right = matched.get(c, 0), read.get(c, {}).get(c, 0)
+        out[c] = {"drawn": drawn[c], "matched": m, "correct": right, "recall": m / drawn[c],
+                  "category_accuracy": right / m if m else 0.0,
+                  "read_as": {k: n for k, n in sorted(read.get(c, {}).items(), key=lambda kv: (-kv[1], kv[0])) if k != c}}
+    return out
+
+
 def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun, yaw_known: bool) -> dict:
     """Returns the metrics of a run scored against the VLM's truth, after writing detect.json and the overlay."""
     ids = list(run.detections)
@@ -242,6 +268,7 @@ def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun,
         # objects of the right category, and the share within 5 degrees, against what was drawn.
         "yaw_known": yaw_known,
         "yaw": yaw,
+        "per_category": per_category(truths, list(run.detections.values()), domain.categories),
         "images": run.images,
         "unreadable_images": len(run.unreadable),
         "scenes_without_detections": len(run.empty),
