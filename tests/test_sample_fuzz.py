@@ -13,7 +13,7 @@ import os
 
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from lvdiffusor.cli import main
@@ -147,6 +147,9 @@ PLACES = [("", "workspace"), ("", "max_objects"), ("", "categories"), ("", "doma
 
 @settings(max_examples=_examples(80), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(place=st.sampled_from(PLACES), value=st.one_of(st.none(), bad_value), poison=st.sampled_from([None, math.nan, math.inf]))
+# Found by this test: a time-embedding scale of 10**300 (an int) raised OverflowError in torch.
+@example(place=("model", "fourier_scale"), value=10**300, poison=None)
+@example(place=("model", "fourier_scale"), value=1e300, poison=None)
 def test_bad_model_files_are_one_line_naming_the_file(place, value, poison, model_path, sampler_params, tmp_path, capsys):
     rec = torch.load(model_path, weights_only=True)
     where, key = place

@@ -25,7 +25,7 @@ class ModelConfig(StrictBlock):
     hidden: int = Field(ge=1, le=4096)
     category_embedding: int = Field(ge=1, le=1024)
     time_embedding: int = Field(ge=2, le=1024, multiple_of=2)
-    fourier_scale: float = Field(gt=0)
+    fourier_scale: float = Field(gt=0, le=1e4)  # MAX_FOURIER_SCALE of diffusion/model.py (ours: 16)
     sigma_data: float = Field(gt=0)
     layers: int = Field(ge=2, le=16)
     attention_heads: int = Field(ge=0, le=64)

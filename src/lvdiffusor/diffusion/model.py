@@ -205,6 +205,10 @@ _Count = Annotated[int, Field(strict=True, ge=1)]
 # A network this wide would already weigh hundreds of MB (ours is 128): a larger size in a model
 # file is damage, and building it first would exhaust the memory before the weights are compared.
 _Width = Annotated[int, Field(strict=True, ge=1, le=4096)]
+# The time embedding's frequencies are standard normals times this scale, in float32: past about
+# 3e38 they overflow (a Python int of 10**300 cannot even be multiplied in), and long before that
+# sin and cos of them are noise. Ours is 16; a scale above this in a model file is damage.
+MAX_FOURIER_SCALE = 1e4
 
 
 class _ModelConfig(BaseModel):
@@ -218,7 +222,7 @@ class _ModelConfig(BaseModel):
     hidden: _Width
     category_embedding: _Width
     time_embedding: _Width
-    fourier_scale: _Positive
+    fourier_scale: Annotated[float, Field(strict=True, gt=0, le=MAX_FOURIER_SCALE, allow_inf_nan=False)]
     sigma_data: _Positive
     layers: Annotated[int, Field(strict=True, ge=2, le=16)]
     attention_heads: Annotated[int, Field(strict=True, ge=0, le=64)]
