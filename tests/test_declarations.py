@@ -20,10 +20,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
 
 
-def _module_file(name: str) -> Path | None:
-    return closure.module_file(SRC, name)
-
-
 def _lazy_exports(package: str) -> dict[str, str]:
     return closure.lazy_exports(SRC, package)
 

@@ -59,7 +59,8 @@ def main() -> None:
     argparse.ArgumentParser(prog="stages/code.py", description=__doc__.splitlines()[0]).parse_args()
 
     def run(_) -> None:
-        written = write_code_records(repo_root())
-        print(f"code: the records of {len(written)} stage scripts -> {code_records(repo_root())}")
+        root = repo_root()
+        written = write_code_records(root)
+        print(f"code: the records of {len(written)} stage scripts -> {code_records(root)}")
 
     _guarded("code", run, None)

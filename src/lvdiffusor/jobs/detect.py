@@ -19,6 +19,7 @@ import stat
 import sys
 import time
 import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -234,22 +235,19 @@ def per_category(truths, detections, categories) -> dict[str, dict]:
     matched with the right category, and read as each other category, with the recall and the
     category accuracy. The totals hide where a category is lost (a cup on its saucer read as one
     bowl)."""
-    drawn: dict[str, int] = {}
-    matched: dict[str, int] = {}
-    read: dict[str, dict[str, int]] = {}
+    drawn: Counter[str] = Counter()
+    read: dict[str, Counter[str]] = {}  # per drawn category, what its matched objects were read as
     for truth, found in zip(truths, detections):
-        for o in truth:
-            drawn[o.category] = drawn.get(o.category, 0) + 1
+        drawn.update(o.category for o in truth)
         for t, d, _ in match(truth, found):
-            c = truth[t].category
-            matched[c] = matched.get(c, 0) + 1
-            read.setdefault(c, {})[found[d].category] = read.get(c, {}).get(found[d].category, 0) + 1
+            read.setdefault(truth[t].category, Counter())[found[d].category] += 1
     out = {}
     for c in [c for c in categories if c in drawn]:
-        m, right = matched.get(c, 0), read.get(c, {}).get(c, 0)
+        as_read = read.get(c, Counter())
+        m, right = sum(as_read.values()), as_read[c]
         out[c] = {"drawn": drawn[c], "matched": m, "correct": right, "recall": m / drawn[c],
                   "category_accuracy": right / m if m else 0.0,
-                  "read_as": {k: n for k, n in sorted(read.get(c, {}).items(), key=lambda kv: (-kv[1], kv[0])) if k != c}}
+                  "read_as": {k: n for k, n in sorted(as_read.items(), key=lambda kv: (-kv[1], kv[0])) if k != c}}
     return out
 
 
