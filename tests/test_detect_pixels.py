@@ -262,3 +262,55 @@ def test_a_fork_lying_across_the_image_is_one_fork(params, domains):
                            yaw=math.pi / 2 + math.radians(float(rng.uniform(-1.0, 1.0))))
         found.append([o.category for o in detector.detect(render([fork], frame, domain.scenario, rng))])
     assert sum(cats == ["fork"] for cats in found) >= 7, found
+
+
+def test_a_cup_on_its_saucer_is_a_cup_and_a_saucer(params, domains):
+    """A cup standing on its saucer is one blob, cut by colour into the saucer's ring and the cup.
+    The cut pieces have no blur halo where they meet, yet were measured as if they had (edge_px
+    off every side), so the cup read a few millimetres too small for a cup and the cut was
+    refused; and where the cup's dark drink fell in a colour of its own, the drink was a third
+    piece that fitted nothing. Both together read the pair as one bowl in 9 of 10 upright
+    photos: the pipeline's cup recall was 0.42."""
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["dinner_vanilla"]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 360)
+    cup, saucer = domain.vocabulary["cup"], domain.vocabulary["saucer"]
+    found = []
+    for k in range(20):
+        rng = np.random.default_rng(200 + k)
+        x, y = float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1))
+        objs = [SceneObject("saucer", float(rng.uniform(*saucer.width)), float(rng.uniform(*saucer.height)), x, y),
+                SceneObject("cup", float(rng.uniform(*cup.width)), float(rng.uniform(*cup.height)), x, y)]
+        found.append(sorted(o.category for o in detector.detect(render(objs, frame, domain.scenario, rng))))
+    assert sum(cats == ["cup", "saucer"] for cats in found) >= 12, found
+
+
+def test_a_piece_inside_another_joins_it_unless_the_two_stack(params, domains):
+    """_absorb_enclosed: a cup's drink inside its rim joins the rim; a cup inside its saucer's ring
+    stays a cup of its own (the domain stacks cups on saucers); a piece beside another is left."""
+    from lvdiffusor.detect.blobs import Piece
+    from lvdiffusor.scene import PixelFrame
+
+    domain = domains["dinner_vanilla"]
+    detector = make_detector(params.detector, domain)
+    ppm = PixelFrame.for_image(domain.ws, 360).pixels_per_metre
+
+    def frame_of(h: int, w: int, hole: int) -> np.ndarray:
+        m = np.ones((h, w), dtype=bool)
+        m[hole:-hole, hole:-hole] = False
+        return m
+
+    e = 2 * round(detector.edge_px)  # pieces are measured less the blur edge, as blobs are
+    saucer = Piece(0, 0, frame_of(58 + e, 58 + e, 10))  # 0.145 m square: a saucer, the cup in its hole
+    rim = Piece(12, 7, frame_of(34 + e, 44 + e, 6))  # 0.11 x 0.085 m: a cup, its drink cut out
+    drink = Piece(20, 15, np.ones((20, 30), dtype=bool))
+    beside = Piece(0, 70, np.ones((20, 20), dtype=bool))
+    out = detector._absorb_enclosed([saucer, rim, drink, beside], ppm)
+    assert len(out) == 3, [p.box for p in out]
+    assert saucer in out and beside in out
+    (cup,) = [p for p in out if p is not saucer and p is not beside]
+    assert cup.box == rim.box
+    assert cup.mask.sum() == rim.mask.sum() + drink.mask.sum()

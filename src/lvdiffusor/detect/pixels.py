@@ -498,12 +498,36 @@ class PixelDetector:
             mine = owner == j
             part = dilate3(erode3(mine)) & mine
             lab, n = label(part)
-            # Each piece cropped to its label's box: what Piece.crop(lab == i) gives.
             sizes = np.bincount(lab.ravel(), minlength=n + 1)
-            for i, sl in enumerate(ndimage.find_objects(lab), start=1):
-                if sizes[i] >= min_area:
-                    pieces.append(Piece(blob.v0 + sl[0].start, blob.u0 + sl[1].start, lab[sl] == i))
+            for i in np.flatnonzero(sizes[1:] >= min_area) + 1:
+                # Grown by a pixel within the blob: where a piece borders the blob's other colour
+                # it has no blur halo, which the size correction (edge_px) takes off every side; a
+                # cup cut from its saucer would read a few millimetres too small for a cup.
+                pieces.append(Piece.crop(blob.v0, blob.u0, dilate3(lab == i) & blob.mask))
+        pieces = self._absorb_enclosed(pieces, seg.labels.shape[1] / self.domain.ws.width)
         return pieces if len(pieces) >= 2 else []
+
+    def _absorb_enclosed(self, pieces: list[Piece], ppm: float) -> list[Piece]:
+        """Returns the pieces of a colour cut with each piece that lies within another's outline
+        joined to the smallest such piece (a cup's dark drink inside its rim), unless the two fit
+        a pair the domain stacks (the cup on its saucer), smallest pieces first."""
+        while True:
+            fills = [fill_holes(p.mask) for p in pieces]
+            areas = [int(np.count_nonzero(f)) for f in fills]
+            for i in sorted(range(len(pieces)), key=areas.__getitem__):
+                p = pieces[i]
+                u0, v0, u1, v1 = p.box
+                around = [j for j, q in enumerate(pieces) if areas[j] > areas[i]
+                          and q.u0 <= u0 and q.v0 <= v0 and u1 <= q.box[2] and v1 <= q.box[3]
+                          and np.count_nonzero(fills[j][v0 - q.v0 : v1 - q.v0, u0 - q.u0 : u1 - q.u0] & p.mask)
+                          >= ENCLOSED * np.count_nonzero(p.mask)]
+                if around:
+                    j = min(around, key=areas.__getitem__)
+                    if not self._stacked(p, pieces[j], ppm):
+                        pieces = [q for n, q in enumerate(pieces) if n not in (i, j)] + [Piece.union([p, pieces[j]])]
+                        break
+            else:
+                return pieces
 
     # --- classification ---------------------------------------------------------------------
 
@@ -716,6 +740,7 @@ def _turned_component(comp: Component, mask: np.ndarray) -> Component:
 
 
 SLIGHT_MIN = math.radians(0.5)  # a smallest box turned by less reads as its upright box
+ENCLOSED = 0.95  # a colour piece this much within another's outline lies inside it (_absorb_enclosed)
 
 
 def _piece_arrays(piece: Piece, seg: Segmentation, gray: np.ndarray) -> tuple[np.ndarray, ...]:
