@@ -83,7 +83,7 @@ def test_score_scene_exact_counts():
 def test_per_category_counts_what_each_drawn_category_was_read_as():
     """Stage detect's breakdown: a cup and its saucer read as one bowl lose the cup (unmatched) and
     read the saucer as a bowl; counts follow the totals' matching, summed over scenes."""
-    from lvdiffusor.jobs.detect import per_category
+    from lvdiffusor.detect.metrics import per_category
 
     scenes = [
         [box("saucer", 0, 0, 1, 1), box("cup", 0.3, 0.3, 0.7, 0.6), box("fork", 3, 3, 4, 4)],

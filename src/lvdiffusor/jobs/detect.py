@@ -19,7 +19,6 @@ import stat
 import sys
 import time
 import warnings
-from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -39,7 +38,7 @@ from lvdiffusor.data import (
     write_table,
 )
 from lvdiffusor.detect import OverlayPanel, make_detector, overlay_grid, score_scenes
-from lvdiffusor.detect.metrics import match, yaw_errors, yaw_summary
+from lvdiffusor.detect.metrics import match_scenes, per_category, yaw_errors, yaw_summary
 from lvdiffusor.detect.base import Detector, DetectorError, detect_all
 from lvdiffusor.domains import Domain
 from lvdiffusor.io import file_kind, write_bytes, write_json
@@ -229,36 +228,16 @@ def _yaw_known(params) -> bool:
     return bool(getattr(get_class(str(params.detector["_target_"])), "yaw_known", False))
 
 
-def per_category(truths, detections, categories) -> dict[str, dict]:
-    """Returns, per drawn category (in `categories`' order, those drawn at least once): how many
-    objects were drawn, matched (matching as in the totals: one to one, IoU 0.5, category-blind),
-    matched with the right category, and read as each other category, with the recall and the
-    category accuracy. The totals hide where a category is lost (a cup on its saucer read as one
-    bowl)."""
-    drawn: Counter[str] = Counter()
-    read: dict[str, Counter[str]] = {}  # per drawn category, what its matched objects were read as
-    for truth, found in zip(truths, detections):
-        drawn.update(o.category for o in truth)
-        for t, d, _ in match(truth, found):
-            read.setdefault(truth[t].category, Counter())[found[d].category] += 1
-    out = {}
-    for c in [c for c in categories if c in drawn]:
-        as_read = read.get(c, Counter())
-        m, right = sum(as_read.values()), as_read[c]
-        out[c] = {"drawn": drawn[c], "matched": m, "correct": right, "recall": m / drawn[c],
-                  "category_accuracy": right / m if m else 0.0,
-                  "read_as": {k: n for k, n in sorted(as_read.items(), key=lambda kv: (-kv[1], kv[0])) if k != c}}
-    return out
-
-
 def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun, yaw_known: bool) -> dict:
     """Returns the metrics of a run scored against the VLM's truth, after writing detect.json and the overlay."""
     ids = list(run.detections)
     truths = [truth.get(i, []) for i in ids]
-    counts = score_scenes(truths, list(run.detections.values()))
+    found = list(run.detections.values())
+    matches = match_scenes(truths, found)
+    counts = score_scenes(truths, found, matches=matches)
     yaw = {}
     if yaw_known:
-        errors = yaw_errors(truths, list(run.detections.values()), {c: domain.symmetry(c) for c in domain.categories})
+        errors = yaw_errors(truths, found, {c: domain.symmetry(c) for c in domain.categories}, matches=matches)
         yaw = yaw_summary({c: errors[c] for c in domain.categories if c in errors})
     metrics = {
         **counts.summary(),
@@ -266,7 +245,7 @@ def _report(domain: Domain, paths: Paths, frame, truth: dict, run: DetectionRun,
         # objects of the right category, and the share within 5 degrees, against what was drawn.
         "yaw_known": yaw_known,
         "yaw": yaw,
-        "per_category": per_category(truths, list(run.detections.values()), domain.categories),
+        "per_category": per_category(truths, found, domain.categories, matches=matches),
         "images": run.images,
         "unreadable_images": len(run.unreadable),
         "scenes_without_detections": len(run.empty),
