@@ -150,6 +150,8 @@ def overlap_area(xy_a, size_a, yaw_a, xy_b, size_b, yaw_b) -> np.ndarray:
     (the points-only contract's numbers, to the bit); the others shapely's polygon intersection."""
     xa, sa, ya = _boxes(xy_a, size_a, yaw_a)
     xb, sb, yb = _boxes(xy_b, size_b, yaw_b)
+    if not (ya.any() or yb.any()):
+        return aligned_overlap_area(xa, sa, xb, sb)  # every box upright: no yaw to fold
     ya, yb = _footprint(ya), _footprint(yb)
     out = np.zeros(len(xa))
     aligned = (ya == 0.0) & (yb == 0.0)

@@ -171,21 +171,12 @@ def overlapping_pairs(
 
 
 def _pair_overlap_areas(objects: Sequence[SceneObject], ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
-    """Returns overlap_area(objects[i], objects[j]) of each pair, to the bit, for all pairs at once:
-    the pairs of two upright boxes by geometry.aligned_overlap_area, the others by one call of
-    geometry.overlap_area (shapely's intersections of all of them in one call)."""
+    """Returns overlap_area(objects[i], objects[j]) of each pair, to the bit, for all pairs at once
+    (one call of geometry.overlap_area: shapely's intersections of all the turned pairs together)."""
     xy = np.array([(o.x, o.y) for o in objects], dtype=np.float64)
     size = np.array([(o.width, o.height) for o in objects], dtype=np.float64)
     yaw = np.array([o.yaw for o in objects], dtype=np.float64)
-    out = np.zeros(len(ii))
-    upright = (yaw[ii] == 0.0) & (yaw[jj] == 0.0)
-    if upright.any():
-        a, b = ii[upright], jj[upright]
-        out[upright] = geometry.aligned_overlap_area(xy[a], size[a], xy[b], size[b])
-    if not upright.all():
-        a, b = ii[~upright], jj[~upright]
-        out[~upright] = geometry.overlap_area(xy[a], size[a], yaw[a], xy[b], size[b], yaw[b])
-    return out
+    return geometry.overlap_area(xy[ii], size[ii], yaw[ii], xy[jj], size[jj], yaw[jj])
 
 
 def pairwise_overlap(xy: np.ndarray, sizes: np.ndarray, yaws: np.ndarray | None = None) -> np.ndarray:
