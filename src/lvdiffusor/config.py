@@ -187,9 +187,16 @@ def validate_block(model: Any, block: Any, where: str, error: type[Exception]) -
     try:
         return model.model_validate(block)
     except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join([where] * bool(where) + [str(p) for p in first["loc"]])
-        raise error(f"params.yaml {loc or '(top level)'}: {first['msg']}") from None
+        loc, msg = first_error(err)
+        loc = ".".join(p for p in (where, loc) if p)
+        raise error(f"params.yaml {loc or '(top level)'}: {msg}") from None
+
+
+def first_error(err: Any) -> tuple[str, str]:
+    """Returns the dotted location (e.g. "errors.sloppy") and the message of a pydantic
+    ValidationError's first error: what a one-line error about a config names."""
+    first = err.errors()[0]
+    return ".".join(str(p) for p in first["loc"]), first["msg"]
 
 
 def validate_choice(models: Mapping[str, type[StrictBlock]], block: Any, where: str, error: type[Exception]) -> Any:

@@ -54,7 +54,7 @@ def write_code_records(root: Path) -> list[Path]:
 
 
 def main() -> None:
-    from lvdiffusor.jobs.pipeline import _guarded
+    from lvdiffusor.jobs.pipeline import guarded
 
     argparse.ArgumentParser(prog="stages/code.py", description=__doc__.splitlines()[0]).parse_args()
 
@@ -63,4 +63,4 @@ def main() -> None:
         written = write_code_records(root)
         print(f"code: the records of {len(written)} stage scripts -> {code_records(root)}")
 
-    _guarded("code", run, None)
+    guarded("code", run, None)

@@ -63,12 +63,12 @@ def stage_main(
         body(StageContext(params, domain, paths, args))
 
     if overrides:
-        _run_hydra(name, root, overrides, lambda cfg: _guarded(name, run_with, cfg))
+        _run_hydra(name, root, overrides, lambda cfg: guarded(name, run_with, cfg))
     else:
-        _guarded(name, lambda _: run_with(load_params(args.params)), None)
+        guarded(name, lambda _: run_with(load_params(args.params)), None)
 
 
-def _guarded(name: str, fn: Callable, arg) -> None:
+def guarded(name: str, fn: Callable, arg) -> None:
     """Runs fn(arg); a user-caused error ends the process with one line and exit code 2,
     an interruption (Ctrl-C, SIGTERM, tracked or not: LVD_TRACKING=0 too) with one line and
     exit code 130, after the cleanup of what it was doing (temp files, a pool's workers)."""

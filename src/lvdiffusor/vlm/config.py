@@ -8,7 +8,7 @@ from typing import Any, Literal
 
 from pydantic import Field, TypeAdapter, ValidationError, field_validator, model_validator
 
-from lvdiffusor.config import StrictBlock, repo_root, validate_choice
+from lvdiffusor.config import StrictBlock, first_error, repo_root, validate_choice
 from lvdiffusor.vlm.base import VlmSetupError
 
 
@@ -172,8 +172,8 @@ def read_conventions(path: str | Path, root: Path | None = None) -> dict[str, Ph
     try:
         return TypeAdapter(dict[str, PhotoConventions]).validate_python(data)
     except ValidationError as err:
-        first = err.errors()[0]
-        raise ValueError(f"{path}: {'.'.join(str(p) for p in first['loc'])}: {first['msg']}") from None
+        loc, msg = first_error(err)
+        raise ValueError(f"{path}: {loc}: {msg}") from None
 
 
 def load_vlm_config(block: Any) -> ProceduralConfig | SdxlConfig:
