@@ -16,7 +16,7 @@ from PIL import Image
 
 from lvdiffusor.detect import make_detector, score_scenes
 from lvdiffusor.detect.base import DetectorError
-from lvdiffusor.detect.pixels import load_prototypes
+from lvdiffusor.detect.pixels import PixelDetector, load_prototypes
 from lvdiffusor.jobs.detect import load_image
 from lvdiffusor.prompting import make_prompts
 from lvdiffusor.vlm import make_vlm
@@ -314,3 +314,41 @@ def test_a_piece_inside_another_joins_it_unless_the_two_stack(params, domains):
     (cup,) = [p for p in out if p is not saucer and p is not beside]
     assert cup.box == rim.box
     assert cup.mask.sum() == rim.mask.sum() + drink.mask.sum()
+
+
+def test_a_turned_object_is_measured_less_its_wider_blur_edge(params, domains):
+    """An object drawn turned is resampled, so its silhouette is wider than an upright one's: the
+    prototypes' fit measures that widening along the drawn yaw (fit_prototypes._turned_edge), and
+    the detector takes it off the sizes it reads along a turned box (edge_turned_px), where it
+    took edge_px off before (a fork 4 degrees off read 5 mm wide, a spoon's width)."""
+    import copy
+
+    from lvdiffusor.jobs.fit_prototypes import _turned_edge
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["dinner_vanilla"]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 360)
+    ppm = frame.pixels_per_metre
+    edges, knives = [], []
+    for k in range(12):
+        rng = np.random.default_rng(300 + k)
+        spec = domain.vocabulary["knife"]
+        knife = SceneObject("knife", float(np.mean(spec.width)), float(np.mean(spec.height)), 0.0, 0.0,
+                            yaw=float(rng.uniform(0.2, 1.2)))
+        image = render([knife], frame, domain.scenario, rng)
+        seg = detector.segment(image)
+        (comp,) = detector.components(seg)
+        edges += _turned_edge(detector, comp, knife, ppm)
+        knives.append(image)
+    assert len(edges) >= 16
+    assert np.median(edges) > detector.edge_px + 0.2, (np.median(edges), detector.edge_px)
+    # The detector reads a turned object's width less 2 * edge_turned_px: a wider edge, a narrower knife.
+    wider = copy.deepcopy(load_prototypes())
+    wider["edge_turned_px"] = {domain.scenario: detector.edge_px + 1.0}
+    narrow = PixelDetector(params.detector, domain, prototypes=wider)
+    for image in knives:
+        (a,), (b,) = detector.detect(image), narrow.detect(image)
+        assert a.category == b.category == "knife"
+        assert b.width == pytest.approx(a.width - 2.0 / ppm, abs=1e-9)

@@ -123,6 +123,9 @@ class PixelDetector:
         if missing:
             raise DetectorError(f"pixel prototypes lack category {missing[0]!r} of {domain.name}")
         self.edge_px = float(protos.get("edge_px", {}).get(domain.scenario, 0.0))
+        # A turned object was drawn turned and resampled: its box is widened more (prototypes
+        # fitted on upright photos only have no figure for it, and use edge_px).
+        self.edge_turned_px = float(protos.get("edge_turned_px", {}).get(domain.scenario, self.edge_px))
         self.mean = np.array([table[c]["mean"] for c in domain.categories], dtype=np.float64)
         self.std = np.array([table[c]["std"] for c in domain.categories], dtype=np.float64)
         self._log_ranges = log_size_ranges(domain)  # size_misfit's, computed once
@@ -602,7 +605,7 @@ class PixelDetector:
             return None
         _, k, c, conf, (h, w) = best
         category = self.domain.categories[c]
-        e = self.edge_px
+        e = self.edge_turned_px
         # The blob's width axis lies at -angle on the table (v runs down); the quarter turn k
         # that made it upright was counter-clockwise, so the object's own yaw is -angle - k pi/2.
         yaw = -angle - k * math.pi / 2.0
@@ -640,7 +643,7 @@ class PixelDetector:
                     readings.append([(k, _turned_component(comp, m)) for k, m in enumerate(patches)])
         best = None
         for b, (_, ext, _) in enumerate(boxes):
-            size = np.maximum(ext - 2 * e, 1.0) / ppm
+            size = np.maximum(ext - 2 * (e if b == 0 else self.edge_turned_px), 1.0) / ppm
             for k, turned in readings[b]:
                 misfit = self._size_misfit(size[::-1] if k % 2 else size)[0]
                 s = self._scores(turned, misfit)
@@ -697,7 +700,7 @@ class PixelDetector:
         centre, (w, h), yaw = _handle_heading(comp.piece)
         quarter = round(yaw / (math.pi / 2))
         if abs(yaw - quarter * math.pi / 2) >= self.turn_min:
-            ppm, e = frame.pixels_per_metre, self.edge_px
+            ppm, e = frame.pixels_per_metre, self.edge_turned_px
             x, y = frame.to_metres(float(centre[0]), float(centre[1]))
             return SceneObject(obj.category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
                                confidence=obj.confidence, yaw=float(fold_yaw(yaw, "none")))

@@ -5,13 +5,16 @@ prompts seed no test and no pipeline run uses; the scene seeds are stored with t
 tests can check they are disjoint), segments each image, matches the components to what the
 renderer drew (IoU >= 0.5, objects that overlap no other only), and keeps per category the
 mean and spread of each shape/colour feature as the classifier reads the object when it reads it
-right (PixelDetector.features_at: its pixels turned upright by its drawn yaw), plus the blur's widening of the boxes (edge_px).
+right (PixelDetector.features_at: its pixels turned upright by its drawn yaw), plus the blur's
+widening of the boxes (edge_px), and of turned box-like objects' boxes, which are drawn turned
+and resampled (edge_turned_px).
 The result is pixel_prototypes.json beside pixels.py.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from collections import defaultdict
 from typing import Sequence
 
@@ -36,7 +39,8 @@ def _blank(domain: Domain) -> dict:
 
 
 def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[int]]:
-    """Returns ({category: {mean, std, n}}, edge_px, scene seeds) fitted on `count` renders."""
+    """Returns ({category: {mean, std, n}}, edge_px, edge_turned_px, scene seeds) fitted on `count`
+    renders (edge_turned_px None when no box-like object was drawn turned)."""
     from lvdiffusor.prompting import make_prompts
     from lvdiffusor.vlm import make_vlm
 
@@ -47,6 +51,7 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
     detector = PixelDetector(params.detector, domain, prototypes=_blank(domain))
     feats: dict[str, list[np.ndarray]] = defaultdict(list)
     edges: list[float] = []
+    turned_edges: list[float] = []
     for gen in images:
         frame = PixelFrame.for_image(domain.ws, gen.image.width)
         seg = detector.segment(gen.image)
@@ -60,10 +65,13 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
             # Features as the classifier reads the object when it reads it right: its pixels
             # turned upright by the yaw it was drawn at.
             feats[truth[t].category].append(detector.features_at(comps[d], seg, truth[t].yaw))
-            if truth[t].yaw != 0.0:
-                continue  # the blur's widening, from upright boxes only (a turned one's is wider)
-            edges.append((boxes[d].width - truth[t].width) * frame.pixels_per_metre / 2)
-            edges.append((boxes[d].height - truth[t].height) * frame.pixels_per_metre / 2)
+            if truth[t].yaw == 0.0:  # the blur's widening of upright boxes
+                edges.append((boxes[d].width - truth[t].width) * frame.pixels_per_metre / 2)
+                edges.append((boxes[d].height - truth[t].height) * frame.pixels_per_metre / 2)
+            elif domain.symmetry(truth[t].category) == "pi":
+                # A turned box-like object is drawn turned (resampled), which widens it more: its
+                # smallest box against what was drawn, where that box lies along the drawn yaw.
+                turned_edges.extend(_turned_edge(detector, comps[d], truth[t], frame.pixels_per_metre))
     table = {}
     for cat in domain.categories:
         rows = np.array(feats.get(cat, []))
@@ -74,7 +82,19 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[
             "std": np.round(np.maximum(rows.std(axis=0), STD_FLOOR), 4).tolist(),
             "n": int(len(rows)),
         }
-    return table, float(np.median(edges)), seeds
+    return table, float(np.median(edges)), (float(np.median(turned_edges)) if turned_edges else None), seeds
+
+
+def _turned_edge(detector: PixelDetector, comp, truth, ppm: float) -> list[float]:
+    """Returns the widening (pixels per side) of a turned object's smallest box along its width and
+    height, or [] where that box does not lie along the drawn yaw (within 2 degrees, modulo a
+    quarter turn)."""
+    _, ext, angle = detector._box_of(comp.piece)
+    k = round((-angle - truth.yaw) / (math.pi / 2))  # the quarter turns between box and object
+    if abs(-angle - truth.yaw - k * math.pi / 2) > math.radians(2.0):
+        return []
+    w, h = (ext[1], ext[0]) if k % 2 else (ext[0], ext[1])
+    return [(w / ppm - truth.width) * ppm / 2, (h / ppm - truth.height) * ppm / 2]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -92,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "fit_seed": FIT_SEED,
         "scenarios": {},
         "edge_px": {},
+        "edge_turned_px": {},
         "scene_seeds": {},
     }
     # One domain per scenario (the first of each in params): its renders fit that scenario's prototypes.
@@ -100,11 +121,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios.setdefault(params["domains"][name]["scenario"], name)
     for name in scenarios.values():
         domain = load_domain(params, name)
-        table, edge, seeds = fit_scenario(params, domain, args.count)
+        table, edge, edge_turned, seeds = fit_scenario(params, domain, args.count)
         result["scenarios"][domain.scenario] = table
         result["edge_px"][domain.scenario] = round(edge, 3)
+        if edge_turned is not None:
+            result["edge_turned_px"][domain.scenario] = round(edge_turned, 3)
         result["scene_seeds"][domain.scenario] = seeds
-        print(f"fit {domain.scenario}: {len(seeds)} scenes, edge {edge:.2f} px, "
+        print(f"fit {domain.scenario}: {len(seeds)} scenes, edge {edge:.2f} px (turned {edge_turned or edge:.2f}), "
               + ", ".join(f"{c} {v['n']}" for c, v in table.items()))
     write_json(args.output, result)
     print(f"wrote {args.output}")  # by default the package's own copy, wherever it was imported from
