@@ -781,7 +781,7 @@ domains:
 vlm:
   _target_: lvdiffusor.vlm.procedural.ProceduralVlm
   name: procedural
-  orientations: false
+  orientations: true
   pixels_per_metre: 400
   noise_sigma: 3.0
   batch_size: 16

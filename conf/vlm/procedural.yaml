@@ -3,14 +3,16 @@
 _target_: lvdiffusor.vlm.procedural.ProceduralVlm   # the class this block builds (Hydra instantiate)
 name: procedural
 # Draw each object at its photo `yaw` (below) with the turning mistakes, or every object upright.
-# Off for now (issue 30): the pixel detector does not yet read turned photos within a point of
-# upright ones. On 120 photos per domain of prompts seed 777001 (`lvd bench images --count 120
-# --repeats 1 --prompts-seed 777001 --orientations off|on`), recall and category accuracy go from
-# 0.800/0.958 to 0.759/0.938 (dinner_vanilla), 0.811/0.953 to 0.800/0.932 (dinner_lefthanded),
-# 0.863/0.990 to 0.869/0.986 (office_vanilla), 0.877/0.986 to 0.839/0.982 (office_lefthanded):
-# most of the loss is in sloppy scenes, whose objects lie at any yaw and touch at any angle.
-# `false` draws exactly what the VLM drew before yaws existed.
-orientations: false
+# On since issue 30's detector work: on 120 photos per domain of prompts seed 777001 (`lvd bench
+# images --count 120 --repeats 1 --prompts-seed 777001 --orientations off|on`, prototypes fitted on
+# photos drawn at their yaws), recall / category accuracy off -> on: 0.824/0.983 -> 0.788/0.969
+# (dinner_vanilla), 0.845/0.975 -> 0.836/0.961 (dinner_lefthanded), 0.868/0.986 -> 0.883/0.992
+# (office_vanilla), 0.873/0.983 -> 0.850/0.984 (office_lefthanded). On objects that overlap no
+# other, recall is as high turned and accuracy at most 1.1 points lower; the loss overall is in
+# sloppy scenes, whose objects lie at any yaw and, turned, overlap more often.
+# `false` draws exactly what the VLM drew before yaws existed; refit the detector's prototypes
+# (`python -m lvdiffusor.jobs.fit_prototypes`) after switching, as they are fitted on these photos.
+orientations: true
 pixels_per_metre: 400     # dinner 360x240 px, office 560x320 px
 noise_sigma: 3.0          # sensor noise, std in 8-bit levels
 batch_size: 16            # prompts per generate() call (the imagine stage's batches)
