@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from lvdiffusor.config import to_dict
 from lvdiffusor.detect import make_detector, score_scenes
 from lvdiffusor.detect.base import DetectorError
 from lvdiffusor.detect.pixels import PixelDetector, load_prototypes
@@ -24,13 +25,25 @@ from lvdiffusor.vlm import make_vlm
 SCENES = 40  # per domain; the prompts seed 0 is the pipeline's, disjoint from the fit's
 
 
-@pytest.fixture(scope="module")
-def rendered(params, domains):
+def _render(params, domains, **vlm) -> dict:
     out = {}
     for name, domain in domains.items():
         prompts = make_prompts(domain, 0).head(SCENES)
-        out[name] = (prompts, make_vlm(params.vlm, domain).generate(prompts["prompt"].tolist(), prompts["seed"].tolist()))
+        vlm_cfg = {**to_dict(params.vlm), **vlm}
+        out[name] = (prompts, make_vlm(vlm_cfg, domain).generate(prompts["prompt"].tolist(), prompts["seed"].tolist()))
     return out
+
+
+@pytest.fixture(scope="module")
+def rendered(params, domains):
+    """The pipeline's photos (params.yaml's VLM: objects drawn at their yaws)."""
+    return _render(params, domains)
+
+
+@pytest.fixture(scope="module")
+def rendered_upright(params, domains):
+    """The same prompts drawn with every object upright (vlm.orientations false)."""
+    return _render(params, domains, orientations=False)
 
 
 def test_test_scenes_are_disjoint_from_the_fitted_ones(rendered, domains):
@@ -50,11 +63,17 @@ def test_detector_meets_its_targets_on_rendered_scenes(name, rendered, params, d
     assert s["category_accuracy_isolated"] >= 0.9, s
     assert s["precision"] >= 0.9, s
     assert s["recall"] >= 0.6, s  # overlapping objects merge; the target is on the others
+    ws = domains[name].ws
     for objs in found:
         for o in objs:
             assert o.category in domains[name].categories
-            assert domains[name].ws.contains(o, tol=0.01)
             assert 0.0 < o.confidence <= 1.0
+            assert abs(o.x) <= ws.width / 2 and abs(o.y) <= ws.height / 2
+            # An upright box is the box of pixels in the image; a turned one is fitted to them, and
+            # at the table's edge its corners (not pixels) may overhang it: 7 cm at most measured
+            # (a laptop at 45 degrees merged with what lies beside it).
+            upright = abs(math.remainder(o.yaw, math.pi / 2)) < 1e-9
+            assert ws.contains(o, tol=0.01 if upright else 0.1), o
 
 
 def test_blank_table_has_no_objects(params, dinner):
@@ -129,16 +148,34 @@ def test_stage_writes_outputs_and_skips_a_truncated_png(root, tmp_path, rendered
     assert overlay.width > 360 and overlay.height > 240
 
 
-def test_upright_tables_read_upright(rendered, params, domains):
+@pytest.fixture(scope="module")
+def upright_prototypes(params, domains):
+    """Prototypes fitted on upright photos, as `vlm.orientations: false` asks (README): the packaged
+    ones are fitted on photos drawn at their yaws. 120 scenes per scenario, of the fit's own seed."""
+    from omegaconf import OmegaConf
+
+    from lvdiffusor.jobs.fit_prototypes import fit_scenario
+
+    upright = OmegaConf.merge(params, {"vlm": {"orientations": False}})
+    out = {"scenarios": {}, "edge_px": {}}
+    for name in ("dinner_vanilla", "office_vanilla"):
+        table, edge, _, _ = fit_scenario(upright, domains[name], 120)
+        out["scenarios"][domains[name].scenario] = table
+        out["edge_px"][domains[name].scenario] = edge
+    return out
+
+
+def test_upright_tables_read_upright(rendered_upright, upright_prototypes, params, domains):
     """On the VLM's upright tables (every yaw 0), the readings along a blob's smallest box and a
     quarter turn away seldom turn what is upright: at most 5% of the box-like objects found carry
     a yaw, and none more than 5 degrees from upright (a quarter turn of a box-like object is its
-    width and height swapped, not a yaw a quarter turn off: both read back as the same box)."""
+    width and height swapped, not a yaw a quarter turn off: both read back as the same box).
+    With prototypes fitted on upright photos, as that mode asks."""
     import math
 
-    for name, (_, images) in rendered.items():
+    for name, (_, images) in rendered_upright.items():
         domain = domains[name]
-        detector = make_detector(params.detector, domain)
+        detector = PixelDetector(params.detector, domain, prototypes=upright_prototypes)
         yaws = [o.yaw for g in images for o in detector.detect(g.image) if domain.symmetry(o.category) == "pi"]
         turned = [y for y in yaws if y != 0.0]
         assert len(yaws) > 2 * SCENES and len(turned) <= 0.05 * len(yaws), (name, len(turned), len(yaws))
@@ -346,7 +383,7 @@ def test_a_turned_object_is_measured_less_its_wider_blur_edge(params, domains):
     assert np.median(edges) > detector.edge_px + 0.2, (np.median(edges), detector.edge_px)
     # The detector reads a turned object's width less 2 * edge_turned_px: a wider edge, a narrower knife.
     wider = copy.deepcopy(load_prototypes())
-    wider["edge_turned_px"] = {domain.scenario: detector.edge_px + 1.0}
+    wider["edge_turned_px"] = {domain.scenario: detector.edge_turned_px + 1.0}
     narrow = PixelDetector(params.detector, domain, prototypes=wider)
     for image in knives:
         (a,), (b,) = detector.detect(image), narrow.detect(image)
