@@ -38,7 +38,7 @@ def _blank(domain: Domain) -> dict:
     return {"scenarios": {domain.scenario: zeros}, "edge_px": {}}
 
 
-def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, list[int]]:
+def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float | None, list[int]]:
     """Returns ({category: {mean, std, n}}, edge_px, edge_turned_px, scene seeds) fitted on `count`
     renders (edge_turned_px None when no box-like object was drawn turned)."""
     from lvdiffusor.prompting import make_prompts
@@ -94,7 +94,7 @@ def _turned_edge(detector: PixelDetector, comp, truth, ppm: float) -> list[float
     if abs(-angle - truth.yaw - k * math.pi / 2) > math.radians(2.0):
         return []
     w, h = (ext[1], ext[0]) if k % 2 else (ext[0], ext[1])
-    return [(w / ppm - truth.width) * ppm / 2, (h / ppm - truth.height) * ppm / 2]
+    return [(w - truth.width * ppm) / 2, (h - truth.height * ppm) / 2]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
