@@ -150,6 +150,8 @@ PLACES = [("", "workspace"), ("", "max_objects"), ("", "categories"), ("", "doma
 # Found by this test: a time-embedding scale of 10**300 (an int) raised OverflowError in torch.
 @example(place=("model", "fourier_scale"), value=10**300, poison=None)
 @example(place=("model", "fourier_scale"), value=1e300, poison=None)
+# Found by this test: a weights dict whose key holds a newline made the error two lines.
+@example(place=("", "weights"), value={"\n": 0.0}, poison=None)
 def test_bad_model_files_are_one_line_naming_the_file(place, value, poison, model_path, sampler_params, tmp_path, capsys):
     rec = torch.load(model_path, weights_only=True)
     where, key = place

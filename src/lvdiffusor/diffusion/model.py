@@ -260,10 +260,12 @@ def check_record(rec: Mapping[str, Any], source: str | Path = "model") -> None:
     if not isinstance(weights, Mapping) or not weights:
         raise ModelFileError(f"{source}: model file field 'weights': expected the network's tensors by name")
     for name, value in weights.items():
+        # repr: a tensor's name is the file's text, and may hold a newline or a quote
+        field_name = f"weights.{name}"
         if not isinstance(value, torch.Tensor):
-            raise ModelFileError(f"{source}: model file field 'weights.{name}': not a tensor")
+            raise ModelFileError(f"{source}: model file field {field_name!r}: not a tensor")
         if value.is_floating_point() and not bool(torch.isfinite(value).all()):
-            raise ModelFileError(f"{source}: model file field 'weights.{name}': holds NaN or infinite values")
+            raise ModelFileError(f"{source}: model file field {field_name!r}: holds NaN or infinite values")
 
 
 def unfinished_of(rec: Mapping[str, Any]) -> dict[str, int] | None:
