@@ -61,9 +61,32 @@ def test_the_code_record_holds_the_script_and_its_import_closure(name, script, d
     record = code_job.code_record_of(ROOT, script)
     assert record["script"] == str(script.relative_to(ROOT))
     files = {ROOT / f for f in record["files"]}
-    assert files == {script} | import_closure(script), f"stage {name}"
+    modules = import_closure(script)
+    data = {d for f in modules for d in closure.package_data(f)}
+    assert files == {script} | modules | data, f"stage {name}"
     for f, digest in record["files"].items():
         assert digest == hashlib.sha256((ROOT / f).read_bytes()).hexdigest(), f
+
+
+def test_a_stage_that_reads_package_data_depends_on_it():
+    """The pixel detector reads its prototypes (detect/pixel_prototypes.json, refit by
+    lvdiffusor.jobs.fit_prototypes): a refit must rerun detect and what detects (the baselines),
+    and nothing that never builds a detector."""
+    protos = "src/lvdiffusor/detect/pixel_prototypes.json"
+    for script in ("detect", "baselines"):
+        assert protos in code_job.code_record_of(ROOT, ROOT / "stages" / f"{script}.py")["files"], script
+    assert protos not in code_job.code_record_of(ROOT, ROOT / "stages" / "train.py")["files"]
+
+
+def test_package_data_is_the_files_beside_a_module_that_it_names(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "table.json").write_text("{}")
+    (pkg / "unread.json").write_text("{}")
+    (pkg / "other.py").write_text("")
+    (pkg / "reader.py").write_text('from pathlib import Path\nTABLE = Path(__file__).with_name("table.json")\n')
+    assert closure.package_data(pkg / "reader.py") == (pkg / "table.json",)
+    assert closure.package_data(pkg / "other.py") == ()
 
 
 def test_the_code_stage_depends_on_everything_the_walk_reads():

@@ -8,6 +8,10 @@ package's __init__ runs before its modules, `from package import name` follows t
 PEP 562 exports (`_EXPORTS` in its __init__), and a backend factory's package (lvdiffusor.vlm,
 .detect, .llm) reaches the modules that its config group's `_target_`s name (conf/<group>/*.yaml),
 since the factory may build any of them.
+
+A module's package data (a file beside it that is not Python, such as detect/pixel_prototypes.json,
+which the pixel detector reads) is part of the code it runs: `stage_files` lists each data file
+whose name a module of the closure writes as a string literal (`Path(__file__).with_name(...)`).
 """
 
 from __future__ import annotations
@@ -108,8 +112,25 @@ def import_closure(script: Path, root: Path) -> set[Path]:
     return seen
 
 
+@functools.cache
+def package_data(path: Path) -> tuple[Path, ...]:
+    """Returns the files beside module `path` that are not Python and whose names it writes as a
+    string literal: the package data it reads (a prototypes file beside the detector)."""
+    path = Path(path)
+    beside = {f.name: f for f in path.parent.iterdir()
+              if f.is_file() and f.suffix not in (".py", ".pyc") and not f.name.startswith(".")}
+    if not beside:
+        return ()
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    named = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    return tuple(sorted(beside[name] for name in named & beside.keys()))
+
+
 def stage_files(script: Path, root: Path) -> list[str]:
-    """Returns the script and its import closure, as sorted paths relative to `root`."""
+    """Returns the script, its import closure and the package data of the closure's modules
+    (package_data), as sorted paths relative to `root`."""
     root = Path(root).resolve()
     script = Path(script) if Path(script).is_absolute() else root / script
-    return sorted(str(f.relative_to(root)) for f in {script.resolve(), *import_closure(script, root)})
+    modules = import_closure(script, root)
+    data = {d for f in modules for d in package_data(f)}
+    return sorted(str(f.relative_to(root)) for f in {script.resolve(), *modules, *data})
