@@ -357,7 +357,9 @@ def test_a_turned_object_is_measured_less_its_wider_blur_edge(params, domains):
     """An object drawn turned is resampled, so its silhouette is wider than an upright one's: the
     prototypes' fit measures that widening along the drawn yaw (fit_prototypes._turned_edge), and
     the detector takes it off the sizes it reads along a turned box (edge_turned_px), where it
-    took edge_px off before (a fork 4 degrees off read 5 mm wide, a spoon's width)."""
+    took edge_px off before (a fork 4 degrees off read 5 mm wide, a spoon's width); where the fit
+    measured a category's own widening along its width and length (a thin knife's width widens
+    more), that one."""
     import copy
 
     from lvdiffusor.jobs.fit_prototypes import _turned_edge
@@ -381,11 +383,20 @@ def test_a_turned_object_is_measured_less_its_wider_blur_edge(params, domains):
         knives.append(image)
     assert len(edges) >= 16
     assert np.median(edges) > detector.edge_px + 0.2, (np.median(edges), detector.edge_px)
-    # The detector reads a turned object's width less 2 * edge_turned_px: a wider edge, a narrower knife.
+    # The detector reads a turned knife's width less twice the knife's own widening along its width
+    # (edge_turned in its table): a wider edge there, a narrower knife, as long.
+    own = detector.edge_turned_own[domain.categories.index("knife")]
+    assert own[0] > detector.edge_turned_px, "a thin knife's width widens more than a turned object's on average"
     wider = copy.deepcopy(load_prototypes())
-    wider["edge_turned_px"] = {domain.scenario: detector.edge_turned_px + 1.0}
+    wider["scenarios"][domain.scenario]["knife"]["edge_turned"] = [own[0] + 0.25, own[1]]
     narrow = PixelDetector(params.detector, domain, prototypes=wider)
+    # Without its own figure a category takes the scenario's (edge_turned_px) on both axes.
+    shared = copy.deepcopy(load_prototypes())
+    del shared["scenarios"][domain.scenario]["knife"]["edge_turned"]
+    plain = PixelDetector(params.detector, domain, prototypes=shared)
+    assert plain.edge_turned_own[domain.categories.index("knife")].tolist() == [plain.edge_turned_px] * 2
     for image in knives:
         (a,), (b,) = detector.detect(image), narrow.detect(image)
         assert a.category == b.category == "knife"
-        assert b.width == pytest.approx(a.width - 2.0 / ppm, abs=1e-9)
+        assert b.width == pytest.approx(a.width - 0.5 / ppm, abs=1e-9)
+        assert b.height == pytest.approx(a.height, abs=1e-12)

@@ -31,7 +31,9 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    plus shape and colour features (fill ratio, fill of the four border bands, brightness,
    dark fraction, saturation, solidity) scored against per-category prototypes (mean and
    spread) fitted on rendered scenes whose seeds are disjoint from the tests'
-   (pixel_prototypes.json, written by `python -m lvdiffusor.jobs.fit_prototypes`).
+   (pixel_prototypes.json, written by `python -m lvdiffusor.jobs.fit_prototypes`). A size read
+   along a turned box is taken less each category's own blur widening along its own axes, where
+   the fit measured it (a thin pen's width widens more than a phone's).
 """
 
 from __future__ import annotations
@@ -126,6 +128,10 @@ class PixelDetector:
         # A turned object was drawn turned and resampled: its box is widened more (prototypes
         # fitted on upright photos only have no figure for it, and use edge_px).
         self.edge_turned_px = float(protos.get("edge_turned_px", {}).get(domain.scenario, self.edge_px))
+        # And each category's own, along its width and its length where it was measured: the blur
+        # and the resampling widen a thin pen's width more than a book's (fit_prototypes).
+        self.edge_turned_own = np.array([table[c].get("edge_turned", [self.edge_turned_px] * 2)
+                                         for c in domain.categories], dtype=np.float64).reshape(-1, 2)
         self.mean = np.array([table[c]["mean"] for c in domain.categories], dtype=np.float64)
         self.std = np.array([table[c]["std"] for c in domain.categories], dtype=np.float64)
         self._log_ranges = log_size_ranges(domain)  # size_misfit's, computed once
@@ -534,6 +540,13 @@ class PixelDetector:
 
     # --- classification ---------------------------------------------------------------------
 
+    def turned_sizes(self, wh_px, ppm: float) -> tuple[np.ndarray, np.ndarray]:
+        """Returns the (C, 2) sizes in metres that a turned box of `wh_px` pixels along the object's
+        own width and length reads as for each category, less that category's widening
+        (edge_turned_own), and the (C,) misfit of each category against its own reading."""
+        sizes = np.maximum(np.asarray(wh_px, dtype=np.float64)[None] - 2 * self.edge_turned_own, 1.0) / ppm
+        return sizes, np.diagonal(self._size_misfit(sizes)).copy()
+
     def measured_size(self, comp: Component, ppm: float) -> np.ndarray:
         """Returns (width, height) in metres, corrected for the blur that widens silhouettes."""
         u0, v0, u1, v1 = comp.box
@@ -593,26 +606,26 @@ class PixelDetector:
         best = None
         for k, m in enumerate(self._upright_patches(comp, seg, angle)):
             upright = _turned_component(comp, m)
-            misfit = self.misfit(upright, ppm)
+            sizes, misfit = self.turned_sizes((m.shape[1], m.shape[0]), ppm)
             s = self._scores(upright, misfit)
             c = int(np.argmax(s))
             # Only a reading that fits a category's size well, and one whose turn means something:
             # a blob of touching objects can look turned too, and is read upright as before.
             fits = misfit[c] <= self.split_misfit and self.domain.symmetry(self.domain.categories[c]) != "full"
             if fits and (best is None or s[c] > best[0]):
-                best = (float(s[c]), k, c, _confidence(s, misfit, c), m.shape)
+                best = (float(s[c]), k, c, _confidence(s, misfit, c), sizes[c])
         if best is None or best[3] < self.min_confidence:
             return None
-        _, k, c, conf, (h, w) = best
+        _, k, c, conf, (width, height) = best
         category = self.domain.categories[c]
-        e = self.edge_turned_px
         # The blob's width axis lies at -angle on the table (v runs down); the quarter turn k
         # that made it upright was counter-clockwise, so the object's own yaw is -angle - k pi/2.
         yaw = -angle - k * math.pi / 2.0
         if self.domain.symmetry(category) == "none":
-            centre, (w, h), yaw = _handle_heading(comp.piece)
+            centre, wh, yaw = _handle_heading(comp.piece)
+            width, height = self.turned_sizes(wh, ppm)[0][c]
         x, y = frame.to_metres(float(centre[0]), float(centre[1]))
-        return SceneObject(category, max(w - 2 * e, 1.0) / ppm, max(h - 2 * e, 1.0) / ppm, x, y,
+        return SceneObject(category, float(width), float(height), x, y,
                            confidence=conf, yaw=float(fold_yaw(yaw, self.domain.symmetry(category))))
 
     def _read_upright(self, comp: Component, seg: Segmentation, frame: PixelFrame) -> SceneObject | None:
@@ -643,17 +656,20 @@ class PixelDetector:
                     readings.append([(k, _turned_component(comp, m)) for k, m in enumerate(patches)])
         best = None
         for b, (_, ext, _) in enumerate(boxes):
-            size = np.maximum(ext - 2 * (e if b == 0 else self.edge_turned_px), 1.0) / ppm
+            size = np.maximum(ext - 2 * e, 1.0) / ppm  # the upright box's, less the blur's widening
             for k, turned in readings[b]:
-                misfit = self._size_misfit(size[::-1] if k % 2 else size)[0]
+                if b == 0:
+                    sizes, misfit = None, self._size_misfit(size[::-1] if k % 2 else size)[0]
+                else:  # along the turned box: each category's own widening off its own axes
+                    sizes, misfit = self.turned_sizes(ext[::-1] if k % 2 else ext, ppm)
                 s = self._scores(turned, misfit)
                 cats = self._turnable_categories if k else range(len(s))
                 c = max(cats, key=lambda i: s[i])
                 if k % 2 and misfit[c] > self.split_misfit:
                     continue  # a quarter turn only for a category it fits well
                 if best is None or s[c] > best[0]:
-                    best = (float(s[c]), b, k, c, misfit, s, size)
-        _, b, k, c, misfit, s, size = best
+                    best = (float(s[c]), b, k, c, misfit, s, (size[::-1] if k % 2 else size) if b == 0 else sizes[c])
+        _, b, k, c, misfit, s, (width, height) = best
         if misfit[c] > self.max_misfit:
             return None
         conf = _confidence(s, misfit, c)
@@ -667,7 +683,6 @@ class PixelDetector:
         if symmetry == "full" or (b == 0 and k % 2 == 0):
             return frame.box_to_object(category, u0 + e, v0 + e, u1 - e, v1 - e, confidence=conf)
         centre, _, angle = boxes[b]
-        width, height = size[::-1] if k % 2 else size
         x, y = frame.to_metres(float(centre[0]), float(centre[1]))
         # As in _detect_turned: the width axis lies at -angle on the table (v runs down), and the
         # quarter turn k that made the blob upright was counter-clockwise.

@@ -7,7 +7,9 @@ renderer drew (IoU >= 0.5, objects that overlap no other only), and keeps per ca
 mean and spread of each shape/colour feature as the classifier reads the object when it reads it
 right (PixelDetector.features_at: its pixels turned upright by its drawn yaw), plus the blur's
 widening of the boxes (edge_px), and of turned box-like objects' boxes, which are drawn turned
-and resampled (edge_turned_px).
+and resampled (edge_turned_px; and per category along its width and its length, `edge_turned` in
+its table, where MIN_EDGE_SAMPLES of it were measured: a thin pen's width widens by 1.7 times as
+much as a phone's, its length by less than half as much).
 The result is pixel_prototypes.json beside pixels.py.
 """
 
@@ -31,6 +33,8 @@ FIT_SEED = 424242
 # A feature's spread is never taken below this: a category seen in one colour only must not
 # reject the next colour outright.
 STD_FLOOR = 0.05
+# A category's own turned widening is kept when measured on this many objects (else the scenario's).
+MIN_EDGE_SAMPLES = 20
 
 
 def _blank(domain: Domain) -> dict:
@@ -39,8 +43,10 @@ def _blank(domain: Domain) -> dict:
 
 
 def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float | None, list[int]]:
-    """Returns ({category: {mean, std, n}}, edge_px, edge_turned_px, scene seeds) fitted on `count`
-    renders (edge_turned_px None when no box-like object was drawn turned)."""
+    """Returns ({category: {mean, std, n[, edge_turned]}}, edge_px, edge_turned_px, scene seeds)
+    fitted on `count` renders (edge_turned_px None when no box-like object was drawn turned;
+    a category's edge_turned, its widening along its width and its length, where measured on
+    MIN_EDGE_SAMPLES objects)."""
     from lvdiffusor.prompting import make_prompts
     from lvdiffusor.vlm import make_vlm
 
@@ -52,6 +58,7 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
     feats: dict[str, list[np.ndarray]] = defaultdict(list)
     edges: list[float] = []
     turned_edges: list[float] = []
+    own_edges: dict[str, list[list[float]]] = defaultdict(list)
     for gen in images:
         frame = PixelFrame.for_image(domain.ws, gen.image.width)
         seg = detector.segment(gen.image)
@@ -71,7 +78,10 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
             elif domain.symmetry(truth[t].category) == "pi":
                 # A turned box-like object is drawn turned (resampled), which widens it more: its
                 # smallest box against what was drawn, where that box lies along the drawn yaw.
-                turned_edges.extend(_turned_edge(detector, comps[d], truth[t], frame.pixels_per_metre))
+                widening = _turned_edge(detector, comps[d], truth[t], frame.pixels_per_metre)
+                turned_edges.extend(widening)
+                if widening:
+                    own_edges[truth[t].category].append(widening)
     table = {}
     for cat in domain.categories:
         rows = np.array(feats.get(cat, []))
@@ -82,6 +92,8 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
             "std": np.round(np.maximum(rows.std(axis=0), STD_FLOOR), 4).tolist(),
             "n": int(len(rows)),
         }
+        if len(own_edges.get(cat, [])) >= MIN_EDGE_SAMPLES:
+            table[cat]["edge_turned"] = np.round(np.median(own_edges[cat], axis=0), 3).tolist()
     return table, float(np.median(edges)), (float(np.median(turned_edges)) if turned_edges else None), seeds
 
 
