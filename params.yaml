@@ -814,6 +814,7 @@ detector:
   min_confidence: 0.3
   turn_min_deg: 3.0
   turn_min_gain: 0.15
+  border_px: 2.0
   prototypes: null
 llm:
   _target_: lvdiffusor.llm.rules.RulesBackend.from_config

@@ -229,3 +229,14 @@ decisions:
     doc: conf/vlm/procedural.yaml, orientations
     status: kept
     justification: "the yaws and spreads are judgement from the sources and photos named in the conventions, scored on no split. The switch is on because the detector now reads turned objects that overlap no other as well as upright ones (recall no lower, accuracy within 1.1 points, on held-out prompts), and part 2 of orientation needs the yaws in the data; overall recall is still up to 3.6 points lower, all of it in sloppy scenes, and the issue's note says so."
+
+  - id: detector_border
+    keys: [detector.border_px]
+    value: "2.0: a turned box that leaves the photo by at most 2 pixels is moved in"
+    chosen_on: val
+    commit: this change (issue 30, detect)
+    command: "the overhang of every detection outside the workspace on 200 photos per domain, prompts seed 31337 (development; no pipeline run uses it), with border_px 0"
+    figure: "photos with a detection outside the workspace: office_vanilla 42/200, office_lefthanded 48/200, dinner_vanilla 8/200, every one a turned box, no drawn object outside; of those boxes 77% overhang by at most 1 pixel, 88% by 2, 91% by 3 (office_lefthanded), all by 1 (dinner_vanilla); the w/o-LLM datasets had dropped 90 (dinner_vanilla), 217 (office_vanilla) and 230 (office_lefthanded) scenes as outside the workspace (reports/domains/D/dataset.json at 5c0b3c8)"
+    doc: conf/detector/pixels.yaml
+    status: kept
+    justification: "the photo is the workspace, so every object in it lies in it; a turned box fitted to blurred pixels overhangs by about its blur edge (1.1-1.6 px). Two pixels takes in what the blur and the grid explain and leaves the rarer boxes far out (merged blobs, wrong yaws) as they are, for the dataset to report."

@@ -400,3 +400,41 @@ def test_a_turned_object_is_measured_less_its_wider_blur_edge(params, domains):
         assert a.category == b.category == "knife"
         assert b.width == pytest.approx(a.width - 0.5 / ppm, abs=1e-9)
         assert b.height == pytest.approx(a.height, abs=1e-12)
+
+
+def test_a_turned_object_at_the_tables_edge_is_read_inside_it(params, domains):
+    """The photo is the workspace, so an object drawn against the table's edge is in it. A turned
+    box fitted to its pixels, widened by the blur, poked out by a pixel or so (a quarter of the
+    office photos had one, and the w/o-LLM dataset lost those scenes as outside the workspace): the
+    detector moves a turned box that leaves the photo by at most border_px in; a box further out
+    keeps its place."""
+    from dataclasses import replace
+
+    from lvdiffusor.geometry import footprints
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["office_vanilla"]
+    detector = make_detector(params.detector, domain)
+    loose = make_detector({**to_dict(params.detector), "border_px": 0.0}, domain)
+    frame = PixelFrame.for_image(domain.ws, 560)
+    ws, spec = domain.ws, domain.vocabulary["book"]
+    poked = 0
+    for k in range(12):
+        rng = np.random.default_rng(500 + k)
+        yaw = float(rng.uniform(0.3, 1.2))
+        book = SceneObject("book", float(np.mean(spec.width)), float(np.mean(spec.height)), 0.0, 0.0, yaw=yaw)
+        # against the right edge of the table: its turned box's corner on the edge
+        x, y = ws.clip_centres(np.array([[ws.width, float(rng.uniform(-0.1, 0.1))]]),
+                               footprints([[book.width, book.height]], [yaw]))[0]
+        image = render([replace(book, x=float(x), y=float(y))], frame, domain.scenario, rng)
+        (a,), (b,) = detector.detect(image), loose.detect(image)
+        assert a.category == b.category == "book"
+        assert ws.contains(a), a
+        poked += not ws.contains(b)
+        # moved in along x only, and by no more than border_px
+        assert a.y == b.y and 0.0 <= b.x - a.x <= detector.border_px / frame.pixels_per_metre + 1e-12
+    assert poked >= 3, "without the move, the fitted box pokes out of the table"
+    # A box further out than border_px keeps its place.
+    far = SceneObject("book", 0.15, 0.22, ws.width / 2, 0.0, yaw=0.5)
+    assert detector._inside(far, frame) == far

@@ -21,6 +21,7 @@ min_confidence: 0.3
 # before, upright, with the heading test of a cup or mug (handle left or right) on top.
 turn_min_deg: 3.0
 turn_min_gain: 0.15
+border_px: 2.0           # the photo is the workspace: a turned box that leaves it by at most this is moved in
 # Fitted per-category feature prototypes; null = the packaged pixel_prototypes.json
 # (refit with `python -m lvdiffusor.jobs.fit_prototypes` when the renderer's look changes).
 prototypes: null

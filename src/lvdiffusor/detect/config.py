@@ -27,6 +27,7 @@ class PixelsConfig(StrictBlock):
     min_confidence: float = Field(ge=0, le=1)
     turn_min_deg: float = Field(ge=0, le=45)  # a blob's smallest box turned by less is upright
     turn_min_gain: float = Field(ge=0, lt=1)  # ... or one whose smallest box is not this much smaller than its upright box
+    border_px: float = Field(ge=0)  # a turned box leaving the photo by at most this much is moved in
     prototypes: str | None  # null: the packaged pixel_prototypes.json
 
 

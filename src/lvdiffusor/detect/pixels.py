@@ -34,6 +34,8 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    (pixel_prototypes.json, written by `python -m lvdiffusor.jobs.fit_prototypes`). A size read
    along a turned box is taken less each category's own blur widening along its own axes, where
    the fit measured it (a thin pen's width widens more than a phone's).
+6. The photo is the workspace: a turned box that leaves it by at most border_px (its blur edge
+   and the pixel grid) is moved in.
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ from lvdiffusor.detect.blobs import Piece, dilate3, erode3, fill_holes, geometri
 from lvdiffusor.detect.config import PixelsConfig, load_detector_config
 from lvdiffusor.detect.sizes import log_size_ranges, size_misfit
 from lvdiffusor.domains import Domain
-from lvdiffusor.geometry import angular_distance, fold_yaw, min_area_rect
+from lvdiffusor.geometry import angular_distance, fold_yaw, footprints, min_area_rect
 from lvdiffusor.scene import PixelFrame, SceneObject
 
 PROTOTYPES_FILE = Path(__file__).with_name("pixel_prototypes.json")
@@ -111,6 +113,7 @@ class PixelDetector:
         self.gap_m = cfg.column_gap_m
         self.turn_min = math.radians(cfg.turn_min_deg)
         self.turn_gain = cfg.turn_min_gain
+        self.border_px = cfg.border_px
         # The categories with a heading to read (a cup's handle): the only ones a quarter turn changes.
         # The categories a quarter turn changes (all but the round ones).
         self._turnable_categories = [i for i, c in enumerate(domain.categories) if domain.symmetry(c) != "full"]
@@ -580,7 +583,24 @@ class PixelDetector:
             obj = self._read_upright(comp, seg, frame)
             if obj is not None:
                 out.append(obj)
-        return sorted(out, key=lambda o: -o.confidence)
+        return sorted((self._inside(o, frame) for o in out), key=lambda o: -o.confidence)
+
+    def _inside(self, obj: SceneObject, frame: PixelFrame) -> SceneObject:
+        """Returns a turned object whose box leaves the workspace by at most border_px moved the
+        least so that it lies inside (the photo is the workspace: every pixel of the object is in
+        it, and its smallest box, widened by the blur and read off the pixel grid, pokes out by a
+        pixel at the table's edge); any other object as it is (one further out keeps its place,
+        and the dataset reports it as outside the workspace)."""
+        ws = self.domain.ws
+        if obj.yaw == 0.0 or ws.contains(obj):
+            return obj
+        half = footprints([[obj.width, obj.height]], [obj.yaw])[0] / 2.0
+        xy = np.array([obj.x, obj.y])
+        overhang = float(np.max(np.abs(xy) + half - ws.half_extent))
+        if overhang * frame.pixels_per_metre > self.border_px:
+            return obj
+        x, y = ws.clip_centres(xy[None], 2.0 * half[None])[0]
+        return replace(obj, x=float(x), y=float(y))
 
     def _upright_patches(self, comp: Component, seg: Segmentation, angle: float) -> list[np.ndarray]:
         """Returns the blob's mask turned back upright by its smallest box's image angle, then by
