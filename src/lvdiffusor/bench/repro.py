@@ -11,7 +11,7 @@ execute: its inputs are the models) is skipped as up to date, which a change to 
 not allow; `--no-force` times the quick start as it is. The issue's target is the whole `dvc repro` in
 30 minutes on a 2-core machine; run it on a quiet one, since the figure is a wall-clock time.
 
-    lvd bench repro                  # about 31 minutes on 2 cores (the target is 30)
+    lvd bench repro                  # 24-36 minutes on 2 cores, by the day (the target is 30)
     lvd bench repro --keep --workdir /tmp/lvd-fresh
 """
 
