@@ -57,7 +57,6 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
     detector = PixelDetector(params.detector, domain, prototypes=_blank(domain))
     feats: dict[str, list[np.ndarray]] = defaultdict(list)
     edges: list[float] = []
-    turned_edges: list[float] = []
     own_edges: dict[str, list[list[float]]] = defaultdict(list)
     for gen in images:
         frame = PixelFrame.for_image(domain.ws, gen.image.width)
@@ -79,7 +78,6 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
                 # A turned box-like object is drawn turned (resampled), which widens it more: its
                 # smallest box against what was drawn, where that box lies along the drawn yaw.
                 widening = _turned_edge(detector, comps[d], truth[t], frame.pixels_per_metre)
-                turned_edges.extend(widening)
                 if widening:
                     own_edges[truth[t].category].append(widening)
     table = {}
@@ -94,6 +92,7 @@ def fit_scenario(params, domain: Domain, count: int) -> tuple[dict, float, float
         }
         if len(own_edges.get(cat, [])) >= MIN_EDGE_SAMPLES:
             table[cat]["edge_turned"] = np.round(np.median(own_edges[cat], axis=0), 3).tolist()
+    turned_edges = [e for rows in own_edges.values() for row in rows for e in row]  # all categories together
     return table, float(np.median(edges)), (float(np.median(turned_edges)) if turned_edges else None), seeds
 
 
