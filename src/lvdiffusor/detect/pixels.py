@@ -676,20 +676,19 @@ class PixelDetector:
                     readings.append([(k, _turned_component(comp, m)) for k, m in enumerate(patches)])
         best = None
         for b, (_, ext, _) in enumerate(boxes):
+            size = np.maximum(ext - 2 * e, 1.0) / ppm  # the upright box's, less the blur's widening
             for k, turned in readings[b]:
-                along = ext[::-1] if k % 2 else ext  # the box along the object's own width and length
-                if b == 0:  # the upright box, less the blur's widening: one size for every category
-                    size = np.maximum(along - 2 * e, 1.0) / ppm
-                    sizes, misfit = np.broadcast_to(size, self.edge_turned_own.shape), self._size_misfit(size)[0]
+                if b == 0:
+                    sizes, misfit = None, self._size_misfit(size[::-1] if k % 2 else size)[0]
                 else:  # along the turned box: each category's own widening off its own axes
-                    sizes, misfit = self.turned_sizes(along, ppm)
+                    sizes, misfit = self.turned_sizes(ext[::-1] if k % 2 else ext, ppm)
                 s = self._scores(turned, misfit)
                 cats = self._turnable_categories if k else range(len(s))
                 c = max(cats, key=lambda i: s[i])
                 if k % 2 and misfit[c] > self.split_misfit:
                     continue  # a quarter turn only for a category it fits well
                 if best is None or s[c] > best[0]:
-                    best = (float(s[c]), b, k, c, misfit, s, sizes[c])
+                    best = (float(s[c]), b, k, c, misfit, s, (size[::-1] if k % 2 else size) if b == 0 else sizes[c])
         _, b, k, c, misfit, s, (width, height) = best
         if misfit[c] > self.max_misfit:
             return None
