@@ -190,9 +190,9 @@ decisions:
     keys: [detector.prototypes]
     value: null (the packaged pixel_prototypes.json)
     chosen_on: train
-    commit: 382adf6
+    commit: this change (issue 30, detect)
     command: "python -m lvdiffusor.jobs.fit_prototypes; the figures: lvd bench images --count 300 --repeats 1 --prompts-seed 31337 (and 777001)"
-    figure: "per-category feature means and spreads fitted on renders of train prompts drawn with FIT_SEED, a prompts seed no test and no pipeline run uses; with each category's own turned blur widening (edge_turned, where 20 were measured), recall and category accuracy on 300 photos per domain, prompts seed 31337 (development) before -> after: dinner_vanilla 0.7998/0.9644 -> 0.7992/0.9659, dinner_lefthanded 0.7943/0.9604 -> 0.7949/0.9642, office_vanilla 0.8396/0.9812 -> 0.8407/0.9845, office_lefthanded 0.8355/0.9888 -> 0.8377/0.9895; held out, prompts seed 777001: 0.8170/0.9661 -> 0.8158/0.9690, 0.8012/0.9703 -> 0.8030/0.9703, 0.8568/0.9860 -> 0.8557/0.9872, 0.8448/0.9833 -> 0.8475/0.9840"
+    figure: "per-category feature means and spreads fitted on renders of train prompts drawn with FIT_SEED, a prompts seed no test and no pipeline run uses, with each category's own turned blur widening (edge_turned, where 20 were measured); refitted when pieces read askew came to be judged along their own boxes (two pens askew side by side stay two pens). Recall and category accuracy on 300 photos per domain, prompts seed 31337 (development), before (e4f742d) -> after: dinner_vanilla 0.7992/0.9659 -> 0.8069/0.9677, dinner_lefthanded 0.7949/0.9642 -> 0.8034/0.9669, office_vanilla 0.8407/0.9845 -> 0.8526/0.9853, office_lefthanded 0.8377/0.9895 -> 0.8482/0.9909; held out, prompts seed 777001: 0.8158/0.9690 -> 0.8218/0.9707, 0.8030/0.9703 -> 0.8119/0.9670, 0.8557/0.9872 -> 0.8710/0.9881, 0.8475/0.9840 -> 0.8568/0.9905"
     doc: src/lvdiffusor/jobs/fit_prototypes.py
     status: kept
     justification: fitted on train-side renders only (the scene seeds are stored so that tests can check they are disjoint).

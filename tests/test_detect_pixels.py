@@ -438,3 +438,28 @@ def test_a_turned_object_at_the_tables_edge_is_read_inside_it(params, domains):
     # A box further out than border_px keeps its place.
     far = SceneObject("book", 0.15, 0.22, ws.width / 2, 0.0, yaw=0.5)
     assert detector._inside(far, frame) == far
+
+
+def test_two_pens_askew_side_by_side_are_two_pens(params, domains):
+    """Two pens lying askew a few millimetres apart were joined into one piece: each misfitted a
+    pen by its upright box (or by its smallest box less the upright blur edge, where a turned
+    pen's blur widens it by twice as much), and together they fitted a phone. A piece is now
+    judged by its best reading, along its own box less each category's own widening, so the two
+    stay two pens (before this, 4 of these 10 tables read two pens, and most read nothing)."""
+    from lvdiffusor.scene import PixelFrame, SceneObject
+    from lvdiffusor.vlm.draw import render
+
+    domain = domains["office_vanilla"]
+    detector = make_detector(params.detector, domain)
+    frame = PixelFrame.for_image(domain.ws, 560)
+    spec = domain.vocabulary["pen"]
+    width, length = float(np.mean(spec.width)), float(np.mean(spec.height))
+    found = []
+    for k in range(10):
+        rng = np.random.default_rng(700 + k)
+        yaw = float(rng.uniform(0.15, 0.4)) * float(rng.choice([-1, 1]))
+        a = SceneObject("pen", width, length, 0.2, 0.0, yaw=yaw)
+        b = SceneObject("pen", width, length, 0.2 + float(rng.uniform(0.04, 0.06)), float(rng.uniform(-0.02, 0.02)),
+                        yaw=yaw + float(rng.uniform(-0.1, 0.1)))
+        found.append(sorted(o.category for o in detector.detect(render([a, b], frame, domain.scenario, rng))))
+    assert sum(cats == ["pen", "pen"] for cats in found) >= 9, found

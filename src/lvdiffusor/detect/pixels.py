@@ -16,7 +16,10 @@ It sees only the PNG's pixels and the domain config (vocabulary with size ranges
    the nearest core; by opening with a disk, which keeps a plate and leaves the knife beside
    it; by two colour clusters), and a cut is kept when its pieces fit the vocabulary's sizes
    better. Pieces of one object drawn apart in a column (a fork's head above its handle) are
-   merged when together they fit better; cuts are judged after that merge.
+   merged when together they fit better than either does read its best way (a pen askew fits
+   along its own box, so two pens askew side by side stay two pens); cuts are judged after that
+   merge. A piece is read along its smallest box as a turned object is: less each category's
+   own blur widening.
 4. Orientation: a blob whose smallest enclosing rectangle (lvdiffusor.geometry.min_area_rect of
    its boundary pixels' corners) is turned away from the image axes, and smaller than its
    upright box, is a turned object: its pixels are turned back upright (scipy.ndimage.rotate) and
@@ -306,8 +309,9 @@ class PixelDetector:
         beside its handle when the fork lies askew), and {piece.sources: _turned_box} of the
         pieces returned. Joined are two turned pieces at most column_gap_m apart, turned alike
         (within 5 degrees), whose union's smallest box is turned alike too and fits a category
-        better than either piece does. Upright pieces are left to _merge_fragments, so an
-        upright table reads as it did."""
+        better than either piece does, each read as a turned box is (_turned_misfit: two pens askew
+        side by side, each widened by its blur, fitted a phone together). Upright pieces are left
+        to _merge_fragments, so an upright table reads as it did."""
         turned = {p.sources: self._turned_box(p) for p in pieces}
         boxes = {k: (b[1], b[2]) for k, b in turned.items() if b is not None}
         if len(boxes) < 2:
@@ -320,7 +324,7 @@ class PixelDetector:
             return min(d, math.pi / 2 - d) <= tol
 
         def fit(ext) -> float:
-            return float(self._either_misfit(np.asarray(ext, float) / ppm).min())
+            return float(self._turned_misfit(ext, ppm).min())
 
         out = list(pieces)
         changed = True
@@ -381,11 +385,12 @@ class PixelDetector:
 
     def _piece_fit(self, piece: Piece, ppm: float) -> np.ndarray:
         """Returns the (C,) size misfit of a piece by its upright box, or by its smallest box where
-        that fits better (a cup turned on its saucer), either way round."""
+        that fits better (a cup turned on its saucer; read as the turned reading reads it,
+        _turned_misfit), either way round."""
         u0, v0, u1, v1 = piece.box
         fit = self._either_misfit((np.array([u1 - u0, v1 - v0], float) - 2 * self.edge_px) / ppm)[0]
         if fit.min() > self.good_fit and np.count_nonzero(piece.mask) < 0.97 * piece.mask.size:
-            fit = np.minimum(fit, self._either_misfit((self._box_of(piece)[1] - 2 * self.edge_px) / ppm)[0])
+            fit = np.minimum(fit, self._turned_misfit(self._box_of(piece)[1], ppm))
         return fit
 
     def _pieces_misfit(self, pieces: list[Piece], width_px: int) -> float:
@@ -394,6 +399,12 @@ class PixelDetector:
         no piece)."""
         ppm = width_px / self.domain.ws.width
         return max((float(self._piece_fit(p, ppm).min()) for p in pieces), default=0.0)
+
+    def _turned_misfit(self, ext, ppm: float) -> np.ndarray:
+        """Returns the (C,) misfit of a turned box of `ext` pixels as the turned reading measures it
+        (turned_sizes: less each category's own widening), either way round."""
+        ext = np.asarray(ext, dtype=np.float64)
+        return np.minimum(self.turned_sizes(ext, ppm)[1], self.turned_sizes(ext[::-1], ppm)[1])
 
     def _either_misfit(self, sizes: np.ndarray) -> np.ndarray:
         """Returns the (N, C) size misfit of boxes as they lie or a quarter turn away, the better
@@ -404,7 +415,8 @@ class PixelDetector:
     def _merge_fragments(self, pieces: list[Piece], ppm: float) -> list[Piece]:
         """Returns the pieces with those of one object drawn apart joined: stacked in a
         column or lying in a row, a few pixels apart, and together of a size that fits the
-        vocabulary better than either alone."""
+        vocabulary better than either alone, each read its best way (_piece_fit: by its upright
+        box, or by its smallest box when it lies askew)."""
         n = len(pieces)
         if n < 2:
             return pieces
@@ -438,6 +450,11 @@ class PixelDetector:
             if row.any():
                 fit[row] = np.minimum(fit[row], self._size_misfit(union[row][:, ::-1]))
             better = fit.min(axis=1) < np.minimum(mis[pa], mis[pb])
+            # A piece turned away from the image axes misfits by its upright box; judged by its
+            # own box too (_piece_fit) it may fit already (two pens askew side by side).
+            for j in np.flatnonzero(better):
+                own = min(float(self._piece_fit(pieces[i], ppm).min()) for i in (pa[j], pb[j]))
+                better[j] = fit[j].min() < own
             for a, b in zip(pa[better].tolist(), pb[better].tolist()):
                 ga, gb = group[a], group[b]
                 group = [ga if g == gb else g for g in group]
@@ -676,19 +693,20 @@ class PixelDetector:
                     readings.append([(k, _turned_component(comp, m)) for k, m in enumerate(patches)])
         best = None
         for b, (_, ext, _) in enumerate(boxes):
-            size = np.maximum(ext - 2 * e, 1.0) / ppm  # the upright box's, less the blur's widening
             for k, turned in readings[b]:
-                if b == 0:
-                    sizes, misfit = None, self._size_misfit(size[::-1] if k % 2 else size)[0]
+                along = ext[::-1] if k % 2 else ext  # the box along the object's own width and length
+                if b == 0:  # the upright box, less the blur's widening: one size for every category
+                    size = np.maximum(along - 2 * e, 1.0) / ppm
+                    sizes, misfit = np.broadcast_to(size, self.edge_turned_own.shape), self._size_misfit(size)[0]
                 else:  # along the turned box: each category's own widening off its own axes
-                    sizes, misfit = self.turned_sizes(ext[::-1] if k % 2 else ext, ppm)
+                    sizes, misfit = self.turned_sizes(along, ppm)
                 s = self._scores(turned, misfit)
                 cats = self._turnable_categories if k else range(len(s))
                 c = max(cats, key=lambda i: s[i])
                 if k % 2 and misfit[c] > self.split_misfit:
                     continue  # a quarter turn only for a category it fits well
                 if best is None or s[c] > best[0]:
-                    best = (float(s[c]), b, k, c, misfit, s, (size[::-1] if k % 2 else size) if b == 0 else sizes[c])
+                    best = (float(s[c]), b, k, c, misfit, s, sizes[c])
         _, b, k, c, misfit, s, (width, height) = best
         if misfit[c] > self.max_misfit:
             return None
