@@ -1,0 +1,110 @@
+"""SE(2) coverage and orientation accuracy (lvdiffusor.evaluation.orientation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lvdiffusor.evaluation.metrics import MetricError, matching_distances
+from lvdiffusor.evaluation.orientation import (
+    LAMBDA,
+    closest_goal_yaw_errors,
+    merge_errors,
+    orientation_summary,
+    pose_matching,
+    se2_coverage_score,
+)
+from lvdiffusor.scene import Scene, SceneObject
+
+
+def _table(rng) -> Scene:
+    objs = [SceneObject("plate", 0.26, 0.26, 0.0, 0.0),
+            SceneObject("fork", 0.02, 0.19, -0.2, 0.0, yaw=0.05),
+            SceneObject("fork", 0.02, 0.17, -0.25, 0.01, yaw=-0.02),
+            SceneObject("knife", 0.02, 0.22, 0.2, 0.0, yaw=0.03),
+            SceneObject("cup", 0.11, 0.08, 0.3, 0.2, yaw=0.4)]
+    jitter = rng.normal(0, 0.02, (len(objs), 2))
+    return Scene("t", [o.moved(o.x + dx, o.y + dy) for o, (dx, dy) in zip(objs, jitter)])
+
+
+def test_at_the_test_yaws_it_is_the_position_only_matching(dinner):
+    """With lambda 0 any yaws score the position-only matching distance; goals that copy the test
+    yaws score it too where objects of one category share a yaw, and no less where they do not
+    (two forks swapped by the matching pay for their yaws)."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(0)
+    gt = _table(rng)
+    xy = gt.positions()[None] + rng.normal(0, 0.05, (16, len(gt), 2))
+    want = matching_distances(gt, xy)
+    same = np.tile(gt.yaws(), (16, 1))
+    wild = rng.uniform(-math.pi, math.pi, same.shape)
+    assert np.allclose(pose_matching(gt, xy, wild, dinner, lam=0.0)[0], want, atol=1e-12)
+    assert np.all(pose_matching(gt, xy, same, dinner)[0] >= want - 1e-12)
+    level = Scene("t", [replace(o, yaw=0.05) if o.category == "fork" else o for o in gt.objects])
+    same = np.tile(level.yaws(), (16, 1))
+    assert np.allclose(pose_matching(level, xy, same, dinner)[0], want, atol=1e-12)
+
+
+def test_yaw_costs_lambda_times_the_squared_turn_modulo_the_symmetry(dinner):
+    """A knife turned end for end and a plate turned anyhow cost nothing; a cup turned half way
+    costs lambda pi^2; 10 degrees of a knife cost what 2 cm cost."""
+    gt = _table(np.random.default_rng(1))
+    xy = gt.positions()[None]
+    yaw = gt.yaws()[None].copy()
+    knife, plate, cup = 3, 0, 4
+    yaw[0, knife] += math.pi
+    yaw[0, plate] += 1.234
+    assert se2_coverage_score(gt, xy, yaw, dinner) == pytest.approx(0.0, abs=1e-12)
+    yaw[0, cup] += math.pi
+    assert se2_coverage_score(gt, xy, yaw, dinner) == pytest.approx(LAMBDA * math.pi**2, rel=1e-9)
+    yaw = gt.yaws()[None].copy()
+    yaw[0, knife] += math.radians(10.0)
+    assert se2_coverage_score(gt, xy, yaw, dinner) == pytest.approx(0.02**2, rel=1e-9)
+
+
+def test_objects_of_one_category_are_matched_on_position_and_yaw(dinner):
+    """Two forks at each other's place and yaw are a perfect goal, and the matching says which
+    generated fork stands for which test fork."""
+    gt = _table(np.random.default_rng(2))
+    xy, yaw = gt.positions().copy(), gt.yaws().copy()
+    xy[[1, 2]] = xy[[2, 1]]
+    yaw[[1, 2]] = yaw[[2, 1]]
+    totals, matched = pose_matching(gt, xy[None], yaw[None], dinner)
+    assert totals[0] == pytest.approx(0.0, abs=1e-12)
+    assert matched[0].tolist() == [0, 2, 1, 3, 4]
+
+
+def test_the_closest_goal_gives_the_yaw_errors(dinner):
+    """The goal closest in SE(2) is the one whose errors are reported, one per object that has a
+    yaw (no plate), in radians."""
+    gt = _table(np.random.default_rng(3))
+    xy = np.stack([gt.positions(), gt.positions() + 0.1])
+    yaw = np.stack([gt.yaws() + math.radians(4.0), gt.yaws()])
+    errors = closest_goal_yaw_errors(gt, xy, yaw, dinner)
+    assert set(errors) == {"fork", "knife", "cup"} and len(errors["fork"]) == 2
+    assert all(e == pytest.approx(math.radians(4.0), abs=1e-9) for errs in errors.values() for e in errs)
+    summary = orientation_summary(merge_errors([errors, {"knife": [math.radians(20.0)]}]))
+    assert summary["knife"] == {"objects": 2, "median_deg": pytest.approx(12.0), "within_10deg": 0.5}
+    assert summary["fork"]["within_10deg"] == 1.0
+
+
+@pytest.mark.parametrize("xy_shape,yaw_shape,match", [
+    ((2, 4, 2), (2, 4), "goal positions"),
+    ((2, 5, 2), (2, 4), "goal yaws"),
+    ((0, 5, 2), (0, 5), "goal positions"),
+])
+def test_goals_of_the_wrong_shape_name_the_scene(dinner, xy_shape, yaw_shape, match):
+    gt = _table(np.random.default_rng(4))
+    with pytest.raises(MetricError, match=f"scene t: expected .*{match}"):
+        pose_matching(gt, np.zeros(xy_shape), np.zeros(yaw_shape), dinner)
+
+
+def test_a_non_finite_yaw_is_named(dinner):
+    gt = _table(np.random.default_rng(5))
+    yaw = np.tile(gt.yaws(), (2, 1))
+    yaw[1, 3] = np.nan
+    with pytest.raises(MetricError, match="scene t: goals hold a non-finite position or yaw"):
+        se2_coverage_score(gt, np.tile(gt.positions(), (2, 1, 1)), yaw, dinner)
