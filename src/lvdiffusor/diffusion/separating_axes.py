@@ -1,0 +1,75 @@
+"""Penetration of oriented boxes by separating axes, in torch: the push that guidance will make on
+turned boxes (orientation part 2).
+
+Two boxes overlap exactly when their projections overlap on each of the four axes of their edges
+(the separating-axis theorem, as lvdiffusor.geometry.overlaps tests it in numpy). On axis a the
+penetration is
+
+    pen_a = r_i(a) + r_j(a) + clearance - |(p_i - p_j) . a|,   r_k(a) = w_k/2 |u_k . a| + h_k/2 |v_k . a|,
+
+with u_k the box's width axis (cos yaw_k, sin yaw_k) and v_k its height axis. The pair's depth is
+the least penetration over the four axes when all four are positive (0 otherwise), and the axis
+of least penetration, pointed from j to i, is the way to part them: each box moving half the
+depth along it, apart, separates an isolated pair exactly on that axis. At yaw 0 the four axes
+are x, y, x, y, and the depth and the push are CollisionGuidance's axis-aligned ones, to rounding
+(tests/test_separating_axes.py), with the tie at equal penetrations going to x as there.
+
+Positions and sizes are in metres, as inside the guidance's penalty.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def box_axes(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Returns the (..., 2) width axis (cos yaw, sin yaw) and height axis (-sin yaw, cos yaw)."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    return torch.stack([c, s], dim=-1), torch.stack([-s, c], dim=-1)
+
+
+def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float = 0.0
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Returns the (B, N, N) depth of each pair (i, j) of boxes (0 where apart on some axis, and
+    on the diagonal) and the (B, N, N, 2) unit axis of least penetration, pointed from j to i
+    (ties of coincident centres broken by index, i > j pointing up the axis).
+
+    p (B, N, 2) centres, yaw (B, N), sizes (B, N, 2) width and height, all in metres.
+    """
+    u, v = box_axes(yaw)
+    n = p.shape[1]
+    # The four axes of each pair, (B, N, N, 4, 2): i's width and height axes, then j's.
+    ui, vi = u[:, :, None, :].expand(-1, -1, n, -1), v[:, :, None, :].expand(-1, -1, n, -1)
+    uj, vj = u[:, None, :, :].expand(-1, n, -1, -1), v[:, None, :, :].expand(-1, n, -1, -1)
+    axes = torch.stack([ui, vi, uj, vj], dim=3)
+    half = sizes / 2.0
+    hw, hh = half[..., 0], half[..., 1]
+
+    def reach(uk, vk, w, h):  # (B, N, N, 4): a box's half length along each axis
+        return (w[..., None] * (axes * uk[:, :, :, None, :]).sum(-1).abs()
+                + h[..., None] * (axes * vk[:, :, :, None, :]).sum(-1).abs())
+
+    r_i = reach(ui, vi, hw[:, :, None].expand(-1, -1, n), hh[:, :, None].expand(-1, -1, n))
+    r_j = reach(uj, vj, hw[:, None, :].expand(-1, n, -1), hh[:, None, :].expand(-1, n, -1))
+    d = p[:, :, None, :] - p[:, None, :, :]  # (B, N, N, 2): from j to i
+    along = (axes * d[:, :, :, None, :]).sum(-1)  # (B, N, N, 4)
+    pen = r_i + r_j + clearance - along.abs()
+    least, k = pen.min(dim=-1)  # the first least on a tie: x before y at yaw 0
+    eye = torch.eye(n, dtype=torch.bool, device=p.device)
+    depth = torch.where((least > 0) & ~eye, least, torch.zeros_like(least))
+    axis = torch.gather(axes, 3, k[..., None, None].expand(*k.shape, 1, 2)).squeeze(3)
+    side = torch.gather(along, 3, k[..., None]).squeeze(-1)
+    idx = torch.arange(n, device=p.device)
+    tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(p.dtype)
+    sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie))
+    return depth, axis * sign[..., None]
+
+
+def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
+              clearance: float = 0.0) -> torch.Tensor:
+    """Returns the (B, N, 2) push that parts the overlapping pairs that may not overlap (`pair_ok`
+    (B, N, N)): each box of a pair moves half the pair's depth along its axis of least
+    penetration, away from the other, summed over its pairs (metres)."""
+    depth, axis = penetration(p, yaw, sizes, clearance)
+    depth = depth * pair_ok
+    return (depth[..., None] * axis / 2.0).sum(dim=2)

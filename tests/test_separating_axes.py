@@ -1,0 +1,82 @@
+"""Penetration of oriented boxes by separating axes (lvdiffusor.diffusion.separating_axes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from lvdiffusor.diffusion.batching import PaddedScenes
+from lvdiffusor.diffusion.guidance import CollisionGuidance
+from lvdiffusor.diffusion.sampler_config import GuidanceConfig
+from lvdiffusor.diffusion.separating_axes import pair_push, penetration
+from lvdiffusor.geometry import overlaps
+
+
+def _boxes(b: int, n: int, seed: int, turned: bool = True):
+    rng = np.random.default_rng(seed)
+    p = torch.from_numpy(rng.uniform(-0.25, 0.25, (b, n, 2)))
+    sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
+    yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, n)) if turned else np.zeros((b, n)))
+    return p, yaw, sizes
+
+
+def test_at_yaw_zero_it_is_the_axis_aligned_guidance_push():
+    """Depth and push at yaw 0 are CollisionGuidance's (its workspace term left out), ties to x."""
+    b, n = 64, 7
+    p, yaw, sizes = _boxes(b, n, 0, turned=False)
+    half = (0.6, 0.4)
+    h = torch.tensor(half, dtype=torch.float64)
+    mask = torch.ones(b, n, dtype=torch.bool)
+    mask[::3, -2:] = False
+    batch = PaddedScenes(p / h, sizes / h, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy())
+    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.005, inset=0.0,
+                         support=False)
+    guide = CollisionGuidance(cfg, batch, half, torch.zeros(1, 1, dtype=torch.bool))
+    far = torch.full_like(guide.reach, 1e9)
+    want = guide._push(p, guide.touch, guide.pair_ok, far, guide.mask)
+    got = pair_push(p, yaw, sizes, guide.pair_ok, cfg.clearance) * guide.mask
+    assert bool((want != 0).any())
+    assert torch.allclose(got, want, atol=1e-12, rtol=0)
+
+
+def test_a_pair_has_depth_exactly_when_the_geometry_says_it_overlaps():
+    p, yaw, sizes = _boxes(2000, 2, 1)
+    depth, axis = penetration(p, yaw, sizes)
+    hit = overlaps(p[:, 0].numpy(), sizes[:, 0].numpy(), yaw[:, 0].numpy(),
+                   p[:, 1].numpy(), sizes[:, 1].numpy(), yaw[:, 1].numpy())
+    assert 200 < hit.sum() < 1800
+    assert np.array_equal(depth[:, 0, 1].numpy() > 0, hit)
+    assert torch.equal(depth[:, 0, 1], depth[:, 1, 0]) and bool((depth[:, 0, 0] == 0).all())
+    assert torch.allclose(axis[:, 0, 1], -axis[:, 1, 0])
+    assert torch.allclose(axis.norm(dim=-1), torch.ones(2000, 2, 2, dtype=torch.float64))
+
+
+def test_half_the_depth_each_way_parts_an_isolated_pair():
+    """Each box moved by its push, the pair no longer overlaps (it touches on the parting axis)."""
+    p, yaw, sizes = _boxes(2000, 2, 2)
+    ok = torch.ones(2000, 2, 2, dtype=torch.bool)
+    depth, _ = penetration(p, yaw, sizes)
+    moved = p + pair_push(p, yaw, sizes, ok)
+    after, _ = penetration(moved, yaw, sizes)
+    hit = depth[:, 0, 1] > 0
+    assert int(hit.sum()) > 200
+    assert float(after[hit, 0, 1].max()) < 1e-12
+
+
+def test_pairs_that_may_overlap_are_not_pushed():
+    p, yaw, sizes = _boxes(100, 5, 3)
+    push = pair_push(p, yaw, sizes, torch.zeros(100, 5, 5, dtype=torch.bool))
+    assert torch.equal(push, torch.zeros(100, 5, 2, dtype=torch.float64))
+
+
+def test_gradients_reach_the_yaw():
+    """The depth is a function of the yaws with a gradient (guidance will turn boxes apart)."""
+    p = torch.tensor([[[0.0, 0.0], [0.08, 0.0]]], dtype=torch.float64)
+    yaw = torch.tensor([[0.3, -0.2]], dtype=torch.float64, requires_grad=True)
+    sizes = torch.tensor([[[0.2, 0.05], [0.2, 0.05]]], dtype=torch.float64)
+    depth, _ = penetration(p, yaw, sizes)
+    assert float(depth.detach()[0, 0, 1]) > 0
+    depth.sum().backward()
+    assert torch.isfinite(yaw.grad).all() and bool((yaw.grad != 0).any())
