@@ -10,8 +10,8 @@ import torch
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.guidance import CollisionGuidance
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
-from lvdiffusor.diffusion.separating_axes import pair_push, penetration
-from lvdiffusor.geometry import overlaps
+from lvdiffusor.diffusion.separating_axes import footprint_half, inside_push, pair_push, penetration
+from lvdiffusor.geometry import aabb_half_extents, inside, overlaps
 
 
 def _boxes(b: int, n: int, seed: int, turned: bool = True):
@@ -80,3 +80,36 @@ def test_gradients_reach_the_yaw():
     assert float(depth.detach()[0, 0, 1]) > 0
     depth.sum().backward()
     assert torch.isfinite(yaw.grad).all() and bool((yaw.grad != 0).any())
+
+
+def test_the_footprint_is_the_geometrys():
+    p, yaw, sizes = _boxes(50, 4, 4)
+    yaw[:, 0] = 0.0
+    yaw[:, 1] = math.pi
+    want = aabb_half_extents(sizes.reshape(-1, 2).numpy(), yaw.reshape(-1).numpy()).reshape(50, 4, 2)
+    got = footprint_half(sizes, yaw)
+    assert np.allclose(got.numpy(), want, atol=1e-12, rtol=0)
+    assert torch.equal(got[:, :2], sizes[:, :2] / 2.0)  # exactly, upright and a half turn away
+
+
+def test_the_workspace_push_brings_a_turned_box_inside():
+    """At yaw 0 it is CollisionGuidance's workspace term; at any yaw the pushed box lies inside."""
+    b, n = 64, 5
+    rng = np.random.default_rng(6)
+    half = torch.tensor([0.6, 0.4], dtype=torch.float64)
+    p = torch.from_numpy(rng.uniform(-0.8, 0.8, (b, n, 2)))
+    sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
+    upright = torch.zeros(b, n, dtype=torch.float64)
+    mask = torch.ones(b, n, dtype=torch.bool)
+    batch = PaddedScenes(p / half, sizes / half, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy())
+    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.0, inset=0.01,
+                         support=False)
+    guide = CollisionGuidance(cfg, batch, tuple(half.tolist()), torch.zeros(1, 1, dtype=torch.bool))
+    apart = torch.zeros_like(guide.pair_ok)
+    want = guide._push(p, guide.touch, apart, guide.reach, guide.mask)
+    assert bool((want != 0).any())
+    assert torch.allclose(inside_push(p, upright, sizes, half, cfg.inset), want, atol=1e-12, rtol=0)
+    yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, n)))
+    moved = p + inside_push(p, yaw, sizes, half)
+    assert inside(moved.reshape(-1, 2).numpy(), sizes.reshape(-1, 2).numpy(), yaw.reshape(-1).numpy(),
+                  half.numpy(), tol=1e-9).all()

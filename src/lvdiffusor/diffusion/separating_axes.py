@@ -14,6 +14,10 @@ depth along it, apart, separates an isolated pair exactly on that axis. At yaw 0
 are x, y, x, y, and the depth and the push are CollisionGuidance's axis-aligned ones, to rounding
 (tests/test_separating_axes.py), with the tie at equal penetrations going to x as there.
 
+The workspace term is the same on turned boxes: a box must keep its footprint (the axis-aligned
+box around it as turned, lvdiffusor.geometry.aabb_half_extents) inside the workspace, and
+inside_push brings back the centre of one that reaches past an edge.
+
 Positions and sizes are in metres, as inside the guidance's penalty.
 """
 
@@ -73,3 +77,20 @@ def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: 
     depth, axis = penetration(p, yaw, sizes, clearance)
     depth = depth * pair_ok
     return (depth[..., None] * axis / 2.0).sum(dim=2)
+
+
+def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """Returns the (..., 2) half extents of the axis-aligned box around each turned box: sizes / 2
+    exactly at yaw 0 and at a half turn (a rectangle is the same one turned end for end)."""
+    folded = torch.remainder(2.0 * yaw + torch.pi, 2.0 * torch.pi) / 2.0 - torch.pi / 2.0
+    c, s = torch.cos(folded).abs(), torch.sin(folded).abs()
+    w, h = sizes[..., 0], sizes[..., 1]
+    return torch.stack([c * w + s * h, s * w + c * h], dim=-1) / 2.0
+
+
+def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_extent: torch.Tensor,
+                inset: float = 0.0) -> torch.Tensor:
+    """Returns the (B, N, 2) push that brings each box's footprint inside the workspace of
+    `half_extent` (2,) less `inset`, per axis (0 for a box inside), in metres."""
+    reach = half_extent - footprint_half(sizes, yaw) - inset
+    return torch.relu(-reach - p) - torch.relu(p - reach)
