@@ -26,12 +26,6 @@ from __future__ import annotations
 import torch
 
 
-def box_axes(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Returns the (..., 2) width axis (cos yaw, sin yaw) and height axis (-sin yaw, cos yaw)."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    return torch.stack([c, s], dim=-1), torch.stack([-s, c], dim=-1)
-
-
 def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float = 0.0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Returns the (B, N, N) depth of each pair (i, j) of boxes (0 where apart on some axis, and
@@ -39,30 +33,36 @@ def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearan
     (ties of coincident centres broken by index, i > j pointing up the axis).
 
     p (B, N, 2) centres, yaw (B, N), sizes (B, N, 2) width and height, all in metres.
+
+    Every reach comes from the pair's relative turn: on i's width axis, i reaches w_i / 2 and j
+    reaches w_j / 2 |cos(yaw_j - yaw_i)| + h_j / 2 |sin(yaw_j - yaw_i)|, and so on for the other
+    three axes, so the work is a few (B, N, N) products, not a projection of every corner.
     """
-    u, v = box_axes(yaw)
     n = p.shape[1]
-    # The four axes of each pair, (B, N, N, 4, 2): i's width and height axes, then j's.
-    ui, vi = u[:, :, None, :].expand(-1, -1, n, -1), v[:, :, None, :].expand(-1, -1, n, -1)
-    uj, vj = u[:, None, :, :].expand(-1, n, -1, -1), v[:, None, :, :].expand(-1, n, -1, -1)
-    axes = torch.stack([ui, vi, uj, vj], dim=3)
-    half = sizes / 2.0
-    hw, hh = half[..., 0], half[..., 1]
-
-    def reach(uk, vk, w, h):  # (B, N, N, 4): a box's half length along each axis
-        return (w[..., None] * (axes * uk[:, :, :, None, :]).sum(-1).abs()
-                + h[..., None] * (axes * vk[:, :, :, None, :]).sum(-1).abs())
-
-    r_i = reach(ui, vi, hw[:, :, None].expand(-1, -1, n), hh[:, :, None].expand(-1, -1, n))
-    r_j = reach(uj, vj, hw[:, None, :].expand(-1, n, -1), hh[:, None, :].expand(-1, n, -1))
-    d = p[:, :, None, :] - p[:, None, :, :]  # (B, N, N, 2): from j to i
-    along = (axes * d[:, :, :, None, :]).sum(-1)  # (B, N, N, 4)
-    pen = r_i + r_j + clearance - along.abs()
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    ci, si, cj, sj = c[:, :, None], s[:, :, None], c[:, None, :], s[:, None, :]
+    cos_d = (ci * cj + si * sj).abs()  # |cos(yaw_j - yaw_i)|
+    sin_d = (si * cj - ci * sj).abs()
+    hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
+    wi, hi, wj, hj = hw[:, :, None], hh[:, :, None], hw[:, None, :], hh[:, None, :]
+    dx = p[:, :, None, 0] - p[:, None, :, 0]  # from j to i
+    dy = p[:, :, None, 1] - p[:, None, :, 1]
+    along = torch.stack([dx * ci + dy * si, dy * ci - dx * si, dx * cj + dy * sj, dy * cj - dx * sj], dim=-1)
+    pen = torch.stack([
+        wi + (wj * cos_d + hj * sin_d),  # i's width axis
+        hi + (wj * sin_d + hj * cos_d),  # i's height axis
+        wj + (wi * cos_d + hi * sin_d),  # j's width axis
+        hj + (wi * sin_d + hi * cos_d),  # j's height axis
+    ], dim=-1) + clearance - along.abs()
     least, k = pen.min(dim=-1)  # the first least on a tie: x before y at yaw 0
     eye = torch.eye(n, dtype=torch.bool, device=p.device)
     depth = torch.where((least > 0) & ~eye, least, torch.zeros_like(least))
-    axis = torch.gather(axes, 3, k[..., None, None].expand(*k.shape, 1, 2)).squeeze(3)
-    side = torch.gather(along, 3, k[..., None]).squeeze(-1)
+    one = torch.ones_like(dx)
+    ax = torch.stack([ci * one, -si * one, cj * one, -sj * one], dim=-1)
+    ay = torch.stack([si * one, ci * one, sj * one, cj * one], dim=-1)
+    pick = k[..., None]
+    axis = torch.stack([ax.gather(-1, pick).squeeze(-1), ay.gather(-1, pick).squeeze(-1)], dim=-1)
+    side = along.gather(-1, pick).squeeze(-1)
     idx = torch.arange(n, device=p.device)
     tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(p.dtype)
     sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie))
