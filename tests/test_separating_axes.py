@@ -113,3 +113,17 @@ def test_the_workspace_push_brings_a_turned_box_inside():
     moved = p + inside_push(p, yaw, sizes, half)
     assert inside(moved.reshape(-1, 2).numpy(), sizes.reshape(-1, 2).numpy(), yaw.reshape(-1).numpy(),
                   half.numpy(), tol=1e-9).all()
+
+
+def test_bench_push_prints_both_pushes_and_their_ratio(capsys):
+    # a smoke test of `lvd bench push` (one round of one call, not a timing)
+    import re
+
+    from lvdiffusor.cli import main
+
+    assert main(["bench", "push", "--scenes", "1,3", "--calls", "1", "--rounds", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("push per call, office_vanilla, 8 objects a scene") and len(lines) == 3
+    for line, scenes in zip(lines[1:], (1, 3)):
+        want = rf"\s*{scenes} scenes: axis-aligned\s+\S+ ms, separating axes \(turned\)\s+\S+ ms:\s+\S+x"
+        assert re.fullmatch(want, line), line
