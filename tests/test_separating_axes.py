@@ -127,3 +127,19 @@ def test_bench_push_prints_both_pushes_and_their_ratio(capsys):
     for line, scenes in zip(lines[1:], (1, 3)):
         want = rf"\s*{scenes} scenes: axis-aligned\s+\S+ ms, separating axes \(turned\)\s+\S+ ms:\s+\S+x"
         assert re.fullmatch(want, line), line
+
+
+def test_the_push_over_listed_pairs_is_the_dense_sum():
+    """pair_push measures only the pairs whose footprints overlap in a large batch, and a small one
+    whole; its push is the sum over every pair of the dense penetration's half depth along its
+    axis, crowded or sparse."""
+    for seed, spread, b in ((7, 0.1, 300), (8, 0.5, 300), (9, 0.1, 2)):  # listed pairs, and a batch taken whole
+        rng = np.random.default_rng(seed)
+        p = torch.from_numpy(rng.uniform(-spread, spread, (b, 8, 2)))
+        sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, 8, 2)))
+        yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, 8)))
+        ok = torch.from_numpy(rng.random((b, 8, 8)) < 0.8)
+        ok = ok & ok.transpose(1, 2)
+        depth, axis = penetration(p, yaw, sizes, 0.005)
+        want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
+        assert torch.allclose(pair_push(p, yaw, sizes, ok, 0.005), want, atol=1e-15, rtol=0)

@@ -26,6 +26,35 @@ from __future__ import annotations
 import torch
 
 
+def _least(dx, dy, ci, si, cj, sj, wi, hi, wj, hj, clearance: float, tie):
+    """Returns the least penetration over the pair's four axes (positive: they overlap) and that
+    axis pointed from j to i, (x, y), for pairs given as tensors of one shape (or broadcasting to
+    it): the offset from j to i, both yaws' cosines and sines, both half sizes, and the sign of a
+    tie (coincident centres)."""
+    cos_d = (ci * cj + si * sj).abs()  # |cos(yaw_j - yaw_i)|
+    sin_d = (si * cj - ci * sj).abs()
+    along = torch.stack(torch.broadcast_tensors(dx * ci + dy * si, dy * ci - dx * si, dx * cj + dy * sj,
+                                                dy * cj - dx * sj), dim=-1)
+    pen = torch.stack(torch.broadcast_tensors(
+        wi + (wj * cos_d + hj * sin_d),  # i's width axis
+        hi + (wj * sin_d + hj * cos_d),  # i's height axis
+        wj + (wi * cos_d + hi * sin_d),  # j's width axis
+        hj + (wi * sin_d + hi * cos_d),  # j's height axis
+    ), dim=-1) + clearance - along.abs()
+    least, k = pen.min(dim=-1)  # the first least on a tie: x before y at yaw 0
+    shape = least.shape
+    ax = torch.stack(torch.broadcast_tensors(ci, -si, cj, -sj, least), dim=-1)[..., :4]
+    ay = torch.stack(torch.broadcast_tensors(si, ci, sj, cj, least), dim=-1)[..., :4]
+    pick = k[..., None]
+    side = along.gather(-1, pick).squeeze(-1)
+    sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie.expand(shape)))
+    return least, ax.gather(-1, pick).squeeze(-1) * sign, ay.gather(-1, pick).squeeze(-1) * sign
+
+
+def _parts(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor):
+    return p[..., 0], p[..., 1], torch.cos(yaw), torch.sin(yaw), sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
+
+
 def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float = 0.0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Returns the (B, N, N) depth of each pair (i, j) of boxes (0 where apart on some axis, and
@@ -36,47 +65,52 @@ def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearan
 
     Every reach comes from the pair's relative turn: on i's width axis, i reaches w_i / 2 and j
     reaches w_j / 2 |cos(yaw_j - yaw_i)| + h_j / 2 |sin(yaw_j - yaw_i)|, and so on for the other
-    three axes, so the work is a few (B, N, N) products, not a projection of every corner.
+    three axes, so the work is a few products per pair, not a projection of every corner.
     """
     n = p.shape[1]
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    ci, si, cj, sj = c[:, :, None], s[:, :, None], c[:, None, :], s[:, None, :]
-    cos_d = (ci * cj + si * sj).abs()  # |cos(yaw_j - yaw_i)|
-    sin_d = (si * cj - ci * sj).abs()
-    hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
-    wi, hi, wj, hj = hw[:, :, None], hh[:, :, None], hw[:, None, :], hh[:, None, :]
-    dx = p[:, :, None, 0] - p[:, None, :, 0]  # from j to i
-    dy = p[:, :, None, 1] - p[:, None, :, 1]
-    along = torch.stack([dx * ci + dy * si, dy * ci - dx * si, dx * cj + dy * sj, dy * cj - dx * sj], dim=-1)
-    pen = torch.stack([
-        wi + (wj * cos_d + hj * sin_d),  # i's width axis
-        hi + (wj * sin_d + hj * cos_d),  # i's height axis
-        wj + (wi * cos_d + hi * sin_d),  # j's width axis
-        hj + (wi * sin_d + hi * cos_d),  # j's height axis
-    ], dim=-1) + clearance - along.abs()
-    least, k = pen.min(dim=-1)  # the first least on a tie: x before y at yaw 0
-    eye = torch.eye(n, dtype=torch.bool, device=p.device)
-    depth = torch.where((least > 0) & ~eye, least, torch.zeros_like(least))
-    one = torch.ones_like(dx)
-    ax = torch.stack([ci * one, -si * one, cj * one, -sj * one], dim=-1)
-    ay = torch.stack([si * one, ci * one, sj * one, cj * one], dim=-1)
-    pick = k[..., None]
-    axis = torch.stack([ax.gather(-1, pick).squeeze(-1), ay.gather(-1, pick).squeeze(-1)], dim=-1)
-    side = along.gather(-1, pick).squeeze(-1)
+    x, y, c, s, hw, hh = _parts(p, yaw, sizes)
+    row, col = (lambda t: t[:, :, None]), (lambda t: t[:, None, :])
     idx = torch.arange(n, device=p.device)
     tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(p.dtype)
-    sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie))
-    return depth, axis * sign[..., None]
+    least, ax, ay = _least(row(x) - col(x), row(y) - col(y), row(c), row(s), col(c), col(s),
+                           row(hw), row(hh), col(hw), col(hh), clearance, tie)
+    eye = torch.eye(n, dtype=torch.bool, device=p.device)
+    depth = torch.where((least > 0) & ~eye, least, torch.zeros_like(least))
+    return depth, torch.stack([ax, ay], dim=-1)
+
+
+PREFILTER_SLACK = 1e-6  # metres: a pair whose footprints are further apart than this cannot overlap
+DENSE_PAIRS = 2048  # pair_push measures a batch of at most this many (i, j) pairs whole
 
 
 def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
               clearance: float = 0.0) -> torch.Tensor:
     """Returns the (B, N, 2) push that parts the overlapping pairs that may not overlap (`pair_ok`
     (B, N, N)): each box of a pair moves half the pair's depth along its axis of least
-    penetration, away from the other, summed over its pairs (metres)."""
-    depth, axis = penetration(p, yaw, sizes, clearance)
-    depth = depth * pair_ok
-    return (depth[..., None] * axis / 2.0).sum(dim=2)
+    penetration, away from the other, summed over its pairs (metres).
+
+    In a batch of more than DENSE_PAIRS pairs, only the pairs whose footprints (footprint_half)
+    overlap are measured, as a list: a pair apart by its footprints is apart, and late in sampling
+    most pairs are. A small batch (one goal) is measured whole, in fewer and larger operations,
+    which is what its time is made of. Either way the push is penetration's, summed
+    (tests/test_separating_axes.py)."""
+    if p.shape[0] * p.shape[1] ** 2 <= DENSE_PAIRS:
+        depth, axis = penetration(p, yaw, sizes, clearance)
+        return ((depth * pair_ok)[..., None] * axis / 2.0).sum(dim=2)
+    fh = footprint_half(sizes, yaw)
+    gap = (fh[:, :, None, :] + fh[:, None, :, :] + clearance + PREFILTER_SLACK
+           - (p[:, :, None, :] - p[:, None, :, :]).abs())
+    eye = torch.eye(p.shape[1], dtype=torch.bool, device=p.device)
+    b, i, j = torch.nonzero((gap > 0).all(dim=-1) & pair_ok & ~eye, as_tuple=True)
+    out = torch.zeros_like(p)
+    if b.numel() == 0:
+        return out
+    x, y, c, s, hw, hh = _parts(p, yaw, sizes)
+    tie = torch.where(i > j, 1.0, -1.0).to(p.dtype)
+    least, ax, ay = _least(x[b, i] - x[b, j], y[b, i] - y[b, j], c[b, i], s[b, i], c[b, j], s[b, j],
+                           hw[b, i], hh[b, i], hw[b, j], hh[b, j], clearance, tie)
+    half_depth = least.clamp(min=0.0) / 2.0
+    return out.index_put_((b, i), torch.stack([half_depth * ax, half_depth * ay], dim=-1), accumulate=True)
 
 
 def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
