@@ -43,7 +43,7 @@ def test_at_yaw_zero_it_is_the_axis_aligned_guidance_push():
 
 def test_a_pair_has_depth_exactly_when_the_geometry_says_it_overlaps():
     p, yaw, sizes = _boxes(2000, 2, 1)
-    depth, axis = penetration(p, yaw, sizes)
+    depth, axis = penetration(p, yaw, sizes, 0.0)
     hit = overlaps(p[:, 0].numpy(), sizes[:, 0].numpy(), yaw[:, 0].numpy(),
                    p[:, 1].numpy(), sizes[:, 1].numpy(), yaw[:, 1].numpy())
     assert 200 < hit.sum() < 1800
@@ -57,9 +57,9 @@ def test_half_the_depth_each_way_parts_an_isolated_pair():
     """Each box moved by its push, the pair no longer overlaps (it touches on the parting axis)."""
     p, yaw, sizes = _boxes(2000, 2, 2)
     ok = torch.ones(2000, 2, 2, dtype=torch.bool)
-    depth, _ = penetration(p, yaw, sizes)
-    moved = p + pair_push(p, yaw, sizes, ok)
-    after, _ = penetration(moved, yaw, sizes)
+    depth, _ = penetration(p, yaw, sizes, 0.0)
+    moved = p + pair_push(p, yaw, sizes, ok, 0.0)
+    after, _ = penetration(moved, yaw, sizes, 0.0)
     hit = depth[:, 0, 1] > 0
     assert int(hit.sum()) > 200
     assert float(after[hit, 0, 1].max()) < 1e-12
@@ -67,7 +67,7 @@ def test_half_the_depth_each_way_parts_an_isolated_pair():
 
 def test_pairs_that_may_overlap_are_not_pushed():
     p, yaw, sizes = _boxes(100, 5, 3)
-    push = pair_push(p, yaw, sizes, torch.zeros(100, 5, 5, dtype=torch.bool))
+    push = pair_push(p, yaw, sizes, torch.zeros(100, 5, 5, dtype=torch.bool), 0.0)
     assert torch.equal(push, torch.zeros(100, 5, 2, dtype=torch.float64))
 
 
@@ -76,7 +76,7 @@ def test_gradients_reach_the_yaw():
     p = torch.tensor([[[0.0, 0.0], [0.08, 0.0]]], dtype=torch.float64)
     yaw = torch.tensor([[0.3, -0.2]], dtype=torch.float64, requires_grad=True)
     sizes = torch.tensor([[[0.2, 0.05], [0.2, 0.05]]], dtype=torch.float64)
-    depth, _ = penetration(p, yaw, sizes)
+    depth, _ = penetration(p, yaw, sizes, 0.0)
     assert float(depth.detach()[0, 0, 1]) > 0
     depth.sum().backward()
     assert torch.isfinite(yaw.grad).all() and bool((yaw.grad != 0).any())
@@ -110,7 +110,7 @@ def test_the_workspace_push_brings_a_turned_box_inside():
     assert bool((want != 0).any())
     assert torch.allclose(inside_push(p, upright, sizes, half, cfg.inset), want, atol=1e-12, rtol=0)
     yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, n)))
-    moved = p + inside_push(p, yaw, sizes, half)
+    moved = p + inside_push(p, yaw, sizes, half, 0.0)
     assert inside(moved.reshape(-1, 2).numpy(), sizes.reshape(-1, 2).numpy(), yaw.reshape(-1).numpy(),
                   half.numpy(), tol=1e-9).all()
 

@@ -55,7 +55,7 @@ def _parts(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor):
     return p[..., 0], p[..., 1], torch.cos(yaw), torch.sin(yaw), sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
 
 
-def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float = 0.0
+def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Returns the (B, N, N) depth of each pair (i, j) of boxes (0 where apart on some axis, and
     on the diagonal) and the (B, N, N, 2) unit axis of least penetration, pointed from j to i
@@ -84,7 +84,7 @@ DENSE_PAIRS = 2048  # pair_push measures a batch of at most this many (i, j) pai
 
 
 def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
-              clearance: float = 0.0) -> torch.Tensor:
+              clearance: float) -> torch.Tensor:
     """Returns the (B, N, 2) push that parts the overlapping pairs that may not overlap (`pair_ok`
     (B, N, N)): each box of a pair moves half the pair's depth along its axis of least
     penetration, away from the other, summed over its pairs (metres).
@@ -123,7 +123,7 @@ def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
 
 
 def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_extent: torch.Tensor,
-                inset: float = 0.0) -> torch.Tensor:
+                inset: float) -> torch.Tensor:
     """Returns the (B, N, 2) push that brings each box's footprint inside the workspace of
     `half_extent` (2,) less `inset`, per axis (0 for a box inside), in metres."""
     reach = half_extent - footprint_half(sizes, yaw) - inset
