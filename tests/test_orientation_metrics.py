@@ -108,3 +108,36 @@ def test_a_non_finite_yaw_is_named(dinner):
     yaw[1, 3] = np.nan
     with pytest.raises(MetricError, match="scene t: goals hold a non-finite position or yaw"):
         se2_coverage_score(gt, np.tile(gt.positions(), (2, 1, 1)), yaw, dinner)
+
+
+def test_a_pairs_turn_has_the_shorter_period_of_its_symmetries(dinner, office):
+    from lvdiffusor.evaluation.orientation import pair_period, relative_yaws
+
+    assert pair_period(dinner, "fork", "knife") == pytest.approx(math.pi)
+    assert pair_period(dinner, "knife", "cup") == pytest.approx(math.pi)
+    assert pair_period(office, "keyboard", "mug") == pytest.approx(math.pi)
+    assert pair_period(dinner, "plate", "fork") is None
+    gt = _table(np.random.default_rng(6))
+    turned = Scene("u", [o if o.category != "knife" else o.turned(o.yaw + math.pi + 0.1) for o in gt.objects])
+    turns = relative_yaws([gt, turned], "fork", "knife", dinner)
+    # the knife against the first fork; a half turn more is the same knife
+    assert turns == pytest.approx([0.03 - 0.05, 0.03 + 0.1 - 0.05], abs=1e-12)
+    assert relative_yaws([gt], "plate", "fork", dinner).size == 0
+
+
+def test_relative_yaw_divergence_is_zero_for_the_same_turns_and_grows_with_a_shift():
+    from lvdiffusor.evaluation.orientation import circular_density, relative_yaw_divergences
+
+    rng = np.random.default_rng(7)
+    test = rng.normal(0.0, math.radians(3.0), 200)
+    same = relative_yaw_divergences(test, test.copy(), math.pi, 90, math.radians(4.0), 1e-9)
+    assert same["kl"] == pytest.approx(0.0, abs=1e-12) and same["js"] == pytest.approx(0.0, abs=1e-12)
+    near = relative_yaw_divergences(test, test + math.radians(5.0), math.pi, 90, math.radians(4.0), 1e-9)
+    far = relative_yaw_divergences(test, test + math.radians(45.0), math.pi, 90, math.radians(4.0), 1e-9)
+    assert 0 < near["kl"] < far["kl"] and 0 < near["js"] < far["js"] <= math.log(2) + 1e-12
+    # on the circle: turns just either side of the seam are neighbours, not opposites
+    seam = np.array([math.pi / 2 - 0.01, -math.pi / 2 + 0.01, math.pi / 2 - 0.02])
+    d = circular_density(seam, math.pi, 90, math.radians(4.0))
+    near_seam = np.r_[d[:5], d[-5:]].sum()  # within 10 degrees of the seam, either side
+    assert d.sum() == pytest.approx(1.0) and near_seam > 0.9 and d[0] > 0.1 and d[-1] > 0.1 and d[45] < 1e-6
+    assert relative_yaw_divergences(test[:2], test, math.pi, 90, 0.05, 1e-9) == {"kl": None, "js": None}

@@ -13,6 +13,11 @@
 - Orientation accuracy: for each test layout, the goal closest to it in SE(2); for each of its
   objects whose symmetry is not full, the yaw error to its matched object. orientation_summary
   gives the median and the share within 10 degrees per category.
+- Relative yaw of a pair (the marginal divergences' yaw term): the turn of `other` against
+  `anchor` in every layout holding both, as metrics.relative_positions takes offsets, on the
+  circle of the pair's period (the shorter of the two symmetries' periods: a knife's yaw is known
+  only up to a half turn, so its turn against a cup is too; none when either is round), and
+  KL(test || generated) and JS of their wrapped-normal densities on that circle.
 """
 
 from __future__ import annotations
@@ -24,8 +29,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.metrics import MetricError
-from lvdiffusor.geometry import angular_distance
+from lvdiffusor.evaluation.metrics import MetricError, js_divergence, kl_divergence
+from lvdiffusor.geometry import angular_distance, fold_yaw
 from lvdiffusor.scene import Scene
 
 LAMBDA = (0.02 / math.radians(10.0)) ** 2  # m^2 / rad^2: 2 cm weighs what 10 degrees weighs
@@ -121,3 +126,58 @@ def orientation_summary(errors: Mapping[str, Sequence[float]], within_deg: float
             f"within_{within_deg:g}deg": float(np.mean(deg <= within_deg)),
         }
     return out
+
+
+_PERIODS = {"none": 2.0 * math.pi, "pi": math.pi}
+
+
+def pair_period(domain: Domain, anchor: str, other: str) -> float | None:
+    """Returns the period (radians) of other's turn against anchor, or None when either is round."""
+    a, b = domain.symmetry(anchor), domain.symmetry(other)
+    if a == "full" or b == "full":
+        return None
+    return min(_PERIODS[a], _PERIODS[b])
+
+
+def relative_yaws(layouts: Sequence[Scene], anchor: str, other: str, domain: Domain) -> np.ndarray:
+    """Returns the turns yaw_other - yaw_anchor (radians, in [-period/2, period/2)) over every
+    layout holding both categories: each instance of `other` against the first `anchor`, as
+    metrics.relative_positions; empty when the pair has no period (pair_period)."""
+    period = pair_period(domain, anchor, other)
+    if period is None:
+        return np.zeros(0)
+    symmetry = "pi" if period == math.pi else "none"
+    rows = []
+    for scene in layouts:
+        anchors = scene.of_category(anchor)
+        if not anchors:
+            continue
+        a = scene.objects[anchors[0]]
+        rows.extend(scene.objects[i].yaw - a.yaw for i in scene.of_category(other) if i != anchors[0])
+    return fold_yaw(np.asarray(rows, dtype=np.float64), symmetry)
+
+
+def circular_density(turns: np.ndarray, period: float, bins: int, std: float) -> np.ndarray:
+    """Returns the wrapped-normal kernel density (std radians) of turns on `bins` cells of the
+    circle of `period`, as probabilities (sums to 1)."""
+    if len(turns) < 3:
+        raise MetricError(f"a circular density needs at least 3 turns, got {len(turns)}")
+    centres = (np.arange(bins) + 0.5) * period / bins - period / 2.0
+    d = centres[:, None] - np.asarray(turns, dtype=np.float64)[None, :]
+    d = (d + period / 2.0) % period - period / 2.0  # the shortest way round
+    # the kernel wrapped once each way: std is a few degrees against a period of 180 or 360
+    density = sum(np.exp(-0.5 * ((d + w * period) / std) ** 2) for w in (-1, 0, 1)).sum(axis=1)
+    return density / density.sum()
+
+
+def relative_yaw_divergences(test: np.ndarray, generated: np.ndarray, period: float, bins: int, std: float,
+                             floor: float) -> dict[str, float | None]:
+    """Returns {'kl': KL(test || generated), 'js': JS} of two sets of relative turns on the circle
+    of `period` (`floor`: probability added to every cell of both before renormalising, as the
+    position term's), or None for each when a set has fewer than 3 turns."""
+    if len(test) < 3 or len(generated) < 3:
+        return {"kl": None, "js": None}
+    p = circular_density(test, period, bins, std) + floor
+    q = circular_density(generated, period, bins, std) + floor
+    p, q = p / p.sum(), q / q.sum()
+    return {"kl": kl_divergence(p, q), "js": js_divergence(p, q)}
