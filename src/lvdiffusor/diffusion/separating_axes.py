@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import torch
 
+from lvdiffusor.diffusion.pose import wrap
+
 
 def _least(dx, dy, ci, si, cj, sj, wi, hi, wj, hj, clearance: float, tie):
     """Returns the least penetration over the pair's four axes (positive: they overlap) and that
@@ -116,7 +118,7 @@ def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: 
 def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
     """Returns the (..., 2) half extents of the axis-aligned box around each turned box: sizes / 2
     exactly at yaw 0 and at a half turn (a rectangle is the same one turned end for end)."""
-    folded = torch.remainder(2.0 * yaw + torch.pi, 2.0 * torch.pi) / 2.0 - torch.pi / 2.0
+    folded = wrap(2.0 * yaw) / 2.0  # the yaw modulo a half turn, in [-pi/2, pi/2)
     c, s = torch.cos(folded).abs(), torch.sin(folded).abs()
     w, h = sizes[..., 0], sizes[..., 1]
     return torch.stack([c * w + s * h, s * w + c * h], dim=-1) / 2.0
