@@ -31,10 +31,17 @@ from lvdiffusor.functional import is_functional
 from lvdiffusor.scene import Scene, SceneObject, Workspace
 
 SMALL = {"hidden": 32, "category_embedding": 8, "time_embedding": 16, "fourier_scale": 16.0, "sigma_data": 0.5,
-         "layers": 2, "attention_heads": 0, "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
+         "layers": 2, "attention_heads": 0, "orientation": "none", "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
+
+
+def upright(vocabulary):
+    """pad_scenes's orientation arguments for a position-only model of this vocabulary."""
+    return {"orientation": "none", "orders": [1] * len(vocabulary)}
+
+
 # SMALL's network sizes, as GraphScoreNet takes them
 NET = {k: SMALL[k] for k in ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data",
-                             "layers", "attention_heads")}
+                             "layers", "attention_heads", "orientation")}
 # The sampler blocks the tests sample with: each solver's options of conf/sampler/NAME.yaml, and the
 # model's own distribution (temperature 1, iid prior draws, torch's threads, no repulsion, unguided).
 SOLVER_OPTIONS = {"rk45": {"rtol": 1e-5, "atol": 1e-5, "denoise": True}, "euler": {"steps": 200, "denoise": True},
@@ -156,16 +163,17 @@ def test_bad_scenes_are_named(dinner):
     }
     for needle, scene in cases.items():
         with pytest.raises(SceneInputError, match=needle) as err:
-            pad_scenes([scene], dinner.categories, dinner.ws.half_extent, dinner.max_objects)
+            pad_scenes([scene], dinner.categories, dinner.ws.half_extent, dinner.max_objects, **upright(dinner.categories))
         assert "scene s1" in str(err.value)
     with pytest.raises(SceneInputError, match="object 0: x is not finite"):
-        pad_scenes([Scene("s1", [ok])], dinner.categories, dinner.ws.half_extent, 8, require_positions=True)
+        pad_scenes([Scene("s1", [ok])], dinner.categories, dinner.ws.half_extent, 8, require_positions=True,
+                   **upright(dinner.categories))
 
 
 def test_padding_normalises_by_half_extent(dinner):
     scene = Scene("a", [SceneObject("plate", 0.26, 0.26, 0.45, -0.3), SceneObject("fork", 0.03, 0.18, 0.0, 0.15)])
     b = pad_scenes([scene, Scene("b", [SceneObject("knife", 0.02, 0.2, 0, 0)])], dinner.categories,
-                   dinner.ws.half_extent, dinner.max_objects)
+                   dinner.ws.half_extent, dinner.max_objects, **upright(dinner.categories))
     assert b.x.shape == (2, 2, 2) and b.mask.tolist() == [[True, True], [True, False]]
     assert torch.allclose(b.x[0], torch.tensor([[1.0, -1.0], [0.0, 0.5]]))
     assert b.categories[0].tolist() == [dinner.category_index("plate"), dinner.category_index("fork")]
@@ -186,7 +194,7 @@ def test_dsm_loss_is_sigma_weighted_residual():
     from lvdiffusor.diffusion.batching import PaddedScenes
 
     b = PaddedScenes(torch.zeros(4, 3, 2), torch.ones(4, 3, 2), torch.zeros(4, 3, dtype=torch.long),
-                     torch.ones(4, 3, dtype=torch.bool), np.full(4, 3))
+                     torch.ones(4, 3, dtype=torch.bool), np.full(4, 3), torch.ones(4, 3, dtype=torch.long))
     t, z = loss.draw(b, torch.Generator().manual_seed(0))
     assert float(loss(Perfect(), b, t, z)) == pytest.approx(0.0, abs=1e-8)
     zero = torch.nn.Module()
@@ -203,7 +211,7 @@ def test_log_normal_noise_levels_stay_in_range_and_default_draw_is_uniform():
     loss = DSMLoss(sde, eps=1e-3)
     n = 20_000
     b = PaddedScenes(torch.zeros(n, 2, 2), torch.ones(n, 2, 2), torch.zeros(n, 2, dtype=torch.long),
-                     torch.ones(n, 2, dtype=torch.bool), np.full(n, 2))
+                     torch.ones(n, 2, dtype=torch.bool), np.full(n, 2), torch.ones(n, 2, dtype=torch.long))
     t, _ = loss.draw(b, torch.Generator().manual_seed(0))
     u = torch.rand(n, generator=torch.Generator().manual_seed(0))
     assert torch.equal(t, u * (1.0 - 1e-3) + 1e-3)

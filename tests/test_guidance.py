@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_diffusion import sampler_block
+from test_diffusion import sampler_block, upright
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
@@ -23,7 +23,7 @@ CFG = GuidanceConfig(weight=1.0, sigma_start=0.3, sigma_full=0.05, iterations=4,
 
 
 def _batch(scene: Scene):
-    return pad_scenes([scene], CATEGORIES, HALF, 8, require_positions=True)
+    return pad_scenes([scene], CATEGORIES, HALF, 8, require_positions=True, **upright(CATEGORIES))
 
 
 def _project(scene: Scene, cfg: GuidanceConfig = CFG, stacking: dict | None = None) -> np.ndarray:
@@ -102,7 +102,7 @@ def test_a_batch_projects_each_scene_as_if_alone_while_settled_ones_leave_the_lo
         scenes.append(Scene(f"pile{k}", [SceneObject(c, 0.05 + 0.2 * rng.random(), 0.05 + 0.2 * rng.random(),
                                                      *(rng.normal(0, 0.04, 2) + [0.3 * (k % 2), 0])) for c in CATEGORIES]))
     cfg = GuidanceConfig(**{**CFG.model_dump(), "iterations": 12})
-    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True)
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True, **upright(CATEGORIES))
     g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, {}))
     together = g.project(batch.x.clone(), torch.full((len(scenes),), 0.7)).numpy() * np.array(HALF)
     one = GuidanceConfig(**{**cfg.model_dump(), "iterations": 1, "weight": 0.7})
@@ -134,7 +134,7 @@ def test_with_support_a_batch_of_scenes_with_and_without_a_cup_projects_each_as_
         scenes.append(Scene(f"s{k}", objs))
     stacking = {"cup": "saucer"}
     cfg = GuidanceConfig(**{**SUPPORT.model_dump(), "iterations": 10})
-    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True)
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 8, require_positions=True, **upright(CATEGORIES))
     g = CollisionGuidance(cfg, batch, HALF, stacking_matrix(CATEGORIES, stacking), support_matrix(CATEGORIES, stacking))
     together = g.project(batch.x.clone(), torch.full((len(scenes),), 1.0)).numpy() * np.array(HALF)
     pulled = 0
@@ -191,8 +191,8 @@ def test_every_solver_samples_collision_free_goals_when_guided(solver):
     target_m = np.array([[0.0, 0.0], [-0.125, 0.0], [0.44, 0.2]])
     sde = VESDE(sigma_min=0.01, sigma_max=5.0)
     target = torch.tensor(target_m / np.array(HALF), dtype=torch.float32)
-    model = GoalModel(_PointMass(target, sde), sde, "t", CATEGORIES, WS, 8, {"eps": 1e-3}, {"cup": "saucer"},
-                      torch.device("cpu"))
+    model = GoalModel(_PointMass(target, sde), sde, "t", CATEGORIES, WS, 8, {"eps": 1e-3, "orientation": "none"},
+                      {"cup": "saucer"}, torch.device("cpu"))
     opts = sampler_block(solver, **{"rk45": {"rtol": 1e-4, "atol": 1e-4}}.get(solver, {}))
     plain = draw_goals(model, [scene], 4, solver, opts, seed=0).positions[0]
     guided = draw_goals(model, [scene], 4, solver, {**opts, "guidance": CFG.model_dump()}, seed=0).positions[0]

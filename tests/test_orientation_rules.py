@@ -272,6 +272,8 @@ def test_a_bad_yaw_in_a_scene_file_is_one_line_naming_scene_and_field(tmp_path, 
 
 
 def test_a_positions_only_model_places_footprints(dinner):
+    from test_diffusion import upright
+
     from lvdiffusor.diffusion.batching import pad_scenes
 
     objs = [O("plate", 0.26, 0.26, 0.0, 0.0), O("cup", 0.11, 0.085, 0.3, 0.1, yaw=math.pi),
@@ -281,7 +283,7 @@ def test_a_positions_only_model_places_footprints(dinner):
     assert np.array_equal(fp[:2], scene.sizes()[:2])  # upright and half-turned boxes: their own, to the bit
     assert fp[2] == pytest.approx([0.155, 0.036])
     assert fp[3, 0] == pytest.approx(0.02 * math.cos(10 * DEG) + 0.21 * math.sin(10 * DEG))
-    padded = pad_scenes([scene], dinner.categories, dinner.ws.half_extent, dinner.max_objects)
+    padded = pad_scenes([scene], dinner.categories, dinner.ws.half_extent, dinner.max_objects, **upright(dinner.categories))
     assert padded.sizes[0, :4].numpy() * dinner.ws.half_extent == pytest.approx(fp.astype(np.float32), rel=1e-6)
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_diffusion import sampler_block
+from test_diffusion import sampler_block, upright
 from torch import nn
 
 from lvdiffusor.diffusion import SOLVERS, VESDE, draw_goals, pad_scenes
@@ -27,7 +27,7 @@ def _scene(sid: str, n: int) -> Scene:
 
 
 def test_the_weight_is_full_above_sigma_full_and_ramps_to_zero_at_sigma_end():
-    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True).repeat(2)
+    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True, **upright(CATEGORIES)).repeat(2)
     r = Repulsion(CFG, batch, 2, HALF)
     w = r.weight(torch.tensor([5.0, 0.5, float(np.sqrt(0.05)), 0.1, 0.01])).tolist()
     assert w == pytest.approx([1.0, 1.0, 0.5, 0.0, 0.0], abs=1e-6)
@@ -35,7 +35,8 @@ def test_the_weight_is_full_above_sigma_full_and_ramps_to_zero_at_sigma_end():
 
 def test_a_push_moves_the_goals_of_each_scene_apart_and_leaves_other_scenes_and_padding_alone():
     k = 3
-    batch = pad_scenes([_scene("a", 2), _scene("b", 3)], CATEGORIES, HALF, 4, require_positions=True).repeat(k)
+    batch = pad_scenes([_scene("a", 2), _scene("b", 3)], CATEGORIES, HALF, 4, require_positions=True,
+                       **upright(CATEGORIES)).repeat(k)
     r = Repulsion(CFG, batch, k, HALF)
     gen = torch.Generator().manual_seed(0)
     x0 = torch.randn(2 * k, 3, 2, generator=gen) * 0.2 * batch.mask[..., None]
@@ -58,7 +59,7 @@ def test_a_push_moves_the_goals_of_each_scene_apart_and_leaves_other_scenes_and_
 
 def test_the_push_has_the_size_of_the_formula():
     # K = 2: h = |D1 - D2|^2 / log 2, so k_12 = 1/2 and goal 1 moves by weight * (D1 - D2) / 2
-    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True).repeat(2)
+    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True, **upright(CATEGORIES)).repeat(2)
     r = Repulsion(CFG, batch, 2, HALF)
     x0 = torch.tensor([[[0.1, 0.2], [-0.3, 0.0]], [[0.0, -0.1], [0.2, 0.4]]], dtype=batch.x.dtype)
     w = torch.tensor([0.4, 0.8], dtype=batch.x.dtype)
@@ -67,7 +68,7 @@ def test_the_push_has_the_size_of_the_formula():
     assert torch.allclose(out[1], x0[1] + 0.8 * 0.5 * (x0[1] - x0[0]), atol=1e-6)
     # K = 4, against the docstring's formula written out in metres, pair by pair
     k = 4
-    batch = pad_scenes([_scene("a", 3)], CATEGORIES, HALF, 4, require_positions=True).repeat(k)
+    batch = pad_scenes([_scene("a", 3)], CATEGORIES, HALF, 4, require_positions=True, **upright(CATEGORIES)).repeat(k)
     r = Repulsion(CFG, batch, k, HALF)
     x0 = torch.randn(k, 3, 2, generator=torch.Generator().manual_seed(1), dtype=batch.x.dtype) * 0.3
     out = r.push(x0, torch.full((k,), 0.7, dtype=batch.x.dtype)).numpy()
@@ -86,7 +87,7 @@ def test_bad_blocks_are_named_and_one_sample_has_nothing_to_repel():
     with pytest.raises(GuidanceConfigError, match="strength"):
         RepulsionConfig.from_mapping({**CFG.model_dump(), "strength": 1.0})
     assert RepulsionConfig.from_mapping({**CFG.model_dump(), "weight": 0.0}) is None
-    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True)
+    batch = pad_scenes([_scene("a", 2)], CATEGORIES, HALF, 4, require_positions=True, **upright(CATEGORIES))
     with pytest.raises(ValueError, match="at least 2"):
         Repulsion(CFG, batch, 1, HALF)
 
@@ -112,7 +113,7 @@ def _model() -> GoalModel:
     sde = VESDE(sigma_min=0.01, sigma_max=5.0)
     left = torch.tensor([[-0.5, 0.0]])
     score = _TwoPoints(left, -left, sde)
-    return GoalModel(score, sde, "t", CATEGORIES, WS, 4, {"eps": 1e-3}, {}, torch.device("cpu"))
+    return GoalModel(score, sde, "t", CATEGORIES, WS, 4, {"eps": 1e-3, "orientation": "none"}, {}, torch.device("cpu"))
 
 
 def _both_modes(goals: list[np.ndarray]) -> float:

@@ -29,7 +29,7 @@ def _examples(thorough: int) -> int:
 
 
 SMALL = {"hidden": 16, "category_embedding": 4, "time_embedding": 8, "fourier_scale": 16.0, "sigma_data": 0.5, "layers": 2,
-         "attention_heads": 0, "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
+         "attention_heads": 0, "orientation": "none", "sigma_min": 0.01, "sigma_max": 5.0, "eps": 1e-3}
 CATEGORIES = ["plate", "fork", "knife", "spoon", "glass", "spork", "", "PLATE"]
 
 numbers = st.one_of(

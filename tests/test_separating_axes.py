@@ -30,7 +30,8 @@ def test_at_yaw_zero_it_is_the_axis_aligned_guidance_push():
     h = torch.tensor(half, dtype=torch.float64)
     mask = torch.ones(b, n, dtype=torch.bool)
     mask[::3, -2:] = False
-    batch = PaddedScenes(p / h, sizes / h, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy())
+    batch = PaddedScenes(p / h, sizes / h, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy(),
+                         torch.ones(b, n, dtype=torch.int64))
     cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.005, inset=0.0,
                          support=False)
     guide = CollisionGuidance(cfg, batch, half, torch.zeros(1, 1, dtype=torch.bool))
@@ -101,7 +102,8 @@ def test_the_workspace_push_brings_a_turned_box_inside():
     sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
     upright = torch.zeros(b, n, dtype=torch.float64)
     mask = torch.ones(b, n, dtype=torch.bool)
-    batch = PaddedScenes(p / half, sizes / half, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy())
+    batch = PaddedScenes(p / half, sizes / half, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy(),
+                         torch.ones(b, n, dtype=torch.int64))
     cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.0, inset=0.01,
                          support=False)
     guide = CollisionGuidance(cfg, batch, tuple(half.tolist()), torch.zeros(1, 1, dtype=torch.bool))

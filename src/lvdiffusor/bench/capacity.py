@@ -153,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 t0 = time.perf_counter()
                 res = train_model(train, val, domain=domain.name, categories=domain.categories, workspace=domain.ws,
-                                  max_objects=domain.max_objects, stacking=domain.stacking,
+                                  max_objects=domain.max_objects, stacking=domain.stacking, symmetries=domain.symmetries,
                                   model_cfg={**to_dict(params.model), **model_over},
                                   train_cfg={**to_dict(params.train), **train_over}, seed=seed)
                 trained[key] = (res.model, time.perf_counter() - t0, res.timing["scenes_per_s"] or 0.0,

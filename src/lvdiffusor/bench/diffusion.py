@@ -92,7 +92,8 @@ def train_synthetic(params, domain: Domain, train_scenes, val_scenes, steps: int
     model_cfg = {**to_dict(params.model), **(model_overrides or {})}
     return train_model(train_scenes, val_scenes, domain=domain.name, categories=domain.categories,
                        workspace=domain.ws, max_objects=domain.max_objects, model_cfg=model_cfg,
-                       train_cfg=cfg, seed=int(params.seed), max_steps=steps, stacking=domain.stacking)
+                       train_cfg=cfg, seed=int(params.seed), max_steps=steps, stacking=domain.stacking,
+                       symmetries=domain.symmetries)
 
 
 def steady_rate(result: TrainResult) -> float:
@@ -284,7 +285,8 @@ def plateau(params, domain: Domain, train_scenes, val) -> None:
     """Prints the loss curve and stop of a model trained with params.yaml's train config as is."""
     res = train_model(train_scenes, val, domain=domain.name, categories=domain.categories,
                       workspace=domain.ws, max_objects=domain.max_objects, model_cfg=to_dict(params.model),
-                      train_cfg=to_dict(params.train), seed=int(params.seed), stacking=domain.stacking)
+                      train_cfg=to_dict(params.train), seed=int(params.seed), stacking=domain.stacking,
+                      symmetries=domain.symmetries)
     m, t = res.metrics, res.timing
     print(f"plateau: {domain.name}, {m['train_scenes']} train / {m['val_scenes']} val synthetic scenes: "
           f"stopped by {m['stopped_by']} after {m['steps']} steps in {t['seconds']:.1f} s "

@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for scenes in (int(s) for s in args.scenes.split(",")):
         p, yaw, sizes, cats, half = _batch(domain, scenes, args.objects, np.random.default_rng(0))
         mask = torch.ones(scenes, args.objects, dtype=torch.bool)
-        batch = PaddedScenes(p / half, sizes / half, cats, mask, mask.sum(1).numpy())
+        batch = PaddedScenes(p / half, sizes / half, cats, mask, mask.sum(1).numpy(), torch.ones_like(cats))
         stacked = torch.zeros(len(domain.categories), len(domain.categories), dtype=torch.bool)
         guide = CollisionGuidance(cfg, batch, tuple(half.tolist()), stacked)
 

@@ -2,9 +2,13 @@
 
 A batch of S scenes is held as tensors padded to N objects, with a mask saying which slots are
 real. Positions and sizes are normalised by the workspace half-extent, so a layout lies in
-[-1, 1]^2 per object. Scenes are checked here, at the edge of the model: an unknown category,
-a missing or non-finite value, an empty scene or too many objects raise SceneInputError naming
-the scene, the object and the field, and so does an object larger than the workspace.
+[-1, 1]^2 per object. A model with an orientation (model.orientation, lvdiffusor.diffusion.pose)
+holds each object's yaw in the state after its position, as that orientation writes it, and
+takes the object's own extents as its size; a position-only model takes its footprint.
+
+Scenes are checked here, at the edge of the model: an unknown category, a missing or non-finite
+value, an empty scene or too many objects raise SceneInputError naming the scene, the object and
+the field, and so does an object larger than the workspace.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from lvdiffusor.diffusion.pose import state_dims, yaw_state
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene
 
@@ -26,13 +31,24 @@ class SceneInputError(LvdError, ValueError):
 
 @dataclass(frozen=True)
 class PaddedScenes:
-    """S scenes padded to N objects: x, sizes (S, N, 2) normalised; categories (S, N); mask (S, N)."""
+    """S scenes padded to N objects: x (S, N, D) the state (2 of position, then the yaw's own),
+    sizes (S, N, 2) normalised; categories, mask, and each object's symmetry order (S, N)."""
 
     x: torch.Tensor
     sizes: torch.Tensor
     categories: torch.Tensor
     mask: torch.Tensor
     counts: np.ndarray  # (S,) objects per scene, on the host so that batching never syncs
+    orders: torch.Tensor  # (S, N) int64: lvdiffusor.diffusion.pose.ORDERS of each object (0: round)
+
+    def state_mask(self) -> torch.Tensor:
+        """Returns the (S, N, D) float mask of the state's live coordinates: the positions of the
+        real objects, and their yaw coordinates unless they are round (order 0)."""
+        live = self.mask[..., None].to(self.x.dtype)
+        if self.x.shape[-1] == 2:
+            return live.expand(self.x.shape)
+        turns = (self.orders > 0)[..., None].to(self.x.dtype).expand(*self.orders.shape, self.x.shape[-1] - 2)
+        return torch.cat([live.expand(*self.mask.shape, 2), live * turns], dim=-1)
 
     def __len__(self) -> int:
         return int(self.counts.shape[0])
@@ -44,6 +60,7 @@ class PaddedScenes:
             sizes=self.sizes.to(device),
             categories=self.categories.to(device),
             mask=self.mask.to(device),
+            orders=self.orders.to(device),
         )
 
     def take(self, index: np.ndarray) -> PaddedScenes:
@@ -56,6 +73,7 @@ class PaddedScenes:
             self.categories.index_select(0, idx)[:, :n],
             self.mask.index_select(0, idx)[:, :n],
             self.counts[index],
+            self.orders.index_select(0, idx)[:, :n],
         )
 
     def repeat(self, k: int) -> PaddedScenes:
@@ -66,6 +84,7 @@ class PaddedScenes:
             self.categories.repeat_interleave(k, 0),
             self.mask.repeat_interleave(k, 0),
             np.repeat(self.counts, k),
+            self.orders.repeat_interleave(k, 0),
         )
 
 
@@ -99,18 +118,24 @@ def check_scene(scene: Scene, vocabulary: Sequence[str], max_objects: int, requi
                 f"fit the {workspace[0]:g} m x {workspace[1]:g} m workspace"
             )
         if require_positions:
-            for name in ("x", "y"):
+            for name in ("x", "y", "yaw"):
                 if not math.isfinite(getattr(obj, name)):
                     raise SceneInputError(f"scene {scene.id}: object {i}: {name} is not finite")
 
 
 def pad_scenes(scenes: Sequence[Scene], vocabulary: Sequence[str], half_extent: Sequence[float],
-               max_objects: int, require_positions: bool = False) -> PaddedScenes:
+               max_objects: int, require_positions: bool = False, *, orientation: str,
+               orders: Sequence[int]) -> PaddedScenes:
     """Returns the scenes checked and padded to their largest object count (CPU tensors).
 
-    Missing positions (NaN, allowed unless `require_positions`) become 0; the model never reads
-    them when sampling, only when training.
+    `orientation` is the model's (model.orientation); `orders` the symmetry order of each
+    category of the vocabulary (lvdiffusor.diffusion.pose.symmetry_orders). Missing positions (NaN,
+    allowed unless `require_positions`) become 0; the model never reads them when sampling, only
+    when training, and the same holds of the yaw.
     """
+    dims = state_dims(orientation)
+    if len(orders) != len(vocabulary):
+        raise ValueError(f"{len(orders)} symmetry orders for a vocabulary of {len(vocabulary)} categories")
     if not scenes:
         raise SceneInputError("no scenes given")
     index = {c: k for k, c in enumerate(vocabulary)}
@@ -121,6 +146,7 @@ def pad_scenes(scenes: Sequence[Scene], vocabulary: Sequence[str], half_extent: 
     n = int(counts.max())
     scale = np.asarray(half_extent, dtype=np.float64)
     x = np.zeros((len(scenes), n, 2), dtype=np.float32)
+    yaw = np.zeros((len(scenes), n), dtype=np.float64)
     sizes = np.zeros((len(scenes), n, 2), dtype=np.float32)
     cats = np.zeros((len(scenes), n), dtype=np.int64)
     mask = np.zeros((len(scenes), n), dtype=bool)
@@ -128,11 +154,20 @@ def pad_scenes(scenes: Sequence[Scene], vocabulary: Sequence[str], half_extent: 
         k = counts[s]
         pos = np.nan_to_num(scene.positions(), nan=0.0)
         x[s, :k] = pos / scale
-        # The model places positions only (orientation part 2 is to come): it places each object's
-        # footprint, the axis-aligned box around it as turned, so that its guidance keeps turned
-        # boxes apart too. At yaw 0 (and a half turn) that is the object's own box.
-        sizes[s, :k] = scene.footprints() / scale
+        if dims == 2:
+            # A position-only model places each object's footprint, the axis-aligned box around
+            # it as turned, so that its guidance keeps turned boxes apart too. At yaw 0 (and a
+            # half turn) that is the object's own box.
+            sizes[s, :k] = scene.footprints() / scale
+        else:
+            sizes[s, :k] = scene.sizes() / scale
+            yaw[s, :k] = np.nan_to_num(scene.yaws(), nan=0.0)
         cats[s, :k] = [index[c] for c in scene.categories]
         mask[s, :k] = True
-    return PaddedScenes(torch.from_numpy(x), torch.from_numpy(sizes), torch.from_numpy(cats),
-                        torch.from_numpy(mask), counts)
+    cat_t = torch.from_numpy(cats)
+    order_t = torch.as_tensor(list(orders), dtype=torch.int64)[cat_t] * torch.from_numpy(mask)
+    state = torch.from_numpy(x)
+    if dims > 2:
+        turn = yaw_state(torch.from_numpy(yaw), order_t, orientation).to(torch.float32)
+        state = torch.cat([state, turn * torch.from_numpy(mask)[..., None]], dim=-1)
+    return PaddedScenes(state, torch.from_numpy(sizes), cat_t, torch.from_numpy(mask), counts, order_t)

@@ -29,6 +29,9 @@ class ModelConfig(StrictBlock):
     sigma_data: float = Field(gt=0)
     layers: int = Field(ge=2, le=16)
     attention_heads: int = Field(ge=0, le=64)
+    # How the state holds each object's yaw (lvdiffusor.diffusion.pose.ORIENTATIONS): none
+    # (positions only, the paper's model), embedded (cos k yaw, sin k yaw) or wrapped (k yaw).
+    orientation: Literal["none", "embedded", "wrapped"]
     sigma_min: float = Field(gt=0)
     sigma_max: float = Field(gt=0, le=1e4)
     eps: float = Field(gt=0, lt=1)

@@ -13,9 +13,11 @@ import torch
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.guidance import CollisionGuidance, guided_score, stacking_matrix, support_matrix
 from lvdiffusor.diffusion.model import GoalModel
+from lvdiffusor.diffusion.pose import yaw_of_state
 from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import load_draw_config
 from lvdiffusor.diffusion.samplers import ScoreFn, get_solver
+from lvdiffusor.geometry import footprints
 from lvdiffusor.scene import Scene
 
 # Scenes per network call: keeps the O(N^2) messages in cache (forward at ~40% of matmul peak
@@ -25,10 +27,13 @@ CHUNK_SCENES = 512
 
 @dataclass(frozen=True)
 class GoalSamples:
-    """Per scene an array (K, N_i, 2) of goal centres in metres, and the solver's NFE."""
+    """Per scene an array (K, N_i, 2) of goal centres in metres and one (K, N_i) of goal yaws
+    (radians, in lvdiffusor.geometry.fold_yaw's range of each object's symmetry, 0 for a round
+    one; a position-only model keeps each object's yaw as the scene gives it), and the solver's NFE."""
 
     positions: list[np.ndarray]
     nfe: int
+    yaws: list[np.ndarray]
 
 
 def score_function(model: GoalModel, batch: PaddedScenes, chunk: int = CHUNK_SCENES) -> ScoreFn:
@@ -63,11 +68,11 @@ def torch_threads(n: int) -> Iterator[None]:
 
 
 def orthogonal_prior(sigma: float, counts, k: int, width: int, generator: torch.Generator,
-                     device=None) -> torch.Tensor:
-    """Returns prior draws of shape (len(counts), width, 2) for rows that hold k samples of each
+                     device=None, dims: int = 2) -> torch.Tensor:
+    """Returns prior draws of shape (len(counts), width, dims) for rows that hold k samples of each
     scene in a row (`counts`: the object count of each row, as PaddedScenes.repeat gives them):
-    within a scene of n objects the k draws are orthogonal in R^(2n), in blocks of
-    2n when k > 2n, each scaled to the length of an independent N(0, sigma^2 I) draw.
+    within a scene of n objects the k draws are orthogonal in R^(dims n), in blocks of
+    dims n when k > dims n, each scaled to the length of an independent N(0, sigma^2 I) draw.
 
     A Haar-random orthonormal frame (QR of a Gaussian matrix, signs fixed by R's diagonal) times a
     chi-distributed length is exactly N(0, sigma^2 I) for each draw alone (Yu et al. 2016,
@@ -78,10 +83,10 @@ def orthogonal_prior(sigma: float, counts, k: int, width: int, generator: torch.
     if len(counts) % k:
         raise ValueError(f"{len(counts)} rows are not {k} samples of each scene")
     per_scene = counts[::k]
-    out = torch.zeros(len(counts), width, 2, dtype=torch.float64)
+    out = torch.zeros(len(counts), width, dims, dtype=torch.float64)
     for n in np.unique(per_scene).tolist():  # one batched QR per object count
         scenes = np.flatnonzero(per_scene == n)
-        d = 2 * n
+        d = dims * n
         blocks = []
         for start in range(0, k, d):
             m = min(d, k - start)
@@ -90,13 +95,14 @@ def orthogonal_prior(sigma: float, counts, k: int, width: int, generator: torch.
             length = torch.randn(len(scenes), m, d, generator=generator, dtype=torch.float64).norm(dim=-1)
             blocks.append(q.transpose(1, 2) * length[..., None])  # (scenes, m, d)
         rows = (scenes[:, None] * k + np.arange(k)[None, :]).reshape(-1)
-        out[torch.from_numpy(rows), :n] = torch.cat(blocks, dim=1).reshape(len(scenes) * k, n, 2)
+        out[torch.from_numpy(rows), :n] = torch.cat(blocks, dim=1).reshape(len(scenes) * k, n, dims)
     return (out * sigma).to(device=device, dtype=torch.float32)
 
 
 def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str,
                solver_cfg: Mapping[str, Any], seed: int, disable: bool | None = True) -> GoalSamples:
-    """Returns K goal layouts per scene, clipped into the workspace, and the solver's NFE.
+    """Returns K goal layouts per scene (centres and yaws), clipped into the workspace, and the
+    solver's NFE.
 
     `solver_cfg` is params.yaml's `sampler` block (its `name` optional; where given it must be
     `solver`), every key required, as conf/sampler/ composes it: the solver's options,
@@ -117,8 +123,8 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
         noise = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
     else:
         noise = orthogonal_prior(model.sde.sigma_max, batch.counts, num_samples, batch.x.shape[1], gen,
-                                 model.device)
-    x = noise * (batch.mask[..., None] * cfg.temperature)
+                                 model.device, dims=batch.x.shape[-1])
+    x = noise * (batch.state_mask() * cfg.temperature)
     score = score_function(model, batch)
     collision = repel = None
     if cfg.guidance is not None and cfg.guidance.weight > 0:
@@ -131,16 +137,27 @@ def draw_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solv
         score = guided_score(score, model.sde, collision, repel)
     with torch_threads(cfg.num_threads):
         x0, nfe = solve(score, x, model.sde, model.eps, disable=disable, **cfg.solver_options())
-    xy = (x0.detach().cpu().double().numpy() * np.asarray(model.half_extent))
-    out = []
+    x0 = x0.detach()
+    xy = (x0[..., :2].cpu().double().numpy() * np.asarray(model.half_extent))
+    turned = x0.shape[-1] > 2
+    yaw = yaw_of_state(x0[..., 2:].double(), batch.orders, model.orientation).cpu().numpy() if turned else None
+    out, yaws = [], []
     for s, scene in enumerate(scenes):
         n = len(scene.objects)
-        block = xy[s * num_samples:(s + 1) * num_samples, :n]
-        if not np.isfinite(block).all():
-            raise FloatingPointError(f"scene {scene.id}: the solver {solver!r} produced non-finite positions")
-        sizes = scene.footprints()
-        out.append(np.stack([model.workspace.clip_centres(k, sizes) for k in block]))
-    return GoalSamples(out, int(nfe))
+        rows = slice(s * num_samples, (s + 1) * num_samples)
+        block = xy[rows, :n]
+        if not np.isfinite(block).all() or (turned and not np.isfinite(yaw[rows, :n]).all()):
+            raise FloatingPointError(f"scene {scene.id}: the solver {solver!r} produced non-finite poses")
+        if turned:
+            turns = yaw[rows, :n]
+            sizes = scene.sizes()
+            out.append(np.stack([model.workspace.clip_centres(k, footprints(sizes, t)) for k, t in zip(block, turns)]))
+        else:
+            turns = np.repeat(scene.yaws()[None, :], num_samples, axis=0)
+            sizes = scene.footprints()
+            out.append(np.stack([model.workspace.clip_centres(k, sizes) for k in block]))
+        yaws.append(turns)
+    return GoalSamples(out, int(nfe), yaws)
 
 
 def sample_goals(model: GoalModel, scenes: Sequence[Scene], num_samples: int, solver: str,

@@ -35,6 +35,12 @@ network, the SDE and the solvers know nothing of guidance.
 
 Positions are in metres inside the penalty (the model works in units of the workspace
 half-extent), so `clearance` and `inset` are metres and a push is the same in x and y.
+
+A model with an orientation (its state holds each object's yaw) is guided on turned boxes: the
+depth of a pair is its least penetration over the four axes of its edges, and the push is along
+that axis (lvdiffusor.diffusion.separating_axes), at the yaw the denoised estimate holds, which
+the projection leaves as it is. A box's footprint at that yaw must lie inside the workspace. The
+support term keeps the boxes as they lie unturned (a cup and its round saucer).
 """
 
 from __future__ import annotations
@@ -45,7 +51,9 @@ from dataclasses import dataclass
 
 import torch
 
+from lvdiffusor.diffusion import separating_axes
 from lvdiffusor.diffusion.batching import PaddedScenes
+from lvdiffusor.diffusion.pose import yaw_of_state
 from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
@@ -61,6 +69,9 @@ class CollisionGuidance:
         `supports` (C, C) says which category stands on which (support_matrix), used with `cfg.support`."""
         self.cfg = cfg
         dev = batch.x.device
+        self.orders = batch.orders
+        # The yaw coordinates' reading (lvdiffusor.diffusion.pose): None for a position-only state.
+        self.orientation = {2: None, 3: "wrapped", 4: "embedded"}[batch.x.shape[-1]]
         self.half = torch.as_tensor(list(half_extent), dtype=batch.x.dtype, device=dev)
         self.sizes = batch.sizes * self.half  # metres
         mask = batch.mask
@@ -99,24 +110,34 @@ class CollisionGuidance:
         return c.weight * ramp
 
     def project(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-        """Returns the layouts x0 (normalised, (B, N, 2)) after `iterations` steps down the penalty.
+        """Returns the layouts x0 (normalised, (B, N, D)) after `iterations` steps down the penalty.
 
         A scene whose push is zero (no overlap, every box inside) keeps that layout, and so a zero
         push, for the iterations left: it leaves the computation, which then runs on the scenes
-        still in conflict only. The result is the same, to the bit, as stepping every scene.
+        still in conflict only. The result is the same, to the bit, as stepping every scene. The
+        yaw coordinates of the state are left as they are.
         """
-        p = x0 * self.half
+        p = x0[..., :2] * self.half
         rows = None  # the scenes still in the computation (None: all of them)
         q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
         sup = self.supports
+        turned = None
+        if self.orientation is not None:
+            # the boxes as the estimate turns them: yaw, and the sizes in metres (B, N, 2)
+            turned = (yaw_of_state(x0[..., 2:], self.orders, self.orientation), self.sizes)
         for _ in range(self.cfg.iterations):
-            push = self._push(q, touch, ok, reach, mask, sup)
+            if turned is None:
+                push = self._push(q, touch, ok, reach, mask, sup)
+            else:
+                push = self._turned_push(q, *turned, ok, mask, sup)
             moving = push.ne(0).flatten(1).any(dim=1)
             if not bool(moving.all()):
                 rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
                 p[rows[~moving]] = q[~moving]
                 rows, q, push, w, ok, reach, mask = (t[moving] for t in (rows, q, push, w, ok, reach, mask))
                 touch = touch[:, moving]
+                if turned is not None:
+                    turned = tuple(t[moving] for t in turned)
                 if sup is not None:
                     sup = sup.of_scenes(moving)
                 if rows.numel() == 0:
@@ -126,7 +147,19 @@ class CollisionGuidance:
             p = q
         elif rows.numel():
             p[rows] = q
-        return p / self.half
+        if x0.shape[-1] == 2:
+            return p / self.half
+        return torch.cat([p / self.half, x0[..., 2:]], dim=-1)
+
+    def _turned_push(self, p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
+                     mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
+        """Returns _push's step on turned boxes (yaw (B, N), sizes (B, N, 2) metres): pairs parted
+        along their axis of least penetration, footprints brought inside the workspace."""
+        out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
+        out = out + separating_axes.inside_push(p, yaw, sizes, self.half, self.cfg.inset)
+        if supports is not None and supports.b.numel():
+            out = supports.pull(p, out)
+        return out * mask
 
     def _push(self, p: torch.Tensor, touch: torch.Tensor, pair_ok: torch.Tensor, reach: torch.Tensor,
               mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:

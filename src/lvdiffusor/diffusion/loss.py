@@ -10,7 +10,13 @@ a layout takes its shape; the weight lambda stays sigma^2, so only the share of 
 changes.
 
 With x_t = x0 + sigma z this is || sigma s_theta(x_t, t) + z ||^2: summed over the objects and
-coordinates of a scene (padded objects excluded), averaged over scenes.
+coordinates of a scene (padded objects excluded, and a round object's yaw coordinates, which
+have nothing to learn), averaged over scenes.
+
+A wrapped yaw (model.orientation wrapped) is noised on the real line like a position, and the
+network reads it only modulo a turn (lvdiffusor.diffusion.pose.yaw_inputs): the regression onto
+z then learns the expectation of the score over the windings, which is the score of the wrapped
+normal, so the same loss serves (as for torsion angles in DiffDock, Corso et al. 2023).
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ class DSMLoss:
 
     def draw(self, batch: PaddedScenes, generator: torch.Generator,
              log_normal: tuple[float, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Returns (t, z): t ~ U(eps, 1) per scene, z ~ N(0, I) per object (zero where padded).
+        """Returns (t, z): t ~ U(eps, 1) per scene, z ~ N(0, I) per live coordinate of the state
+        (zero where padded, and on a round object's yaw).
 
         `log_normal=(mean, std)`: log sigma(t) ~ N(mean, std^2) truncated to [sigma(eps), sigma_max]
         instead (by the inverse CDF of one uniform draw, so the generator advances as for U(eps, 1)).
@@ -49,7 +56,7 @@ class DSMLoss:
             lo, hi = torch.special.ndtr((ends - mean) / std).tolist()
             log_sigma = mean + std * torch.special.ndtri(lo + u * (hi - lo))
             t = self.sde.t_of_sigma(log_sigma.exp()).clamp(self.eps, 1.0)
-        z = torch.randn(b, n, 2, generator=generator, device=device) * batch.mask[..., None]
+        z = torch.randn(b, n, batch.x.shape[-1], generator=generator, device=device) * batch.state_mask()
         return t, z
 
     def __call__(self, score_net: torch.nn.Module, batch: PaddedScenes, t: torch.Tensor,

@@ -5,8 +5,9 @@ reads it without unpickling code:
 
     format, version, domain, categories (the vocabulary; index = embedding row),
     workspace [width, height], max_objects, stacking {object: support} (the pairs that may
-    overlap, which collision guidance exempts), normalisation {half_extent},
-    model (the model config: network sizes, sigma_min, sigma_max, eps),
+    overlap, which collision guidance exempts), symmetries {category: full | pi | none} (the
+    symmetry order of each category's yaw), normalisation {half_extent},
+    model (the model config: network sizes, orientation, sigma_min, sigma_max, eps),
     weights (the EMA weights, used for sampling), metrics, and, while training or for
     `--resume`, train_state (raw weights, optimizer, EMA, generator, epoch, step, history).
 
@@ -28,13 +29,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.diffusion.batching import PaddedScenes, pad_scenes
 from lvdiffusor.diffusion.config import DiffusionConfigError
+from lvdiffusor.diffusion.pose import ORDERS, ORIENTATIONS, symmetry_orders
 from lvdiffusor.diffusion.score_net import GraphScoreNet
 from lvdiffusor.diffusion.sde import VESDE
 from lvdiffusor.errors import LvdError
@@ -43,8 +45,11 @@ from lvdiffusor.names import VARIANTS
 from lvdiffusor.scene import Scene, Workspace
 
 FORMAT = "lvdiffusor.goal_model"
-VERSION = 2  # 2: the domain's stacking pairs, for collision guidance
-NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data", "layers", "attention_heads")
+# 2: the domain's stacking pairs, for collision guidance; 3: the orientation (the yaw in the state)
+# and each category's symmetry
+VERSION = 3
+NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data", "layers",
+            "attention_heads", "orientation")
 # The keys of the `model` block that building and sampling a model read: every one required (the
 # values live in conf/model/ and in the model file, not here).
 MODEL_KEYS = ("sigma_min", "sigma_max", "eps", *NET_KEYS)
@@ -80,9 +85,11 @@ def build_sde(model_cfg: Mapping[str, Any]) -> VESDE:
                  sigma_max=float(model_value(model_cfg, "sigma_max")))
 
 
-def build_score_net(model_cfg: Mapping[str, Any], num_categories: int, sde: VESDE) -> GraphScoreNet:
-    """Returns a freshly initialised score network of a model config."""
-    return GraphScoreNet(num_categories, sde.sigma, **{k: model_value(model_cfg, k) for k in NET_KEYS})
+def build_score_net(model_cfg: Mapping[str, Any], num_categories: int, sde: VESDE,
+                    orders: torch.Tensor | None = None) -> GraphScoreNet:
+    """Returns a freshly initialised score network of a model config (`orders`: each category's
+    symmetry order, which a model with an orientation needs)."""
+    return GraphScoreNet(num_categories, sde.sigma, orders=orders, **{k: model_value(model_cfg, k) for k in NET_KEYS})
 
 
 @dataclass
@@ -101,6 +108,7 @@ class GoalModel:
     metrics: dict = field(default_factory=dict)
     # {step, steps} while this is a checkpoint written before its training ended; None: finished
     unfinished: dict | None = None
+    symmetries: dict[str, str] = field(default_factory=dict)  # category -> full | pi | none
 
     @property
     def eps(self) -> float:
@@ -111,10 +119,21 @@ class GoalModel:
     def half_extent(self) -> list[float]:
         return [float(v) for v in self.workspace.half_extent]
 
+    @property
+    def orientation(self) -> str:
+        """How the state holds the yaw (model.orientation; none: positions only)."""
+        return str(model_value(self.model_cfg, "orientation"))
+
+    @property
+    def orders(self) -> list[int]:
+        """The symmetry order of each category (lvdiffusor.diffusion.pose.ORDERS; `none` where the
+        file names no symmetry, as a position-only model's may not)."""
+        return [ORDERS[self.symmetries.get(c, "none")] for c in self.categories]
+
     def encode(self, scenes: Sequence[Scene], require_positions: bool = False) -> PaddedScenes:
         """Returns the scenes checked, normalised and padded, on the model's device."""
         return pad_scenes(scenes, self.categories, self.half_extent, self.max_objects,
-                          require_positions).to(self.device)
+                          require_positions, orientation=self.orientation, orders=self.orders).to(self.device)
 
     def record(self, weights: Mapping[str, torch.Tensor] | None = None,
                train_state: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -128,6 +147,7 @@ class GoalModel:
             "workspace": [float(self.workspace.width), float(self.workspace.height)],
             "max_objects": int(self.max_objects),
             "stacking": dict(self.stacking),
+            "symmetries": dict(self.symmetries),
             "normalisation": {"half_extent": self.half_extent},
             "model": dict(self.model_cfg),
             "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
@@ -142,17 +162,30 @@ class GoalModel:
 
 def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_objects: int,
               model_cfg: Mapping[str, Any], device: torch.device | str | None = None,
-              stacking: Mapping[str, str] | None = None) -> GoalModel:
+              stacking: Mapping[str, str] | None = None,
+              symmetries: Mapping[str, str] | None = None) -> GoalModel:
     """Returns an untrained GoalModel (initialised by the current torch seed); a `model_cfg` that
-    lacks one of MODEL_KEYS raises DiffusionConfigError naming it."""
+    lacks one of MODEL_KEYS raises DiffusionConfigError naming it. `symmetries` (category -> full,
+    pi or none, the domain's) is required of a model with an orientation, for every category."""
     cfg = {k: v for k, v in dict(model_cfg).items()}
     for key in MODEL_KEYS:
         model_value(cfg, key)
+    if cfg["orientation"] not in ORIENTATIONS:
+        raise DiffusionConfigError(f"params.yaml model.orientation: {cfg['orientation']!r} is not one of "
+                                   f"{', '.join(ORIENTATIONS)}")
+    sym = dict(symmetries or {})
+    orders = None
+    if cfg["orientation"] != "none":
+        missing = [c for c in categories if c not in sym]
+        if missing:
+            raise DiffusionConfigError(f"model.orientation {cfg['orientation']}: no symmetry for {missing[0]!r} "
+                                       f"(the domain's vocabulary names each category's)")
+        orders = symmetry_orders(categories, sym.__getitem__)
     sde = build_sde(cfg)
     dev = torch.device(device) if device is not None else default_device()
-    net = build_score_net(cfg, len(categories), sde).to(dev)
+    net = build_score_net(cfg, len(categories), sde, orders).to(dev)
     return GoalModel(net, sde, domain, list(categories), workspace, int(max_objects), cfg,
-                     dict(stacking or {}), dev)
+                     dict(stacking or {}), dev, symmetries=sym)
 
 
 def save_model(path: str | Path, model: GoalModel, weights: Mapping[str, torch.Tensor] | None = None,
@@ -192,8 +225,10 @@ def read_model_file(path: str | Path, device: torch.device | str = "cpu") -> dic
     if not isinstance(rec, dict) or rec.get("format") != FORMAT:
         raise ModelFileError(f"{path}: not an LVDiffusor goal model file")
     if rec.get("version") != VERSION:
-        raise ModelFileError(f"{path}: model file version {rec.get('version')!r}, this code reads {VERSION}")
-    for key in ("domain", "categories", "workspace", "max_objects", "stacking", "model", "weights"):
+        old = (" (a model of positions only, from before the yaw was in the state: retrain it with "
+               "`dvc repro` or `lvd train`)" if rec.get("version") in (1, 2) else "")
+        raise ModelFileError(f"{path}: model file version {rec.get('version')!r}, this code reads {VERSION}{old}")
+    for key in ("domain", "categories", "workspace", "max_objects", "stacking", "symmetries", "model", "weights"):
         if key not in rec:
             raise ModelFileError(f"{path}: model file lacks {key!r}")
     check_record(rec, path)
@@ -226,6 +261,7 @@ class _ModelConfig(BaseModel):
     sigma_data: _Positive
     layers: Annotated[int, Field(strict=True, ge=2, le=16)]
     attention_heads: Annotated[int, Field(strict=True, ge=0, le=64)]
+    orientation: Literal["none", "embedded", "wrapped"]
 
 
 class _Header(BaseModel):
@@ -236,6 +272,7 @@ class _Header(BaseModel):
     categories: Annotated[list[Annotated[str, Field(strict=True, min_length=1)]], Field(min_length=1)]
     workspace: tuple[_Positive, _Positive]
     max_objects: _Count
+    symmetries: dict[Annotated[str, Field(strict=True)], Literal["full", "pi", "none"]]
     model: _ModelConfig
 
 
@@ -256,6 +293,11 @@ def check_record(rec: Mapping[str, Any], source: str | Path = "model") -> None:
                              f"must be below sigma_max {header.model.sigma_max}")
     if len(set(header.categories)) != len(header.categories):
         raise ModelFileError(f"{source}: model file field 'categories': a category appears twice")
+    if header.model.orientation != "none":
+        missing = [c for c in header.categories if c not in header.symmetries]
+        if missing:
+            raise ModelFileError(f"{source}: model file field 'symmetries': no symmetry for {missing[0]!r}, "
+                                 f"which a model of orientation {header.model.orientation} needs")
     weights = rec["weights"]
     if not isinstance(weights, Mapping) or not weights:
         raise ModelFileError(f"{source}: model file field 'weights': expected the network's tensors by name")
@@ -326,12 +368,16 @@ def model_from_record(rec: Mapping[str, Any], device: torch.device | str | None 
     dev = torch.device(device) if device is not None else default_device()
     w, h = rec["workspace"]
     model = new_model(rec["domain"], rec["categories"], Workspace(float(w), float(h)),
-                      int(rec["max_objects"]), rec["model"], dev, rec["stacking"])
+                      int(rec["max_objects"]), rec["model"], dev, rec["stacking"], rec["symmetries"])
     try:
         model.score_net.load_state_dict(rec["weights"])
     except RuntimeError as err:
         raise ModelFileError(f"{source}: weights do not fit the network its config describes: "
                              f"{str(err).splitlines()[0]}") from None
+    orders = getattr(model.score_net, "orders", None)
+    if orders is not None and orders.tolist() != model.orders:
+        raise ModelFileError(f"{source}: model file field 'weights.orders': the symmetry orders "
+                             f"{orders.tolist()} are not those of its symmetries ({model.orders})")
     model.score_net.eval()
     model.metrics = dict(rec.get("metrics", {}))
     model.unfinished = unfinished_of(rec)

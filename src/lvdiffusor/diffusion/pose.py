@@ -73,3 +73,51 @@ def angular_error(a: torch.Tensor, b: torch.Tensor, k: torch.Tensor) -> torch.Te
     kf = k.to(a.dtype)
     turn = wrap(kf * (a - b)).abs()
     return torch.where(k > 0, turn / kf.clamp(min=1.0), torch.zeros_like(turn))
+
+
+# The model's orientation (params.yaml model.orientation): the yaw coordinates of each object's
+# state after its two of position. none: positions only (the paper's model); embedded:
+# (cos k yaw, sin k yaw); wrapped: k yaw / pi on the real line, read modulo 2 (one turn).
+ORIENTATIONS: dict[str, int] = {"none": 0, "embedded": 2, "wrapped": 1}
+
+
+def state_dims(orientation: str) -> int:
+    """Returns the coordinates of one object's state: 2 of position and the orientation's own."""
+    try:
+        return 2 + ORIENTATIONS[orientation]
+    except KeyError:
+        raise ValueError(f"orientation {orientation!r}: expected one of {', '.join(ORIENTATIONS)}") from None
+
+
+def yaw_state(yaw: torch.Tensor, k: torch.Tensor, orientation: str) -> torch.Tensor:
+    """Returns the (..., d) yaw coordinates of the state of objects of yaw `yaw` and order `k`
+    (0 where k is 0: a round object has no yaw to learn); (..., 0) for orientation none."""
+    if orientation == "embedded":
+        return embed_yaw(yaw, k)
+    if orientation == "wrapped":
+        on = (k > 0).to(yaw.dtype)
+        return (wrap(k.to(yaw.dtype) * yaw) / math.pi * on)[..., None]
+    state_dims(orientation)
+    return yaw.new_zeros((*yaw.shape, 0))
+
+
+def yaw_of_state(features: torch.Tensor, k: torch.Tensor, orientation: str) -> torch.Tensor:
+    """Returns the yaw (...,) in fold_yaw's range of sampled (..., d) yaw coordinates (yaw_state's
+    inverse, and the renormalisation of embedded ones: the angle of the vector, whatever its length)."""
+    if orientation == "embedded":
+        return yaw_of_embedding(features, k)
+    if orientation == "wrapped":
+        return yaw_of_wrapped(features[..., 0] * math.pi, k)
+    raise ValueError(f"orientation {orientation!r} has no yaw to read")
+
+
+def yaw_inputs(features: torch.Tensor, orientation: str, c_in: torch.Tensor) -> torch.Tensor:
+    """Returns the network's (..., 2) inputs of noisy yaw coordinates: embedded ones scaled by the
+    positions' c_in (they are points of the plane, noised like positions); wrapped ones as the
+    point (cos, sin) of their angle, so that a turn reads the same either side of the wrap."""
+    if orientation == "embedded":
+        return features * c_in
+    if orientation == "wrapped":
+        angle = features[..., 0] * math.pi
+        return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
+    raise ValueError(f"orientation {orientation!r} has no yaw to read")

@@ -65,8 +65,11 @@ class Repulsion:
         return c.weight * ramp
 
     def push(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-        """Returns the denoised estimates x0 (normalised, (B, N, 2)) moved apart, each by `weight` (B,)
-        times its kernel-weighted displacement from the other estimates of its scene."""
+        """Returns the denoised estimates x0 (normalised, (B, N, D)) moved apart, each by `weight` (B,)
+        times its kernel-weighted displacement from the other estimates of its scene: their
+        positions (the yaw coordinates of a state that has them are left as they are)."""
+        if x0.shape[-1] > 2:
+            return torch.cat([self.push(x0[..., :2], weight), x0[..., 2:]], dim=-1)
         b, n, _ = x0.shape
         p = (x0 * self.half * self.mask).reshape(b // self.k, self.k, n * 2)  # metres, one vector a goal
         diff = p[:, :, None, :] - p[:, None, :, :]  # (S, K, K, 2N): from j to i

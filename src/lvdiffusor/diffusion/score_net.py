@@ -1,7 +1,8 @@
 """The score network: a graph network over the objects of a scene (paper, Sec. IV-B, appendix).
 
-Every scene is a fully connected graph (self-loops included); node i holds its position x_i,
-its size and a category embedding. Two EdgeConv layers (Wang et al. 2019) aggregate the messages
+Every scene is a fully connected graph (self-loops included); node i holds its position x_i
+(and, with an orientation, its yaw coordinates: lvdiffusor.diffusion.pose), its size and a
+category embedding. Two EdgeConv layers (Wang et al. 2019) aggregate the messages
 relu(Theta [h_i, h_j - h_i]) over all j by max and by mean. A Gaussian-Fourier embedding of t is
 concatenated into the features after the first EdgeConv, and the output is divided by sigma(t),
 so the network predicts sigma(t) times the score (Song et al. 2021, the `marginal_prob_std` trick).
@@ -26,6 +27,8 @@ from collections.abc import Callable
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from lvdiffusor.diffusion.pose import state_dims, yaw_inputs
 
 _EDGE_BLOCK = 1 << 19  # message elements per block: 2 MiB of fp32, inside L2
 _MASKED = -1.0e9  # finite: -inf would give 0 * inf = nan in the backward of the masked messages
@@ -111,22 +114,32 @@ class ObjectAttention(nn.Module):
 
 
 class GraphScoreNet(nn.Module):
-    """Returns the score s_theta(x, t | sizes, categories) of padded batches of scenes, (B, N, 2).
+    """Returns the score s_theta(x, t | sizes, categories) of padded batches of scenes, (B, N, D).
 
-    The sizes are params.yaml's `model` block (conf/model/), keyword-only and required: the model
-    file records them and lvdiffusor.diffusion.model.build_score_net passes every one.
+    The sizes and the orientation are params.yaml's `model` block (conf/model/), keyword-only and
+    required: the model file records them and lvdiffusor.diffusion.model.build_score_net passes
+    every one. With an orientation, `orders` (C,) is each category's symmetry order (a buffer of
+    the weights): the yaw coordinates of a round category (order 0) get a score of 0.
     """
 
     def __init__(self, num_categories: int, sigma: Callable[[torch.Tensor], torch.Tensor], *,
                  hidden: int, category_embedding: int, time_embedding: int,
-                 fourier_scale: float, sigma_data: float, layers: int, attention_heads: int):
+                 fourier_scale: float, sigma_data: float, layers: int, attention_heads: int,
+                 orientation: str, orders: torch.Tensor | None = None):
         super().__init__()
         if layers < 2:
             raise ValueError(f"the score network needs at least 2 EdgeConv layers, got {layers}")
         self.sigma = sigma
         self.sigma_data = float(sigma_data)
+        self.orientation = orientation
+        self.dims = state_dims(orientation)
+        if self.dims > 2:
+            if orders is None or tuple(orders.shape) != (num_categories,):
+                raise ValueError(f"orientation {orientation!r} needs the symmetry order of each of the "
+                                 f"{num_categories} categories")
+            self.register_buffer("orders", torch.as_tensor(orders, dtype=torch.int64).clone())
         self.embed = nn.Embedding(num_categories, category_embedding)
-        self.encode = nn.Linear(4 + category_embedding, hidden)
+        self.encode = nn.Linear((4 if self.dims == 2 else 6) + category_embedding, hidden)
         self.fourier = GaussianFourierProjection(time_embedding, fourier_scale)
         self.time = nn.Linear(time_embedding, time_embedding)
         self.conv1 = EdgeConv(hidden, hidden)
@@ -137,19 +150,24 @@ class GraphScoreNet(nn.Module):
         self.attention = ObjectAttention(hidden, attention_heads) if attention_heads else None
         self.head_h = nn.Linear(hidden, hidden)
         self.head_t = nn.Linear(time_embedding, hidden, bias=False)
-        self.out = nn.Linear(hidden, 2)
+        self.out = nn.Linear(hidden, self.dims)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, sizes: torch.Tensor,
                 categories: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Returns the scores (B, N, 2), zero at padded objects.
+        """Returns the scores (B, N, D), zero at padded objects (and at a round object's yaw).
 
-        x, sizes: (B, N, 2) normalised; t: (B,); categories: (B, N) long; mask: (B, N) bool.
+        x: (B, N, D) the state, normalised; sizes: (B, N, 2) normalised; t: (B,);
+        categories: (B, N) long; mask: (B, N) bool.
         """
         sigma = self.sigma(t)
         # Inputs of unit scale at every noise level (Karras et al. 2022, c_in); the data have
         # a spread of about sigma_data in normalised units.
-        c_in = torch.rsqrt(sigma * sigma + self.sigma_data ** 2)
-        feats = torch.cat([x * c_in[:, None, None], sizes, self.embed(categories)], dim=-1)
+        c_in = torch.rsqrt(sigma * sigma + self.sigma_data ** 2)[:, None, None]
+        if self.dims == 2:
+            feats = torch.cat([x * c_in, sizes, self.embed(categories)], dim=-1)
+        else:
+            turn = yaw_inputs(x[..., 2:], self.orientation, c_in)
+            feats = torch.cat([x[..., :2] * c_in, turn, sizes, self.embed(categories)], dim=-1)
         h = self.encode(feats).relu_()
         maskf = mask.to(h.dtype)[..., None]
         masked = (1.0 - maskf) * _MASKED
@@ -162,7 +180,11 @@ class GraphScoreNet(nn.Module):
         if self.attention is not None:
             h = self.attention(h, mask)
         h = (self.head_h(h) + self.head_t(temb)[:, None, :]).relu_()
-        return self.out(h) * maskf / sigma[:, None, None]
+        out = self.out(h) * maskf / sigma[:, None, None]
+        if self.dims == 2:
+            return out
+        turns = (self.orders[categories] > 0).to(out.dtype)[..., None]
+        return torch.cat([out[..., :2], out[..., 2:] * turns], dim=-1)
 
     def matmul_flops(self, rows: int, scenes: int) -> int:
         """Returns the FLOPs of one forward's matmuls for `rows` real nodes in `scenes` scenes."""
@@ -176,5 +198,5 @@ class GraphScoreNet(nn.Module):
             + sum(conv.matmul_flops(rows, scenes) for conv in self.more)
             + (self.attention.matmul_flops(rows) if self.attention is not None else 0)
             + 2 * rows * hidden * hidden + 2 * scenes * temb * hidden
-            + 2 * rows * hidden * 2
+            + 2 * rows * hidden * self.dims
         )

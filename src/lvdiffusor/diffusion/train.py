@@ -354,6 +354,7 @@ def train_model(
     on_round: RoundCallback | None = None,
     max_steps: int | None = None,
     stacking: Mapping[str, str] | None = None,
+    symmetries: Mapping[str, str] | None = None,
 ) -> TrainResult:
     """Returns the trained model after DSM training on `train_scenes`, validated on `val_scenes`.
 
@@ -363,12 +364,14 @@ def train_model(
     With `keep_best` the model keeps the EMA weights of the best validation loss. Checkpoints go
     to `out_path` (atomically) every `checkpoint_every_s` seconds and at the end; `resume`
     continues from the training state there. `max_steps` stops early (tests, benchmarks).
+    `stacking` and `symmetries` are the domain's, which the model file records (a model with an
+    orientation needs every category's symmetry).
     """
     cfg = TrainConfig.from_mapping(train_cfg)
     if cfg.num_threads > 0:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(seed)
-    model = new_model(domain, categories, workspace, max_objects, model_cfg, device, stacking)
+    model = new_model(domain, categories, workspace, max_objects, model_cfg, device, stacking, symmetries)
     run = TrainingRun(model, train_scenes, val_scenes, cfg, seed, max_steps)
     if resume:
         if out_path is None or not Path(out_path).exists():

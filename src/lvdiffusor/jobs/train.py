@@ -110,7 +110,7 @@ def train_variant(params: Mapping[str, Any], domain: Domain, dataset_path: Path,
     result = train_model(
         train, val,
         domain=domain.name, categories=domain.categories, workspace=domain.ws,
-        max_objects=domain.max_objects, stacking=domain.stacking,
+        max_objects=domain.max_objects, stacking=domain.stacking, symmetries=domain.symmetries,
         model_cfg=model_cfg, train_cfg=to_dict(params["train"]),
         seed=int(seed), out_path=model_path, resume=resume, on_round=on_round,
     )
