@@ -53,6 +53,28 @@ def test_a_sample_keeps_each_objects_input_yaw(tmp_path, small_model_path):
     assert {tuple(o["yaw"] for o in layout) for layout in layouts} == {(0.0, 0.25)}
 
 
+def test_a_model_with_an_orientation_gives_each_goal_its_own_yaw(tmp_path, dinner):
+    """Input with a yaw and without one alike: each goal's yaw is the model's, folded by the
+    object's symmetry (a fork's modulo a half turn, a plate's 0), not the input's."""
+    import torch
+    from test_diffusion import SMALL
+
+    from lvdiffusor.diffusion import new_model, save_model
+
+    torch.manual_seed(0)
+    path = tmp_path / "turned.pt"
+    save_model(path, new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects,
+                               dict(SMALL, orientation="embedded"), "cpu", symmetries=dinner.symmetries))
+    doc = {"scenes": [{"id": "s1", "objects": [PLATE, {**FORK, "yaw": 0.25}, FORK]}]}
+    rc, out = _sample(tmp_path, doc, path)
+    assert rc == 0
+    layouts = json.loads(out.read_text())["scenes"][0]["samples"]
+    forks = [o["yaw"] for layout in layouts for o in layout[1:]]
+    assert all(layout[0]["yaw"] == 0.0 for layout in layouts)  # the plate is round
+    assert all(-math.pi / 2 <= y < math.pi / 2 for y in forks) and len(set(forks)) == len(forks)
+    assert 0.25 not in forks and 0.0 not in forks
+
+
 BAD = {
     "unknown category": ({"scenes": [{"id": "s1", "objects": [PLATE, dict(FORK, category="spork")]}]},
                          ["scene s1", "object 1", "category 'spork'"]),

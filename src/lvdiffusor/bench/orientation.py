@@ -4,7 +4,8 @@ Each orientation (params.yaml model.orientation: none, embedded, wrapped) trains
 of each domain on the same dataset file with the same seeds and params.yaml's train block, and K
 goals per scene of that file's val split (`--score-on FILE`: a hand-made val set, such as
 benchmarks/val/D.json, instead or beside it) are drawn with params.yaml's sampler, guidance
-included. Printed per domain, orientation and scene set, as means over the seeds:
+included (`--score-on handmade`: each domain's hand-made val set, benchmarks/val/D.json). Printed
+per domain, orientation and scene set, as means over the seeds:
 
 - position coverage (the paper's score, metres^2) and its ratio to orientation none's;
 - SE(2) coverage (lvdiffusor.evaluation.orientation, lambda stated there);
@@ -17,7 +18,7 @@ scene gives it, which on a val layout is that layout's own yaw, so its yaw colum
 (they would score the answer). Never the test split: the representation is chosen here.
 
     lvd bench orientation --domains office_vanilla,dinner_lefthanded --seeds 0
-    lvd bench orientation --orientations embedded,wrapped --score-on benchmarks/val/dinner_vanilla.json
+    lvd bench orientation --orientations embedded,wrapped --score-on val --score-on handmade
 """
 
 from __future__ import annotations
@@ -98,8 +99,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--orientations", default=",".join(ORIENTATIONS), help="comma-separated, of none, embedded, wrapped")
     parser.add_argument("--seeds", default="0", help="training seeds, comma-separated (scores are their means)")
     parser.add_argument("--k", type=int, default=10, help="goals per val scene")
-    parser.add_argument("--score-on", action="append", default=None, metavar="val|FILE",
-                        help="the dataset's val split (`val`, the default) or a hand-made val set; repeatable")
+    parser.add_argument("--score-on", action="append", default=None, metavar="val|handmade|FILE",
+                        help="the dataset's val split (`val`, the default), each domain's hand-made val set "
+                             "(`handmade`, benchmarks/val/D.json) or a val set file; repeatable")
     parser.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
     args = parser.parse_args(argv)
     params = load_params()
@@ -122,7 +124,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         train, val = read_splits(path, domain)
         sets = {}
         for where in args.score_on or ["val"]:
-            sets["val split" if where == "val" else where] = val if where == "val" else load_val(where, domain)
+            if where == "val":
+                sets["val split"] = val
+            elif where == "handmade":
+                sets["hand-made val"] = load_val(Paths(Path.cwd(), name).val_set, domain)
+            else:
+                sets[where] = load_val(where, domain)
         if args.score_on is None and not val:
             raise LvdError(f"{path}: no val split to score on")
         print(f"{name}: {len(train)} train / {len(val)} val scenes of {path}")

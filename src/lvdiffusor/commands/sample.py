@@ -5,8 +5,9 @@
 
 Input `{"scenes": [{"id": "s1", "objects": [{"category", "width", "height", "x"?, "y"?, "yaw"?}]}]}`;
 output `{"scenes": [{"id": "s1", "samples": [[{"category", "x", "y", "yaw"}, ...], ...]}]}`, objects in
-input order, K samples per scene, written atomically. The model places positions only (orientation
-part 2 is to come): each goal's `yaw` is its object's input yaw (0 where the input gives none).
+input order, K samples per scene, written atomically. A model with an orientation (model.orientation
+embedded or wrapped) gives each goal its own `yaw` (radians, modulo the object's symmetry: 0 for a
+round one); a position-only model keeps each object's input yaw (0 where the input gives none).
 The default model is where `dvc repro` puts it (models/D/full/seed0.pt). Bad input exits non-zero
 with one line naming the scene and field.
 The checkpoint of a training that has not ended (a killed `lvd train`) is refused in one line
@@ -41,8 +42,8 @@ from lvdiffusor.names import FULL
 from lvdiffusor.scenefile import MAX_INPUT_TEXT, InputError, read_scenes
 
 NAME = "sample"
-HELP = ("goal layouts for scenes from a domain's trained diffusion model (positions; each goal's yaw is "
-        "its object's input yaw, 0 when the input gives none, until the model learns orientation)")
+HELP = ("goal layouts for scenes from a domain's trained diffusion model (positions and yaws; a position-only "
+        "model keeps each object's input yaw, 0 when the input gives none)")
 MAX_SAMPLES = 10_000
 # Layouts solved in one call: a few MB of solver state, and enough for the network's batching.
 BATCH_LAYOUTS = 10_000
@@ -223,12 +224,12 @@ def run(args: argparse.Namespace) -> int:
         nonlocal nfe
         for group, goals in _draw_in_batches(model, scenes, args.num_samples, name, options, args.seed):
             nfe += goals.nfe
-            for scene, xy in zip(group, goals.positions):
+            for scene, xy, yaws in zip(group, goals.positions, goals.yaws):
                 yield {"id": scene.id, "samples": [
                     [{"category": o.category, "x": round(float(p[0]), 6), "y": round(float(p[1]), 6),
-                      "yaw": round(float(o.yaw), 6)}
-                     for o, p in zip(scene.objects, layout)]
-                    for layout in xy]}
+                      "yaw": round(float(t), 6)}
+                     for o, p, t in zip(scene.objects, layout, turns)]
+                    for layout, turns in zip(xy, yaws)]}
 
     try:
         write_json_items(args.output, "scenes", entries())
