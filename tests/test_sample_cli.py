@@ -60,11 +60,12 @@ def test_a_model_with_an_orientation_gives_each_goal_its_own_yaw(tmp_path, dinne
     from test_diffusion import SMALL
 
     from lvdiffusor.diffusion import new_model, save_model
+    from lvdiffusor.diffusion.pose import symmetries_of
 
     torch.manual_seed(0)
     path = tmp_path / "turned.pt"
     save_model(path, new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects,
-                               dict(SMALL, orientation="embedded"), "cpu", symmetries=dinner.symmetries))
+                               dict(SMALL, orientation="embedded"), "cpu", symmetries=symmetries_of(dinner)))
     doc = {"scenes": [{"id": "s1", "objects": [PLATE, {**FORK, "yaw": 0.25}, FORK]}]}
     rc, out = _sample(tmp_path, doc, path)
     assert rc == 0

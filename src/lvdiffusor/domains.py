@@ -269,11 +269,6 @@ class Domain(StrictBlock):
         """Returns the category's rotational symmetry (full, pi or none)."""
         return self.vocabulary[category].symmetry
 
-    @property
-    def symmetries(self) -> dict[str, str]:
-        """Returns each category's rotational symmetry, by category (what a goal model records)."""
-        return {c: self.symmetry(c) for c in self.categories}
-
 
 class DomainError(LvdError, ValueError):
     """A domain block of params.yaml is missing or invalid."""

@@ -71,6 +71,7 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from lvdiffusor.diffusion import load_model, sample_goals, train_model
+    from lvdiffusor.diffusion.pose import symmetries_of
     from lvdiffusor.domains import load_domain
     from lvdiffusor.evaluation import run_methods
     from lvdiffusor.evaluation.lookup import Lookup
@@ -153,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 t0 = time.perf_counter()
                 res = train_model(train, val, domain=domain.name, categories=domain.categories, workspace=domain.ws,
-                                  max_objects=domain.max_objects, stacking=domain.stacking, symmetries=domain.symmetries,
+                                  max_objects=domain.max_objects, stacking=domain.stacking, symmetries=symmetries_of(domain),
                                   model_cfg={**to_dict(params.model), **model_over},
                                   train_cfg={**to_dict(params.train), **train_over}, seed=seed)
                 trained[key] = (res.model, time.perf_counter() - t0, res.timing["scenes_per_s"] or 0.0,

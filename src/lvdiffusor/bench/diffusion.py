@@ -29,6 +29,7 @@ from lvdiffusor.bench.timer import median_seconds
 from lvdiffusor.config import compose_group, load_params, to_dict
 from lvdiffusor.diffusion.goals import CHUNK_SCENES, draw_goals
 from lvdiffusor.diffusion.model import GoalModel, load_model
+from lvdiffusor.diffusion.pose import symmetries_of
 from lvdiffusor.diffusion.sampler_config import SHARED_SAMPLER_KEYS
 from lvdiffusor.diffusion.synthetic import synthetic_scene, synthetic_scenes
 from lvdiffusor.diffusion.train import TrainResult, train_model
@@ -93,7 +94,7 @@ def train_synthetic(params, domain: Domain, train_scenes, val_scenes, steps: int
     return train_model(train_scenes, val_scenes, domain=domain.name, categories=domain.categories,
                        workspace=domain.ws, max_objects=domain.max_objects, model_cfg=model_cfg,
                        train_cfg=cfg, seed=int(params.seed), max_steps=steps, stacking=domain.stacking,
-                       symmetries=domain.symmetries)
+                       symmetries=symmetries_of(domain))
 
 
 def steady_rate(result: TrainResult) -> float:
@@ -286,7 +287,7 @@ def plateau(params, domain: Domain, train_scenes, val) -> None:
     res = train_model(train_scenes, val, domain=domain.name, categories=domain.categories,
                       workspace=domain.ws, max_objects=domain.max_objects, model_cfg=to_dict(params.model),
                       train_cfg=to_dict(params.train), seed=int(params.seed), stacking=domain.stacking,
-                      symmetries=domain.symmetries)
+                      symmetries=symmetries_of(domain))
     m, t = res.metrics, res.timing
     print(f"plateau: {domain.name}, {m['train_scenes']} train / {m['val_scenes']} val synthetic scenes: "
           f"stopped by {m['stopped_by']} after {m['steps']} steps in {t['seconds']:.1f} s "

@@ -84,6 +84,7 @@ def _fmt(v, spec: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from lvdiffusor.diffusion import draw_goals, train_model
+    from lvdiffusor.diffusion.pose import symmetries_of
     from lvdiffusor.diffusion.pose import ORIENTATIONS
     from lvdiffusor.domains import load_domain
     from lvdiffusor.evaluation.benchmark import load_val
@@ -142,7 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 model = train_model(train, val, domain=name, categories=domain.categories, workspace=domain.ws,
                                     max_objects=domain.max_objects, stacking=domain.stacking,
-                                    symmetries=domain.symmetries, model_cfg=cfg, train_cfg=to_dict(params.train),
+                                    symmetries=symmetries_of(domain), model_cfg=cfg, train_cfg=to_dict(params.train),
                                     seed=seed).model
                 seconds.append(time.perf_counter() - t0)
                 for where, scenes in sets.items():

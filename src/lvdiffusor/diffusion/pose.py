@@ -42,6 +42,12 @@ def symmetry_orders(categories: Sequence[str], symmetry: Callable[[str], str]) -
     return torch.tensor([ORDERS[n] for n in names], dtype=torch.int64)
 
 
+def symmetries_of(domain) -> dict[str, str]:
+    """Returns each category of a domain (lvdiffusor.domains.Domain) with its symmetry: what a goal
+    model records (its `symmetries`)."""
+    return {c: domain.symmetry(c) for c in domain.categories}
+
+
 def wrap(angle: torch.Tensor) -> torch.Tensor:
     """Returns the angle in [-pi, pi)."""
     return torch.remainder(angle + math.pi, _TWO_PI) - math.pi

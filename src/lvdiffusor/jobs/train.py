@@ -34,6 +34,7 @@ from lvdiffusor.config import to_dict, variant_seeds
 from lvdiffusor.data import LAYOUT_SCHEMA, check_finite, frame_to_scenes, read_table
 from lvdiffusor.dataset_variants import VARIANTS
 from lvdiffusor.diffusion.train import TrainConfig, TrainResult, train_model
+from lvdiffusor.diffusion.pose import symmetries_of
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.io import write_json, write_text
@@ -110,7 +111,7 @@ def train_variant(params: Mapping[str, Any], domain: Domain, dataset_path: Path,
     result = train_model(
         train, val,
         domain=domain.name, categories=domain.categories, workspace=domain.ws,
-        max_objects=domain.max_objects, stacking=domain.stacking, symmetries=domain.symmetries,
+        max_objects=domain.max_objects, stacking=domain.stacking, symmetries=symmetries_of(domain),
         model_cfg=model_cfg, train_cfg=to_dict(params["train"]),
         seed=int(seed), out_path=model_path, resume=resume, on_round=on_round,
     )
