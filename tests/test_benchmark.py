@@ -111,6 +111,27 @@ def test_a_scene_breaks_the_rules_exactly_when_its_note_says_so(benchmarks, doma
 
 
 @pytest.mark.parametrize("name", DOMAIN_NAMES)
+def test_every_cup_and_mug_turns_its_handle_to_the_dominant_hand(root, benchmarks, domains, name):
+    """A left-hander's cup is the right-hander's mirrored, handle to the left (yaw pi): the files
+    predate the yaw and had every handle at yaw 0, the right hand's, which the val study of issue
+    31 showed as a 180-degree error on every left-handed mug."""
+    from lvdiffusor.evaluation.benchmark import load_val
+    from lvdiffusor.functional import orientation_cases
+
+    domain = domains[name]
+    val = load_val(Paths(root, name).val_set, domain)
+    checked = 0
+    for scene in [*benchmarks[name], *val]:
+        for rule, objs, anchor in orientation_cases(scene, domain):
+            if rule.kind == "faces":
+                for i in objs:
+                    checked += 1
+                    assert rule.holds(scene.objects[i], anchor, domain.handedness, domain.symmetry(rule.object)), \
+                        (scene.id, i, scene.objects[i].yaw)
+    assert checked >= 8
+
+
+@pytest.mark.parametrize("name", DOMAIN_NAMES)
 def test_no_benchmark_layout_equals_a_generated_one(benchmarks, domains, photos, name):
     domain = domains[name]
     nearest = {s.id: _rms(s, _generated(s, domain, photos)) for s in benchmarks[name]}

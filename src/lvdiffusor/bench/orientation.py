@@ -83,7 +83,7 @@ def _fmt(v, spec: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from lvdiffusor.diffusion import draw_goals, train_model
+    from lvdiffusor.diffusion import draw_goals, save_model, train_model
     from lvdiffusor.diffusion.pose import symmetries_of
     from lvdiffusor.diffusion.pose import ORIENTATIONS
     from lvdiffusor.domains import load_domain
@@ -104,6 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="the dataset's val split (`val`, the default), each domain's hand-made val set "
                              "(`handmade`, benchmarks/val/D.json) or a val set file; repeatable")
     parser.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
+    parser.add_argument("--save-models", type=Path, default=None, metavar="DIR",
+                        help="also write each trained model to DIR/D_ORIENTATION_seedS.pt (for `lvd bench diffusion --model`)")
     args = parser.parse_args(argv)
     params = load_params()
     names = args.domains.split(",") if args.domains else list(params.domains)
@@ -115,6 +117,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sampler = to_dict(params.sampler)
     solver = sampler.pop("name")
     rows = []
+    if args.save_models is not None:
+        args.save_models.mkdir(parents=True, exist_ok=True)
     print(f"lvd bench orientation: orientations {orientations}, seeds {seeds}, K={args.k}, sampler {solver} "
           f"(guided: {'guidance' in sampler}), train steps {params.train.steps}")
     for name in names:
@@ -146,6 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                     symmetries=symmetries_of(domain), model_cfg=cfg, train_cfg=to_dict(params.train),
                                     seed=seed).model
                 seconds.append(time.perf_counter() - t0)
+                if args.save_models is not None:
+                    save_model(args.save_models / f"{name}_{orientation}_seed{seed}.pt", model)
                 for where, scenes in sets.items():
                     goals = draw_goals(model, [configuration(s) for s in scenes], args.k, solver, sampler, seed)
                     per_set[where].append(score_orientation(scenes, goals.positions, goals.yaws, domain,

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import pickle
 import re
+import sys
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -139,17 +140,21 @@ class GoalModel:
                train_state: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Returns the dict that the model file holds."""
         state = weights if weights is not None else self.score_net.state_dict()
+        # Names interned: pickle writes a string once per object, so whether two equal names (a
+        # category in `categories` and in `symmetries`, "none" as a symmetry and an orientation)
+        # are one object or two would show in the bytes, and a model trained in a worker process
+        # would differ from the same model trained in this one.
         rec = {
             "format": FORMAT,
             "version": VERSION,
             "domain": self.domain,
-            "categories": list(self.categories),
+            "categories": interned(list(self.categories)),
             "workspace": [float(self.workspace.width), float(self.workspace.height)],
             "max_objects": int(self.max_objects),
-            "stacking": dict(self.stacking),
-            "symmetries": dict(self.symmetries),
+            "stacking": interned(dict(self.stacking)),
+            "symmetries": interned(dict(self.symmetries)),
             "normalisation": {"half_extent": self.half_extent},
-            "model": dict(self.model_cfg),
+            "model": interned(dict(self.model_cfg)),
             "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
             "metrics": dict(self.metrics),
         }
@@ -158,6 +163,21 @@ class GoalModel:
         if train_state is not None:
             rec["train_state"] = train_state
         return rec
+
+
+def interned(value: Any) -> Any:
+    """Returns `value` with the strings of its dicts, lists and tuples interned (tensors as they are).
+
+    So that equal bytes come of equal models: pickle writes a string once per object and refers
+    back to it after, so two equal strings that are one object or two pickle differently.
+    """
+    if isinstance(value, str):
+        return sys.intern(value)
+    if type(value) is dict:
+        return {interned(k): interned(v) for k, v in value.items()}
+    if type(value) in (list, tuple):
+        return type(value)(interned(v) for v in value)
+    return value
 
 
 def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_objects: int,

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import copy
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,7 +34,7 @@ from tqdm.auto import tqdm
 
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.loss import DSMLoss
-from lvdiffusor.diffusion.model import GoalModel, ModelFileError, new_model, read_model_file, save_model
+from lvdiffusor.diffusion.model import GoalModel, ModelFileError, interned, new_model, read_model_file, save_model
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, Workspace
 
@@ -302,12 +301,12 @@ class TrainingRun:
             raise ModelFileError(f"{source}: was trained with another batch size, batching or seed; resume needs the same")
         self.model.score_net.load_state_dict(state["net"])
         self.ema.load_state_dict(state["ema"])
-        self.opt.load_state_dict(_interned(state["optimizer"]))
+        self.opt.load_state_dict(interned(state["optimizer"]))
         self.gen.set_state(state["generator"].cpu())
         self.perm_gen.set_state(state["perm_generator"].cpu())
         self.order = state["order"].numpy() if state.get("order") is not None else None
         self.cursor, self.epoch, self.step = int(state["cursor"]), int(state["epoch"]), int(state["step"])
-        self.history = _interned([dict(h) for h in state["history"]])
+        self.history = interned([dict(h) for h in state["history"]])
         self.best_val, self.best_step = float(state["best_val"]), int(state["best_step"])
         self.best_weights = state.get("best_weights")
 
@@ -318,23 +317,6 @@ class TrainingRun:
         self.model.metrics = self.metrics(stopped)
         self.model.unfinished = {"step": self.step, "steps": self.budget} if stopped is None else None
         save_model(path, self.model, weights=self.saved_weights(), train_state=self.state())
-
-
-def _interned(value: Any) -> Any:
-    """Returns `value` with the strings of its dicts, lists and tuples interned (tensors as they are).
-
-    So that a resumed training writes the bytes of one never stopped: pickle writes a string once
-    and refers back to it where the same object recurs, and a name the code spells (Adam's "lr",
-    "step", the loss curve's "val_loss") is one interned object throughout a fresh run, while each
-    string read from a checkpoint is an object of its own.
-    """
-    if isinstance(value, str):
-        return sys.intern(value)
-    if type(value) is dict:
-        return {_interned(k): _interned(v) for k, v in value.items()}
-    if type(value) in (list, tuple):
-        return type(value)(_interned(v) for v in value)
-    return value
 
 
 def train_model(
