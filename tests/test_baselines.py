@@ -20,6 +20,7 @@ from lvdiffusor.evaluation.baselines import (
 )
 from lvdiffusor.evaluation.methods import DiffusionMethod
 from lvdiffusor.evaluation.model_free import DalleBotMethod, RandNoCollMethod, configuration, dallebot_prompt
+from lvdiffusor.geometry import fold_yaw
 from lvdiffusor.scene import Scene, SceneObject, pairwise_overlap
 
 
@@ -52,11 +53,25 @@ def test_rand_no_coll_never_overlaps_and_stays_inside(office, dinner, seed):
     for domain, scene in ((office, full_desk()), (dinner, place_setting())):
         placer = RandNoColl(domain)
         goals = placer.goals(scene, 4, np.random.default_rng(seed))
-        assert goals.shape == (4, len(scene), 2)
-        for xy in goals:
-            layout = scene.with_positions(xy)
-            assert all(domain.ws.contains(o, tol=0.0) for o in layout.objects)
-            assert pairwise_overlap(xy, scene.sizes()).max() == 0.0
+        assert goals.shape == (4, len(scene), 3)
+        for poses in goals:
+            layout = scene.with_poses(poses)
+            assert all(domain.ws.contains(o, tol=1e-9) for o in layout.objects)
+            assert pairwise_overlap(poses[:, :2], scene.sizes(), poses[:, 2]).max() < 1e-12
+            for o, yaw in zip(scene.objects, poses[:, 2]):  # uniform yaws, folded by the symmetry
+                assert yaw == fold_yaw(yaw, domain.symmetry(o.category))
+                assert yaw == 0.0 or domain.symmetry(o.category) != "full"
+
+
+def test_rand_no_coll_yaws_are_uniform_over_each_symmetry(dinner):
+    rng = np.random.default_rng(0)
+    placer = RandNoColl(dinner)
+    poses = np.concatenate([placer.layout(place_setting(), rng)[None] for _ in range(300)])
+    cats = place_setting().categories
+    cup, knife = poses[:, cats.index("cup"), 2], poses[:, cats.index("knife"), 2]
+    # a quarter of each range's draws in each quarter of it
+    assert np.histogram(cup, bins=4, range=(-math.pi, math.pi))[0].min() > 50
+    assert np.histogram(knife, bins=4, range=(-math.pi / 2, math.pi / 2))[0].min() > 50
 
 
 def test_rand_no_coll_is_seeded(dinner):
@@ -104,8 +119,12 @@ def test_hungarian_matches_same_category_by_size():
         obj("book", 0.152, 0.221, -0.4, 0.1),  # the small book
         obj("lamp", 0.17, 0.17, 0.0, 0.3),  # nobody asked for it
     ]
-    xy = match_detections(scene, detections)
-    np.testing.assert_array_equal(xy, [[-0.4, 0.1], [0.2, -0.1], [0.4, 0.1]])
+    poses = match_detections(scene, detections)
+    np.testing.assert_array_equal(poses, [[-0.4, 0.1, 0.0], [0.2, -0.1, 0.0], [0.4, 0.1, 0.0]])
+    # the detector's yaw is the goal's; a box read with its sides the other way round is turned a quarter
+    turned = [detections[0].turned(0.3), obj("mouse", 0.11, 0.065, 0.2, -0.1), detections[2]]
+    poses = match_detections(scene, turned)
+    assert poses[:, 2].tolist() == pytest.approx([0.0, math.pi / 2, 0.3])
     with pytest.raises(BaselineError, match="scene books"):
         match_detections(scene, detections[:2])
 
@@ -157,7 +176,7 @@ def test_dallebot_failure_path_counts_ten_attempts_and_scores_a_random_layout(di
     result = DalleBotMethod(bot).generate([place_setting()], 2, seed=0)
     assert result.extras["failures"] == 2 and result.extras["failure_rate"] == 1.0
     assert result.extras["attempts_mean"] == 10.0 and result.extras["rejected_missing"] == 20.0
-    assert result.goals[0].shape == (2, 5, 2)
+    assert result.goals[0].shape == (2, 5, 3)  # poses: the random layout's, at its own yaws
 
 
 def test_dallebot_takes_the_first_image_that_passes(dinner):
@@ -168,7 +187,8 @@ def test_dallebot_takes_the_first_image_that_passes(dinner):
     bot = DalleBot(FakeVLM(), detector, dinner, lambda s: "p", RandNoColl(dinner), max_attempts=10)
     xy, record = bot.goal(configuration(truth), seed=1)
     assert record.success and record.attempts == 3 and record.reasons == ["duplicate knife"] * 2
-    np.testing.assert_allclose(xy, truth.positions() + (0.01, 0.0), atol=1e-12)
+    np.testing.assert_allclose(xy[:, :2], truth.positions() + (0.01, 0.0), atol=1e-12)
+    assert not xy[:, 2].any()  # the detections' yaw, upright
 
 
 def test_dallebot_prompt_asks_for_the_test_objects(dinner):
@@ -183,14 +203,20 @@ def test_dallebot_prompt_asks_for_the_test_objects(dinner):
 def test_methods_see_the_configuration_not_the_ground_truth(dinner):
     seen = []
 
-    def fake_sample_goals(model, scenes, num_samples, solver, solver_cfg, seed):
-        seen.extend(scenes)
-        return [np.zeros((num_samples, len(s), 2)) for s in scenes]
+    def fake_draw_goals(model, scenes, num_samples, solver, solver_cfg, seed):
+        from types import SimpleNamespace
 
-    method = DiffusionMethod("ours", object(), "heun", {"steps": 3}, fake_sample_goals)
-    result = method.generate([place_setting()], 3, seed=0)
-    assert result.goals[0].shape == (3, 5, 2) and result.num_goals == 3
+        seen.extend(scenes)
+        return SimpleNamespace(positions=[np.zeros((num_samples, len(s), 2)) for s in scenes],
+                               yaws=[np.full((num_samples, len(s)), 0.5) for s in scenes], nfe=1)
+
+    method = DiffusionMethod("ours", object(), "heun", {"steps": 3}, fake_draw_goals)
+    turned = Scene("turned", [o.turned(0.3) for o in place_setting().objects])
+    result = method.generate([turned], 3, seed=0)
+    assert result.goals[0].shape == (3, 5, 3) and result.num_goals == 3
+    assert np.all(result.goals[0][..., 2] == 0.5)  # the model's yaw
     assert not any(o.has_pose for o in seen[0].objects)
+    assert all(o.yaw == 0.0 for o in seen[0].objects)  # nor the test layout's yaw
     assert [o.category for o in seen[0].objects] == place_setting().categories
 
 
@@ -208,7 +234,7 @@ def test_baselines_are_configured_by_params(params, dinner):
 
     ev = to_dict(params.eval)
     placer = RandNoColl(dinner, **ev["rand_no_coll"])
-    assert placer.layout(place_setting(), np.random.default_rng(0)).shape == (5, 2)
+    assert placer.layout(place_setting(), np.random.default_rng(0)).shape == (5, 3)
     assert ev["dallebot"]["max_attempts"] == 10
 
 

@@ -13,6 +13,7 @@ from lvdiffusor.evaluation import KLConfig, aggregate_test_set, run_methods
 from lvdiffusor.evaluation.lookup import Lookup
 from lvdiffusor.evaluation.methods import LookupMethod
 from lvdiffusor.evaluation.model_free import MethodResult
+from lvdiffusor.evaluation.metrics import as_poses
 from lvdiffusor.evaluation.treatment import treat_goals, treated_scores
 from lvdiffusor.functional import has_collision
 from lvdiffusor.io import write_json
@@ -33,7 +34,7 @@ def setting(i: int = 0, dx: float = 0.0) -> Scene:
 
 
 class FixedGoals:
-    """A baseline that emits the given goals (per scene K x N x 2), whatever it is asked."""
+    """A baseline that emits the given goals (per scene K x N x 3 poses), whatever it is asked."""
 
     def __init__(self, key: str, goals: list[np.ndarray]):
         self.key = key
@@ -49,7 +50,7 @@ def colliding_and_clean(scenes: list[Scene]) -> list[np.ndarray]:
     for s in scenes:
         bad = s.positions().copy()
         bad[1] = bad[0] + (0.05, 0.0)  # the fork laid over the plate
-        out.append(np.stack([bad, s.positions()]))
+        out.append(as_poses(np.stack([bad, s.positions()]), 0.0))
     return out
 
 
@@ -84,7 +85,7 @@ def test_a_colliding_baseline_goal_collides_raw_and_not_after_the_treatment(dinn
 
 def test_the_treatment_leaves_collision_free_goals_alone(dinner):
     scenes = [setting(i, 0.01 * i) for i in range(3)]
-    goals = [np.stack([s.positions()] * 2) for s in scenes]
+    goals = [as_poses(np.stack([s.positions()] * 2), 0.0) for s in scenes]
     treated, counters = treat_goals(dinner, scenes, goals)
     assert counters["goals_repaired"] == 0 and counters["mean_repair_m"] == 0.0
     for a, b in zip(goals, treated):
@@ -118,9 +119,9 @@ def test_lookup_gives_k_distinct_goals_when_enough_distinct_layouts_exist(dinner
     distinct layouts, not five copies and the original."""
     lookup = Lookup(dinner, train_layouts(6, copies=5))
     drawn = lookup.draw(setting(), 6, np.random.default_rng(0))
-    assert drawn.goals.shape == (6, 4, 2) and drawn.distinct == 6 and drawn.other_objects == 0
+    assert drawn.goals.shape == (6, 4, 3) and drawn.distinct == 6 and drawn.other_objects == 0
     assert_distinct(drawn.goals)
-    np.testing.assert_allclose(drawn.goals[0], setting().positions())  # the nearest first
+    np.testing.assert_allclose(drawn.goals[0], as_poses(setting().positions(), 0.0))  # the nearest first, its yaws
 
 
 def test_lookup_fills_in_from_the_nearest_other_objects_then_repeats_and_says_so(dinner):
@@ -130,7 +131,16 @@ def test_lookup_fills_in_from_the_nearest_other_objects_then_repeats_and_says_so
     drawn = lookup.draw(setting(), 3, np.random.default_rng(0))
     assert drawn.distinct == 3 and drawn.other_objects == 1
     assert_distinct(drawn.goals)
-    np.testing.assert_allclose(drawn.goals[2], setting(9, 0.03).positions())  # the other multiset's goal last
+    np.testing.assert_allclose(drawn.goals[2][:, :2], setting(9, 0.03).positions())  # the other multiset's goal last
+
+
+def test_lookup_copies_its_layouts_yaw_and_fills_in_upright(dinner):
+    turned = [Scene(f"l{i}", [o.turned(0.2 if o.category == "knife" else 0.0) for o in setting(i, 0.01 * i).objects])
+              for i in range(2)]
+    with_cup = Scene("q", [*setting().objects, SceneObject("cup", 0.11, 0.08)])
+    drawn = Lookup(dinner, turned).draw(with_cup, 2, np.random.default_rng(0))
+    knife, cup = with_cup.categories.index("knife"), with_cup.categories.index("cup")
+    assert np.all(drawn.goals[:, knife, 2] == 0.2) and np.all(drawn.goals[:, cup, 2] == 0.0)
 
     few = LookupMethod(Lookup(dinner, train_layouts(2, copies=3)))
     result = few.generate([setting(0), setting(1)], 4, seed=0)

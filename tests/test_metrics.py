@@ -10,12 +10,14 @@ import pytest
 from lvdiffusor.evaluation.metrics import (
     KLConfig,
     MetricError,
+    as_poses,
     collision_rate,
     coverage_score,
     functional_accuracy,
     kde_on_grid,
     kl_divergence,
     marginal_kl,
+    goal_scenes,
     goal_scores,
     matching_distance,
     matching_distances,
@@ -341,7 +343,7 @@ def test_goals_read_back_from_their_table_in_scene_order_and_bad_tables_are_name
 
     rng = np.random.default_rng(2)
     scenes = [setting(), two_forks(), Scene("third", [obj("plate", PLATE, 0.0, 0.0)])]
-    goals = {m: [rng.uniform(-0.4, 0.4, (int(rng.integers(1, 5)), len(s), 2)) for s in scenes] for m in ("ours", "lookup")}
+    goals = {m: [rng.uniform(-0.4, 0.4, (int(rng.integers(1, 5)), len(s), 3)) for s in scenes] for m in ("ours", "lookup")}
     df = goals_frame({"pipeline": SimpleNamespace(scenes=scenes, goals=goals)})
     shuffled = df.sample(frac=1.0, random_state=0)  # the rows in any order
     back = goals_from_frame(shuffled, {"pipeline": scenes})["pipeline"]
@@ -352,3 +354,18 @@ def test_goals_read_back_from_their_table_in_scene_order_and_bad_tables_are_name
         goals_from_frame(df.drop(df.index[(df.method == "lookup") & (df.scene_id == "s")][:1]), {"pipeline": scenes})
     with pytest.raises(MetricError, match="test set 'val'"):
         goals_from_frame(df.assign(test_set="val"), {"pipeline": scenes})
+
+
+def test_goals_are_poses_whose_yaw_the_rates_use_and_the_coverage_does_not(dinner):
+    """A goal is (x, y, yaw) per object: a knife laid flat across the plate's edge collides as
+    turned and not upright, while the coverage (the paper's, of positions) is the same."""
+    from lvdiffusor.evaluation.scoring import score_goals
+
+    scene = Scene("s", [obj("plate", PLATE, 0.0, 0.0), obj("knife", (0.02, 0.21), 0.2, 0.0)])
+    upright = as_poses(scene.positions()[None], 0.0)
+    across = as_poses(scene.positions()[None], [[0.0, math.pi / 2]])
+    a = score_goals([scene], [upright], dinner, 0.0, {})
+    b = score_goals([scene], [across], dinner, 0.0, {})
+    assert a.rates["collision_rate"] == 0.0 and b.rates["collision_rate"] == 1.0
+    assert a.coverage == b.coverage == [0.0]
+    assert [o.yaw for o in goal_scenes(scene, across)[0].objects] == [0.0, math.pi / 2]

@@ -49,14 +49,17 @@ def hand_scenes(n: int = 8) -> list[Scene]:
 
 
 def near_truth(noise: float, scenes: list[Scene]):
-    """Returns a fake sample_goals: the ground truth (smuggled in by the test) plus noise."""
+    """Returns a fake draw_goals: the ground truth (smuggled in by the test) plus noise, at yaw 0."""
+    from types import SimpleNamespace
+
     truth = {s.id: s.positions() for s in scenes}
 
-    def sample_goals(model, query, num_samples, solver, solver_cfg, seed):
+    def draw_goals(model, query, num_samples, solver, solver_cfg, seed):
         rng = np.random.default_rng(seed)
-        return [truth[s.id][None] + rng.normal(0, noise, (num_samples, len(s), 2)) for s in query]
+        xy = [truth[s.id][None] + rng.normal(0, noise, (num_samples, len(s), 2)) for s in query]
+        return SimpleNamespace(positions=xy, yaws=[np.zeros(g.shape[:2]) for g in xy], nfe=1)
 
-    return sample_goals
+    return draw_goals
 
 
 def methods_for(scenes, dinner, noises):
@@ -294,6 +297,7 @@ def test_figures_of_one_domain(tmp_path, dinner, seeds_run):
 def test_the_scenes_where_ours_falls_furthest_behind_the_rival_and_their_figure(tmp_path, dinner):
     from PIL import Image
 
+    from lvdiffusor.evaluation.metrics import as_poses
     from lvdiffusor.render import grid_size_px
     from lvdiffusor.reporting.figures import behind_figure, furthest_behind
 
@@ -303,8 +307,8 @@ def test_the_scenes_where_ours_falls_furthest_behind_the_rival_and_their_figure(
     # ours: scene 2 far off (0.10 m per object), scene 0 a little (0.02 m), 1 and 3 on the truth;
     # the rival: 0.03 m off everywhere; each goal set holds a poor goal first, so "closest" matters
     far = {0: 0.02, 2: 0.10}
-    ours = [np.stack([t + 0.2, t + far.get(i, 0.0) * off / 0.05]) for i, t in enumerate(truth)]
-    rival = [np.stack([t + 0.3, t + 0.03 * off / 0.05, t + 0.25]) for t in truth]
+    ours = [as_poses(np.stack([t + 0.2, t + far.get(i, 0.0) * off / 0.05]), 0.0) for i, t in enumerate(truth)]
+    rival = [as_poses(np.stack([t + 0.3, t + 0.03 * off / 0.05, t + 0.25]), 0.0) for t in truth]
     rows = furthest_behind(scenes, {"ours": ours, "dallebot": rival}, 3, "dallebot")
     assert [r[0] for r in rows] == [2, 0, 1]  # ours 0.036 behind; then 0.002 ahead; then 1 and 3 tie, by index
     i, a, b, c_ours, c_rival = rows[0]

@@ -65,7 +65,7 @@ TEXT_ONLY_SCHEMA: dict[str, pa.DataType] = {**LAYOUT_SCHEMA, "prompt": pa.string
 # object of each of the K samples, objects in the test scene's order.
 GOALS_SCHEMA: dict[str, pa.DataType] = {
     "test_set": pa.string(), "method": pa.string(), "scene_id": pa.string(), "sample": pa.int16(),
-    "object_index": pa.int16(), "x": pa.float32(), "y": pa.float32(),
+    "object_index": pa.int16(), "x": pa.float32(), "y": pa.float32(), "yaw": pa.float32(),
 }
 REJECTIONS_SCHEMA: dict[str, pa.DataType] = {
     "scene_id": pa.string(), "domain": pa.string(), "stage": pa.string(), "reason": pa.string(),

@@ -121,6 +121,11 @@ class Scene:
         objs = [o.moved(p[0], p[1]) for o, p in zip(self.objects, np.asarray(xy))]
         return Scene(self.id, objs, dict(self.meta))
 
+    def with_poses(self, poses: np.ndarray) -> "Scene":
+        """Returns the scene with each object moved and turned to its row (x, y, yaw) of `poses`."""
+        objs = [o.moved(float(p[0]), float(p[1])).turned(float(p[2])) for o, p in zip(self.objects, np.asarray(poses))]
+        return Scene(self.id, objs, dict(self.meta))
+
     def of_category(self, category: str) -> list[int]:
         return [i for i, o in enumerate(self.objects) if o.category == category]
 

@@ -70,7 +70,7 @@ def parse_settings(text: str) -> list[tuple[str, dict, dict, dict]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from lvdiffusor.diffusion import load_model, sample_goals, train_model
+    from lvdiffusor.diffusion import draw_goals, load_model, train_model
     from lvdiffusor.diffusion.pose import symmetries_of
     from lvdiffusor.domains import load_domain
     from lvdiffusor.evaluation import run_methods
@@ -167,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rows = []
             for seed in seeds:
                 model, sec, rate, steps, parameters = model_of(model_over, train_over, seed)
-                method = DiffusionMethod("ours", model, solver, merge_sampler(sampler, sampler_over), sample_goals)
+                method = DiffusionMethod("ours", model, solver, merge_sampler(sampler, sampler_over), draw_goals)
                 for r in range(args.repeats):
                     s = run_methods(scenes, [method], domain, args.k, seed + 1000 * r, desc=label).scores["ours"]
                     rows.append((np.mean(s.coverage), np.mean(s.goal_distance), s.rates["functional_accuracy"],

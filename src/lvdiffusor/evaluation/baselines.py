@@ -1,13 +1,15 @@
 """The paper's baselines: Rand-No-Coll and a DALL-E-Bot-style zero-shot VLM pipeline.
 
 Rand-No-Coll (the paper's lower bound, after DALL-E-Bot): every object at a uniformly random
-centre that keeps its box inside the workspace, redrawn until it overlaps nothing placed before.
+yaw (folded by its symmetry: a plate's is 0) and a uniformly random centre that keeps its turned
+box inside the workspace, redrawn until it overlaps nothing placed before.
 
 DALL-E-Bot-style (Kapelyukh et al., as the paper runs it): the same VLM backend is prompted for
 the test objects; the image is detected; it passes the filter when every requested object is
 present, no category appears more often than requested, and no two of the requested boxes
 overlap (intended stacking, a cup on its saucer, is allowed); detections are matched to the test
-objects by the Hungarian algorithm on category and size, and their centres are the goal. At most
+objects by the Hungarian algorithm on category and size, and their poses (centre and the
+detector's yaw) are the goal. At most
 `max_attempts` images are tried per goal. When all fail, the failure is counted and the goal
 scored for that sample is a Rand-No-Coll layout, so a failure costs coverage as it would cost a
 robot a tidy table.
@@ -27,6 +29,7 @@ from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
+from lvdiffusor.geometry import fold_yaw, footprints, overlaps
 from lvdiffusor.scene import Scene, SceneObject, overlapping_pairs
 
 
@@ -43,45 +46,56 @@ class RandNoColl:
         self.max_restarts = max_restarts
 
     def layout(self, scene: Scene, rng: np.random.Generator) -> np.ndarray:
-        """Returns N x 2 centres: every box inside the workspace, no two boxes overlapping."""
-        sizes = scene.footprints()  # the boxes around turned objects: positions only
-        limit = self.domain.ws.half_extent - sizes / 2.0
+        """Returns N x 3 poses (x, y, yaw): every turned box inside the workspace (its footprint, the
+        axis-aligned box around it as turned, inside), no two turned boxes overlapping (separating
+        axes, lvdiffusor.geometry.overlaps). The yaws are drawn anew at each restart."""
+        own = scene.sizes()
+        limit = self.domain.ws.half_extent - own / 2.0
         if (limit < 0).any():
             i = int(np.argwhere(limit < 0)[0, 0])
             raise BaselineError(f"scene {scene.id}: object {i} ({scene.objects[i].category}) is larger than the workspace")
+        symmetry = [self.domain.symmetry(o.category) for o in scene.objects]
         # Largest first: small objects fit in the gaps big ones leave, not the other way round.
-        order = np.argsort(-sizes.prod(axis=1), kind="stable")
+        order = np.argsort(-own.prod(axis=1), kind="stable")
         for _ in range(self.max_restarts):
-            xy = self._try_layout(sizes, limit, order, rng)
+            yaw = np.array([fold_yaw(t, s) for t, s in zip(rng.uniform(-math.pi, math.pi, len(own)), symmetry)])
+            sizes = footprints(own, yaw)
+            reach = self.domain.ws.half_extent - sizes / 2.0
+            if (reach < 0).any():
+                continue  # a turn whose footprint does not fit: draw the yaws again
+            xy = self._try_layout(own, yaw, reach, order, rng)
             if xy is not None:
-                return xy
+                return np.concatenate([xy, yaw[:, None]], axis=1)
         raise BaselineError(
             f"scene {scene.id}: no collision-free random layout in {self.max_restarts} restarts "
             f"of {self.max_tries} tries per object"
         )
 
-    def _try_layout(self, sizes, limit, order, rng) -> np.ndarray | None:
+    def _try_layout(self, sizes, yaw, limit, order, rng) -> np.ndarray | None:
+        """Returns N x 2 centres of the boxes (own sizes, turned by yaw) placed in `order`, each at
+        the first of max_tries uniform candidates within `limit` that overlaps nothing placed; None
+        when an object finds none."""
         xy = np.zeros_like(sizes)
         placed: list[int] = []
         for i in order:
             candidates = rng.uniform(-limit[i], limit[i], size=(self.max_tries, 2))
-            for c in candidates:
-                if not placed or not _overlaps_any(c, sizes[i], xy[placed], sizes[placed]):
-                    xy[i] = c
-                    placed.append(int(i))
-                    break
+            if placed:
+                t, p = len(candidates), len(placed)
+                hit = overlaps(np.repeat(candidates, p, axis=0), np.broadcast_to(sizes[i], (t * p, 2)),
+                               np.full(t * p, yaw[i]), np.tile(xy[placed], (t, 1)), np.tile(sizes[placed], (t, 1)),
+                               np.tile(yaw[placed], t)).reshape(t, p).any(axis=1)
+                if hit.all():
+                    return None
+                c = candidates[int(np.argmin(hit))]
             else:
-                return None
+                c = candidates[0]
+            xy[i] = c
+            placed.append(int(i))
         return xy
 
     def goals(self, scene: Scene, num_samples: int, rng: np.random.Generator) -> np.ndarray:
-        """Returns K x N x 2 independent random layouts."""
+        """Returns K x N x 3 independent random layouts (poses)."""
         return np.stack([self.layout(scene, rng) for _ in range(num_samples)])
-
-
-def _overlaps_any(c: np.ndarray, size: np.ndarray, xy: np.ndarray, sizes: np.ndarray) -> bool:
-    gap = np.abs(xy - c) - (sizes + size) / 2.0
-    return bool(np.any((gap[:, 0] < 0) & (gap[:, 1] < 0)))
 
 
 class ImageGenerator(Protocol):
@@ -119,7 +133,7 @@ def filter_detections(scene: Scene, detections: Sequence[SceneObject], domain: D
 
 
 def match_detections(scene: Scene, detections: Sequence[SceneObject]) -> np.ndarray:
-    """Returns N x 2 goal centres: detection centres matched to the scene's objects.
+    """Returns N x 3 goal poses: the poses (centre, yaw) of the detections matched to the scene's objects.
 
     Hungarian matching on a cost of category (mismatch forbidden) and size (summed absolute log
     ratio of width and height), so the biggest detected book goes to the biggest test book.
@@ -134,10 +148,14 @@ def match_detections(scene: Scene, detections: Sequence[SceneObject]) -> np.ndar
     rows, cols = linear_sum_assignment(cost)
     if len(rows) < n or (cost[rows, cols] >= forbidden).any():
         raise BaselineError(f"scene {scene.id}: detections do not cover every test object")
-    xy = np.zeros((n, 2))
+    poses = np.zeros((n, 3))
     for i, j in zip(rows, cols):
-        xy[i] = (detections[j].x, detections[j].y)
-    return xy
+        d, o = detections[j], scene.objects[i]
+        # A box read with its sides the other way round (its width along the object's height) is
+        # the object turned a quarter turn from the yaw the detector gave it.
+        swapped = abs(math.log(d.width / o.height)) + abs(math.log(d.height / o.width)) < cost[i, j]
+        poses[i] = (d.x, d.y, d.yaw + (math.pi / 2 if swapped else 0.0))
+    return poses
 
 
 @dataclass
@@ -170,7 +188,7 @@ class DalleBot:
         self.max_attempts = max_attempts
 
     def goal(self, scene: Scene, seed: int) -> tuple[np.ndarray, DalleBotRecord]:
-        """Returns one goal (N x 2) and the record of the attempts that made it.
+        """Returns one goal (N x 3 poses) and the record of the attempts that made it.
 
         Attempt a prompts the VLM with seed attempt_seed(seed, a), and a failed goal's random
         layout draws from default_rng([seed, max_attempts]): reproducible, and no two goals
@@ -184,10 +202,11 @@ class DalleBot:
             detections = self.detector.detect(image)
             reason = filter_detections(scene, detections, self.domain)
             if reason is None:
-                xy = match_detections(scene, detections)
-                # Same contract as the diffusion goals: centres clipped so the test boxes fit.
-                xy = self.domain.ws.clip_centres(xy, scene.footprints())
-                return xy, DalleBotRecord(a + 1, True, time.perf_counter() - start, reasons)
+                poses = match_detections(scene, detections)
+                poses[:, 2] = [fold_yaw(t, self.domain.symmetry(o.category)) for t, o in zip(poses[:, 2], scene.objects)]
+                # Same contract as the diffusion goals: centres clipped so the test boxes fit as turned.
+                poses[:, :2] = self.domain.ws.clip_centres(poses[:, :2], footprints(scene.sizes(), poses[:, 2]))
+                return poses, DalleBotRecord(a + 1, True, time.perf_counter() - start, reasons)
             reasons.append(reason)
         xy = self.fallback.layout(scene, np.random.default_rng([seed, self.max_attempts]))
         return xy, DalleBotRecord(self.max_attempts, False, time.perf_counter() - start, reasons)

@@ -35,7 +35,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
     `baselines` gives the MODEL_FREE methods by key: as stage `baselines` drew them (StoredMethod),
     or built to draw here (lvdiffusor.jobs.baselines.build_baselines).
     """
-    from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.diffusion import draw_goals, load_model
     from lvdiffusor.diffusion.sampler_config import load_sampler_config, merge_sampler
     from lvdiffusor.evaluation.config import load_eval_config
 
@@ -49,7 +49,7 @@ def make_methods(params: Mapping, domain: Domain, model_path: Callable[[str], An
             wanted[key] = (variant, cfg)  # a variation that changes nothing would be a copy of its row
     models = {variant: load_model(model_path(variant)) for variant in dict.fromkeys(v for v, _ in wanted.values())}
     methods: list[GoalMethod] = [
-        DiffusionMethod(key, models[variant], solver, cfg, sample_goals) for key, (variant, cfg) in wanted.items()
+        DiffusionMethod(key, models[variant], solver, cfg, draw_goals) for key, (variant, cfg) in wanted.items()
     ]
     missing = [k for k in MODEL_FREE if k not in baselines]
     if missing:

@@ -7,7 +7,7 @@ For a test configuration (categories and sizes, no poses), the K nearest trainin
    (fewest objects to add or drop: the same objects first), then by how well their objects' sizes
    fit the test objects' (the Hungarian matching cost on category and |log| size ratio, as
    DALL-E-Bot-style matches detections);
-2. each test object takes the position of the training object it is matched to, its centre
+2. each test object takes the pose (centre and yaw) of the training object it is matched to, its centre
    clipped so its box lies inside the workspace;
 3. the K goals are the first K in that order that are distinct: a layout whose copied positions
    equal (to 0.1 mm, the rounding lvdiffusor.placement checks at) those of one taken already adds
@@ -34,6 +34,7 @@ from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.baselines import BaselineError
+from lvdiffusor.geometry import footprints
 from lvdiffusor.scene import Scene, free_spot
 
 FORBIDDEN = 1e6
@@ -42,8 +43,8 @@ DISTINCT_DECIMALS = 4  # goals equal when rounded to 0.1 mm are one goal (lvdiff
 
 @dataclass(frozen=True)
 class Neighbour:
-    """A training layout taken for a test configuration: the positions it gives the test objects
-    (NaN where none of its objects is matched) and whether its objects differ from the test's."""
+    """A training layout taken for a test configuration: the poses (x, y, yaw) it gives the test
+    objects (NaN where none of its objects is matched) and whether its objects differ from the test's."""
 
     layout: Scene
     xy: np.ndarray
@@ -54,7 +55,7 @@ class Neighbour:
 class LookupGoals:
     """Lookup's K goals of one test configuration."""
 
-    goals: np.ndarray  # K x N x 2
+    goals: np.ndarray  # K x N x 3 poses
     distinct: int  # distinct goals among them (< K: the training table holds no more, and they repeat)
     other_objects: int  # goals copied from a layout whose multiset of categories differs from the test's
 
@@ -120,7 +121,7 @@ class Lookup:
         return chosen
 
     def draw(self, scene: Scene, num_samples: int, rng: np.random.Generator) -> LookupGoals:
-        """Returns K x N x 2 goal centres copied from the K nearest distinct training layouts (they
+        """Returns K x N x 3 goal poses copied from the K nearest distinct training layouts (they
         repeat in order where the table holds fewer), with how many are distinct and how many come
         from a layout of other objects."""
         near = self.neighbours(scene, num_samples)
@@ -129,25 +130,28 @@ class Lookup:
         return LookupGoals(goals, len(near), sum(n.other_objects for n in order))
 
     def goals(self, scene: Scene, num_samples: int, rng: np.random.Generator) -> np.ndarray:
-        """Returns K x N x 2 goal centres copied from the nearest distinct training layouts (draw)."""
+        """Returns K x N x 3 goal poses copied from the nearest distinct training layouts (draw)."""
         return self.draw(scene, num_samples, rng).goals
 
     def _copied(self, scene: Scene, layout: Scene, pairs: dict[int, int]) -> np.ndarray:
-        """Returns the N x 2 positions of `layout`'s objects matched to the test objects, each
-        clipped into the workspace with the test object's size; NaN where none is matched."""
-        xy = np.full((len(scene), 2), np.nan)
+        """Returns the N x 3 poses of `layout`'s objects matched to the test objects (their centres
+        and yaws), each centre clipped into the workspace with the test object's box as turned;
+        NaN where none is matched."""
+        poses = np.full((len(scene), 3), np.nan)
         for i, j in pairs.items():
-            xy[i] = (layout.objects[j].x, layout.objects[j].y)
-        known = ~np.isnan(xy[:, 0])
-        xy[known] = self.domain.ws.clip_centres(xy[known], scene.footprints()[known])
-        return xy
+            poses[i] = (layout.objects[j].x, layout.objects[j].y, layout.objects[j].yaw)
+        known = ~np.isnan(poses[:, 0])
+        poses[known, :2] = self.domain.ws.clip_centres(poses[known, :2],
+                                                       footprints(scene.sizes()[known], poses[known, 2]))
+        return poses
 
-    def _fill(self, scene: Scene, xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Returns xy with the unmatched (NaN) objects placed where they overlap nothing placed."""
-        sizes = scene.footprints()
-        known = ~np.isnan(xy[:, 0])
-        xy = xy.copy()
+    def _fill(self, scene: Scene, poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Returns poses with the unmatched (NaN) objects placed upright where they overlap nothing placed."""
+        known = ~np.isnan(poses[:, 0])
+        poses = poses.copy()
+        poses[~known, 2] = 0.0
+        sizes = footprints(scene.sizes(), poses[:, 2])
         for i in np.flatnonzero(~known):
-            xy[i] = free_spot(sizes[i], xy[known], sizes[known], self.domain.ws, rng, tries=self.tries)
+            poses[i, :2] = free_spot(sizes[i], poses[known, :2], sizes[known], self.domain.ws, rng, tries=self.tries)
             known[i] = True
-        return xy
+        return poses

@@ -18,6 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from lvdiffusor.evaluation.lookup import Lookup
+from lvdiffusor.evaluation.metrics import as_poses
 from lvdiffusor.evaluation.model_free import MethodResult, configuration, scene_rng
 from lvdiffusor.names import FULL, NO_LLM, NO_VLM
 from lvdiffusor.scene import Scene
@@ -38,20 +39,24 @@ DIFFUSION_METHODS: dict[str, tuple[str, dict]] = {
 class DiffusionMethod:
     """Ours (or an ablation): goals sampled from a trained score model."""
 
-    def __init__(self, key: str, model: Any, solver: str, solver_cfg: Mapping | None, sample_goals: Callable):
+    def __init__(self, key: str, model: Any, solver: str, solver_cfg: Mapping | None, draw_goals: Callable):
+        """`draw_goals` is lvdiffusor.diffusion.draw_goals (given, so that this module imports no torch)."""
         self.key = key
         self.model = model
         self.solver = solver
         self.solver_cfg = dict(solver_cfg or {})
-        self._sample_goals = sample_goals
+        self._draw_goals = draw_goals
 
     def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult:
+        """Returns the model's K goals per scene as poses: its own yaw where the model has an
+        orientation, else the configuration's (0)."""
         start = time.perf_counter()
-        goals = self._sample_goals(
+        goals = self._draw_goals(
             self.model, [configuration(s) for s in scenes], num_samples,
             solver=self.solver, solver_cfg=self.solver_cfg, seed=seed,
         )
-        return MethodResult([np.asarray(g, dtype=np.float64) for g in goals], time.perf_counter() - start)
+        return MethodResult([as_poses(xy, yaw) for xy, yaw in zip(goals.positions, goals.yaws)],
+                            time.perf_counter() - start)
 
 
 class LookupMethod:

@@ -88,8 +88,15 @@ def goal_scores(gt: Scene, samples: np.ndarray) -> tuple[float, float]:
 
 
 def goal_scenes(gt: Scene, samples: np.ndarray) -> list[Scene]:
-    """Returns the K generated layouts of `samples` as scenes with the test objects' sizes."""
-    return [gt.with_positions(s) for s in np.asarray(samples, dtype=np.float64)]
+    """Returns the K generated layouts of `samples` (K x N x 3 poses: x, y, yaw) as scenes with the
+    test objects' sizes, each object turned to its goal's yaw."""
+    return [gt.with_poses(s) for s in np.asarray(samples, dtype=np.float64)]
+
+
+def as_poses(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Returns (..., N, 3) poses of (..., N, 2) centres and (..., N) yaws."""
+    xy = np.asarray(xy, dtype=np.float64)
+    return np.concatenate([xy, np.broadcast_to(np.asarray(yaw, dtype=np.float64), xy.shape[:-1])[..., None]], axis=-1)
 
 
 def functional_accuracy(layouts: Sequence[Scene], domain: Domain) -> float:

@@ -2,8 +2,9 @@
 Rand-No-Coll: what stage `baselines` runs. Their home is apart from the models' methods
 (lvdiffusor.evaluation.methods), so that a change there (a report row, a label, the sampler's
 use) leaves stage `baselines` and its images and detections as they are. A method is given the
-test configuration only (`configuration`: categories and sizes, poses removed), so no method can
-see the ground truth it is scored against.
+test configuration only (`configuration`: categories and sizes, poses removed: centres and yaws),
+so no method can see the ground truth it is scored against. A method's goals are poses (x, y, yaw):
+Rand-No-Coll draws its yaws, DALL-E-Bot-style takes the detector's.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from lvdiffusor.scene import Scene
 class MethodResult:
     """The goals one method gave for every test scene, and what it cost."""
 
-    goals: list[np.ndarray]  # per scene, K x N_i x 2 centres in metres
+    goals: list[np.ndarray]  # per scene, K x N_i x 3 poses: centres in metres and yaws in radians
     seconds: float  # wall time spent generating all goals
     extras: dict[str, float] = field(default_factory=dict)  # method-specific counters
 
@@ -42,8 +43,8 @@ class GoalMethod(Protocol):
 
 
 def configuration(scene: Scene) -> Scene:
-    """Returns the scene with every pose removed: what a method is conditioned on."""
-    return Scene(scene.id, [replace(o, x=math.nan, y=math.nan) for o in scene.objects], dict(scene.meta))
+    """Returns the scene with every pose removed, centre and yaw (0): what a method is conditioned on."""
+    return Scene(scene.id, [replace(o, x=math.nan, y=math.nan, yaw=0.0) for o in scene.objects], dict(scene.meta))
 
 
 def scene_rng(seed: int, index: int) -> np.random.Generator:
@@ -103,7 +104,8 @@ class DalleBotMethod:
                     results.append(r)
                     bar.update()
         bar.close()
-        goals = [np.stack([xy for xy, _ in results[i * num_samples:(i + 1) * num_samples]]) for i in range(len(scenes))]
+        goals = [np.stack([poses for poses, _ in results[i * num_samples:(i + 1) * num_samples]])
+                 for i in range(len(scenes))]
         records = [rec for _, rec in results]
         reasons = Counter(r.split(" ")[0] for rec in records for r in rec.reasons)
         extras = {

@@ -55,7 +55,7 @@ class TestSetRun:
     """The goals and scores of every method on one test set, with one seed."""
 
     scenes: list[Scene]
-    goals: dict[str, list[np.ndarray]]  # method -> per scene, K x N_i x 2 centres (m)
+    goals: dict[str, list[np.ndarray]]  # method -> per scene, K x N_i x 3 poses (x, y in m, yaw in rad)
     scores: dict[str, MethodScores]
 
     def layouts(self, key: str) -> list[Scene]:
@@ -64,13 +64,13 @@ class TestSetRun:
 
 
 def check_goals(key: str, scenes: Sequence[Scene], result: MethodResult, num_samples: int) -> None:
-    """Raises MetricError naming the method and scene whose goals are not K x N x 2 finite."""
+    """Raises MetricError naming the method and scene whose goals are not K x N x 3 finite poses."""
     if len(result.goals) != len(scenes):
         raise MetricError(f"method {key}: goals for {len(result.goals)} scenes, expected {len(scenes)}")
     for scene, g in zip(scenes, result.goals):
-        if g.shape != (num_samples, len(scene), 2):
+        if g.shape != (num_samples, len(scene), 3):
             raise MetricError(f"method {key}: scene {scene.id}: goals of shape {g.shape}, "
-                              f"expected ({num_samples}, {len(scene)}, 2)")
+                              f"expected ({num_samples}, {len(scene)}, 3): x, y and yaw")
         if not np.isfinite(g).all():
             raise MetricError(f"method {key}: scene {scene.id}: goals are not finite")
 
@@ -102,10 +102,11 @@ def run_methods(scenes: Sequence[Scene], methods: Sequence[GoalMethod], domain: 
 
 def score_goals(scenes: Sequence[Scene], goals: Sequence[np.ndarray], domain: Domain, time_per_goal_s: float,
                 extras: dict[str, float]) -> MethodScores:
-    """Returns the scores of one method's goals (per scene K x N_i x 2) on `scenes`: run_methods'
-    scoring of the goals as emitted, and lvdiffusor.evaluation.treatment's of the treated goals."""
-    layouts = [g for s, xy in zip(scenes, goals) for g in goal_scenes(s, xy)]
-    scores = [goal_scores(s, g) for s, g in zip(scenes, goals)]
+    """Returns the scores of one method's goals (per scene K x N_i x 3 poses) on `scenes`: run_methods'
+    scoring of the goals as emitted, and lvdiffusor.evaluation.treatment's of the treated goals.
+    Coverage and distance are of the positions (the paper's); the rates of the boxes as turned."""
+    layouts = [g for s, poses in zip(scenes, goals) for g in goal_scenes(s, poses)]
+    scores = [goal_scores(s, np.asarray(g)[..., :2]) for s, g in zip(scenes, goals)]
     return MethodScores(
         [cs for cs, _ in scores],
         [md for _, md in scores],
@@ -120,18 +121,18 @@ def goals_frame(runs: dict[str, TestSetRun]) -> pd.DataFrame:
     parts = []
     for test_set, run in runs.items():
         for key, per_scene in run.goals.items():
-            for scene, xy in zip(run.scenes, per_scene):
-                k, n = xy.shape[:2]
+            for scene, poses in zip(run.scenes, per_scene):
+                k, n = poses.shape[:2]
                 parts.append(pd.DataFrame({
                     "test_set": test_set, "method": key, "scene_id": scene.id,
                     "sample": np.repeat(np.arange(k), n), "object_index": np.tile(np.arange(n), k),
-                    "x": xy[:, :, 0].ravel(), "y": xy[:, :, 1].ravel(),
+                    "x": poses[:, :, 0].ravel(), "y": poses[:, :, 1].ravel(), "yaw": poses[:, :, 2].ravel(),
                 }))
     return pd.concat(parts, ignore_index=True)
 
 
 def goals_from_frame(df: pd.DataFrame, scenes: dict[str, Sequence[Scene]]) -> dict[str, dict[str, list[np.ndarray]]]:
-    """Returns {test set: {method: per scene K x N x 2}} of a GOALS_SCHEMA table, in `scenes` order.
+    """Returns {test set: {method: per scene K x N x 3 poses}} of a GOALS_SCHEMA table, in `scenes` order.
 
     Raises MetricError naming the test set, method and scene whose goals are missing or of the
     wrong shape.
@@ -146,7 +147,7 @@ def goals_from_frame(df: pd.DataFrame, scenes: dict[str, Sequence[Scene]]) -> di
         sample = block["sample"].to_numpy()
         order = np.lexsort((block["object_index"].to_numpy(), sample, sid.astype(str)))
         sid, sample = sid[order], sample[order]
-        xy = block[["x", "y"]].to_numpy(np.float64)[order]
+        xy = block[["x", "y", "yaw"]].to_numpy(np.float64)[order]
         starts = np.flatnonzero(np.r_[True, sid[1:] != sid[:-1]])
         ends = np.r_[starts[1:], len(sid)]
         by_scene = {sid[s]: (s, e) for s, e in zip(starts, ends)}
@@ -160,6 +161,6 @@ def goals_from_frame(df: pd.DataFrame, scenes: dict[str, Sequence[Scene]]) -> di
             if e - s != k * len(scene):
                 raise MetricError(f"{test_set}: method {key}: scene {scene.id}: {e - s} goal rows, "
                                   f"expected {k} samples x {len(scene)} objects")
-            arrays.append(xy[s:e].reshape(k, len(scene), 2))
+            arrays.append(xy[s:e].reshape(k, len(scene), 3))
         out.setdefault(test_set, {})[key] = arrays
     return out

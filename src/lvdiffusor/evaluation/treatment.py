@@ -38,15 +38,17 @@ from lvdiffusor.sim.goal_repair import repair_goal
 
 
 def treat_goals(domain: Domain, scenes: Sequence[Scene], goals: Sequence[np.ndarray]) -> tuple[list[np.ndarray], dict]:
-    """Returns every goal of `goals` (per scene K x N_i x 2) after the executor's repair, and the
-    counters {goals, goals_repaired, repair_failed, mean_repair_m} (mean_repair_m: the mean
-    distance an object of a repaired goal moved; 0 when none was)."""
+    """Returns every goal of `goals` (per scene K x N_i x 3 poses) after the executor's repair, and
+    the counters {goals, goals_repaired, repair_failed, mean_repair_m} (mean_repair_m: the mean
+    distance an object of a repaired goal moved; 0 when none was). The repair moves centres of
+    boxes as the goal turns them; the yaws stay."""
     out, moved, failed, total = [], [], 0, 0
     for scene, per_scene in zip(scenes, goals):
         treated = []
         for goal in np.asarray(per_scene, dtype=np.float64):
-            r = repair_goal(domain, scene, goal)
-            treated.append(r.goal)
+            turned = Scene(scene.id, [o.turned(float(t)) for o, t in zip(scene.objects, goal[:, 2])], dict(scene.meta))
+            r = repair_goal(domain, turned, goal[:, :2])
+            treated.append(np.concatenate([r.goal, goal[:, 2:]], axis=1))
             total += 1
             if r.changed:
                 moved.append(r.displacement_m)

@@ -6,7 +6,7 @@ the sampler, the network or the training reruns only the sampling of the models.
 data/D/baselines/ holds
 
 - goals_seedS.parquet: every goal (STORED_GOALS_SCHEMA: the goals table's columns with float64
-  centres, so that evaluate scores exactly the goals that were drawn);
+  poses, so that evaluate scores exactly the goals that were drawn);
 - seedS.json: per test set and method, the scene ids, K, the seconds the method took and its
   counters (DALL-E-Bot-style's attempts and rejections).
 
@@ -30,7 +30,7 @@ from lvdiffusor.io import write_json
 from lvdiffusor.scene import Scene
 
 # The goals table's columns, with float64 centres
-STORED_GOALS_SCHEMA: dict[str, pa.DataType] = {**GOALS_SCHEMA, "x": pa.float64(), "y": pa.float64()}
+STORED_GOALS_SCHEMA: dict[str, pa.DataType] = {**GOALS_SCHEMA, "x": pa.float64(), "y": pa.float64(), "yaw": pa.float64()}
 
 
 def folder(data: Path) -> Path:

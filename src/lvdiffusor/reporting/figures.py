@@ -154,7 +154,7 @@ def furthest_behind(test_scenes: Sequence[Scene], goals: Mapping[str, Sequence[n
 
     rows = []
     for i, scene in enumerate(test_scenes):
-        dist = {key: matching_distances(scene, goals[key][i]).tolist() for key in (ours, rival)}
+        dist = {key: matching_distances(scene, np.asarray(goals[key][i])[..., :2]).tolist() for key in (ours, rival)}
         a, b = int(np.argmin(dist[ours])), int(np.argmin(dist[rival]))
         rows.append((i, a, b, dist[ours][a], dist[rival][b]))
     rows.sort(key=lambda r: (-(r[3] - r[4]), r[0]))
@@ -169,8 +169,8 @@ def behind_figure(test_scenes: Sequence[Scene], goals: Mapping[str, Sequence[np.
 
     rows = furthest_behind(test_scenes, goals, num_scenes, rival, ours)
     tests = [test_scenes[i] for i, *_ in rows]
-    scenes = (tests + [s.with_positions(np.asarray(goals[ours][i])[a]) for s, (i, a, *_) in zip(tests, rows)]
-              + [s.with_positions(np.asarray(goals[rival][i])[b]) for s, (i, _, b, *_) in zip(tests, rows)])
+    scenes = (tests + [s.with_poses(np.asarray(goals[ours][i])[a]) for s, (i, a, *_) in zip(tests, rows)]
+              + [s.with_poses(np.asarray(goals[rival][i])[b]) for s, (i, _, b, *_) in zip(tests, rows)])
     titles = ([f"Test: {s.id}" for s in tests]
               + [f"{label(ours)}: closest goal, {c:.4f} m²" for *_, c, _ in rows]
               + [f"{label(rival)}: closest goal, {c:.4f} m²" for *_, c in rows])
