@@ -61,7 +61,7 @@ def forward_fraction(model: GoalModel, peak: float, scenes: int = CHUNK_SCENES, 
     """Returns (FLOP/s, fraction of `peak`) of the score network's forward on full scenes."""
     g = torch.Generator().manual_seed(0)
     dev = model.device
-    x = torch.randn(scenes, objects, 2, generator=g).to(dev)
+    x = torch.randn(scenes, objects, model.score_net.dims, generator=g).to(dev)  # the state: 2, or 2 + yaw
     t = torch.rand(scenes, generator=g).to(dev)
     sizes = (torch.rand(scenes, objects, 2, generator=g) * 0.5).to(dev)
     cats = torch.randint(0, len(model.categories), (scenes, objects), generator=g).to(dev)
@@ -245,11 +245,15 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
 
 def val_scores(model: GoalModel, val: Sequence[Scene], domain: Domain, k: int, solver: str, options: dict,
                seed: int) -> tuple[float, float, float]:
-    """Returns (mean coverage, collision rate, functional accuracy) of K goals per val scene."""
-    from lvdiffusor.evaluation.metrics import collision_rate, coverage_score, functional_accuracy
+    """Returns (mean coverage, collision rate, functional accuracy) of K goals per val scene, drawn
+    for the scenes' configurations (no pose of theirs: centres and yaws removed) and scored as
+    poses, the boxes turned to the goals' yaws."""
+    from lvdiffusor.evaluation.metrics import as_poses, collision_rate, coverage_score, functional_accuracy
+    from lvdiffusor.evaluation.model_free import configuration
 
-    goals = draw_goals(model, val, k, solver, options, seed)
-    layouts = [v.with_positions(xy) for v, g in zip(val, goals.positions) for xy in g]
+    goals = draw_goals(model, [configuration(v) for v in val], k, solver, options, seed)
+    layouts = [v.with_poses(as_poses(xy, yaw)) for v, g, y in zip(val, goals.positions, goals.yaws)
+               for xy, yaw in zip(g, y)]
     return (float(np.mean([coverage_score(v, g) for v, g in zip(val, goals.positions)])),
             collision_rate(layouts, domain), functional_accuracy(layouts, domain))
 
