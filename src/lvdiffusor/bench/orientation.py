@@ -13,9 +13,9 @@ per domain, orientation and scene set, as means over the seeds:
   symmetry is not full and the share within 10 degrees, with the worst category's median;
 - the collision and out-of-workspace rates of the goals as oriented boxes.
 
-A position-only model (none) has no yaw of its own: its goals keep each object's yaw as the
-scene gives it, which on a val layout is that layout's own yaw, so its yaw columns are left out
-(they would score the answer). Never the test split: the representation is chosen here.
+A position-only model (none) has no yaw of its own: its goals keep the configuration's yaw (0,
+lvdiffusor.evaluation.model_free.configuration), so its yaw columns are left out. Never the test
+split: the representation is chosen here.
 
     lvd bench orientation --domains office_vanilla,dinner_lefthanded --seeds 0
     lvd bench orientation --orientations embedded,wrapped --score-on val --score-on handmade
