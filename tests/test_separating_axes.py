@@ -10,7 +10,7 @@ import torch
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.guidance import CollisionGuidance
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
-from lvdiffusor.diffusion.separating_axes import footprint_half, inside_push, pair_push, penetration
+from lvdiffusor.diffusion.separating_axes import DensePairs, footprint_half, inside_push, pair_push, penetration
 from lvdiffusor.geometry import aabb_half_extents, inside, overlaps
 
 
@@ -145,3 +145,25 @@ def test_the_push_over_listed_pairs_is_the_dense_sum():
         depth, axis = penetration(p, yaw, sizes, 0.005)
         want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
         assert torch.allclose(pair_push(p, yaw, sizes, ok, 0.005), want, atol=1e-15, rtol=0)
+
+
+def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_go():
+    """DensePairs takes what the depths owe to the yaws alone once; its push at any centres is
+    the dense penetration's, and a subset of its scenes is theirs."""
+    rng = np.random.default_rng(11)
+    b, n = 3, 8
+    sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
+    yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, n)))
+    ok = torch.from_numpy(rng.random((b, n, n)) < 0.8)
+    ok = ok & ok.transpose(1, 2)
+    pairs = DensePairs(yaw, sizes, ok, 0.005)
+    for spread in (0.05, 0.2, 0.6):  # the same boxes moved about, crowded and apart
+        p = torch.from_numpy(rng.uniform(-spread, spread, (b, n, 2)))
+        depth, axis = penetration(p, yaw, sizes, 0.005)
+        want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
+        assert torch.allclose(pairs.push(p), want, atol=1e-15, rtol=0)
+        keep = torch.tensor([True, False, True])
+        assert torch.allclose(pairs.of_scenes(keep).push(p[keep]), want[keep], atol=1e-15, rtol=0)
+    p[:, 1] = p[:, 0]  # coincident centres part by index, as the dense penetration parts them
+    depth, axis = penetration(p, yaw, sizes, 0.005)
+    assert torch.allclose(pairs.push(p), ((depth * ok)[..., None] * axis / 2.0).sum(dim=2), atol=1e-15, rtol=0)

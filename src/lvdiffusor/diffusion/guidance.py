@@ -121,15 +121,21 @@ class CollisionGuidance:
         rows = None  # the scenes still in the computation (None: all of them)
         q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
         sup = self.supports
-        turned = None
+        turned = dense = None
         if self.orientation is not None:
-            # the boxes as the estimate turns them: yaw, and the sizes in metres (B, N, 2)
-            turned = (yaw_of_state(x0[..., 2:], self.orders, self.orientation), self.sizes)
+            # The boxes as the estimate turns them, fixed through the projection: their yaw, sizes
+            # (metres) and how far each centre may go before its footprint leaves the workspace;
+            # a small batch's pairs measured once from the yaws (separating_axes.DensePairs).
+            yaw = yaw_of_state(x0[..., 2:], self.orders, self.orientation)
+            inside = self.half - separating_axes.footprint_half(self.sizes, yaw) - self.cfg.inset
+            turned = (yaw, self.sizes, inside)
+            if p.shape[0] * p.shape[1] ** 2 <= separating_axes.DENSE_PAIRS:
+                dense = separating_axes.DensePairs(yaw, self.sizes, ok, self.cfg.clearance)
         for _ in range(self.cfg.iterations):
             if turned is None:
                 push = self._push(q, touch, ok, reach, mask, sup)
             else:
-                push = self._turned_push(q, *turned, ok, mask, sup)
+                push = self._turned_push(q, *turned, ok, mask, sup, dense)
             moving = push.ne(0).flatten(1).any(dim=1)
             if not bool(moving.all()):
                 rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
@@ -138,6 +144,8 @@ class CollisionGuidance:
                 touch = touch[:, moving]
                 if turned is not None:
                     turned = tuple(t[moving] for t in turned)
+                if dense is not None:
+                    dense = dense.of_scenes(moving)
                 if sup is not None:
                     sup = sup.of_scenes(moving)
                 if rows.numel() == 0:
@@ -151,12 +159,18 @@ class CollisionGuidance:
             return p / self.half
         return torch.cat([p / self.half, x0[..., 2:]], dim=-1)
 
-    def _turned_push(self, p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
-                     mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
-        """Returns _push's step on turned boxes (yaw (B, N), sizes (B, N, 2) metres): pairs parted
-        along their axis of least penetration, footprints brought inside the workspace."""
-        out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
-        out = out + separating_axes.inside_push(p, yaw, sizes, self.half, self.cfg.inset)
+    def _turned_push(self, p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, inside: torch.Tensor,
+                     pair_ok: torch.Tensor, mask: torch.Tensor, supports: _SupportPairs | None = None,
+                     dense: separating_axes.DensePairs | None = None) -> torch.Tensor:
+        """Returns _push's step on turned boxes (yaw (B, N), sizes (B, N, 2) metres, `inside` the
+        reach of each centre, separating_axes.inside_push's): pairs parted along their axis of
+        least penetration (by `dense` where given, its pairs measured once), footprints brought
+        inside the workspace."""
+        if dense is not None:
+            out = dense.push(p)
+        else:
+            out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
+        out = out + (torch.relu(-inside - p) - torch.relu(p - inside))
         if supports is not None and supports.b.numel():
             out = supports.pull(p, out)
         return out * mask

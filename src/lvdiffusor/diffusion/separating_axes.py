@@ -130,3 +130,48 @@ def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_ex
     `half_extent` (2,) less `inset`, per axis (0 for a box inside), in metres."""
     reach = half_extent - footprint_half(sizes, yaw) - inset
     return torch.relu(-reach - p) - torch.relu(p - reach)
+
+
+class DensePairs:
+    """Every pair of a small batch of turned boxes whose yaws and sizes stay fixed while their
+    centres move, as they do through one guidance projection: what the pairs' depths take from the
+    yaws alone (each pair's four axes and four reaches) is computed once, and push(p) costs the
+    offsets' projections onto those axes and a least per pair. It is pair_push's dense push, to
+    rounding (tests/test_separating_axes.py)."""
+
+    def __init__(self, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor, clearance: float):
+        n = yaw.shape[1]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
+        ci, si, cj, sj = c[:, :, None], s[:, :, None], c[:, None, :], s[:, None, :]
+        wi, hi, wj, hj = hw[:, :, None], hh[:, :, None], hw[:, None, :], hh[:, None, :]
+        cos_d = (ci * cj + si * sj).abs()
+        sin_d = (si * cj - ci * sj).abs()
+        self.reach = torch.stack([wi + (wj * cos_d + hj * sin_d), hi + (wj * sin_d + hj * cos_d),
+                                  wj + (wi * cos_d + hi * sin_d), hj + (wi * sin_d + hi * cos_d)], dim=-1) + clearance
+        self.ax = torch.stack(torch.broadcast_tensors(ci, -si, cj, -sj), dim=-1)  # (B, N, N, 4)
+        self.ay = torch.stack(torch.broadcast_tensors(si, ci, sj, cj), dim=-1)
+        idx = torch.arange(n, device=yaw.device)
+        self.tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(yaw.dtype)
+        eye = torch.eye(n, dtype=torch.bool, device=yaw.device)
+        self.live = (pair_ok & ~eye).to(yaw.dtype)
+
+    def of_scenes(self, keep: torch.Tensor) -> DensePairs:
+        """Returns the pairs of the scenes where `keep` (B,) is true."""
+        out = DensePairs.__new__(DensePairs)
+        out.reach, out.ax, out.ay, out.live = self.reach[keep], self.ax[keep], self.ay[keep], self.live[keep]
+        out.tie = self.tie
+        return out
+
+    def push(self, p: torch.Tensor) -> torch.Tensor:
+        """Returns pair_push's (B, N, 2) push at centres p (metres)."""
+        dx = (p[:, :, None, 0] - p[:, None, :, 0])[..., None]
+        dy = (p[:, :, None, 1] - p[:, None, :, 1])[..., None]
+        along = dx * self.ax + dy * self.ay  # (B, N, N, 4): the offset from j to i on each axis
+        least, k = (self.reach - along.abs()).min(dim=-1)  # the first least on a tie, as _least
+        pick = k[..., None]
+        side = along.gather(-1, pick).squeeze(-1)
+        sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, self.tie))
+        half = least.clamp(min=0.0) * self.live * sign / 2.0
+        return torch.stack([(half * self.ax.gather(-1, pick).squeeze(-1)).sum(dim=2),
+                            (half * self.ay.gather(-1, pick).squeeze(-1)).sum(dim=2)], dim=-1)
