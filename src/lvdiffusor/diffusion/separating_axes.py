@@ -28,29 +28,41 @@ import torch
 from lvdiffusor.diffusion.pose import wrap
 
 
-def _least(dx, dy, ci, si, cj, sj, wi, hi, wj, hj, clearance: float, tie):
-    """Returns the least penetration over the pair's four axes (positive: they overlap) and that
-    axis pointed from j to i, (x, y), for pairs given as tensors of one shape (or broadcasting to
-    it): the offset from j to i, both yaws' cosines and sines, both half sizes, and the sign of a
-    tie (coincident centres)."""
+def _frame(ci, si, cj, sj, wi, hi, wj, hj, clearance: float):
+    """Returns (reach, ax, ay), each (..., 4), of pairs given as tensors of one shape (or
+    broadcasting to it): on each of the pair's four axes (i's width, i's height, j's width, j's
+    height) the two boxes' reaches plus the clearance, and the axis (x, y). They come of the yaws
+    and sizes alone: both yaws' cosines and sines, both half sizes."""
     cos_d = (ci * cj + si * sj).abs()  # |cos(yaw_j - yaw_i)|
     sin_d = (si * cj - ci * sj).abs()
-    along = torch.stack(torch.broadcast_tensors(dx * ci + dy * si, dy * ci - dx * si, dx * cj + dy * sj,
-                                                dy * cj - dx * sj), dim=-1)
-    pen = torch.stack(torch.broadcast_tensors(
+    reach = torch.stack(torch.broadcast_tensors(
         wi + (wj * cos_d + hj * sin_d),  # i's width axis
         hi + (wj * sin_d + hj * cos_d),  # i's height axis
         wj + (wi * cos_d + hi * sin_d),  # j's width axis
         hj + (wi * sin_d + hi * cos_d),  # j's height axis
-    ), dim=-1) + clearance - along.abs()
-    least, k = pen.min(dim=-1)  # the first least on a tie: x before y at yaw 0
-    shape = least.shape
-    ax = torch.stack(torch.broadcast_tensors(ci, -si, cj, -sj, least), dim=-1)[..., :4]
-    ay = torch.stack(torch.broadcast_tensors(si, ci, sj, cj, least), dim=-1)[..., :4]
+    ), dim=-1) + clearance
+    pair = reach[..., 0]
+    ax = torch.stack(torch.broadcast_tensors(ci, -si, cj, -sj, pair), dim=-1)[..., :4]
+    ay = torch.stack(torch.broadcast_tensors(si, ci, sj, cj, pair), dim=-1)[..., :4]
+    return reach, ax, ay
+
+
+def _least_along(dx, dy, reach, ax, ay, tie):
+    """Returns the least penetration over the pair's four axes (positive: they overlap) and that
+    axis pointed from j to i, (x, y), of the offsets from j to i and the pairs' _frame; `tie` is
+    the sign of a tie (coincident centres)."""
+    along = dx[..., None] * ax + dy[..., None] * ay  # the offset on each axis
+    least, k = (reach - along.abs()).min(dim=-1)  # the first least on a tie: x before y at yaw 0
     pick = k[..., None]
     side = along.gather(-1, pick).squeeze(-1)
-    sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie.expand(shape)))
+    sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, tie.expand(least.shape)))
     return least, ax.gather(-1, pick).squeeze(-1) * sign, ay.gather(-1, pick).squeeze(-1) * sign
+
+
+def _least(dx, dy, ci, si, cj, sj, wi, hi, wj, hj, clearance: float, tie):
+    """Returns _least_along's least penetration and axis of pairs given by their offsets, yaws'
+    cosines and sines and half sizes (_frame's)."""
+    return _least_along(dx, dy, *_frame(ci, si, cj, sj, wi, hi, wj, hj, clearance), tie)
 
 
 def _parts(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor):
@@ -143,14 +155,9 @@ class DensePairs:
         n = yaw.shape[1]
         c, s = torch.cos(yaw), torch.sin(yaw)
         hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
-        ci, si, cj, sj = c[:, :, None], s[:, :, None], c[:, None, :], s[:, None, :]
-        wi, hi, wj, hj = hw[:, :, None], hh[:, :, None], hw[:, None, :], hh[:, None, :]
-        cos_d = (ci * cj + si * sj).abs()
-        sin_d = (si * cj - ci * sj).abs()
-        self.reach = torch.stack([wi + (wj * cos_d + hj * sin_d), hi + (wj * sin_d + hj * cos_d),
-                                  wj + (wi * cos_d + hi * sin_d), hj + (wi * sin_d + hi * cos_d)], dim=-1) + clearance
-        self.ax = torch.stack(torch.broadcast_tensors(ci, -si, cj, -sj), dim=-1)  # (B, N, N, 4)
-        self.ay = torch.stack(torch.broadcast_tensors(si, ci, sj, cj), dim=-1)
+        row, col = (lambda t: t[:, :, None]), (lambda t: t[:, None, :])
+        self.reach, self.ax, self.ay = _frame(row(c), row(s), col(c), col(s), row(hw), row(hh), col(hw), col(hh),
+                                              clearance)  # (B, N, N, 4) each
         idx = torch.arange(n, device=yaw.device)
         self.tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(yaw.dtype)
         eye = torch.eye(n, dtype=torch.bool, device=yaw.device)
@@ -165,13 +172,7 @@ class DensePairs:
 
     def push(self, p: torch.Tensor) -> torch.Tensor:
         """Returns pair_push's (B, N, 2) push at centres p (metres)."""
-        dx = (p[:, :, None, 0] - p[:, None, :, 0])[..., None]
-        dy = (p[:, :, None, 1] - p[:, None, :, 1])[..., None]
-        along = dx * self.ax + dy * self.ay  # (B, N, N, 4): the offset from j to i on each axis
-        least, k = (self.reach - along.abs()).min(dim=-1)  # the first least on a tie, as _least
-        pick = k[..., None]
-        side = along.gather(-1, pick).squeeze(-1)
-        sign = torch.where(side > 0, 1.0, torch.where(side < 0, -1.0, self.tie))
-        half = least.clamp(min=0.0) * self.live * sign / 2.0
-        return torch.stack([(half * self.ax.gather(-1, pick).squeeze(-1)).sum(dim=2),
-                            (half * self.ay.gather(-1, pick).squeeze(-1)).sum(dim=2)], dim=-1)
+        least, ax, ay = _least_along(p[:, :, None, 0] - p[:, None, :, 0], p[:, :, None, 1] - p[:, None, :, 1],
+                                     self.reach, self.ax, self.ay, self.tie)
+        half = least.clamp(min=0.0) * self.live / 2.0
+        return torch.stack([(half * ax).sum(dim=2), (half * ay).sum(dim=2)], dim=-1)
