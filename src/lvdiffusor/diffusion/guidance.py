@@ -53,7 +53,7 @@ import torch
 
 from lvdiffusor.diffusion import separating_axes
 from lvdiffusor.diffusion.batching import PaddedScenes
-from lvdiffusor.diffusion.pose import yaw_of_state
+from lvdiffusor.diffusion.pose import ORIENTATIONS, state_dims, yaw_of_state
 from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
@@ -70,8 +70,9 @@ class CollisionGuidance:
         self.cfg = cfg
         dev = batch.x.device
         self.orders = batch.orders
-        # The yaw coordinates' reading (lvdiffusor.diffusion.pose): None for a position-only state.
-        self.orientation = {2: None, 3: "wrapped", 4: "embedded"}[batch.x.shape[-1]]
+        # The yaw coordinates' reading, the orientation of the state's width (lvdiffusor.diffusion.pose):
+        # None for a position-only state.
+        self.orientation = next((o for o in ORIENTATIONS if o != "none" and state_dims(o) == batch.x.shape[-1]), None)
         self.half = torch.as_tensor(list(half_extent), dtype=batch.x.dtype, device=dev)
         self.sizes = batch.sizes * self.half  # metres
         mask = batch.mask
