@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -23,7 +23,7 @@ from scipy.stats import gaussian_kde
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.functional import has_collision, is_functional, out_of_workspace
-from lvdiffusor.scene import Scene
+from lvdiffusor.scene import Scene, SceneObject
 
 
 class MetricError(LvdError, ValueError):
@@ -125,13 +125,9 @@ def pair_name(anchor: str, other: str) -> str:
     return f"{anchor.capitalize()}2{other.capitalize()}"
 
 
-def relative_positions(layouts: Iterable[Scene], anchor: str, other: str) -> np.ndarray:
-    """Returns the M x 2 offsets p_other - p_anchor over every layout holding both categories.
-
-    Every instance of `other` is taken relative to the first instance of `anchor`, the same
-    convention as lvdiffusor.functional.check_rules.
-    """
-    rows = []
+def pair_instances(layouts: Iterable[Scene], anchor: str, other: str) -> Iterator[tuple[SceneObject, SceneObject]]:
+    """Yields (anchor, other) of every layout holding both categories: every instance of `other`
+    with the first instance of `anchor`, the same convention as lvdiffusor.functional.check_rules."""
     for scene in layouts:
         anchors = scene.of_category(anchor)
         if not anchors:
@@ -139,8 +135,13 @@ def relative_positions(layouts: Iterable[Scene], anchor: str, other: str) -> np.
         a = scene.objects[anchors[0]]
         for i in scene.of_category(other):
             if i != anchors[0]:
-                o = scene.objects[i]
-                rows.append((o.x - a.x, o.y - a.y))
+                yield a, scene.objects[i]
+
+
+def relative_positions(layouts: Iterable[Scene], anchor: str, other: str) -> np.ndarray:
+    """Returns the M x 2 offsets p_other - p_anchor over every layout holding both categories
+    (pair_instances)."""
+    rows = [(o.x - a.x, o.y - a.y) for a, o in pair_instances(layouts, anchor, other)]
     return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
 

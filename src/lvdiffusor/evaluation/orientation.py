@@ -29,7 +29,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.domains import Domain
-from lvdiffusor.evaluation.metrics import MetricError, js_divergence, kl_divergence
+from lvdiffusor.evaluation.metrics import MetricError, js_divergence, kl_divergence, pair_instances
 from lvdiffusor.geometry import angular_distance, fold_yaw
 from lvdiffusor.scene import Scene
 
@@ -147,13 +147,7 @@ def relative_yaws(layouts: Sequence[Scene], anchor: str, other: str, domain: Dom
     if period is None:
         return np.zeros(0)
     symmetry = "pi" if period == math.pi else "none"
-    rows = []
-    for scene in layouts:
-        anchors = scene.of_category(anchor)
-        if not anchors:
-            continue
-        a = scene.objects[anchors[0]]
-        rows.extend(scene.objects[i].yaw - a.yaw for i in scene.of_category(other) if i != anchors[0])
+    rows = [o.yaw - a.yaw for a, o in pair_instances(layouts, anchor, other)]
     return fold_yaw(np.asarray(rows, dtype=np.float64), symmetry)
 
 
