@@ -884,6 +884,8 @@ eval:
     bandwidth: scott
     min_std: 0.005
     floor: 1.0e-06
+    yaw_bins: 90
+    yaw_std_deg: 5.0
   dallebot:
     max_attempts: 10
   workers: 0
@@ -898,6 +900,7 @@ sim:
   table_height: 0.62
   table_margin: 0.05
   success_tolerance: 0.02
+  success_yaw_tolerance_deg: 10.0
   knocked_over_tilt_deg: 30.0
   max_speed: 10.0
   num_scenes: 10
@@ -914,6 +917,7 @@ sim:
     position_gain: 0.3
     settle_tolerance: 0.003
     cartesian_step: 0.05
+    turn_step: 0.1
   ik:
     refinements: 8
     tolerance: 0.001
@@ -932,6 +936,7 @@ sim:
     region: 0.6
     gap: 0.005
     attempts: 400
+    random_yaw: true
   render:
     width: 320
     gif_width: 240

@@ -141,3 +141,66 @@ def test_relative_yaw_divergence_is_zero_for_the_same_turns_and_grows_with_a_shi
     near_seam = np.r_[d[:5], d[-5:]].sum()  # within 10 degrees of the seam, either side
     assert d.sum() == pytest.approx(1.0) and near_seam > 0.9 and d[0] > 0.1 and d[-1] > 0.1 and d[45] < 1e-6
     assert relative_yaw_divergences(test[:2], test, math.pi, 90, 0.05, 1e-9) == {"kl": None, "js": None}
+
+
+def test_every_method_gets_an_orientation_block_in_the_aggregate(dinner):
+    """compare's aggregate scores each method's goals as poses: a method that copies the test yaws
+    has no yaw error and a lower relative-yaw KL than one whose forks and knives lie 30 degrees off,
+    whose error shows in the median, the share within 10 degrees and the SE(2) coverage, while
+    its position-only coverage is the same."""
+    from lvdiffusor.evaluation.aggregate import orientation_scores, _pair_turns
+    from lvdiffusor.evaluation.metrics import KLConfig
+
+    rng = np.random.default_rng(4)
+    scenes = [Scene(f"s{k}", [o.turned(o.yaw + rng.normal(0, 0.05)) for o in _table(rng).objects]) for k in range(12)]
+    cfg = KLConfig(grid_size=32, bandwidth="scott", min_std=0.005, floor=1e-6, yaw_bins=90, yaw_std_deg=5.0)
+
+    def goals(turn: float) -> list[np.ndarray]:
+        out = []
+        for s in scenes:
+            poses = np.column_stack([s.positions(), s.yaws()])[None].repeat(3, axis=0)
+            poses[..., :2] += rng.normal(0, 0.01, poses[..., :2].shape)
+            poses[:, 1:4, 2] += turn  # the forks and the knife
+            out.append(poses)
+        return out
+
+    test = _pair_turns(scenes, dinner)
+    exact = orientation_scores(scenes, [goals(0.0), goals(0.0)], dinner, test, cfg)
+    off = orientation_scores(scenes, [goals(math.radians(30)), goals(math.radians(30))], dinner, test, cfg)
+    assert exact["yaw"]["all"]["median_deg"] < 0.01 and exact["yaw"]["all"]["within_10deg"] == 1.0
+    assert off["yaw"]["fork"]["median_deg"] == pytest.approx(30.0, abs=0.01)
+    assert off["yaw"]["knife"]["within_10deg"] == 0.0 and off["yaw"]["cup"]["median_deg"] < 0.01
+    # All 5 objects but the plate count: 4 of them per scene, 2 seeds pooled, 12 scenes.
+    assert off["yaw"]["all"]["objects"] == 2 * 12 * 4
+    assert off["se2_coverage"]["mean"] > exact["se2_coverage"]["mean"] + 3 * LAMBDA * math.radians(30) ** 2 * 0.9
+    assert exact["kl"] == {} == off["js"]  # every pair of dinner's kl_pairs holds the round plate
+
+
+def test_the_relative_yaw_of_office_pairs_is_a_divergence(office):
+    """The keyboard-mouse pair turns: goals whose mouse lies 40 degrees off the keyboard's line
+    diverge from test layouts where it lies square; goals that copy the test yaws do not."""
+    from lvdiffusor.evaluation.aggregate import orientation_scores, _pair_turns
+    from lvdiffusor.evaluation.metrics import KLConfig
+
+    rng = np.random.default_rng(5)
+    scenes = [Scene(f"s{k}", [SceneObject("keyboard", 0.42, 0.14, 0.0, -0.2, yaw=rng.normal(0, 0.03)),
+                              SceneObject("mouse", 0.06, 0.11, 0.3, -0.2, yaw=rng.normal(0, 0.05))])
+              for k in range(20)]
+    cfg = KLConfig(grid_size=32, bandwidth="scott", min_std=0.005, floor=1e-6, yaw_bins=90, yaw_std_deg=5.0)
+
+    def goals(turn: float) -> list[np.ndarray]:
+        out = []
+        for s in scenes:
+            poses = np.column_stack([s.positions(), s.yaws()])[None].repeat(2, axis=0)
+            poses[:, 1, 2] += turn + rng.normal(0, 0.05, 2)
+            out.append(poses)
+        return out
+
+    test = _pair_turns(scenes, office)
+    assert set(test) == {"Keyboard2Mouse", "Keyboard2Mug", "Monitor2Keyboard"}  # none holds a round object
+    assert len(test["Keyboard2Mug"]) == 0
+    exact = orientation_scores(scenes, [goals(0.0)], office, test, cfg)
+    off = orientation_scores(scenes, [goals(math.radians(40))], office, test, cfg)
+    assert exact["kl"]["Keyboard2Mouse"]["mean"] < 0.5 < off["kl"]["Keyboard2Mouse"]["mean"]
+    assert exact["js"]["Keyboard2Mouse"]["mean"] < off["js"]["Keyboard2Mouse"]["mean"]
+    assert exact["kl"]["Keyboard2Mug"] is None  # no mug in these layouts: too few turns for a density

@@ -295,5 +295,5 @@ def test_the_goal_repair_keeps_turned_boxes_apart(dinner):
                         O("knife", 0.021, 0.215, 0.17, -0.1, yaw=30 * DEG)])
     goal = np.array([[0.0, -0.1], [-0.19, -0.1], [0.15, -0.1]])  # the turned knife's corner on the plate
     assert has_collision(scene.with_positions(goal), dinner)
-    repaired = repair_goal(dinner, scene, goal)
-    assert repaired.changed and not has_collision(scene.with_positions(repaired.goal), dinner)
+    repaired = repair_goal(dinner, scene, np.column_stack([goal, scene.yaws()]))
+    assert repaired.changed and not has_collision(scene.with_poses(repaired.goal), dinner)

@@ -3,6 +3,8 @@ on fake methods (the ground truth plus noise of known size)."""
 
 from __future__ import annotations
 
+import re
+
 import copy
 import json
 from pathlib import Path
@@ -199,7 +201,8 @@ def write_domain_metrics(root: Path, dinner, scale: dict[str, dict[str, float]])
                 "test": {"scenes": 30, "functional_accuracy": 1.0}})
     write_json(root / "office_vanilla" / "execution.json",
                {"objects": 50, "success_rate": 0.98, "scene_success_rate": 0.9, "knocked_over": 0, "left_table": 0,
-                "collisions": 2, "goals_repaired": 1, "goals": 10})
+                "collisions": 2, "goals_repaired": 1, "goals": 10, "median_yaw_error_deg": 0.5,
+                "max_yaw_error_deg": 12.25, "failures": {"off_yaw": 1}})
     return folders
 
 
@@ -224,11 +227,15 @@ def test_report_checks_claims_writes_headlines_and_syncs_the_readme(tmp_path, di
     blocks = readme_blocks(*results_and_claims(folders, params))
     assert blocks["coverage_pipeline"].strip() in text and blocks["claims"].strip() in text
     assert sync_readme(readme, blocks) == text  # idempotent
-    assert "| office_vanilla | 50 | 98.0% | 90% | 0 | 0 | 2 | 1 of 10 |" in blocks["execution"]  # sim/metrics.py's keys
+    assert ("| office_vanilla | 50 | 98.0% | 0.50° / 12.2° | 90% | 0 | 0 | 2 | 1 of 10 | off_yaw 1 |"
+            in blocks["execution"])  # sim/metrics.py's keys
     report = (reports / "README.md").read_text()
     assert blocks["coverage_benchmark"].split("\n\n", 1)[1].strip() in report
     assert "dinner_vanilla/execution.json" in report and "office_vanilla/execution.json" not in report.split("##")[0]
     assert "Ours' mean coverage is below DALL-E-Bot-style's in every domain and test set scored above." in report
+    orientation = report.split("## Orientation (goals as poses)", 1)[1].split("\n## ", 1)[0]
+    ours_row = next(line for line in orientation.splitlines() if line.startswith("| Ours |"))
+    assert re.search(r"\| \d\.\d{4} / \d+\.\d° / \d+% \|", ours_row), ours_row  # SE(2) / median yaw / within 10°
     for fig in ("coverage.png", "scaling.png", "error_rates.png"):
         assert (reports / fig).read_bytes()[:4] == b"\x89PNG"
     head = json.loads((reports / "headline.json").read_text())

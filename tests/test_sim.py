@@ -162,10 +162,25 @@ def test_cluttered_starts_keep_turned_objects_apart(dinner, cfg):
             SceneObject("fork", 0.03, 0.19, yaw=0.8), SceneObject("knife", 0.022, 0.22, yaw=-0.7),
             SceneObject("spoon", 0.04, 0.17, yaw=2.3), SceneObject("cup", 0.11, 0.08, yaw=-0.5),
             SceneObject("saucer", 0.14, 0.14), SceneObject("glass", 0.08, 0.08)]
+    kept = cfg.with_overrides(arrangement={"random_yaw": False}).arrangement
+    drawn = []
     for seed in range(40):
-        start = initial_arrangement(Scene("t", objs), dinner, cfg.arrangement, seed)
+        start = initial_arrangement(Scene("t", objs), dinner, kept, seed)
         check_initial(dinner, start)
         assert [o.yaw for o in start.objects] == [o.yaw for o in objs]
+        # At random yaws (the default), turned as drawn and folded by each one's symmetry.
+        start = initial_arrangement(Scene("t", objs), dinner, cfg.arrangement, seed)
+        check_initial(dinner, start)
+        for o in start.objects:
+            period = {"full": 0.0, "pi": np.pi, "none": 2 * np.pi}[dinner.symmetry(o.category)]
+            assert (o.yaw == 0.0) if period == 0.0 else (-period / 2 <= o.yaw < period / 2)
+        drawn.append([o.yaw for o in start.objects])
+    drawn = np.array(drawn)
+    round_ = [k for k, o in enumerate(objs) if dinner.symmetry(o.category) == "full"]
+    turned = [k for k in range(len(objs)) if k not in round_]
+    assert np.all(drawn[:, round_] == 0.0)
+    # Spread over the circle: a uniform draw's standard deviation is period / sqrt(12).
+    assert np.all(np.std(drawn[:, turned], axis=0) > 0.2)
 
 
 def test_a_failed_grasp_fails_that_object_only(dinner, cfg, monkeypatch):
@@ -239,7 +254,8 @@ def test_summary_counts_known_outcomes():
     from lvdiffusor.sim import EpisodeResult, ObjectOutcome, summarize
 
     def obj(success, reason=None, knocked=False, collisions=0):
-        return ObjectOutcome("plate", 0, 0, 0, 0, 0.01, 0.0, 0.0, success, knocked, False, collisions, 0, reason)
+        return ObjectOutcome("plate", 0, 0, 0, 0, 0.01, 0.0, 0.0, success, knocked, False, collisions, 0, reason,
+                             "full", 0.0, 0.0, 0.0)
 
     a = EpisodeResult("a", [obj(True), obj(False, "unreachable_goal")], [0, 1], 100, 0.5, 2.0)
     b = EpisodeResult("b", [obj(True), obj(True, collisions=2)], [0, 1], 300, 1.5, 4.0)
@@ -329,3 +345,151 @@ def test_free_place_keeps_to_the_places_the_arm_can_set_down(dinner, cfg):
         assert free_place(world, 1, [], step, margin, lambda xy: False) is None
     finally:
         world.close()
+
+
+def _turned(*objs) -> Scene:
+    return Scene("t", [SceneObject(c, w, h, x, y, yaw=t) for c, w, h, x, y, t in objs])
+
+
+def test_objects_are_turned_to_their_goal_yaw_in_transit(dinner, cfg):
+    """Issue 31: the tool turns each held object about z on the way; a knife (half-turn symmetric)
+    and a cup (no symmetry: its handle) land within 2 cm and 10 degrees of their goal poses, the
+    cup turned almost a half turn."""
+    scene = _turned(("knife", 0.02, 0.21, 0.3, -0.1, 0.9), ("cup", 0.11, 0.08, -0.3, 0.1, 0.1))
+    goal = [[-0.15, 0.1, -0.5], [0.2, 0.05, 3.0]]
+    r = run_episode(dinner, scene, goal, cfg)
+    knife, cup = r.objects
+    assert knife.success and cup.success, [(o.reason, o.yaw_error_deg) for o in r.objects]
+    for o, g in zip(r.objects, goal):
+        assert o.yaw_error_deg <= cfg.success_yaw_tolerance_deg / 2
+        assert o.goal_yaw == g[2]
+    # The cup has no symmetry to spare it: it turned 2.9 rad, and its final yaw is 3.0's.
+    assert abs(((cup.final_yaw - 3.0) + np.pi) % (2 * np.pi) - np.pi) < np.radians(5)
+    assert r.to_dict()["objects"][1]["yaw_error_deg"] == cup.yaw_error_deg
+
+
+def test_symmetry_spares_a_turn_and_round_objects_are_never_turned(dinner, cfg, monkeypatch):
+    """A knife asked for its yaw plus a half turn is the same knife: it is carried without a
+    turn; a plate's goal yaw is not one it can miss."""
+    from lvdiffusor.sim.planner import Rearranger
+
+    turns = []
+    real = Rearranger.tip_turns
+
+    def recording(self, k, yaw):
+        out = real(self, k, yaw)
+        turns.append((self.world.objects[k].category, out[0] - self.ctrl.tip_yaw))
+        return out
+
+    monkeypatch.setattr(Rearranger, "tip_turns", recording)
+    scene = _turned(("knife", 0.02, 0.21, 0.3, -0.1, 0.4), ("plate", 0.26, 0.26, -0.25, 0.05, 0.0))
+    r = run_episode(dinner, scene, [[-0.1, -0.15, 0.4 + np.pi], [0.15, 0.1, 2.0]], cfg)
+    assert all(o.success for o in r.objects), [o.reason for o in r.objects]
+    assert dict(turns)["plate"] == 0.0
+    assert abs(dict(turns)["knife"]) < np.radians(2)
+    assert r.objects[1].yaw_error_deg == 0.0 and r.objects[1].symmetry == "full"
+
+
+def test_turns_keep_the_wrist_within_its_joint_limits(dinner, cfg, monkeypatch):
+    """Four forks each turned by most of a half turn the same way: the empty tool unwinds before
+    every pick, so the joints stay inside the UR10's limits all episode long."""
+    from lvdiffusor.sim.arm import UR10_LOWER, UR10_UPPER
+    from lvdiffusor.sim import world as world_module
+
+    seen = []
+    real = world_module.World.step
+
+    def step(self, n=1):
+        real(self, n)
+        states = p.getJointStates(self.arm.body, self.arm.joints, physicsClientId=self.client)
+        seen.append([s[0] for s in states])
+
+    scene = _turned(*[("fork", 0.03, 0.18, -0.3 + 0.15 * k, -0.15, 0.0) for k in range(4)])
+    goal = [[-0.3 + 0.15 * k, 0.12, np.radians(85)] for k in range(4)]
+    monkeypatch.setattr(world_module.World, "step", step)
+    r = run_episode(dinner, scene, goal, cfg)
+    assert all(o.success for o in r.objects), [(o.reason, o.yaw_error_deg) for o in r.objects]
+    q = np.array(seen)
+    assert np.all(q >= UR10_LOWER - 0.05) and np.all(q <= UR10_UPPER + 0.05)
+
+
+def test_a_goal_reached_at_the_wrong_yaw_fails_off_yaw(dinner, cfg, monkeypatch):
+    """Success is within 2 cm and within 10 degrees: an arm that carried the knife without turning
+    it sets it down on its centre, and the outcome says the yaw is what failed."""
+    from lvdiffusor.sim.planner import Rearranger
+
+    monkeypatch.setattr(Rearranger, "tip_turns", lambda self, k, yaw: [self.ctrl.tip_yaw])
+    scene = _turned(("knife", 0.02, 0.21, 0.3, -0.1, 0.0))
+    r = run_episode(dinner, scene, [[-0.2, 0.1, 0.8]], cfg)
+    o = r.objects[0]
+    assert o.error < cfg.success_tolerance and not o.success
+    assert o.reason == "off_yaw" and o.yaw_error_deg == pytest.approx(np.degrees(0.8), abs=3)
+    assert summarize_one(r)["median_yaw_error_deg"] == pytest.approx(o.yaw_error_deg)
+
+
+def summarize_one(r):
+    from lvdiffusor.sim import summarize
+
+    return summarize([r])
+
+
+def test_centres_keep_the_start_yaw_and_a_misshapen_goal_is_named(dinner, cfg):
+    from lvdiffusor.sim.episode import check_goals
+
+    scene = _turned(("knife", 0.02, 0.21, 0.3, -0.1, 0.7))
+    np.testing.assert_array_equal(check_goals(dinner, scene, [[0.0, 0.1]]), [[0.0, 0.1, 0.7]])
+    with pytest.raises(GoalError, match=r"scene t: goal has shape \(1, 4\), expected \(1, 3\) poses or \(1, 2\)"):
+        check_goals(dinner, scene, [[0.0, 0.1, 0.0, 1.0]])
+    # A knife turned across near the edge leaves the workspace only as turned.
+    edge = dinner.ws.width / 2 - 0.02
+    check_goals(dinner, scene, [[edge, 0.0, 0.0]])
+    with pytest.raises(GoalError, match="outside"):
+        check_goals(dinner, scene, [[edge, 0.0, np.pi / 2]])
+
+
+def test_a_blocker_with_no_room_to_go_is_waited_for(office, cfg, monkeypatch):
+    """Algorithm 1 moves a blocker away; when the desk has no free place for it (a monitor lying
+    askew in the middle of the clutter), the object it blocks is put off to the end, once: by then
+    the monitor stands at its own goal, out of the way. Here free_place finds no room for the
+    monitor; the book waits, and both reach their goals without anything moved away."""
+    from lvdiffusor.sim import planner
+
+    real = planner.free_place
+
+    def no_room_for_the_monitor(world, j, *args, **kwargs):
+        return None if world.objects[j].category == "monitor" else real(world, j, *args, **kwargs)
+
+    moved = []
+    real_transport = planner.Rearranger._transport
+
+    def transport(self, k, xy, failure_owner, yaw=None):
+        moved.append(self.world.objects[k].category)
+        return real_transport(self, k, xy, failure_owner, yaw)
+
+    monkeypatch.setattr(planner, "free_place", no_room_for_the_monitor)
+    monkeypatch.setattr(planner.Rearranger, "_transport", transport)
+    scene = _turned(("book", 0.15, 0.22, -0.45, 0.2, 0.0), ("monitor", 0.5, 0.2, 0.0, 0.0, 0.5))
+    r = run_episode(office, scene, [[0.05, 0.05, 0.0], [0.0, -0.22, 0.0]], cfg)
+    assert moved == ["monitor", "book"]
+    assert all(o.success for o in r.objects), [o.reason for o in r.objects]
+    assert [o.moved_away for o in r.objects] == [0, 0]
+
+
+def test_a_blocker_is_moved_away_turned_to_its_goal_yaw(office, cfg, monkeypatch):
+    """A keyboard lying at 45 degrees covers the book's goal: it is set down out of the way turned
+    to its own goal yaw (the least room it can take), and later placed without another turn."""
+    from lvdiffusor.sim import planner
+
+    asked = []
+    real = planner.free_place
+
+    def spy(world, j, avoid, step, margin, reachable=None, yaw=None):
+        asked.append((world.objects[j].category, yaw))
+        return real(world, j, avoid, step, margin, reachable, yaw)
+
+    monkeypatch.setattr(planner, "free_place", spy)
+    scene = _turned(("book", 0.15, 0.22, -0.45, 0.2, 0.0), ("keyboard", 0.42, 0.15, 0.05, 0.0, np.pi / 4))
+    r = run_episode(office, scene, [[0.05, 0.0, 0.0], [0.0, -0.25, 0.05]], cfg)
+    assert asked and asked[0] == ("keyboard", 0.05)
+    assert r.objects[1].moved_away == 1
+    assert all(o.success for o in r.objects), [o.reason for o in r.objects]

@@ -10,6 +10,10 @@ kl:
   bandwidth: scott       # gaussian_kde bw_method: scott, silverman, or a number (the factor)
   min_std: 0.005         # metres added in quadrature to each kernel std: keeps near-constant offsets a proper density
   floor: 1.0e-06         # probability added to every grid cell of both distributions, then renormalised
+  # The relative yaw of each pair (issue 31): wrapped-normal densities on the pair's circle (a half
+  # turn when either is half-turn symmetric; no term when either is round), the same floor.
+  yaw_bins: 90           # cells on the circle (2 degrees each on a half turn)
+  yaw_std_deg: 5.0       # the kernel's std: a relative yaw a rule holds constant still has a proper density (as min_std)
 dallebot:
   max_attempts: 10       # images per goal before the attempt counts as failed (then a Rand-No-Coll goal is scored)
 workers: 0               # processes (0: one per core): baselines and evaluate run one (seed, test set) each (baselines, with a single task, DALL-E-Bot-style's images and detections); compare one test set each; the same files with any number

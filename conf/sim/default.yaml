@@ -4,7 +4,8 @@ time_step: 0.004166666666666667   # 1/240 s
 solver_iterations: 50               # enough for the weld and the stacks; 150 costs 2-3x the time
 table_height: 0.62                # table top above the floor (m)
 table_margin: 0.05                # the table top is the workspace plus this rim on every side (m)
-success_tolerance: 0.02           # an object succeeds within 2 cm of its goal, upright, on the table
+success_tolerance: 0.02           # an object succeeds within 2 cm of its goal, upright, on the table,
+success_yaw_tolerance_deg: 10.0   # and turned within 10 degrees of its goal yaw, modulo its symmetry (issue 31)
 knocked_over_tilt_deg: 30.0
 max_speed: 10.0                   # m/s; an object faster than this (or NaN) is a physics explosion
 num_scenes: 10                    # test scenes the `execute` stage runs per domain
@@ -26,6 +27,7 @@ arm:
   position_gain: 0.3
   settle_tolerance: 0.003         # rad: a move ends when every joint is this close
   cartesian_step: 0.05            # m between IK waypoints of a straight tip move
+  turn_step: 0.1                  # rad the tool turns about z between IK waypoints (the held object turns to its goal yaw in transit)
 ik:
   refinements: 8
   tolerance: 0.001                # m, tip position
@@ -42,10 +44,12 @@ planner:
   free_place_margin: 0.01         # a moved-away object keeps this gap to everything (m)
 arrangement:
   # The initial, cluttered arrangement: objects packed into the central part of the workspace
-  # (growing it when they do not fit), with a small gap.
+  # (growing it when they do not fit), with a small gap, each turned to a uniform random yaw
+  # (folded by its symmetry) when random_yaw is on, as objects lie on a cluttered table.
   region: 0.6
   gap: 0.005
   attempts: 400
+  random_yaw: true
 render:
   width: 320                      # before/after images (px)
   gif_width: 240

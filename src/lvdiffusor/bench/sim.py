@@ -1,7 +1,8 @@
 """`lvd bench sim`: pybullet rearrangement episodes per minute on this machine.
 
 Each episode is a random scene of the domain's vocabulary, moved from one seeded cluttered
-arrangement to another random one (the goals do not need a trained model). Prints, per domain,
+arrangement to another random one, poses both, at random yaws (the goals do not need a trained
+model). Prints, per domain,
 the median wall time per episode, episodes per minute, the median simulation steps, the
 real-time factor (simulated / wall seconds) and the success rate, all from one run.
 """
@@ -28,7 +29,8 @@ def bench_domain(domain, cfg, episodes: int, seed: int) -> dict:
     walls, steps, sim, success = [], [], [], []
     for k in range(episodes):
         scene = random_scene(domain, rng, f"bench{k}")
-        goal = cluttered_arrangement(scene, domain, spread, rng).positions()
+        placed = cluttered_arrangement(scene, domain, spread, rng)
+        goal = np.column_stack([placed.positions(), placed.yaws()])  # poses: each object is turned too
         initial = cluttered_arrangement(scene, domain, cfg.arrangement, rng)
         t0 = time.perf_counter()
         r = run_episode(domain, initial, goal, cfg, seed)

@@ -125,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         bad = [f"{o.category}: {o.reason}" for o in r.objects if not o.success]
         print(f"{quote_id(r.scene_id)}: {sum(o.success for o in r.objects)}/{len(r.objects)} objects within "
-              f"{100 * cfg.success_tolerance:.0f} cm" + (f" (failed: {', '.join(bad)})" if bad else ""), file=out)
+              f"{100 * cfg.success_tolerance:.0f} cm and {cfg.success_yaw_tolerance_deg:g} degrees"
+              + (f" (failed: {', '.join(bad)})" if bad else ""), file=out)
     if args.output:
         summary = summarize(results)
         summary.pop("per_scene")

@@ -12,6 +12,10 @@ every other method, and the marginal divergences with their sensitivity to the d
   domain's category pairs (lvdiffusor.evaluation.metrics.marginal_divergences), per seed; and a
   sensitivity table on the goals of all seeds pooled, over the probability floor (KL only) and
   the kernel's std floor, so that a ranking which flips with the floor is seen to flip.
+- Orientation (issue 31), of the raw goals as poses (lvdiffusor.evaluation.orientation): the
+  SE(2) coverage (interval over seeds), the yaw error of the closest goal per category and over
+  all objects whose symmetry is not full (the seeds pooled), and KL/JS of each pair's relative
+  yaw per seed. Position-only coverage stays the paper's score and the headline.
 - Raw and treated: all of the above scores the goals as each method emits them (raw). Each
   method's "treated" block scores its goals after the common collision treatment, the executor's
   goal repair (lvdiffusor.evaluation.treatment): coverage, single-goal distance and the rates.
@@ -40,6 +44,17 @@ from lvdiffusor.evaluation.metrics import (
     relative_grid,
     relative_positions,
 )
+from lvdiffusor.evaluation.orientation import (
+    LAMBDA,
+    WITHIN_DEG,
+    closest_goal_yaw_errors,
+    merge_errors,
+    orientation_summary,
+    pair_period,
+    relative_yaw_divergences,
+    relative_yaws,
+    se2_coverage_score,
+)
 from lvdiffusor.evaluation.scoring import RATES, MethodScores, layout_rates
 from lvdiffusor.scene import Scene
 
@@ -48,7 +63,7 @@ REFERENCE = "ours"
 SENSITIVITY_FLOORS = (1e-4, 1e-6, 1e-9)
 SENSITIVITY_MIN_STDS = (0.002, 0.005, 0.01)
 
-Goals = Mapping[str, Sequence[np.ndarray]]  # method -> per scene K x N x 2
+Goals = Mapping[str, Sequence[np.ndarray]]  # method -> per scene K x N x 3 poses
 
 
 def interval(values: Sequence[float]) -> dict:
@@ -84,6 +99,44 @@ def beats(test: Mapping) -> bool:
 
 def _pair_offsets(layouts: Sequence[Scene], domain: Domain) -> dict[str, np.ndarray]:
     return {pair_name(a, b): relative_positions(layouts, a, b) for a, b in domain.kl_pairs}
+
+
+def _pair_periods(domain: Domain) -> dict[str, float]:
+    """Returns the period of each kl_pairs pair's relative yaw (orientation.pair_period), leaving
+    out the pairs with a round object, whose relative yaw means nothing."""
+    periods = {pair_name(a, b): pair_period(domain, a, b) for a, b in domain.kl_pairs}
+    return {pair: period for pair, period in periods.items() if period is not None}
+
+
+def _pair_turns(layouts: Sequence[Scene], domain: Domain) -> dict[str, np.ndarray]:
+    """Returns each pair of _pair_periods' relative yaws over the layouts (orientation.relative_yaws)."""
+    return {pair_name(a, b): relative_yaws(layouts, a, b, domain) for a, b in domain.kl_pairs
+            if pair_name(a, b) in _pair_periods(domain)}
+
+
+def orientation_scores(scenes: Sequence[Scene], goals: Sequence[Sequence[np.ndarray]], domain: Domain,
+                       test_turns: Mapping[str, np.ndarray], cfg: KLConfig) -> dict:
+    """Returns one method's orientation block over its seeds (`goals`: per seed, per scene K x N x 3
+    poses): "se2_coverage" (interval over the seeds of the mean over scenes, m^2, with its
+    "lambda"), "yaw" ({"all": ..., category: ...}: objects, median_deg and the share within
+    WITHIN_DEG of the closest goal in SE(2), the seeds pooled) and "kl"/"js" of each pair's
+    relative yaw against the test layouts' (an interval per pair, None where a seed has too few)."""
+    se2 = [np.mean([se2_coverage_score(s, g[..., :2], g[..., 2], domain) for s, g in zip(scenes, per_seed)])
+           for per_seed in goals]
+    errors = merge_errors([closest_goal_yaw_errors(s, g[..., :2], g[..., 2], domain)
+                           for per_seed in goals for s, g in zip(scenes, per_seed)])
+    pooled = orientation_summary({"all": [e for errs in errors.values() for e in errs]}, WITHIN_DEG)
+    out: dict = {"se2_coverage": {**interval(se2), "lambda": LAMBDA},
+                 "yaw": {**pooled, **orientation_summary(errors, WITHIN_DEG)}, "kl": {}, "js": {}}
+    periods = _pair_periods(domain)
+    per_seed_turns = [_pair_turns(_layouts(scenes, per_seed), domain) for per_seed in goals]
+    for pair, test in test_turns.items():
+        values = [relative_yaw_divergences(test, turns[pair], periods[pair], cfg.yaw_bins,
+                                           math.radians(cfg.yaw_std_deg), cfg.floor) for turns in per_seed_turns]
+        for div in ("kl", "js"):
+            seeds = [v[div] for v in values]
+            out[div][pair] = None if any(v is None for v in seeds) else interval(seeds)
+    return out
 
 
 def _layouts(scenes: Sequence[Scene], goals: Sequence[np.ndarray]) -> list[Scene]:
@@ -171,6 +224,7 @@ def aggregate_test_set(scenes: Sequence[Scene], domain: Domain, scores: Mapping[
     methods = list(dict.fromkeys(k for s in all_seeds for k in scores[s]))
     seeds_of = {key: [s for s in all_seeds if key in scores[s]] for key in methods}
     test_offsets = _pair_offsets(scenes, domain)
+    test_turns = _pair_turns(scenes, domain)
     per_method, pooled = {}, {}
     for key in methods:
         seeds = seeds_of[key]
@@ -195,6 +249,7 @@ def aggregate_test_set(scenes: Sequence[Scene], domain: Domain, scores: Mapping[
             for pair in test_offsets:
                 values = [d[pair][div] for d in per_seed_div]
                 m[div][pair] = None if any(v is None for v in values) else interval(values)
+        m["orientation"] = orientation_scores(scenes, [goals[s][key] for s in seeds], domain, test_turns, kl_cfg)
         if treated is not None:
             missing = [s for s in seeds if key not in treated.get(s, {})]
             if missing:

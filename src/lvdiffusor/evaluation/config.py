@@ -20,6 +20,8 @@ class KLBlock(StrictBlock):
     bandwidth: Literal["scott", "silverman"] | float
     min_std: float = Field(ge=0, le=1)
     floor: float = Field(ge=0, lt=1)
+    yaw_bins: int = Field(ge=8, le=3600)
+    yaw_std_deg: float = Field(gt=0, le=90)
 
 
 class DalleBotBlock(StrictBlock):

@@ -156,12 +156,16 @@ class KLConfig:
     (nearly) constant, as a rule-based layout can be, still has a proper density.
     floor: probability added to every grid cell of both distributions before renormalising,
     so that KL stays finite where the generated density vanishes.
+    yaw_bins, yaw_std_deg: the relative yaw's density (lvdiffusor.evaluation.orientation
+    .relative_yaw_divergences): cells on the pair's circle, and the wrapped normal kernel's std.
     """
 
     grid_size: int = 128
     bandwidth: str | float = "scott"
     min_std: float = 0.005
     floor: float = 1e-6
+    yaw_bins: int = 90
+    yaw_std_deg: float = 5.0
 
     @classmethod
     def from_params(cls, kl: dict) -> "KLConfig":
@@ -170,6 +174,8 @@ class KLConfig:
             bandwidth=kl["bandwidth"],
             min_std=float(kl["min_std"]),
             floor=float(kl["floor"]),
+            yaw_bins=int(kl["yaw_bins"]),
+            yaw_std_deg=float(kl["yaw_std_deg"]),
         )
 
 

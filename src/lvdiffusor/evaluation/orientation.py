@@ -34,6 +34,7 @@ from lvdiffusor.geometry import angular_distance, fold_yaw
 from lvdiffusor.scene import Scene
 
 LAMBDA = (0.02 / math.radians(10.0)) ** 2  # m^2 / rad^2: 2 cm weighs what 10 degrees weighs
+WITHIN_DEG = 10.0  # the orientation accuracy's share: within execution's yaw tolerance (sim.success_yaw_tolerance_deg)
 
 
 def _checked(gt: Scene, xy, yaw) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +112,7 @@ def merge_errors(parts: Sequence[Mapping[str, Sequence[float]]]) -> dict[str, li
     return out
 
 
-def orientation_summary(errors: Mapping[str, Sequence[float]], within_deg: float = 10.0
+def orientation_summary(errors: Mapping[str, Sequence[float]], within_deg: float = WITHIN_DEG
                         ) -> dict[str, dict[str, float | int]]:
     """Returns, per category with an error, its objects, median yaw error in degrees, and the share
     within `within_deg` degrees."""

@@ -46,9 +46,8 @@ def treat_goals(domain: Domain, scenes: Sequence[Scene], goals: Sequence[np.ndar
     for scene, per_scene in zip(scenes, goals):
         treated = []
         for goal in np.asarray(per_scene, dtype=np.float64):
-            turned = Scene(scene.id, [o.turned(float(t)) for o, t in zip(scene.objects, goal[:, 2])], dict(scene.meta))
-            r = repair_goal(domain, turned, goal[:, :2])
-            treated.append(np.concatenate([r.goal, goal[:, 2:]], axis=1))
+            r = repair_goal(domain, scene, goal)
+            treated.append(r.goal)
             total += 1
             if r.changed:
                 moved.append(r.displacement_m)

@@ -56,19 +56,20 @@ def execute_model(model_path: Path, domain: Domain, scenes: Sequence[Scene], sam
                   gif_scene: int | None = None, gui: bool = False, allow_unfinished: bool = False) -> Execution:
     """Returns the execution of one goal per scene from the model at `model_path`.
 
-    The goals are sampled with the `sampler` block of params.yaml as it is (its `name` is the
-    solver), repaired when `cfg.repair_goals` says so, then executed from the scenes' poses (a
-    seeded cluttered arrangement where they have none). A scene whose start or goal cannot be
+    The goals (x, y, yaw per object; a position-only model's keep each scene's yaws) are sampled
+    with the `sampler` block of params.yaml as it is (its `name` is the solver), repaired when
+    `cfg.repair_goals` says so, then executed from the scenes' poses (a seeded cluttered
+    arrangement where they have none, at random yaws when sim.arrangement.random_yaw). A scene whose start or goal cannot be
     executed is rejected with why; with `strict`, the first such scene raises an LvdError
     before anything runs (the user's own input). The checkpoint of a training that has not
     ended raises diffusion's UnfinishedModelError unless `allow_unfinished` (`lvd execute
     --allow-unfinished`; the stage has no such choice).
     """
-    from lvdiffusor.diffusion import load_model, sample_goals
+    from lvdiffusor.diffusion import draw_goals, load_model
 
     model = load_model(model_path, allow_unfinished=allow_unfinished)
-    goals = [g[0] for g in sample_goals(model, scenes, num_samples=1, solver=sampler["name"],
-                                        solver_cfg=sampler, seed=seed)]
+    drawn = draw_goals(model, scenes, num_samples=1, solver=sampler["name"], solver_cfg=sampler, seed=seed)
+    goals = [np.concatenate([xy[0], yaw[0][:, None]], axis=1) for xy, yaw in zip(drawn.positions, drawn.yaws)]
     repaired: dict[str, Any] = {}
     if cfg.repair_goals:
         goals, repaired = repair_goals(domain, list(scenes), goals)
@@ -151,8 +152,10 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
     scenes = execution_split(test, cfg.num_scenes, cfg.scene_seed)
     if not scenes:
         raise LvdError(f"{paths.dataset(FULL)}: no test scenes to execute")
-    # The objects only: each scene starts from a seeded cluttered arrangement of them.
-    objects_only = [s.with_positions(s.positions() * float("nan")) for s in scenes]
+    # The objects only, without the test layout's centres or yaws: each scene starts from a seeded
+    # cluttered arrangement of them, and a position-only model's goals hold them upright.
+    objects_only = [s.with_poses(np.column_stack([s.positions() * float("nan"), np.zeros(len(s))]))
+                    for s in scenes]
     run = execute_model(paths.model(FULL, int(params["seeds"][0])), domain, objects_only,
                         load_sampler_config(params["sampler"]).model_dump(), cfg,
                         int(params["seed"]), images=True, gif_scene=0)
@@ -169,7 +172,8 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
 def summary_line(domain: str, m: dict) -> str:
     return (
         f"execute {domain}: {m['objects']} objects in {m['scenes']} scenes, "
-        f"{100 * m['success_rate']:.1f}% within tolerance, {m['knocked_over']} knocked over, "
+        f"{100 * m['success_rate']:.1f}% within tolerance (median yaw error {m['median_yaw_error_deg']:.1f} degrees), "
+        f"{m['knocked_over']} knocked over, "
         f"{m['left_table']} off the table, {m['rejected_scenes']} rejected, "
         f"{m['episodes_per_minute']:.1f} episodes/min"
     )

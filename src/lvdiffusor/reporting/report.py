@@ -266,6 +266,68 @@ def layout_table(results: Sequence[DomainResults], test_set: str) -> str:
     return markdown_table(["Method"] + [_title(r) for r in evaluated], rows)
 
 
+def orientation_table(results: Sequence[DomainResults], test_set: str) -> str:
+    """Returns methods x domains of the goals as poses (metrics.json's `orientation` block, raw goals):
+    SE(2) coverage (mean over seeds, m²) / the closest goal's median yaw error / its share within
+    10°, over the objects whose symmetry is not full; n/a where a metrics.json has no such block."""
+    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
+    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+    rows = []
+    for key in keys:
+        row = [row_label(evaluated, test_set, key)]
+        for r in evaluated:
+            o = r.metrics["test_sets"][test_set]["methods"].get(key, {}).get("orientation")
+            yaw = None if o is None else o["yaw"].get("all")
+            if o is None or yaw is None:
+                row.append("n/a")
+                continue
+            row.append(f"{o['se2_coverage']['mean']:.4f} / {yaw['median_deg']:.1f}° / {yaw['within_10deg']:.0%}")
+        rows.append(row)
+    return markdown_table(["Method"] + [_title(r) for r in evaluated], rows)
+
+
+def relative_yaw_table(results: Sequence[DomainResults], test_set: str) -> str | None:
+    """Returns methods x (domain, pair) of the relative yaw's KL(test || generated) (mean over seeds)
+    for the kl_pairs of which neither object is round; None where no domain has such a pair."""
+    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
+    columns = []
+    for r in evaluated:
+        ours = r.metrics["test_sets"][test_set]["methods"].get("ours", {}).get("orientation")
+        columns += [(r, pair) for pair in (ours or {}).get("kl", {})]
+    if not columns:
+        return None
+    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+    rows = []
+    for key in keys:
+        row = [row_label(evaluated, test_set, key)]
+        for r, pair in columns:
+            o = r.metrics["test_sets"][test_set]["methods"].get(key, {}).get("orientation")
+            row.append(interval_text(None if o is None else o["kl"].get(pair), 2))
+        rows.append(row)
+    return markdown_table(["Method"] + [f"{_title(r)}: {pair}" for r, pair in columns], rows)
+
+
+def orientation_section(results: Sequence[DomainResults]) -> list[str]:
+    """Returns the report's section on the goals as poses: the orientation table and the relative
+    yaw's KL on each test set."""
+    out = ["## Orientation (goals as poses)", "",
+           "Every method's raw goals scored as poses (`orientation` in metrics.json): the SE(2) coverage, the position "
+           "term plus λ times the squared turn modulo the object's symmetry, λ = (2 cm / 10°)², so that an object at "
+           "execution's position tolerance costs what one at its yaw tolerance costs (m², mean over seeds); then, for "
+           "the goal closest to each test layout in SE(2), the median yaw error and the share within 10° of its "
+           "objects whose symmetry is not full (the seeds pooled; per category in metrics.json's "
+           "`orientation.yaw`). The position-only coverage above stays the paper's score. A method whose goals keep "
+           "the yaws upright scores its test layouts' turns as errors here.", ""]
+    for name, what in TEST_SETS.items():
+        out += [f"On {what} (SE(2) coverage / median yaw error / within 10°):", "", orientation_table(results, name), ""]
+        table = relative_yaw_table(results, name)
+        if table is not None:
+            out += [f"The relative yaw of the pairs of which neither object is round, KL(test ‖ generated) on the "
+                    f"pair's circle (mean ± 95% interval over seeds; n/a where a method's goals hold too few), on {what}:",
+                    "", table, ""]
+    return out
+
+
 def claims_table(claims: Sequence[Claim]) -> str:
     """Returns one row per claim: its source and its verdict on each test set."""
     names = list(dict.fromkeys(c.test_set for c in claims))
@@ -288,16 +350,23 @@ def execution_table(results: Sequence[DomainResults]) -> str:
     for r in results:
         e = r.execution
         if e is None:
-            rows.append([r.name] + ["missing"] * 7)
+            rows.append([r.name] + ["missing"] * 9)
             continue
         try:  # the keys of sim/metrics.py: a renamed one is an error here, never a silent 0
             rows.append([r.name, str(e["objects"]), f"{100 * e['success_rate']:.1f}%",
+                         f"{e['median_yaw_error_deg']:.2f}° / {e['max_yaw_error_deg']:.1f}°",
                          f"{100 * e['scene_success_rate']:.0f}%", str(e["knocked_over"]),
-                         str(e["left_table"]), str(e["collisions"]), f"{e['goals_repaired']} of {e['goals']}"])
+                         str(e["left_table"]), str(e["collisions"]), f"{e['goals_repaired']} of {e['goals']}",
+                         _failures(e["failures"])])
         except KeyError as key:
             raise ReportError(f"reports/domains/{r.name}/execution.json: no field {key}") from None
-    return markdown_table(["domain", "objects", "within 2 cm", "scenes fully done", "knocked over", "off the table",
-                           "collisions", "goals repaired"], rows)
+    return markdown_table(["domain", "objects", "within 2 cm and 10°", "yaw error, median / max", "scenes fully done",
+                           "knocked over", "off the table", "collisions", "goals repaired", "failures"], rows)
+
+
+def _failures(counts: Mapping[str, int]) -> str:
+    """Returns execution.json's `failures` as `reason n, ...` (none: an em dash)."""
+    return ", ".join(f"{reason} {n}" for reason, n in sorted(counts.items())) or "—"
 
 
 def execution_intro(results: Sequence[DomainResults], params: Mapping) -> str:
@@ -309,7 +378,12 @@ def execution_intro(results: Sequence[DomainResults], params: Mapping) -> str:
               "debugged on)") if split else "the test scenes of `full` (execution.json names no execution split)"
     return (f"The arm is a UR10 (the paper's) with its link lengths scaled {sim.get('arm', {}).get('scale', '?')}x so that "
             "one fixed mount reaches the whole office desk, with a suction tip. It executes the goals of seed "
-            f"{params.get('seeds', ['?'])[0]}'s `full` model for {scenes}, from a seeded cluttered start. *Collisions* "
+            f"{params.get('seeds', ['?'])[0]}'s `full` model for {scenes}, from a seeded cluttered start (every object at "
+            "a random yaw). The tool turns each held object about z to its goal yaw in transit, the least turn modulo "
+            "its symmetry, within the arm's joint limits. An object succeeds within "
+            f"{100 * sim.get('success_tolerance', float('nan')):.0f} cm of its goal centre and within "
+            f"{sim.get('success_yaw_tolerance_deg', '?')}° of its goal yaw modulo its symmetry, upright, on the table; "
+            "the yaw error is of the objects whose symmetry is not full. *Collisions* "
             "counts the contacts a handled object starts with another object (execution.json `collisions`).")
 
 
@@ -834,6 +908,7 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
             "the treated goals is each method's `treated.coverage` in metrics.json.", ""]
     for name, what in TEST_SETS.items():
         out += [f"On {what}:", "", layout_table(results, name)]
+    out += orientation_section(results)
     dl = next((r for r in evaluated if r.name == TABLE_ONE_DOMAIN), None)
     if dl is not None:
         out += table_one_section(dl)

@@ -42,7 +42,13 @@ UR10_UPPER = np.array([2 * math.pi, 0.0, 0.95 * math.pi, 2 * math.pi, 2 * math.p
 UR10_REST = np.array([math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
 # The same, turned to face away from the table, so that top-down images do not see the arm.
 UR10_HOME = np.array([-math.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
-TIP_DOWN = p.getQuaternionFromEuler([math.pi, 0.0, 0.0])
+def tip_down(yaw: float = 0.0) -> tuple[float, float, float, float]:
+    """Returns the tip's orientation pointing straight down, turned `yaw` rad about the world's z
+    (a held object turns with it: the suction weld is rigid)."""
+    return p.getQuaternionFromEuler([math.pi, 0.0, float(yaw)])
+
+
+TIP_DOWN = tip_down(0.0)
 _MAX_WAYPOINT_JUMP = 0.8  # rad between the IK solutions of two points of one straight tip move
 
 
@@ -164,7 +170,9 @@ class Kinematics:
         return any(c[3] not in (-1, 0) for c in points)  # the base turns on it: links -1 and 0 touch
 
     def solve(self, target, seed, orientation=TIP_DOWN) -> np.ndarray:
-        """Returns joint angles within the limits that put the tip at `target`, pointing down.
+        """Returns joint angles within the limits that put the tip at `target` in `orientation`
+        (pointing down by default). A posture past a joint limit is clipped to it, so it misses the
+        target and is no solution: every answer keeps to the limits.
 
         Raises IKError with the remaining error when the refinements do not converge, or when the
         posture they converge to reaches into the pedestal.
@@ -203,6 +211,8 @@ class ArmController:
 
     Every move interpolates in joint space at sim.arm.joint_speed for the fastest joint, then
     waits for the joints to settle; no loop runs longer than sim.max_steps_per_action steps.
+    The tip always points down; `tip_yaw` is its turn about the world's z (0 at the start), which
+    every solve keeps unless a move is given a new one.
     """
 
     def __init__(self, world, kinematics: Kinematics, base):
@@ -211,6 +221,7 @@ class ArmController:
         self.base = base
         self.cfg = world.cfg
         self.arm: ArmBody = world.arm
+        self.tip_yaw = 0.0
 
     def q(self) -> np.ndarray:
         states = p.getJointStates(self.arm.body, self.arm.joints, physicsClientId=self.arm.client)
@@ -222,15 +233,17 @@ class ArmController:
                                physicsClientId=self.arm.client)
         return np.array(state[4]), np.array(state[5])
 
-    def solve(self, target) -> np.ndarray:
-        """Returns joint angles putting the tip at `target` (pointing down), near the current ones.
+    def solve(self, target, yaw: float | None = None) -> np.ndarray:
+        """Returns joint angles putting the tip at `target` (pointing down, turned `yaw`, by
+        default its present turn), near the current ones.
 
         Raises IKError when no seed converges within the joint limits.
         """
+        orientation = tip_down(self.tip_yaw if yaw is None else yaw)
         last = None
         for seed in [self.q(), *aimed_seeds(self.base, target)]:
             try:
-                return self.kin.solve(target, seed)
+                return self.kin.solve(target, seed, orientation)
             except IKError as err:
                 last = err
         raise last  # type: ignore[misc]
@@ -297,17 +310,22 @@ class ArmController:
             self.world.step()
         raise MotionBlocked(f"the arm stopped {error:.3f} rad short of its target")
 
-    def cartesian_path(self, target) -> list[np.ndarray]:
-        """Returns joint waypoints that keep the tip on the straight line to `target`.
+    def cartesian_path(self, target, yaw: float | None = None) -> list[np.ndarray]:
+        """Returns joint waypoints that keep the tip on the straight line to `target`, turning it
+        evenly from its present turn to `yaw` on the way (none: it keeps its turn), by at most
+        sim.arm.turn_step between two waypoints.
 
-        Raises IKError when a point of the line cannot be reached.
+        Raises IKError when a point of the line cannot be reached within the joint limits.
         """
         start, _ = self.tip()
         target = np.asarray(target, dtype=float)
-        n = max(1, int(math.ceil(np.linalg.norm(target - start) / self.cfg.arm.cartesian_step)))
+        yaw0 = self.tip_yaw
+        turn = 0.0 if yaw is None else float(yaw) - yaw0
+        n = max(1, int(math.ceil(np.linalg.norm(target - start) / self.cfg.arm.cartesian_step)),
+                int(math.ceil(abs(turn) / self.cfg.arm.turn_step)))
         path, q = [], self.q()
         for k in range(1, n + 1):
-            q_next = self.kin.solve(start + (target - start) * (k / n), q)
+            q_next = self.kin.solve(start + (target - start) * (k / n), q, tip_down(yaw0 + turn * (k / n)))
             # A jump between neighbouring waypoints is a switch of IK branch, not a straight line.
             if float(np.max(np.abs(q_next - q))) > _MAX_WAYPOINT_JUMP:
                 raise IKError("the straight line needs a change of arm posture")
@@ -315,14 +333,22 @@ class ArmController:
             path.append(q)
         return path
 
-    def move_tip(self, target) -> None:
+    def move_tip(self, target, yaw: float | None = None) -> None:
         """Moves the tip in a straight line to `target` (pointing down), so that a lifted or
-        lowered object goes straight up or down; where the line leaves the reachable space it
-        moves in joint space instead. Raises IKError or MotionBlocked."""
+        lowered object goes straight up or down, turning it to `yaw` on the way (none: it keeps its
+        turn); where the line leaves the reachable space it moves in joint space instead. Raises
+        IKError or MotionBlocked."""
         try:
-            path = self.cartesian_path(target)
+            path = self.cartesian_path(target, yaw)
         except IKError:
-            path = [self.solve(target)]
+            path = [self.solve(target, yaw)]
+        self.move_path(path, yaw)
+
+    def move_path(self, path, yaw: float | None = None) -> None:
+        """Moves along a path that cartesian_path (or solve) made for the tip turn `yaw` (none:
+        the present one), and holds that turn from then on. Raises MotionBlocked."""
+        if yaw is not None:
+            self.tip_yaw = float(yaw)
         self.move_through(path)
 
     def lower_until(self, bottom, until) -> bool:

@@ -9,6 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from lvdiffusor.domains import Domain
+from lvdiffusor.geometry import aabb_half_extents, fold_yaw, overlaps
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, SceneObject
 from lvdiffusor.sim.config import ArrangementConfig
@@ -26,31 +27,37 @@ def cluttered_arrangement(scene: Scene, domain: Domain, cfg: ArrangementConfig, 
     """Returns the scene with random initial poses packed into the centre of the workspace.
 
     Objects are placed largest first, uniformly inside a central region (cfg.region of the
-    workspace), keeping cfg.gap between boxes (the axis-aligned box around each as turned, so
-    that objects with a yaw keep apart too; at yaw 0 its own box); the region grows to the whole
-    workspace when they do not fit.
+    workspace), each keeping cfg.gap from the boxes placed before it as both are turned
+    (separating axes); the region grows to the whole workspace when they do not fit. With
+    cfg.random_yaw every attempt also draws the object's yaw, uniform and folded by its symmetry
+    (a cluttered table's objects lie every way; a plate keeps yaw 0, the same plate), so a long
+    box that does not fit turned one way is tried turned another; without it the objects keep the
+    scene's yaws.
     """
     ws = domain.ws
-    sizes = scene.footprints()
+    sizes = scene.sizes()
+    symmetries = [domain.symmetry(c) for c in scene.categories]
     order = np.argsort(-sizes[:, 0] * sizes[:, 1], kind="stable")
     for region in np.linspace(cfg.region, 1.0, 5):
-        placed: dict[int, np.ndarray] = {}
+        xy, yaw = np.zeros((len(scene), 2)), scene.yaws()
+        placed: list[int] = []
         for k in order:
-            half = ws.half_extent * region - sizes[k] / 2
-            half = np.minimum(half, ws.half_extent - sizes[k] / 2)
-            if np.any(half < 0):
-                break
             for _ in range(cfg.attempts):
-                xy = rng.uniform(-half, half)
-                if all(
-                    np.any(np.abs(xy - q) >= (sizes[k] + sizes[m]) / 2 + cfg.gap) for m, q in placed.items()
-                ):
-                    placed[k] = xy
+                turn = float(fold_yaw(rng.uniform(-np.pi, np.pi), symmetries[k])) if cfg.random_yaw else yaw[k]
+                box = aabb_half_extents(sizes[k], turn)[0]
+                half = np.minimum(ws.half_extent * region - box, ws.half_extent - box)
+                if np.any(half < 0):
+                    continue
+                centre = rng.uniform(-half, half)
+                if not placed or not overlaps(np.broadcast_to(centre, (len(placed), 2)), sizes[k], turn,
+                                              xy[placed], sizes[placed], yaw[placed], eps=-cfg.gap).any():
+                    xy[k], yaw[k] = centre, turn
+                    placed.append(int(k))
                     break
             else:
                 break
         if len(placed) == len(scene):
-            return scene.with_positions(np.array([placed[k] for k in range(len(scene))]))
+            return scene.with_poses(np.column_stack([xy, yaw]))
     raise ArrangementError(f"scene {scene.id}: its {len(scene)} objects do not fit on the workspace")
 
 

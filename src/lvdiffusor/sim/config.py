@@ -24,6 +24,7 @@ class ArmConfig(StrictBlock):
     position_gain: float = Field(gt=0, le=1)
     settle_tolerance: float = Field(gt=0)
     cartesian_step: float = Field(gt=0)
+    turn_step: float = Field(gt=0, le=0.5)
 
 
 class IKConfig(StrictBlock):
@@ -50,6 +51,7 @@ class ArrangementConfig(StrictBlock):
     region: float = Field(gt=0, le=1)
     gap: float = Field(ge=0)
     attempts: int = Field(ge=1)
+    random_yaw: bool
 
 
 class RenderConfig(StrictBlock):
@@ -74,6 +76,7 @@ class SimConfig(StrictBlock):
     table_height: float = Field(gt=0)
     table_margin: float = Field(ge=0)
     success_tolerance: float = Field(gt=0)
+    success_yaw_tolerance_deg: float = Field(gt=0, le=180)
     knocked_over_tilt_deg: float = Field(gt=0, lt=90)
     max_speed: float = Field(gt=0)
     num_scenes: int = Field(ge=1)
@@ -88,6 +91,10 @@ class SimConfig(StrictBlock):
     arrangement: ArrangementConfig
     render: RenderConfig
     categories: dict[str, BodySpec]
+
+    @property
+    def success_yaw_tolerance(self) -> float:
+        return math.radians(self.success_yaw_tolerance_deg)
 
     @property
     def knocked_over_tilt(self) -> float:

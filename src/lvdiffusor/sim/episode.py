@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from lvdiffusor import geometry
 from lvdiffusor.domains import Domain
 from lvdiffusor.errors import LvdError
 from lvdiffusor.scene import Scene, overlapping_pairs
@@ -24,16 +25,21 @@ class GoalError(LvdError, ValueError):
     """A goal layout cannot be executed: outside the workspace, not finite, or misshapen."""
 
 
-def check_goals(domain: Domain, scene: Scene, goal_xy) -> np.ndarray:
-    """Returns the goals as an (N, 2) array; raises GoalError naming the scene and object."""
-    goal = np.asarray(goal_xy, dtype=float)
-    if goal.shape != (len(scene), 2):
-        raise GoalError(f"scene {scene.id}: goal has shape {goal.shape}, expected ({len(scene)}, 2)")
+def check_goals(domain: Domain, scene: Scene, goal) -> np.ndarray:
+    """Returns the goals as (N, 3) poses (x, y, yaw); raises GoalError naming the scene and object.
+
+    A goal of (N, 2) centres keeps each object's yaw in `scene` (its start): nothing is turned."""
+    goal = np.asarray(goal, dtype=float)
+    if goal.ndim == 2 and goal.shape == (len(scene), 2):
+        goal = np.concatenate([goal, scene.yaws()[:, None]], axis=1)
+    if goal.shape != (len(scene), 3):
+        raise GoalError(f"scene {scene.id}: goal has shape {goal.shape}, expected ({len(scene)}, 3) poses "
+                        f"or ({len(scene)}, 2) centres")
     ws = domain.ws
     for k, (o, g) in enumerate(zip(scene.objects, goal)):
         if not np.all(np.isfinite(g)):
             raise GoalError(f"scene {scene.id}: object {k} ({o.category}): goal is not finite")
-        if not ws.contains(o.moved(*g), tol=1e-3):
+        if not ws.contains(o.moved(g[0], g[1]).turned(g[2]), tol=1e-3):
             raise GoalError(
                 f"scene {scene.id}: object {k} ({o.category}): goal ({g[0]:.3f}, {g[1]:.3f}) puts it "
                 f"outside the {ws.width} x {ws.height} m workspace of {domain.name}; rejected before execution"
@@ -57,16 +63,17 @@ def check_initial(domain: Domain, scene: Scene) -> None:
         )
 
 
-def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, seed: int = 0, *,
+def run_episode(domain: Domain, initial: Scene, goal, sim_cfg: SimConfig, seed: int = 0, *,
                 images: bool = False, gif: bool = False, gui: bool = False) -> EpisodeResult:
-    """Returns the measured result of rearranging `initial` into `goal_xy` with the arm.
+    """Returns the measured result of rearranging `initial` into `goal` (N x 3 poses, or N x 2
+    centres that keep the start yaws) with the arm.
 
     Objects without x, y start from a cluttered arrangement drawn from `seed`; everything after
     that is deterministic (one seed, one result); containers are placed first. Raises
     GoalError or InitialPoseError before anything is simulated.
     """
     initial = initial_arrangement(initial, domain, sim_cfg.arrangement, seed)
-    goals = check_goals(domain, initial, goal_xy)
+    goals = check_goals(domain, initial, goal)
     check_initial(domain, initial)
     exec_order = reorder_containers_first(initial.categories, domain)
     start = time.perf_counter()
@@ -83,8 +90,8 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
         before = None
         if images:
             img, frame = top_down(world, sim_cfg.render.width)
-            boxes = [_box(o, g) for o, g in zip(initial.objects, goals)]
-            before = draw_goals(img, frame, boxes, arrows_from=initial.positions(), goals=goals)
+            boxes = _boxes(initial, goals)
+            before = draw_goals(img, frame, boxes, arrows_from=initial.positions(), goals=goals[:, :2])
         if gif:
             world.on_step.append(lambda: _grab(world, frames, sim_cfg))
         try:
@@ -104,9 +111,8 @@ def run_episode(domain: Domain, initial: Scene, goal_xy, sim_cfg: SimConfig, see
         after = None
         if images:
             img, frame = top_down(world, sim_cfg.render.width)
-            boxes = [_box(o, g) for o, g in zip(initial.objects, goals)]
-            after = draw_goals(img, frame, boxes, ok=[o.success for o in outcomes])
-        overlaps = len(overlapping_pairs(initial.with_positions(goals).objects, domain.stacking))
+            after = draw_goals(img, frame, _boxes(initial, goals), ok=[o.success for o in outcomes])
+        overlaps = len(overlapping_pairs(initial.with_poses(goals).objects, domain.stacking))
         return EpisodeResult(initial.id, outcomes, exec_order, world.steps, world.sim_time,
                              time.perf_counter() - start, exploded, overlaps, frames, before, after)
     finally:
@@ -124,8 +130,9 @@ def _go_home(ctrl: ArmController, kin: Kinematics) -> None:
         pass  # the objects are measured where they are; only the after image may show the arm
 
 
-def _box(o, g) -> tuple[float, float, float, float]:
-    return (g[0] - o.width / 2, g[1] - o.height / 2, g[0] + o.width / 2, g[1] + o.height / 2)
+def _boxes(scene: Scene, goals: np.ndarray) -> np.ndarray:
+    """Returns the (N, 4, 2) corners of the objects' boxes at their goal poses."""
+    return geometry.corners(goals[:, :2], scene.sizes(), goals[:, 2])
 
 
 def _grab(world: World, frames: list, cfg: SimConfig) -> None:
@@ -141,18 +148,23 @@ def _measure(world: World, initial: Scene, goals: np.ndarray, rearranger: Rearra
         pos, _ = world.pose(k)
         rec = rearranger.records[k]
         finite = bool(np.all(np.isfinite(pos)))
-        err = float(np.linalg.norm(pos[:2] - goals[k])) if finite else math.inf
+        symmetry = world.domain.symmetry(o.category)
+        err = float(np.linalg.norm(pos[:2] - goals[k, :2])) if finite else math.inf
+        yaw = world.yaw(k) if finite else math.nan
+        yaw_err = float(geometry.angular_distance(yaw, goals[k, 2], symmetry)) if finite else math.inf
         tilt = world.tilt(k) if finite else math.pi
         left = (not finite or pos[2] < world.table_top - 0.02
                 or abs(pos[0]) > ws.width / 2 + cfg.table_margin or abs(pos[1]) > ws.height / 2 + cfg.table_margin)
         left = bool(left)
         knocked = bool(tilt > cfg.knocked_over_tilt)
-        success = bool((not exploded) and err <= cfg.success_tolerance and not knocked and not left)
-        reason = "physics_explosion" if exploded else failure_reason(rec.reason, success, knocked, left)
+        turned = yaw_err <= cfg.success_yaw_tolerance
+        success = bool((not exploded) and err <= cfg.success_tolerance and turned and not knocked and not left)
+        reason = "physics_explosion" if exploded else failure_reason(rec.reason, success, knocked, left, turned)
         out.append(ObjectOutcome(
             o.category, float(goals[k][0]), float(goals[k][1]),
             float(pos[0]) if finite else math.nan, float(pos[1]) if finite else math.nan,
             float(pos[2] - world.table_top) if finite else math.nan, err, math.degrees(tilt), success, knocked, left,
             rec.collisions, rec.moved_away, reason,
+            symmetry, float(goals[k][2]), yaw, math.degrees(yaw_err),
         ))
     return out

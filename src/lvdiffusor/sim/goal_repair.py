@@ -30,14 +30,20 @@ class Repair:
 
 
 def repair_goal(domain: Domain, scene: Scene, goal: np.ndarray) -> Repair:
-    """Returns the goal itself when its boxes do not overlap, else the nearest repaired goal."""
+    """Returns the goal (N x 3 poses) itself when its boxes, as the goal turns them, do not overlap,
+    else the nearest repaired goal: the centres moved apart, the yaws kept (the optimiser keeps
+    the axis-aligned boxes around the turned ones apart)."""
     goal = np.asarray(goal, dtype=float)
-    if not has_collision(scene.with_positions(goal), domain):
+    if goal.ndim != 2 or goal.shape[1] != 3:
+        raise ValueError(f"scene {scene.id}: a goal to repair is N x 3 poses, got shape {goal.shape}")
+    turned = scene.with_poses(goal)
+    if not has_collision(turned, domain):
         return Repair(goal, False, 0.0, "collision-free")
-    xy, how = place(domain, scene.categories, scene.footprints(), goal)
+    xy, how = place(domain, scene.categories, turned.footprints(), goal[:, :2])
     if xy is None:  # nothing fits: execute the sample as it is and let the episode count it
         return Repair(goal, False, 0.0, how)
-    return Repair(xy, True, float(np.linalg.norm(xy - goal, axis=1).mean()), how)
+    moved = float(np.linalg.norm(xy - goal[:, :2], axis=1).mean())
+    return Repair(np.concatenate([xy, goal[:, 2:]], axis=1), True, moved, how)
 
 
 def repair_goals(domain: Domain, scenes: list[Scene], goals: list[np.ndarray]) -> tuple[list[np.ndarray], dict]:

@@ -22,12 +22,16 @@ class ObjectOutcome:
     final_z: float  # centre height above the table top (m): shows what it stands on
     error: float  # final position error in the table plane (m)
     tilt_deg: float
-    success: bool  # within the tolerance, upright and on the table
+    success: bool  # within the position and yaw tolerances, upright and on the table
     knocked_over: bool
     left_table: bool
     collisions: int  # contact onsets with other objects while it was handled
     moved_away: int  # times it was moved out of another's way
     reason: str | None  # why it failed, None on success
+    symmetry: str  # the category's (lvdiffusor.geometry): yaw errors are modulo it
+    goal_yaw: float
+    final_yaw: float
+    yaw_error_deg: float  # the final yaw's turn from the goal's, modulo the symmetry (0 when full)
 
 
 @dataclass
@@ -77,8 +81,10 @@ def _finite(d: dict) -> dict:
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
 
 
-def failure_reason(outcome_reason: str | None, success: bool, knocked: bool, left: bool) -> str | None:
-    """Returns why an object failed: the first recorded failure, else what the measure shows."""
+def failure_reason(outcome_reason: str | None, success: bool, knocked: bool, left: bool,
+                   turned: bool = True) -> str | None:
+    """Returns why an object failed: the first recorded failure, else what the measure shows
+    (`turned`: its yaw is within the tolerance; off_yaw when only that fails)."""
     if success:
         return None
     if outcome_reason:
@@ -87,12 +93,13 @@ def failure_reason(outcome_reason: str | None, success: bool, knocked: bool, lef
         return "left_table"
     if knocked:
         return "knocked_over"
-    return "off_target"
+    return "off_target" if turned else "off_yaw"
 
 
 def summarize(results: Sequence[EpisodeResult], rejected: dict[str, str] | None = None) -> dict:
     """Returns the scene-set metrics that execution.json holds (DVC metrics)."""
     objs = [o for r in results for o in r.objects]
+    oriented = [o.yaw_error_deg for o in objs if o.symmetry != "full"]
     wall = [r.wall_time for r in results]
     reasons = Counter(o.reason for o in objs if o.reason)
     return {
@@ -101,6 +108,10 @@ def summarize(results: Sequence[EpisodeResult], rejected: dict[str, str] | None 
         "success_rate": float(np.mean([o.success for o in objs])) if objs else 0.0,
         "scene_success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
         "median_error_m": float(np.median([o.error for o in objs])) if objs else 0.0,
+        # The yaw of the objects whose symmetry is not full (a plate has none to miss).
+        "oriented_objects": len(oriented),
+        "median_yaw_error_deg": float(np.median(oriented)) if oriented else 0.0,
+        "max_yaw_error_deg": float(np.max(oriented)) if oriented else 0.0,
         "knocked_over": int(sum(o.knocked_over for o in objs)),
         "left_table": int(sum(o.left_table for o in objs)),
         "collisions": int(sum(o.collisions for o in objs)),

@@ -1,5 +1,6 @@
 """The paper's test-time rearrangement (Algorithm 1): containers first; for each object, move
-away the not-yet-moved objects its goal would collide with, then pick and place it.
+away the not-yet-moved objects its goal would collide with, then pick and place it, turning it to
+its goal yaw in transit (the suction weld turns the object with the tool; issue 31).
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ from typing import Callable, Sequence
 import numpy as np
 import pybullet as p
 
+from lvdiffusor import geometry
 from lvdiffusor.domains import Domain
 from lvdiffusor.sim.arm import ArmController, IKError, MotionBlocked
 from lvdiffusor.sim.suction import GraspError, SuctionGripper
-from lvdiffusor.sim.world import World
+from lvdiffusor.sim.world import World, upright
 
 
 def reorder_containers_first(categories: Sequence[str], domain: Domain) -> list[int]:
@@ -44,7 +46,7 @@ class Rearranger:
     world: World
     ctrl: ArmController
     gripper: SuctionGripper
-    goals: np.ndarray  # (N, 2)
+    goals: np.ndarray  # (N, 3) poses: x, y, yaw
     records: list[ObjectRecord] = field(default_factory=list)
     _active: int | None = None
     _counting: bool = False
@@ -72,39 +74,63 @@ class Rearranger:
 
     # -- Algorithm 1 -------------------------------------------------------------------------
     def run(self, order: Sequence[int]) -> None:
-        for pos, i in enumerate(order):
-            pending = list(order[pos + 1:])  # not yet moved: these may stand in i's way
-            if np.linalg.norm(self.world.xy(i) - self.goals[i]) < self.cfg.success_tolerance / 4:
+        """Places the objects in `order`. An object whose goal is held by a blocker with no free
+        place to go is put off once to the end of the order (when it is no container): by then the
+        blocker stands at its own goal, out of the way, where the goals do not collide. A big box
+        lying askew in the middle of a cluttered desk is the case: the desk has no room for it off
+        the goal, but its own goal is one."""
+        queue = list(order)
+        put_off: set[int] = set()
+        bases = set(self.world.domain.containers) | set(self.world.domain.stacking.values())
+        while queue:
+            i = queue.pop(0)
+            pending = list(queue)  # not yet moved: these may stand in i's way
+            goal_xy, goal_yaw = self.goals[i][:2], float(self.goals[i][2])
+            if (np.linalg.norm(self.world.xy(i) - goal_xy) < self.cfg.success_tolerance / 4
+                    and self.yaw_error(i, goal_yaw) < self.cfg.success_yaw_tolerance / 4):
                 continue  # already at its goal
             try:
-                self.ctrl.solve(self._tip_over(self.goals[i], i))
+                self.ctrl.solve(self._tip_over(goal_xy, i))
             except IKError:
                 self.records[i].reason = "unreachable_goal"
                 continue
-            if not self._can_set_down(i, self.goals[i]):
+            if not self._can_set_down(i, goal_xy):
                 # reachable in transit but not down at the goal: nothing is moved for it
                 self.records[i].reason = "unreachable_goal"
                 continue
             blocked = False
             for j in goal_blockers(self.world, i, self.goals[i], pending, self.cfg.planner.goal_clearance):
                 place = self._away_place(i, j, pending)
-                if place is None or not self._transport(j, place, failure_owner=i):
+                if place is None and i not in put_off and self.world.objects[i].category not in bases:
+                    put_off.add(i)
+                    queue.append(i)
+                    blocked = True
+                    break
+                if place is None or not self._transport(j, place, failure_owner=i, yaw=float(self.goals[j][2])):
                     self.records[i].reason = self.records[i].reason or "blocked_goal"
                     blocked = True
                     break
                 self.records[j].moved_away += 1
             if not blocked:
-                self._transport(i, self.goals[i], failure_owner=i)
+                self._transport(i, goal_xy, failure_owner=i, yaw=goal_yaw)
+
+    def yaw_error(self, i: int, yaw: float) -> float:
+        """Returns the turn (rad) between object i's yaw and `yaw`, modulo its symmetry."""
+        sym = self.world.domain.symmetry(self.world.objects[i].category)
+        return float(geometry.angular_distance(self.world.yaw(i), yaw, sym))
 
     def _away_place(self, i: int, j: int, pending: Sequence[int]) -> np.ndarray | None:
-        """Returns where to move blocker j: off every goal still to be used if there is room,
-        else off i's goal only (j then blocks a later goal and is moved again, like any other)."""
+        """Returns where to move blocker j, set down turned to its own goal yaw (a long box lying
+        askew in the clutter takes the least room so, and needs no turn when its turn comes):
+        off every goal still to be used if there is room, else off i's goal only (j then blocks a
+        later goal and is moved again, like any other)."""
         step, margin = self.cfg.planner.free_place_step, self.cfg.planner.free_place_margin
         strict = [self._goal_box(k) for k in [i, *pending] if k != j]
         reach = functools.partial(self._can_set_down, j)
-        place = free_place(self.world, j, strict, step, margin, reach)
+        yaw = float(self.goals[j][2])
+        place = free_place(self.world, j, strict, step, margin, reach, yaw)
         if place is None:
-            place = free_place(self.world, j, [self._goal_box(i)], step, margin, reach)
+            place = free_place(self.world, j, [self._goal_box(i)], step, margin, reach, yaw)
         return place
 
     def _can_set_down(self, j: int, xy) -> bool:
@@ -123,9 +149,11 @@ class Rearranger:
         return True
 
     def _goal_box(self, k: int) -> tuple[float, float, float, float]:
+        """Returns the axis-aligned box around object k as its goal turns it."""
         o = self.world.objects[k]
-        gx, gy = self.goals[k]
-        return (gx - o.width / 2, gy - o.height / 2, gx + o.width / 2, gy + o.height / 2)
+        gx, gy, yaw = self.goals[k]
+        hw, hh = geometry.aabb_half_extents([[o.width, o.height]], yaw)[0]
+        return (gx - hw, gy - hh, gx + hw, gy + hh)
 
     def _clearance_top(self, exclude: int | None) -> float:
         tops = [self.world.top(k) for k in range(len(self.world.objects)) if k != exclude]
@@ -143,19 +171,24 @@ class Rearranger:
         for k, o in enumerate(self.world.objects):
             if k == i or o.category != base:
                 continue
-            kx, ky = self.world.xy(k)
-            if abs(xy[0] - kx) <= o.width / 2 and abs(xy[1] - ky) <= o.height / 2:
+            u, v = geometry.axes(self.world.yaw(k))
+            d = np.asarray(xy[:2], dtype=float) - self.world.xy(k)
+            if abs(float(d @ u[0])) <= o.width / 2 and abs(float(d @ v[0])) <= o.height / 2:
                 return self.world.top(k)
         return self.world.table_top
 
-    def _transport(self, k: int, target_xy, failure_owner: int) -> bool:
-        """Picks object k and places it at target_xy; returns False (recording why) on failure."""
+    def _transport(self, k: int, target_xy, failure_owner: int, yaw: float | None = None) -> bool:
+        """Picks object k and places it at target_xy, turned to `yaw` (none: as it lies); returns
+        False (recording why) on failure.
+
+        The empty tip turns back to 0 on its way to the pick (suction grips at any turn), so every
+        turn in transit starts from there and the wrist stays well inside its limits."""
         self._active = k
         self._touching = set()
         try:
             xy = self.world.xy(k)
             self._counting = True
-            self.ctrl.move_tip(self._tip_over(xy, None))
+            self.ctrl.move_tip(self._tip_over(xy, None), yaw=0.0)
             self._counting = False
             start_top = self.world.top(k)
             self.gripper.pick(k)
@@ -163,8 +196,7 @@ class Rearranger:
             self.ctrl.move_tip(self._tip_over(self.ctrl.tip()[0][:2], k))
             if self.world.top(k) < start_top + 0.5 * self.cfg.suction.lift_clearance:
                 raise GraspError(f"object {k} was not lifted")
-            tip_xy = np.asarray(target_xy) - self.gripper.offset
-            self.ctrl.move_tip(self._tip_over(tip_xy, k))
+            tip_xy = self._carry(k, np.asarray(target_xy, dtype=float), yaw)
             support = self._support_top(k, target_xy)
             tall = self.world.objects[k].tall
             self.ctrl.move_tip([tip_xy[0], tip_xy[1], support + tall + self.cfg.suction.approach_clearance])
@@ -187,6 +219,37 @@ class Rearranger:
         owner.reason = owner.reason or reason
         return False
 
+    def tip_turns(self, k: int, yaw: float | None) -> list[float]:
+        """Returns the tip turns that hold object k at `yaw` modulo its symmetry, the smallest
+        turn from the present one first (a half-turn-symmetric fork has two within a turn either
+        way); only the present turn when `yaw` is none or k is round."""
+        now = self.ctrl.tip_yaw
+        symmetry = self.world.domain.symmetry(self.world.objects[k].category)
+        period = geometry.PERIOD[symmetry]
+        if yaw is None or period == 0.0:
+            return [now]
+        d = float(geometry.fold_yaw(self.gripper.tip_yaw_for(yaw) - now, symmetry))  # the least turn
+        turns = [d + m * period for m in range(-2, 3)]
+        return [now + t for t in sorted((t for t in turns if abs(t) < 2 * np.pi), key=abs)]
+
+    def _carry(self, k: int, target_xy: np.ndarray, yaw: float | None) -> np.ndarray:
+        """Carries held object k over target_xy, turning it to `yaw` on the way, along the first of
+        tip_turns whose straight path keeps to the joint limits (in joint space when none does);
+        returns the tip's place over the target. Raises IKError when no posture holds it there."""
+        first = None
+        for turn in self.tip_turns(k, yaw):
+            tip_xy = target_xy - self.gripper.offset_at(turn)
+            first = first or (turn, tip_xy)
+            try:
+                path = self.ctrl.cartesian_path(self._tip_over(tip_xy, k), turn)
+            except IKError:
+                continue
+            self.ctrl.move_path(path, turn)
+            return tip_xy
+        turn, tip_xy = first
+        self.ctrl.move_path([self.ctrl.solve(self._tip_over(tip_xy, k), turn)], turn)
+        return tip_xy
+
     def _set_down(self, k: int) -> None:
         """Lowers a held object straight down and lets go, so a failure does not drop it from high."""
         try:
@@ -196,35 +259,42 @@ class Rearranger:
         self.gripper.drop()
 
 
-def goal_blockers(world: World, i: int, goal_xy, candidates: Sequence[int], clearance: float) -> list[int]:
-    """Returns the candidates that object i, translated to its goal, would collide with.
+def goal_blockers(world: World, i: int, goal, candidates: Sequence[int], clearance: float) -> list[int]:
+    """Returns the candidates that object i, at its goal (x, y, and yaw; without one, as it lies
+    now), would collide with.
 
     Uses getClosestPoints against i's own collision shape placed at the goal, so nothing moves.
     """
     o = world.objects[i]
-    goal = [float(goal_xy[0]), float(goal_xy[1]), world.table_top + o.tall / 2 + 0.001]
+    goal = [float(v) for v in goal]
+    centre = [goal[0], goal[1], world.table_top + o.tall / 2 + 0.001]
+    turn = upright(goal[2] if len(goal) > 2 else world.yaw(i))
     hits = []
     for j in candidates:
         if j == i:
             continue
         pts = p.getClosestPoints(bodyA=world.objects[j].body, bodyB=-1, distance=clearance,
-                                 collisionShapeB=o.shape, collisionShapePositionB=goal,
-                                 physicsClientId=world.client)
+                                 collisionShapeB=o.shape, collisionShapePositionB=centre,
+                                 collisionShapeOrientationB=turn, physicsClientId=world.client)
         if pts:
             hits.append(j)
     return hits
 
 
 def free_place(world: World, j: int, avoid: Sequence[tuple[float, float, float, float]], step: float,
-               margin: float, reachable: Callable[[np.ndarray], bool] | None = None) -> np.ndarray | None:
+               margin: float, reachable: Callable[[np.ndarray], bool] | None = None,
+               yaw: float | None = None) -> np.ndarray | None:
     """Returns the free place nearest to object j inside the workspace, or None.
 
-    Free: j's box there keeps `margin` from the `avoid` boxes (goals still to be used), j's
-    shape there touches no other object (getClosestPoints), and `reachable(xy)` holds (the arm
-    can set j down there; not asked without it).
+    Free: j's box there, turned to `yaw` (none: as it lies now), keeps `margin` from the `avoid`
+    boxes (goals still to be used), j's shape there touches no other object (getClosestPoints),
+    and `reachable(xy)` holds (the arm can set j down there; not asked without it).
     """
     o = world.objects[j]
-    half = world.domain.ws.half_extent - np.array([o.width, o.height]) / 2
+    yaw = world.yaw(j) if yaw is None else float(yaw)
+    turn = upright(yaw)
+    box_half = geometry.aabb_half_extents([[o.width, o.height]], yaw)[0]
+    half = world.domain.ws.half_extent - box_half
     if np.any(half < 0):
         return None
     xs = np.arange(-half[0], half[0] + 1e-9, step)
@@ -233,7 +303,7 @@ def free_place(world: World, j: int, avoid: Sequence[tuple[float, float, float, 
     here = world.xy(j)
     grid = grid[np.lexsort((grid[:, 1], grid[:, 0], np.linalg.norm(grid - here, axis=1)))]
     boxes = np.array(list(avoid), dtype=float).reshape(-1, 4)
-    hw, hh = o.width / 2 + margin, o.height / 2 + margin
+    hw, hh = box_half[0] + margin, box_half[1] + margin
     if len(boxes):
         clear = ~((grid[:, None, 0] - hw < boxes[None, :, 2]) & (grid[:, None, 0] + hw > boxes[None, :, 0])
                   & (grid[:, None, 1] - hh < boxes[None, :, 3]) & (grid[:, None, 1] + hh > boxes[None, :, 1])).any(axis=1)
@@ -243,7 +313,8 @@ def free_place(world: World, j: int, avoid: Sequence[tuple[float, float, float, 
         pos = [float(xy[0]), float(xy[1]), world.table_top + o.tall / 2 + 0.002]
         if not any(
             p.getClosestPoints(bodyA=world.objects[k].body, bodyB=-1, distance=margin, collisionShapeB=o.shape,
-                               collisionShapePositionB=pos, physicsClientId=world.client)
+                               collisionShapePositionB=pos, collisionShapeOrientationB=turn,
+                               physicsClientId=world.client)
             for k in others
         ) and (reachable is None or reachable(xy)):
             return xy

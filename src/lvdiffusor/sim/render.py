@@ -48,18 +48,20 @@ def _render(world: World, w: int, h: int, view, proj) -> Image.Image:
     return Image.fromarray(arr)
 
 
-def draw_goals(img: Image.Image, frame: PixelFrame, boxes: Sequence[tuple[float, float, float, float]],
+def draw_goals(img: Image.Image, frame: PixelFrame, boxes: np.ndarray,
                ok: Sequence[bool] | None = None, arrows_from: np.ndarray | None = None,
                goals: np.ndarray | None = None) -> Image.Image:
-    """Returns the image with goal boxes outlined (green: reached, red: missed, white: to do)
-    and, when given, arrows from the initial centres to the goals."""
+    """Returns the image with the goal boxes outlined as turned (`boxes`: (N, 4, 2) corners, as
+    lvdiffusor.geometry.corners gives them; green: reached, red: missed, white: to do), a tick from
+    each centre to its width edge for the heading, and, when given, arrows from the initial
+    centres to the goals."""
     out = img.copy()
     d = ImageDraw.Draw(out)
-    for k, (x0, y0, x1, y1) in enumerate(boxes):
-        u0, v0 = frame.to_pixels(x0, y1)
-        u1, v1 = frame.to_pixels(x1, y0)
+    for k, corners in enumerate(np.asarray(boxes, dtype=float)):
         colour = (255, 255, 255) if ok is None else ((40, 200, 60) if ok[k] else (230, 40, 40))
-        d.rectangle([u0, v0, u1, v1], outline=colour, width=2)
+        d.polygon([frame.to_pixels(x, y) for x, y in corners], outline=colour, width=2)
+        centre, edge = corners.mean(axis=0), (corners[1] + corners[2]) / 2.0
+        d.line([frame.to_pixels(*centre), frame.to_pixels(*edge)], fill=colour, width=1)
     if arrows_from is not None and goals is not None:
         for (sx, sy), (gx, gy) in zip(arrows_from, goals):
             a, b = frame.to_pixels(sx, sy), frame.to_pixels(gx, gy)

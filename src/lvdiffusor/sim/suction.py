@@ -11,6 +11,12 @@ from lvdiffusor.sim.arm import ArmController
 from lvdiffusor.sim.world import World
 
 
+def _heading(quat) -> float:
+    """Returns the turn about the world's z of a downward tip's orientation (arm.tip_down's yaw)."""
+    m = np.array(p.getMatrixFromQuaternion(list(quat))).reshape(3, 3)
+    return float(np.arctan2(m[1, 0], m[0, 0]))
+
+
 class GraspError(RuntimeError):
     """The tip did not touch the object within the step bound, or the object was not lifted."""
 
@@ -24,7 +30,9 @@ class SuctionGripper:
         self.cfg = world.cfg.suction
         self.held: int | None = None
         self._weld: int | None = None
-        self.offset = np.zeros(2)  # held object's centre minus the tip's, in the table plane
+        self.offset = np.zeros(2)  # held object's centre minus the tip's, in the table plane, as welded
+        self.weld_tip_yaw = 0.0  # the tip's turn about z when it welded the held object
+        self.weld_yaw = 0.0  # the held object's yaw then: it turns with the tip from there
 
     def _tip_touches(self, body: int) -> bool:
         arm = self.world.arm
@@ -70,6 +78,19 @@ class SuctionGripper:
                            physicsClientId=client)
         self.held = i
         self.offset = obj_pos[:2] - tip_pos[:2]
+        self.weld_tip_yaw = _heading(tip_quat)
+        self.weld_yaw = self.world.yaw(i)
+
+    def offset_at(self, tip_yaw: float) -> np.ndarray:
+        """Returns the held object's centre minus the tip's in the table plane once the tip has
+        turned to `tip_yaw` (the weld turns the offset with it)."""
+        a = float(tip_yaw) - self.weld_tip_yaw
+        c, s = np.cos(a), np.sin(a)
+        return np.array([c * self.offset[0] - s * self.offset[1], s * self.offset[0] + c * self.offset[1]])
+
+    def tip_yaw_for(self, yaw: float) -> float:
+        """Returns the tip turn that holds the held object at `yaw`."""
+        return self.weld_tip_yaw + float(yaw) - self.weld_yaw
 
     def release(self, support_top: float) -> bool:
         """Lowers the held object onto a support whose top is at `support_top`, then unwelds.

@@ -81,6 +81,11 @@ class World:
     def xy(self, i: int) -> np.ndarray:
         return self.pose(i)[0][:2]
 
+    def yaw(self, i: int) -> float:
+        """Returns object i's turn about the world's z (rad, in [-pi, pi]): its heading as it stands."""
+        m = np.array(p.getMatrixFromQuaternion(self.pose(i)[1])).reshape(3, 3)
+        return float(math.atan2(m[1, 0], m[0, 0]))
+
     def top(self, i: int) -> float:
         """Returns the z of object i's top face (it stands upright)."""
         return float(self.pose(i)[0][2]) + self.objects[i].tall / 2.0
@@ -99,7 +104,7 @@ class World:
 
 
 def _object_body(client: int, cfg: SimConfig, index: int, category: str, width: float, height: float,
-                 x: float, y: float, z0: float) -> SimObject:
+                 x: float, y: float, yaw: float, z0: float) -> SimObject:
     spec = cfg.body(category)
     if spec.shape == "box":
         half = [width / 2.0, height / 2.0, spec.height / 2.0]
@@ -110,14 +115,15 @@ def _object_body(client: int, cfg: SimConfig, index: int, category: str, width: 
         shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=spec.height, physicsClientId=client)
         visual = p.createVisualShape(p.GEOM_CYLINDER, radius=radius, length=spec.height, rgbaColor=spec.rgba,
                                      physicsClientId=client)
-    body = p.createMultiBody(spec.mass, shape, visual, [x, y, z0 + spec.height / 2.0], physicsClientId=client)
+    body = p.createMultiBody(spec.mass, shape, visual, [x, y, z0 + spec.height / 2.0], upright(yaw),
+                             physicsClientId=client)
     p.changeDynamics(body, -1, lateralFriction=spec.friction, spinningFriction=0.001, rollingFriction=0.0005,
                      physicsClientId=client)
     return SimObject(index, category, body, shape, width, height, spec.height)
 
 
 def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = False) -> World:
-    """Returns a fresh world holding the scene's objects at their initial poses, upright."""
+    """Returns a fresh world holding the scene's objects at their initial poses (x, y, yaw), upright."""
     try:
         client = p.connect(p.GUI if gui else p.DIRECT)
     except p.error as err:
@@ -144,7 +150,7 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
         table = p.createMultiBody(0, table_shape, table_visual, [0, 0, top - 0.025], physicsClientId=client)
         p.changeDynamics(table, -1, lateralFriction=0.6, physicsClientId=client)
         objects = [
-            _object_body(client, cfg, i, o.category, o.width, o.height, o.x, o.y, top)
+            _object_body(client, cfg, i, o.category, o.width, o.height, o.x, o.y, o.yaw, top)
             for i, o in enumerate(initial.objects)
         ]
         base = arm_base(domain, cfg)
@@ -158,6 +164,11 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
     except Exception:
         p.disconnect(client)
         raise
+
+
+def upright(yaw: float) -> list[float]:
+    """Returns the quaternion of a body standing upright, turned `yaw` rad about the world's z."""
+    return list(p.getQuaternionFromEuler([0.0, 0.0, float(yaw)]))
 
 
 def pedestal_box(base) -> tuple[list[float], list[float]]:
