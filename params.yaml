@@ -834,7 +834,7 @@ model:
   sigma_data: 0.5
   layers: 2
   attention_heads: 0
-  orientation: none
+  orientation: embedded
   sigma_min: 0.01
   sigma_max: 5.0
   eps: 0.001

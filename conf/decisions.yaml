@@ -240,3 +240,14 @@ decisions:
     doc: conf/detector/pixels.yaml
     status: kept
     justification: "the photo is the workspace, so every object in it lies in it; a turned box fitted to blurred pixels overhangs by about its blur edge (1.1-1.6 px). Two pixels takes in what the blur and the grid explain and leaves the rarer boxes far out (merged blobs, wrong yaws) as they are, for the dataset to report."
+
+  - id: model_orientation
+    keys: [model.orientation]
+    value: "embedded: each object's yaw as (cos k yaw, sin k yaw) in the state, k its category's symmetry order (none for round objects)"
+    chosen_on: val
+    commit: 3a7f872
+    command: "lvd bench orientation --seeds 0,1,2 --score-on val --score-on handmade (the full model per domain, orientation and seed; K = 10, params.yaml's guided sampler)"
+    figure: "median yaw error of the closest goal lower than wrapped's in 8 of 8 rows (0.03-0.08 against 0.09-0.24 degrees); share within 10 degrees higher in 4 rows, lower in 1, equal in 3; SE(2) coverage lower in 5 of 8; position coverage against none 0.886x-1.067x per row, geometric mean 1.006x (3-seed means, the dataset's val split and the hand-made val sets)"
+    doc: "docs/diffusion.md, Embedded or wrapped: the val study"
+    status: kept
+    justification: "chosen on the val splits and the hand-made val sets, never on a test set; made the default once the executor turns each object to its goal yaw (issue 31), so that the goals' yaws are carried out."

@@ -101,7 +101,9 @@ def test_karras_schedule_ends_at_zero():
 def test_default_network_has_about_180k_parameters(params):
     from lvdiffusor.config import to_dict
 
-    model = new_model("d", list("abcdefghi"), Workspace(0.9, 0.6), 8, to_dict(params.model), "cpu")
+    cats = list("abcdefghi")
+    model = new_model("d", cats, Workspace(0.9, 0.6), 8, to_dict(params.model), "cpu",
+                      symmetries={c: ("none", "pi", "full")[k % 3] for k, c in enumerate(cats)})
     n = sum(p.numel() for p in model.score_net.parameters())
     assert 160_000 <= n <= 200_000
 

@@ -203,3 +203,28 @@ def test_every_solver_samples_collision_free_goals_when_guided(solver):
         layout = scene.with_positions(xy)
         assert not has_collision(layout, d) and not out_of_workspace(layout, d), solver
         assert np.abs(xy - target_m).max() < 0.06  # moved out of the way, not scattered
+
+
+def test_turned_boxes_with_supports_project_alike_in_numpy_and_in_torch(monkeypatch):
+    """The support term on a model with yaws: a small batch (numpy, separating_axes.DensePairs) and
+    the same batch forced down the torch loop pull a cup on a saucer's rim onto it alike, with two
+    saucers in one scene and a fork crossing the plate in another."""
+    from lvdiffusor.diffusion import separating_axes
+
+    orders = [0, 2, 1, 0]  # plate full, fork pi, cup none, saucer full
+    scenes = [Scene("rim", [SceneObject("cup", 0.11, 0.08, 0.1, 0.0, yaw=0.4), SceneObject("saucer", 0.14, 0.14, 0.0, 0.0),
+                            SceneObject("saucer", 0.14, 0.14, 0.24, 0.02)]),
+              Scene("fork", [SceneObject("plate", 0.26, 0.26, 0.0, 0.0), SceneObject("fork", 0.03, 0.18, 0.1, 0.0, yaw=0.5),
+                             SceneObject("cup", 0.11, 0.08, -0.3, 0.1, yaw=2.0)])]
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 4, True, orientation="embedded", orders=orders)
+    stacking = {"cup": "saucer"}
+
+    def projected(dense_pairs: int) -> torch.Tensor:
+        monkeypatch.setattr(separating_axes, "DENSE_PAIRS", dense_pairs)
+        g = CollisionGuidance(SUPPORT, batch, HALF, stacking_matrix(CATEGORIES, stacking), support_matrix(CATEGORIES, stacking))
+        return g.project(batch.x.clone(), torch.tensor([1.0, 1.0]))
+
+    small, large = projected(10**6), projected(0)
+    assert torch.allclose(small, large, atol=2e-6, rtol=0)
+    xy = small[0, :, :2].numpy() * np.array(HALF)
+    assert abs(xy[0, 0] - xy[1, 0]) < abs(0.1 - 0.0) - 0.01  # the cup came onto its nearest saucer

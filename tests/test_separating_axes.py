@@ -160,10 +160,11 @@ def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_
     for spread in (0.05, 0.2, 0.6):  # the same boxes moved about, crowded and apart
         p = torch.from_numpy(rng.uniform(-spread, spread, (b, n, 2)))
         depth, axis = penetration(p, yaw, sizes, 0.005)
-        want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
-        assert torch.allclose(pairs.push(p), want, atol=1e-15, rtol=0)
-        keep = torch.tensor([True, False, True])
-        assert torch.allclose(pairs.of_scenes(keep).push(p[keep]), want[keep], atol=1e-15, rtol=0)
+        want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2).numpy()
+        assert np.allclose(pairs.push(p.numpy()), want, atol=1e-15, rtol=0)
+        keep = np.array([True, False, True])
+        assert np.allclose(pairs.of_scenes(keep).push(p.numpy()[keep]), want[keep], atol=1e-15, rtol=0)
     p[:, 1] = p[:, 0]  # coincident centres part by index, as the dense penetration parts them
     depth, axis = penetration(p, yaw, sizes, 0.005)
-    assert torch.allclose(pairs.push(p), ((depth * ok)[..., None] * axis / 2.0).sum(dim=2), atol=1e-15, rtol=0)
+    want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2).numpy()
+    assert np.allclose(pairs.push(p.numpy()), want, atol=1e-15, rtol=0)

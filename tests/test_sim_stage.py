@@ -29,7 +29,10 @@ def tiny_repo(tmp_path_factory, params, dinner):
                          "removed": "[]", "moved": "[]"})
     write_table(pd.DataFrame(rows), paths.dataset("full"), DATASET_SCHEMA)
     torch.manual_seed(0)
-    model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, to_dict(params["model"]), "cpu")
+    from lvdiffusor.diffusion.pose import symmetries_of
+
+    model = new_model(dinner.name, dinner.categories, dinner.ws, dinner.max_objects, to_dict(params["model"]), "cpu",
+                      symmetries=symmetries_of(dinner))  # the default model: it holds each object's yaw
     save_model(paths.model("full"), model)
     return paths
 

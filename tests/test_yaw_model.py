@@ -108,6 +108,39 @@ def test_guidance_parts_turned_boxes_and_leaves_their_yaw():
     assert np.linalg.norm(xy[1] - xy[0]) < 0.06
 
 
+@pytest.mark.parametrize("orientation", ["embedded", "wrapped"])
+def test_a_small_batch_projects_in_numpy_as_the_torch_loop_does(orientation, monkeypatch):
+    """One goal's projection runs in numpy (separating_axes.DensePairs, for speed); a batch past
+    DENSE_PAIRS runs the torch loop. Forced down either path, a crowded batch of turned boxes (the
+    padded slots included, some scenes settling early) gives the same layouts to float32 rounding,
+    and leaves every yaw coordinate as it was."""
+    from lvdiffusor.diffusion import separating_axes
+
+    rng = np.random.default_rng(3)
+    scenes = []
+    for k in range(3):
+        objs = [SceneObject("plate", 0.26, 0.26, rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05), yaw=0.0),
+                SceneObject("fork", 0.03, 0.18, rng.uniform(-0.15, 0.15), 0.0, yaw=rng.uniform(-3, 3)),
+                SceneObject("cup", 0.10, 0.08, rng.uniform(-0.15, 0.15), 0.05, yaw=rng.uniform(-3, 3))]
+        if k == 1:  # one scene apart already: it settles at once
+            objs = [o.moved(-0.3 + 0.3 * m, 0.1 * (m - 1)) for m, o in enumerate(objs)]
+        scenes.append(Scene(f"s{k}", objs[: 2 + k % 2]))
+    batch = pad_scenes(scenes, CATEGORIES, HALF, 4, True, orientation=orientation, orders=ORDER)
+    cfg = GuidanceConfig(weight=1.2, sigma_start=1.0, sigma_full=0.1, iterations=12, clearance=0.002, inset=0.01,
+                         support=False)
+    weight = torch.tensor([1.2, 0.7, 1.0])
+
+    def projected(dense_pairs: int) -> torch.Tensor:
+        monkeypatch.setattr(separating_axes, "DENSE_PAIRS", dense_pairs)
+        guide = CollisionGuidance(cfg, batch, HALF, torch.zeros(3, 3, dtype=torch.bool))
+        return guide.project(batch.x.clone(), weight)
+
+    small, large = projected(10**6), projected(0)
+    assert not torch.equal(small[..., :2], batch.x[..., :2])  # it did part something
+    assert torch.equal(small[..., 2:], batch.x[..., 2:]) and torch.equal(large[..., 2:], batch.x[..., 2:])
+    assert torch.allclose(small, large, atol=2e-6, rtol=0)
+
+
 def _turned_toy(n, seed, prefix):
     """The fork 0.2 m left of the plate and turned 0.3 rad (either end first); the cup 0.2 m right,
     its handle at yaw 1.0 or -2.0, half and half."""

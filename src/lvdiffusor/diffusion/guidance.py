@@ -49,6 +49,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from lvdiffusor.diffusion import separating_axes
@@ -70,6 +71,7 @@ class CollisionGuidance:
         self.cfg = cfg
         dev = batch.x.device
         self.orders = batch.orders
+        self._numpy = None  # _project_dense's numpy copies of the constants, made on first use
         # The yaw coordinates' reading, the orientation of the state's width (lvdiffusor.diffusion.pose):
         # None for a position-only state.
         self.orientation = next((o for o in ORIENTATIONS if o != "none" and state_dims(o) == batch.x.shape[-1]), None)
@@ -122,21 +124,21 @@ class CollisionGuidance:
         rows = None  # the scenes still in the computation (None: all of them)
         q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
         sup = self.supports
-        turned = dense = None
+        turned = None
         if self.orientation is not None:
             # The boxes as the estimate turns them, fixed through the projection: their yaw, sizes
             # (metres) and how far each centre may go before its footprint leaves the workspace;
             # a small batch's pairs measured once from the yaws (separating_axes.DensePairs).
+            if p.shape[0] * p.shape[1] ** 2 <= separating_axes.DENSE_PAIRS:
+                return self._project_dense(x0, weight)
             yaw = yaw_of_state(x0[..., 2:], self.orders, self.orientation)
             inside = self.half - separating_axes.footprint_half(self.sizes, yaw) - self.cfg.inset
             turned = (yaw, self.sizes, inside)
-            if p.shape[0] * p.shape[1] ** 2 <= separating_axes.DENSE_PAIRS:
-                dense = separating_axes.DensePairs(yaw, self.sizes, ok, self.cfg.clearance)
         for _ in range(self.cfg.iterations):
             if turned is None:
                 push = self._push(q, touch, ok, reach, mask, sup)
             else:
-                push = self._turned_push(q, *turned, ok, mask, sup, dense)
+                push = self._turned_push(q, *turned, ok, mask, sup)
             moving = push.ne(0).flatten(1).any(dim=1)
             if not bool(moving.all()):
                 rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
@@ -145,8 +147,6 @@ class CollisionGuidance:
                 touch = touch[:, moving]
                 if turned is not None:
                     turned = tuple(t[moving] for t in turned)
-                if dense is not None:
-                    dense = dense.of_scenes(moving)
                 if sup is not None:
                     sup = sup.of_scenes(moving)
                 if rows.numel() == 0:
@@ -160,17 +160,49 @@ class CollisionGuidance:
             return p / self.half
         return torch.cat([p / self.half, x0[..., 2:]], dim=-1)
 
+    def _project_dense(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """Returns project's result for a small batch of turned boxes (one goal, a few), in numpy
+        (float64): the yaws read from the estimate as yaw_of_state reads them, the pairs measured
+        once (separating_axes.DensePairs), then the same steps as the torch loop, to rounding
+        (tests/test_guidance.py), at a numpy operation's microsecond each where a torch one costs
+        several. All scenes step together until none moves: a scene whose push is zero keeps its
+        layout, and so its zero push, as in the torch loop. A padded slot may reach anywhere (its
+        reach is infinite), so its push is 0 without a mask."""
+        if self._numpy is None:  # the batch's constants, once
+            ok = separating_axes._numpy(self.pair_ok)
+            sup = self.supports.as_numpy() if self.supports is not None and self.supports.b.numel() else None
+            self._numpy = (separating_axes._numpy(self.half), separating_axes._numpy(self.sizes), ok,
+                           separating_axes.PairConstants.of(ok), separating_axes._numpy(self.mask) > 0,
+                           separating_axes._numpy(self.orders), sup)
+        half, sizes, ok, pairs, real, k, sup = self._numpy
+        x = separating_axes._numpy(x0)
+        if self.orientation == "embedded":
+            k_yaw = np.arctan2(x[..., 3], x[..., 2])
+        else:
+            k_yaw = x[..., 2] * math.pi
+        wrapped = (k_yaw + math.pi) % (2.0 * math.pi) - math.pi  # pose.wrap
+        yaw = np.where(k > 0, wrapped / np.maximum(k, 1), 0.0)
+        dense = separating_axes.DensePairs(yaw, sizes, ok, self.cfg.clearance, pairs)
+        reach = np.where(real, half - separating_axes.footprint_half_numpy(sizes, yaw) - self.cfg.inset, np.inf)
+        low = -reach
+        q = x[..., :2] * half
+        w = separating_axes._numpy(weight)[:, None, None]
+        for _ in range(self.cfg.iterations):
+            push = dense.push(q) + (np.maximum(low - q, 0.0) - np.maximum(q - reach, 0.0))
+            if sup is not None:
+                push = sup.pull(q, push) * real
+            if not push.any():
+                break
+            q = q + w * push
+        x[..., :2] = q / half
+        return torch.from_numpy(x).to(device=x0.device, dtype=x0.dtype)
+
     def _turned_push(self, p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, inside: torch.Tensor,
-                     pair_ok: torch.Tensor, mask: torch.Tensor, supports: _SupportPairs | None = None,
-                     dense: separating_axes.DensePairs | None = None) -> torch.Tensor:
+                     pair_ok: torch.Tensor, mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
         """Returns _push's step on turned boxes (yaw (B, N), sizes (B, N, 2) metres, `inside` the
         reach of each centre, separating_axes.inside_push's): pairs parted along their axis of
-        least penetration (by `dense` where given, its pairs measured once), footprints brought
-        inside the workspace."""
-        if dense is not None:
-            out = dense.push(p)
-        else:
-            out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
+        least penetration, footprints brought inside the workspace."""
+        out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
         out = out + (torch.relu(-inside - p) - torch.relu(p - inside))
         if supports is not None and supports.b.numel():
             out = supports.pull(p, out)
@@ -235,6 +267,12 @@ class _SupportPairs:
         return _SupportPairs(row[self.b[k]], self.i[k], self.j[k], self.touch[k], self.hold[k], self.obj[k],
                              self.objects, self.clearance)
 
+    def as_numpy(self) -> _SupportPairsNumpy:
+        """Returns the pairs as numpy arrays, for CollisionGuidance._project_dense."""
+        return _SupportPairsNumpy(*(t.detach().cpu().numpy() for t in (self.b, self.i, self.j)),
+                                  *(t.detach().cpu().double().numpy() for t in (self.touch, self.hold)),
+                                  self.obj.detach().cpu().numpy(), self.objects, self.clearance)
+
     def pull(self, p: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
         """Returns `out` plus the support term's step at p (B, N, 2): an object whose box overlaps a
         support moves half of how far its centre lies past `hold` towards it, the support the other
@@ -253,6 +291,38 @@ class _SupportPairs:
         half = torch.sign(d) * (torch.relu(d.abs() - self.hold) * sel[:, None]) / 2.0
         out = out.index_put((self.b, self.j), half, accumulate=True)  # the support, towards the object
         return out.index_put((self.b, self.i), -half, accumulate=True)  # the object, towards the support
+
+
+@dataclass(frozen=True)
+class _SupportPairsNumpy:
+    """_SupportPairs in numpy arrays: its pull, the same step, on numpy centres."""
+
+    b: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    touch: np.ndarray
+    hold: np.ndarray
+    obj: np.ndarray
+    objects: int
+    clearance: float
+
+    def pull(self, p: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Returns `out` plus _SupportPairs.pull's step at p (B, N, 2)."""
+        d = p[self.b, self.i] - p[self.b, self.j]
+        touching = ((self.touch - np.abs(d)) > self.clearance).all(axis=1)
+        dist = np.where(touching, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1], np.inf)
+        nearest = np.full(self.objects, np.inf)
+        np.minimum.at(nearest, self.obj, dist)
+        index = np.arange(dist.size)
+        candidate = touching & (dist == nearest[self.obj])
+        first = np.full(self.objects, dist.size)
+        np.minimum.at(first, self.obj, np.where(candidate, index, dist.size))
+        sel = candidate & (index == first[self.obj])
+        half = np.sign(d) * (np.maximum(np.abs(d) - self.hold, 0.0) * sel[:, None]) / 2.0
+        out = out.copy()
+        np.add.at(out, (self.b, self.j), half)  # the support, towards the object
+        np.add.at(out, (self.b, self.i), -half)  # the object, towards the support
+        return out
 
 
 def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance | None,

@@ -23,6 +23,9 @@ Positions and sizes are in metres, as inside the guidance's penalty.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 
 from lvdiffusor.diffusion.pose import wrap
@@ -146,33 +149,90 @@ def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_ex
 
 class DensePairs:
     """Every pair of a small batch of turned boxes whose yaws and sizes stay fixed while their
-    centres move, as they do through one guidance projection: what the pairs' depths take from the
-    yaws alone (each pair's four axes and four reaches) is computed once, and push(p) costs the
-    offsets' projections onto those axes and a least per pair. It is pair_push's dense push, to
-    rounding (tests/test_separating_axes.py)."""
+    centres move, as they do through one guidance projection, in numpy (float64): what the pairs'
+    depths take from the yaws alone (each pair's four axes and four reaches) is computed once, and
+    push(p) costs the offsets' projections onto those axes and a least per pair. A batch this small
+    (one goal: 8 boxes, 64 pairs) is made of a few dozen tiny arrays per step, where a numpy
+    operation costs about a microsecond and a torch one several, so every step is a few matrix
+    products rather than a formula per axis. It is pair_push's dense push, to rounding
+    (tests/test_separating_axes.py).
 
-    def __init__(self, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor, clearance: float):
-        n = yaw.shape[1]
-        c, s = torch.cos(yaw), torch.sin(yaw)
-        hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
-        row, col = (lambda t: t[:, :, None]), (lambda t: t[:, None, :])
-        self.reach, self.ax, self.ay = _frame(row(c), row(s), col(c), col(s), row(hw), row(hh), col(hw), col(hh),
-                                              clearance)  # (B, N, N, 4) each
-        idx = torch.arange(n, device=yaw.device)
-        self.tie = torch.where(idx[:, None] > idx[None, :], 1.0, -1.0).to(yaw.dtype)
-        eye = torch.eye(n, dtype=torch.bool, device=yaw.device)
-        self.live = (pair_ok & ~eye).to(yaw.dtype)
+    yaw (B, N), sizes (B, N, 2) metres and pair_ok (B, N, N) are numpy arrays (or tensors);
+    `pairs` (PairConstants.of(pair_ok)) may be given when the same batch is measured again."""
 
-    def of_scenes(self, keep: torch.Tensor) -> DensePairs:
+    def __init__(self, yaw, sizes, pair_ok, clearance: float, pairs: PairConstants | None = None):
+        yaw, sizes = _numpy(yaw), _numpy(sizes)
+        self.pairs = pairs or PairConstants.of(_numpy(pair_ok))
+        b, n = yaw.shape
+        c, s = np.cos(yaw), np.sin(yaw)
+        frame = np.stack([c, s, -s, c], axis=-1).reshape(b, n, 2, 2)  # each box's width and height axes, as rows
+        fi = np.broadcast_to(frame[:, :, None], (b, n, n, 2, 2))
+        fj = np.broadcast_to(frame[:, None, :], (b, n, n, 2, 2))
+        self.axes = axes = np.concatenate([fi, fj], axis=-2)  # (B, N, N, 4, 2): i's two axes, then j's
+        half = sizes / 2.0
+        turn = axes.swapaxes(-1, -2)
+        # A box reaches w/2 |u . a| + h/2 |v . a| along axis a: both boxes' reaches on each axis.
+        self.reach = (np.einsum("bnk,bnmka->bnma", half, np.abs(fi @ turn))
+                      + np.einsum("bmk,bnmka->bnma", half, np.abs(fj @ turn)) + clearance)
+        self._flat_axes = axes.reshape(-1, 2)
+
+    def of_scenes(self, keep) -> DensePairs:
         """Returns the pairs of the scenes where `keep` (B,) is true."""
+        keep = np.asarray(keep)
         out = DensePairs.__new__(DensePairs)
-        out.reach, out.ax, out.ay, out.live = self.reach[keep], self.ax[keep], self.ay[keep], self.live[keep]
-        out.tie = self.tie
+        out.axes, out.reach = self.axes[keep], self.reach[keep]
+        out._flat_axes = out.axes.reshape(-1, 2)
+        out.pairs = self.pairs.of_scenes(keep)
         return out
 
-    def push(self, p: torch.Tensor) -> torch.Tensor:
-        """Returns pair_push's (B, N, 2) push at centres p (metres)."""
-        least, ax, ay = _least_along(p[:, :, None, 0] - p[:, None, :, 0], p[:, :, None, 1] - p[:, None, :, 1],
-                                     self.reach, self.ax, self.ay, self.tie)
-        half = least.clamp(min=0.0) * self.live / 2.0
-        return torch.stack([(half * ax).sum(dim=2), (half * ay).sum(dim=2)], dim=-1)
+    def push(self, p: np.ndarray) -> np.ndarray:
+        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres, as numpy arrays."""
+        d = p[:, :, None, :] - p[:, None, :, :]  # (B, N, N, 2): from j to i
+        along = (self.axes @ d[..., None])[..., 0]  # the offset on each of the four axes
+        pen = self.reach - np.abs(along)
+        # The first least on a tie (x before y at yaw 0, as torch's min), read from the flat arrays.
+        k = self.pairs.flat + pen.argmin(axis=-1).ravel()
+        side = along.take(k)
+        sign = np.where(side == 0.0, self.pairs.tie, np.sign(side))
+        half = np.maximum(pen.take(k), 0.0) * self.pairs.live * sign
+        return (half[:, None] * self._flat_axes.take(k, axis=0)).reshape(d.shape).sum(axis=2)
+
+
+@dataclass(frozen=True)
+class PairConstants:
+    """What DensePairs needs of a batch's pairs that no yaw changes, flat over (B, N, N): `live`
+    half of whether the pair may not overlap (each box moves half the depth), `tie` the sign that
+    parts coincident centres (i > j up the axis), `flat` where each pair's four axes start."""
+
+    live: np.ndarray
+    tie: np.ndarray
+    flat: np.ndarray
+
+    @classmethod
+    def of(cls, pair_ok: np.ndarray) -> PairConstants:
+        b, n = pair_ok.shape[:2]
+        idx = np.arange(n)
+        tie = np.broadcast_to(np.where(idx[:, None] > idx[None, :], 1.0, -1.0), (b, n, n)).ravel()
+        live = ((pair_ok & ~np.eye(n, dtype=bool)) * 0.5).ravel()
+        return cls(live, tie, np.arange(b * n * n) * 4)
+
+    def of_scenes(self, keep: np.ndarray) -> PairConstants:
+        b = keep.shape[0]
+        live, tie = (t.reshape(b, -1)[keep].ravel() for t in (self.live, self.tie))
+        return PairConstants(live, tie, np.arange(live.size) * 4)
+
+
+def footprint_half_numpy(sizes: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Returns footprint_half in numpy (float64), for the small batches DensePairs serves."""
+    folded = (2.0 * yaw + np.pi) % (2.0 * np.pi) / 2.0 - np.pi / 2.0  # the yaw modulo a half turn, as wrap
+    c, s = np.abs(np.cos(folded)), np.abs(np.sin(folded))
+    w, h = sizes[..., 0], sizes[..., 1]
+    return np.stack([c * w + s * h, s * w + c * h], axis=-1) / 2.0
+
+
+def _numpy(t) -> np.ndarray:
+    """Returns a tensor as a numpy array (float64 where it is floating), an array as it is."""
+    if isinstance(t, torch.Tensor):
+        t = t.detach().cpu()
+        return (t.double() if t.is_floating_point() else t).numpy()
+    return np.asarray(t)
