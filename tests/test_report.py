@@ -496,3 +496,21 @@ def test_the_report_marks_a_study_whose_code_has_changed_since_and_no_fresh_one(
     drivers = (tmp_path / "README.md").read_text().split("## What drives the contrasts", 1)[1].split("\n## ", 1)[0]
     assert "Provenance unknown: this study's file records no hash of the code it measured" in drivers
     assert "descriptive only" in drivers  # and it holds means only: no verdict
+
+
+def test_the_relative_yaw_table_names_each_turning_pair_and_never_shows_a_negative_kl():
+    """Only pairs of which neither object is round get a column; a KL of two equal densities
+    (a rounding's -1e-17) reads 0.00; a method without an orientation block reads n/a."""
+    from lvdiffusor.reporting.report import DomainResults, relative_yaw_table
+
+    def method(kl):
+        return {"orientation": {"kl": {"Keyboard2Mouse": {"mean": kl, "ci95": 0.01, "seeds": [kl]}}}}
+
+    metrics = {"seeds": [0], "test_sets": {"pipeline": {"num_scenes": 3, "methods": {
+        "ours": method(-1e-17), "dallebot": method(0.26), "lookup": {}}}}}
+    table = relative_yaw_table([DomainResults("office_vanilla", "OfficeDesk (Vanilla)", metrics)], "pipeline")
+    assert "OfficeDesk (Vanilla): Keyboard2Mouse" in table and "-0.00" not in table
+    rows = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()[2:]}
+    assert "0.00 ± 0.01" in rows["Ours"] and "0.26 ± 0.01" in rows["DALL-E-Bot-style"] and "n/a" in rows["Lookup"]
+    dinner = {"seeds": [0], "test_sets": {"pipeline": {"num_scenes": 3, "methods": {"ours": {"orientation": {"kl": {}}}}}}}
+    assert relative_yaw_table([DomainResults("dinner_vanilla", "DinnerTable", dinner)], "pipeline") is None

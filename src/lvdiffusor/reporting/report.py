@@ -302,7 +302,9 @@ def relative_yaw_table(results: Sequence[DomainResults], test_set: str) -> str |
         row = [row_label(evaluated, test_set, key)]
         for r, pair in columns:
             o = r.metrics["test_sets"][test_set]["methods"].get(key, {}).get("orientation")
-            row.append(interval_text(None if o is None else o["kl"].get(pair), 2))
+            kl = None if o is None else o["kl"].get(pair)
+            # KL is never negative: two equal densities give a rounding's -1e-17, shown as 0.00, not -0.00.
+            row.append(interval_text(None if kl is None else {**kl, "mean": max(kl["mean"], 0.0)}, 2))
         rows.append(row)
     return markdown_table(["Method"] + [f"{_title(r)}: {pair}" for r, pair in columns], rows)
 
