@@ -336,6 +336,8 @@ stages:
     - sampler
     - vlm.errors
     - sim.arm.scale
+    - sim.success_tolerance
+    - sim.success_yaw_tolerance_deg
     deps:
     - data/code/report.json
     - reports/domains

@@ -514,3 +514,17 @@ def test_the_relative_yaw_table_names_each_turning_pair_and_never_shows_a_negati
     assert "0.00 ± 0.01" in rows["Ours"] and "0.26 ± 0.01" in rows["DALL-E-Bot-style"] and "n/a" in rows["Lookup"]
     dinner = {"seeds": [0], "test_sets": {"pipeline": {"num_scenes": 3, "methods": {"ours": {"orientation": {"kl": {}}}}}}}
     assert relative_yaw_table([DomainResults("dinner_vanilla", "DinnerTable", dinner)], "pipeline") is None
+
+
+def test_the_execution_paragraph_states_the_tolerances_params_give(params):
+    """The report stage is given sim.success_tolerance and sim.success_yaw_tolerance_deg
+    (dvc.yaml), and the paragraph says them; a value it was not given reads ?, never nan."""
+    from lvdiffusor.config import to_dict
+    from lvdiffusor.reporting.report import DomainResults, execution_intro
+
+    results = [DomainResults("dinner_vanilla", execution={"execution_split": {"seed": 1, "test_scenes": 30,
+                                                                                "scenes": ["a"] * 10}})]
+    text = execution_intro(results, to_dict(params))
+    assert "within 2 cm and 10° of its goal pose" in text
+    bare = execution_intro(results, {"sim": {"arm": {"scale": 1.2}}})
+    assert "within ? cm and ?° of its goal pose" in bare and "nan" not in bare

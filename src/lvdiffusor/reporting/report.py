@@ -382,11 +382,18 @@ def execution_intro(results: Sequence[DomainResults], params: Mapping) -> str:
             "one fixed mount reaches the whole office desk, with a suction tip. It executes the goals of seed "
             f"{params.get('seeds', ['?'])[0]}'s `full` model for {scenes}, from a seeded cluttered start (every object at "
             "a random yaw). The tool turns each held object about z to its goal yaw in transit, the least turn modulo "
-            "its symmetry, within the arm's joint limits. An object succeeds within "
-            f"{100 * sim.get('success_tolerance', float('nan')):.0f} cm of its goal centre and within "
-            f"{sim.get('success_yaw_tolerance_deg', '?')}° of its goal yaw modulo its symmetry, upright, on the table; "
+            f"its symmetry, within the arm's joint limits. An object succeeds within {_tolerance(sim)} of its goal "
+            "pose modulo its symmetry, upright, on the table; "
             "the yaw error is of the objects whose symmetry is not full. *Collisions* "
             "counts the contacts a handled object starts with another object (execution.json `collisions`).")
+
+
+def _tolerance(sim: Mapping) -> str:
+    """Returns execution's success tolerance as params.yaml's sim block states it ("2 cm and 10°"),
+    with a question mark for a value the report was not given."""
+    cm = sim.get("success_tolerance")
+    deg = sim.get("success_yaw_tolerance_deg")
+    return f"{'?' if cm is None else f'{100 * cm:g}'} cm and {'?' if deg is None else f'{deg:g}'}°"
 
 
 def paper_table_one(r: DomainResults, test_set: str = PIPELINE) -> str:
