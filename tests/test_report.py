@@ -202,7 +202,8 @@ def write_domain_metrics(root: Path, dinner, scale: dict[str, dict[str, float]])
     write_json(root / "office_vanilla" / "execution.json",
                {"objects": 50, "success_rate": 0.98, "scene_success_rate": 0.9, "knocked_over": 0, "left_table": 0,
                 "collisions": 2, "goals_repaired": 1, "goals": 10, "median_yaw_error_deg": 0.5,
-                "max_yaw_error_deg": 12.25, "failures": {"off_yaw": 1}})
+                "max_yaw_error_deg": 12.25, "failures": {"off_yaw": 1}, "success_tolerance_m": 0.02,
+                "success_yaw_tolerance_deg": 10.0})
     return folders
 
 
@@ -229,6 +230,7 @@ def test_report_checks_claims_writes_headlines_and_syncs_the_readme(tmp_path, di
     assert sync_readme(readme, blocks) == text  # idempotent
     assert ("| office_vanilla | 50 | 98.0% | 0.50° / 12.2° | 90% | 0 | 0 | 2 | 1 of 10 | off_yaw 1 |"
             in blocks["execution"])  # sim/metrics.py's keys
+    assert "| within 2 cm and 10° |" in blocks["execution"]  # the tolerances execution.json was measured with
     report = (reports / "README.md").read_text()
     assert blocks["coverage_benchmark"].split("\n\n", 1)[1].strip() in report
     assert "dinner_vanilla/execution.json" in report and "office_vanilla/execution.json" not in report.split("##")[0]

@@ -45,6 +45,9 @@ def test_stage_writes_metrics_and_images(tiny_repo, params, dinner):
     assert metrics["objects"] == 3 and 0.0 <= metrics["success_rate"] <= 1.0
     written = json.loads((tiny_repo.reports / "execution.json").read_text())
     assert written["success_rate"] == metrics["success_rate"]
+    sim = params["sim"]
+    assert (written["success_tolerance_m"], written["success_yaw_tolerance_deg"]) == (
+        sim["success_tolerance"], sim["success_yaw_tolerance_deg"])
     folder = tiny_repo.reports / "execution"
     assert (folder / "test0_before.png").exists() and (folder / "test0_after.png").exists()
     assert (folder / "episode.gif").stat().st_size > 1000

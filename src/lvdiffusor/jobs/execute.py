@@ -161,6 +161,9 @@ def execute(params, domain: Domain, paths: Paths) -> dict:
                         int(params["seed"]), images=True, gif_scene=0)
     metrics = summarize(run.results, run.rejected)
     metrics.update(run.repaired)
+    # The tolerances success was measured with (the report's table header says them).
+    metrics["success_tolerance_m"] = cfg.success_tolerance
+    metrics["success_yaw_tolerance_deg"] = cfg.success_yaw_tolerance_deg
     metrics["rejected"] = run.rejected
     metrics["execution_split"] = {"seed": cfg.scene_seed, "test_scenes": len(test), "scenes": [s.id for s in scenes]}
     with atomic_dir(paths.domain_reports.execution_images) as tmp:

@@ -362,8 +362,19 @@ def execution_table(results: Sequence[DomainResults]) -> str:
                          _failures(e["failures"])])
         except KeyError as key:
             raise ReportError(f"reports/domains/{r.name}/execution.json: no field {key}") from None
-    return markdown_table(["domain", "objects", "within 2 cm and 10°", "yaw error, median / max", "scenes fully done",
-                           "knocked over", "off the table", "collisions", "goals repaired", "failures"], rows)
+    return markdown_table(["domain", "objects", f"within {_tolerance(_measured_tolerance(results))}",
+                           "yaw error, median / max", "scenes fully done", "knocked over", "off the table", "collisions",
+                           "goals repaired", "failures"], rows)
+
+
+def _measured_tolerance(results: Sequence[DomainResults]) -> dict:
+    """Returns the success tolerances the executions were measured with, as a sim block for
+    _tolerance (execution.json's success_tolerance_m and success_yaw_tolerance_deg; a question mark
+    where no execution.json has them, or where two domains were measured with different ones)."""
+    found = {(e.get("success_tolerance_m"), e.get("success_yaw_tolerance_deg")) for r in results
+             if (e := r.execution) is not None}
+    cm, deg = found.pop() if len(found) == 1 else (None, None)
+    return {"success_tolerance": cm, "success_yaw_tolerance_deg": deg}
 
 
 def _failures(counts: Mapping[str, int]) -> str:
