@@ -50,3 +50,19 @@ def test_oriented_goal_boxes_collide_as_turned(dinner):
 def test_an_unknown_orientation_is_named():
     with pytest.raises(LvdError, match="--orientations: 'turned' is not one of none, embedded, wrapped"):
         main(["--orientations", "embedded,turned"])
+
+
+def test_each_scene_is_scored_for_the_paired_test_against_none(dinner):
+    """score_orientation keeps each scene's coverage, and against_none pairs two orientations
+    scene by scene: a model closer on every scene wins them all, one equal on every scene ties."""
+    from lvdiffusor.bench.orientation import against_none
+
+    val = _val(dinner)
+    near = val.positions()[None] + 0.01
+    far = val.positions()[None] + 0.05
+    a = score_orientation([val, val], [near, near], [np.zeros((1, 3))] * 2, dinner, True)
+    b = score_orientation([val, val], [far, far], [np.zeros((1, 3))] * 2, dinner, False)
+    assert len(a["scene_coverage"]) == 2 and a["coverage"] == pytest.approx(np.mean(a["scene_coverage"]))
+    test = against_none(a["scene_coverage"], b["scene_coverage"])
+    assert test["wins"] == 2 and test["losses"] == 0
+    assert against_none(b["scene_coverage"], b["scene_coverage"])["p"] == 1.0

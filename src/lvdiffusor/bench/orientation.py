@@ -7,7 +7,9 @@ benchmarks/val/D.json, instead or beside it) are drawn with params.yaml's sample
 included (`--score-on handmade`: each domain's hand-made val set, benchmarks/val/D.json). Printed
 per domain, orientation and scene set, as means over the seeds:
 
-- position coverage (the paper's score, metres^2) and its ratio to orientation none's;
+- position coverage (the paper's score, metres^2) and its ratio to orientation none's, with the
+  paired Wilcoxon test of each scene's coverage (its mean over the seeds) against none's on the
+  same scenes (`paired_vs_none` in --out; the scenes where the orientation is closer, and p);
 - SE(2) coverage (lvdiffusor.evaluation.orientation, lambda stated there);
 - of the goal closest to each val layout in SE(2), the median yaw error over the objects whose
   symmetry is not full and the share within 10 degrees, with the worst category's median;
@@ -56,8 +58,10 @@ def score_orientation(scenes, positions: Sequence[np.ndarray], yaws: Sequence[np
     )
 
     layouts = [g for s, xy, t in zip(scenes, positions, yaws) for g in goal_layouts(s, xy, t)]
-    out: dict[str, float | None] = {
-        "coverage": float(np.mean([coverage_score(s, xy) for s, xy in zip(scenes, positions)])),
+    per_scene = [coverage_score(s, xy) for s, xy in zip(scenes, positions)]
+    out: dict = {
+        "coverage": float(np.mean(per_scene)),
+        "scene_coverage": per_scene,
         "se2_coverage": None, "median_yaw_deg": None, "within_10deg": None, "worst_median_deg": None,
         "worst_category": None,
         "collision_rate": collision_rate(layouts, domain),
@@ -76,6 +80,15 @@ def score_orientation(scenes, positions: Sequence[np.ndarray], yaws: Sequence[np
             out["worst_median_deg"] = float(summary[worst]["median_deg"])
             out["worst_category"] = worst
     return out
+
+
+def against_none(scene_coverage: Sequence[float], none: Sequence[float]) -> dict:
+    """Returns the paired Wilcoxon test (lvdiffusor.evaluation.aggregate.paired_test) of an
+    orientation's per-scene coverage (each scene's mean over the seeds) against none's on the same
+    scenes: wins are the scenes where the orientation is closer."""
+    from lvdiffusor.evaluation.aggregate import paired_test
+
+    return paired_test(scene_coverage, none)
 
 
 def _fmt(v, spec: str) -> str:
@@ -139,6 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise LvdError(f"{path}: no val split to score on")
         print(f"{name}: {len(train)} train / {len(val)} val scenes of {path}")
         base: dict[str, float] = {}
+        base_scenes: dict[str, list[float]] = {}
         for orientation in orientations:
             cfg = {**to_dict(params.model), "orientation": orientation}
             per_set: dict[str, list[dict]] = {w: [] for w in sets}
@@ -161,15 +175,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                        "train_seconds": float(np.median(seconds))}
                 for key in runs[0]:
                     vals = [r[key] for r in runs]
+                    if key == "scene_coverage":  # each scene's mean over the seeds, for the paired test
+                        row[key] = np.mean(vals, axis=0).tolist()
+                        continue
                     row[key] = (vals[0] if isinstance(vals[0], str) or vals[0] is None
                                 else float(np.mean(vals)))
                 if orientation == "none":
                     base[where] = row["coverage"]
+                    base_scenes[where] = row["scene_coverage"]
                 ratio = row["coverage"] / base[where] if where in base and base[where] > 0 else None
                 row["coverage_vs_none"] = ratio
+                test = against_none(row["scene_coverage"], base_scenes[where]) if (
+                    orientation != "none" and where in base_scenes) else None
+                row["paired_vs_none"] = test
                 rows.append(row)
+                paired = "" if test is None else (f", closer than none in {test['wins']}/{len(row['scene_coverage'])} "
+                                                  f"scenes, Wilcoxon p {test['p']:.2g}")
                 print(f"  {orientation:9s} [{where}] coverage {row['coverage']:.4f}"
-                      f"{'' if ratio is None else f' ({ratio:.3f}x none)'}  SE(2) {_fmt(row['se2_coverage'], '.4f')}  "
+                      f"{'' if ratio is None else f' ({ratio:.3f}x none{paired})'}  SE(2) {_fmt(row['se2_coverage'], '.4f')}  "
                       f"yaw median {_fmt(row['median_yaw_deg'], '.2f')} deg, within 10 deg "
                       f"{_fmt(row['within_10deg'], '.3f')}, worst {row['worst_category'] or '-'} "
                       f"{_fmt(row['worst_median_deg'], '.2f')}  collision {row['collision_rate']:.3f}  "
