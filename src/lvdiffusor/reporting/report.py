@@ -158,10 +158,16 @@ def row_label(evaluated: Sequence[DomainResults], test_set: str, key: str) -> st
     return f"{label(key)} (seed{'s' if max(len(f) for f in few) > 1 else ''} {' / '.join(', '.join(map(str, f)) for f in few)})"
 
 
+def _table_methods(results: Sequence[DomainResults], test_set: str) -> tuple[list[DomainResults], list[str]]:
+    """Returns the domains evaluated on `test_set` and every method any of them scored, in the
+    report's order: the columns and rows of a methods x domains table."""
+    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
+    return evaluated, method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+
+
 def score_table(results: Sequence[DomainResults], test_set: str, field_name: str = "coverage") -> str:
     """Returns methods x domains of one score: mean ± 95% interval over seeds, and ours' paired test."""
-    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
-    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+    evaluated, keys = _table_methods(results, test_set)
     rows = []
     for key in keys:
         row = [row_label(evaluated, test_set, key)]
@@ -241,8 +247,7 @@ def layout_table(results: Sequence[DomainResults], test_set: str) -> str:
     same goals after the common collision treatment (the executor's goal repair, metrics.json's
     "treated" block; n/a where a metrics.json has none), with the share of goals the repair changed."""
     rates = ("functional_accuracy", "collision_rate", "out_of_workspace_rate")
-    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
-    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+    evaluated, keys = _table_methods(results, test_set)
     rows = []
     for key in keys:
         for kind in ("raw", "treated"):
@@ -270,8 +275,7 @@ def orientation_table(results: Sequence[DomainResults], test_set: str) -> str:
     """Returns methods x domains of the goals as poses (metrics.json's `orientation` block, raw goals):
     SE(2) coverage (mean over seeds, m²) / the closest goal's median yaw error / its share within
     10°, over the objects whose symmetry is not full; n/a where a metrics.json has no such block."""
-    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
-    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
+    evaluated, keys = _table_methods(results, test_set)
     rows = []
     for key in keys:
         row = [row_label(evaluated, test_set, key)]
@@ -289,14 +293,13 @@ def orientation_table(results: Sequence[DomainResults], test_set: str) -> str:
 def relative_yaw_table(results: Sequence[DomainResults], test_set: str) -> str | None:
     """Returns methods x (domain, pair) of the relative yaw's KL(test || generated) (mean over seeds)
     for the kl_pairs of which neither object is round; None where no domain has such a pair."""
-    evaluated = [r for r in _evaluated(results) if test_set in r.metrics["test_sets"]]
+    evaluated, keys = _table_methods(results, test_set)
     columns = []
     for r in evaluated:
         ours = r.metrics["test_sets"][test_set]["methods"].get("ours", {}).get("orientation")
         columns += [(r, pair) for pair in (ours or {}).get("kl", {})]
     if not columns:
         return None
-    keys = method_order(sorted({k for r in evaluated for k in r.metrics["test_sets"][test_set]["methods"]}))
     rows = []
     for key in keys:
         row = [row_label(evaluated, test_set, key)]
