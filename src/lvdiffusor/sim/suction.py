@@ -8,13 +8,7 @@ import numpy as np
 import pybullet as p
 
 from lvdiffusor.sim.arm import ArmController
-from lvdiffusor.sim.world import World
-
-
-def _heading(quat) -> float:
-    """Returns the turn about the world's z of a downward tip's orientation (arm.tip_down's yaw)."""
-    m = np.array(p.getMatrixFromQuaternion(list(quat))).reshape(3, 3)
-    return float(np.arctan2(m[1, 0], m[0, 0]))
+from lvdiffusor.sim.world import World, heading
 
 
 class GraspError(RuntimeError):
@@ -78,7 +72,7 @@ class SuctionGripper:
                            physicsClientId=client)
         self.held = i
         self.offset = obj_pos[:2] - tip_pos[:2]
-        self.weld_tip_yaw = _heading(tip_quat)
+        self.weld_tip_yaw = heading(tip_quat)
         self.weld_yaw = self.world.yaw(i)
 
     def offset_at(self, tip_yaw: float) -> np.ndarray:

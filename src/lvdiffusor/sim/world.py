@@ -83,8 +83,7 @@ class World:
 
     def yaw(self, i: int) -> float:
         """Returns object i's turn about the world's z (rad, in [-pi, pi]): its heading as it stands."""
-        m = np.array(p.getMatrixFromQuaternion(self.pose(i)[1])).reshape(3, 3)
-        return float(math.atan2(m[1, 0], m[0, 0]))
+        return heading(self.pose(i)[1])
 
     def top(self, i: int) -> float:
         """Returns the z of object i's top face (it stands upright)."""
@@ -164,6 +163,13 @@ def build_world(domain: Domain, initial: Scene, cfg: SimConfig, gui: bool = Fals
     except Exception:
         p.disconnect(client)
         raise
+
+
+def heading(quat) -> float:
+    """Returns the turn about the world's z (rad, in [-pi, pi]) of the x axis of an orientation
+    `quat`: an upright body's yaw, and a downward tip's (arm.tip_down's yaw)."""
+    m = np.array(p.getMatrixFromQuaternion(list(quat))).reshape(3, 3)
+    return float(math.atan2(m[1, 0], m[0, 0]))
 
 
 def upright(yaw: float) -> list[float]:
