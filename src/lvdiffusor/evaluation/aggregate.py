@@ -110,8 +110,9 @@ def _pair_periods(domain: Domain) -> dict[str, float]:
 
 def _pair_turns(layouts: Sequence[Scene], domain: Domain) -> dict[str, np.ndarray]:
     """Returns each pair of _pair_periods' relative yaws over the layouts (orientation.relative_yaws)."""
+    periods = _pair_periods(domain)
     return {pair_name(a, b): relative_yaws(layouts, a, b, domain) for a, b in domain.kl_pairs
-            if pair_name(a, b) in _pair_periods(domain)}
+            if pair_name(a, b) in periods}
 
 
 def orientation_scores(scenes: Sequence[Scene], goals: Sequence[Sequence[np.ndarray]], domain: Domain,

@@ -30,7 +30,7 @@ from scipy.optimize import linear_sum_assignment
 
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation.metrics import MetricError, js_divergence, kl_divergence, pair_instances
-from lvdiffusor.geometry import angular_distance, fold_yaw
+from lvdiffusor.geometry import PERIOD, angular_distance, fold_yaw
 from lvdiffusor.scene import Scene
 
 LAMBDA = (0.02 / math.radians(10.0)) ** 2  # m^2 / rad^2: 2 cm weighs what 10 degrees weighs
@@ -129,15 +129,12 @@ def orientation_summary(errors: Mapping[str, Sequence[float]], within_deg: float
     return out
 
 
-_PERIODS = {"none": 2.0 * math.pi, "pi": math.pi}
-
-
 def pair_period(domain: Domain, anchor: str, other: str) -> float | None:
     """Returns the period (radians) of other's turn against anchor, or None when either is round."""
     a, b = domain.symmetry(anchor), domain.symmetry(other)
     if a == "full" or b == "full":
         return None
-    return min(_PERIODS[a], _PERIODS[b])
+    return min(PERIOD[a], PERIOD[b])
 
 
 def relative_yaws(layouts: Sequence[Scene], anchor: str, other: str, domain: Domain) -> np.ndarray:
