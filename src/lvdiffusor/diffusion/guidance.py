@@ -59,6 +59,7 @@ from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
+from lvdiffusor.geometry import aabb_half_extents
 
 
 class CollisionGuidance:
@@ -183,7 +184,8 @@ class CollisionGuidance:
         wrapped = (k_yaw + math.pi) % (2.0 * math.pi) - math.pi  # pose.wrap
         yaw = np.where(k > 0, wrapped / np.maximum(k, 1), 0.0)
         dense = separating_axes.DensePairs(yaw, sizes, ok, self.cfg.clearance, pairs)
-        reach = np.where(real, half - separating_axes.footprint_half_numpy(sizes, yaw) - self.cfg.inset, np.inf)
+        footprint = aabb_half_extents(sizes.reshape(-1, 2), yaw.ravel()).reshape(sizes.shape)  # numpy's, as turned
+        reach = np.where(real, half - footprint - self.cfg.inset, np.inf)
         low = -reach
         q = x[..., :2] * half
         w = separating_axes._numpy(weight)[:, None, None]

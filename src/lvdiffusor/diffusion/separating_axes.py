@@ -222,14 +222,6 @@ class PairConstants:
         return PairConstants(live, tie, np.arange(live.size) * 4)
 
 
-def footprint_half_numpy(sizes: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Returns footprint_half in numpy (float64), for the small batches DensePairs serves."""
-    folded = (2.0 * yaw + np.pi) % (2.0 * np.pi) / 2.0 - np.pi / 2.0  # the yaw modulo a half turn, as wrap
-    c, s = np.abs(np.cos(folded)), np.abs(np.sin(folded))
-    w, h = sizes[..., 0], sizes[..., 1]
-    return np.stack([c * w + s * h, s * w + c * h], axis=-1) / 2.0
-
-
 def _numpy(t) -> np.ndarray:
     """Returns a tensor as a numpy array (float64 where it is floating), an array as it is."""
     if isinstance(t, torch.Tensor):
