@@ -874,6 +874,7 @@ sampler:
     sigma_start: 2.0
     sigma_full: 0.2
     iterations: 16
+    tolerance: 1.0e-05
     clearance: 0.002
     inset: 0.001
     support: true

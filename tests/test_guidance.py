@@ -19,7 +19,8 @@ from lvdiffusor.scene import Scene, SceneObject, Workspace
 CATEGORIES = ["plate", "fork", "cup", "saucer"]
 WS = Workspace(0.9, 0.6)
 HALF = [0.45, 0.3]
-CFG = GuidanceConfig(weight=1.0, sigma_start=0.3, sigma_full=0.05, iterations=4, clearance=0.002, inset=0.001, support=False)
+CFG = GuidanceConfig(weight=1.0, sigma_start=0.3, sigma_full=0.05, iterations=4, tolerance=0.0, clearance=0.002, inset=0.001,
+                     support=False)
 
 
 def _batch(scene: Scene):

@@ -10,7 +10,8 @@ import torch
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.guidance import CollisionGuidance
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
-from lvdiffusor.diffusion.separating_axes import DensePairs, footprint_half, inside_push, pair_push, penetration
+from lvdiffusor.diffusion.separating_axes import (DensePairs, PairConstants, footprint_half, inside_push, pair_push,
+                                                  penetration)
 from lvdiffusor.geometry import aabb_half_extents, inside, overlaps
 
 
@@ -32,7 +33,7 @@ def test_at_yaw_zero_it_is_the_axis_aligned_guidance_push():
     mask[::3, -2:] = False
     batch = PaddedScenes(p / h, sizes / h, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy(),
                          torch.ones(b, n, dtype=torch.int64))
-    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.005, inset=0.0,
+    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, tolerance=0.0, clearance=0.005, inset=0.0,
                          support=False)
     guide = CollisionGuidance(cfg, batch, half, torch.zeros(1, 1, dtype=torch.bool))
     far = torch.full_like(guide.reach, 1e9)
@@ -104,7 +105,7 @@ def test_the_workspace_push_brings_a_turned_box_inside():
     mask = torch.ones(b, n, dtype=torch.bool)
     batch = PaddedScenes(p / half, sizes / half, torch.zeros(b, n, dtype=torch.int64), mask, mask.sum(1).numpy(),
                          torch.ones(b, n, dtype=torch.int64))
-    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, clearance=0.0, inset=0.01,
+    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=1, tolerance=0.0, clearance=0.0, inset=0.01,
                          support=False)
     guide = CollisionGuidance(cfg, batch, tuple(half.tolist()), torch.zeros(1, 1, dtype=torch.bool))
     apart = torch.zeros_like(guide.pair_ok)
@@ -148,23 +149,24 @@ def test_the_push_over_listed_pairs_is_the_dense_sum():
 
 
 def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_go():
-    """DensePairs takes what the depths owe to the yaws alone once; its push at any centres is
-    the dense penetration's, and a subset of its scenes is theirs."""
+    """DensePairs takes what the depths owe to the yaws alone once, each pair i < j once; its push at
+    any centres is the dense penetration's summed over the ordered pairs, with coincident centres
+    parted by index as the dense penetration parts them, and its footprints are footprint_half's."""
     rng = np.random.default_rng(11)
     b, n = 3, 8
     sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
     yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, (b, n)))
     ok = torch.from_numpy(rng.random((b, n, n)) < 0.8)
     ok = ok & ok.transpose(1, 2)
-    pairs = DensePairs(yaw, sizes, ok, 0.005)
+    pairs = DensePairs(yaw.numpy(), sizes.numpy(), 0.005, PairConstants.of(ok.numpy()))
+    assert np.allclose(pairs.footprint, footprint_half(sizes, yaw).numpy(), atol=1e-15, rtol=0)
     for spread in (0.05, 0.2, 0.6):  # the same boxes moved about, crowded and apart
         p = torch.from_numpy(rng.uniform(-spread, spread, (b, n, 2)))
         depth, axis = penetration(p, yaw, sizes, 0.005)
         want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2).numpy()
         assert np.allclose(pairs.push(p.numpy()), want, atol=1e-15, rtol=0)
-        keep = np.array([True, False, True])
-        assert np.allclose(pairs.of_scenes(keep).push(p.numpy()[keep]), want[keep], atol=1e-15, rtol=0)
     p[:, 1] = p[:, 0]  # coincident centres part by index, as the dense penetration parts them
     depth, axis = penetration(p, yaw, sizes, 0.005)
     want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2).numpy()
+    assert np.abs(want[:, :2]).max() > 0.01  # they do overlap
     assert np.allclose(pairs.push(p.numpy()), want, atol=1e-15, rtol=0)

@@ -96,7 +96,7 @@ def test_guidance_parts_turned_boxes_and_leaves_their_yaw():
     # widths; turned, the push follows their own axes and leaves them apart as turned boxes
     scene = Scene("x", [SceneObject("fork", 0.03, 0.18, 0.0, 0.0, yaw=0.6), SceneObject("fork", 0.03, 0.18, 0.02, 0.0, yaw=0.6)])
     batch = pad_scenes([scene], CATEGORIES, HALF, 4, True, orientation="embedded", orders=ORDER)
-    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=20, clearance=0.0, inset=0.0,
+    cfg = GuidanceConfig(weight=1.0, sigma_start=1.0, sigma_full=0.1, iterations=20, tolerance=0.0, clearance=0.0, inset=0.0,
                          support=False)
     guide = CollisionGuidance(cfg, batch, HALF, torch.zeros(3, 3, dtype=torch.bool))
     out = guide.project(batch.x.clone(), torch.ones(1))
@@ -126,7 +126,7 @@ def test_a_small_batch_projects_in_numpy_as_the_torch_loop_does(orientation, mon
             objs = [o.moved(-0.3 + 0.3 * m, 0.1 * (m - 1)) for m, o in enumerate(objs)]
         scenes.append(Scene(f"s{k}", objs[: 2 + k % 2]))
     batch = pad_scenes(scenes, CATEGORIES, HALF, 4, True, orientation=orientation, orders=ORDER)
-    cfg = GuidanceConfig(weight=1.2, sigma_start=1.0, sigma_full=0.1, iterations=12, clearance=0.002, inset=0.01,
+    cfg = GuidanceConfig(weight=1.2, sigma_start=1.0, sigma_full=0.1, iterations=12, tolerance=0.0, clearance=0.002, inset=0.01,
                          support=False)
     weight = torch.tensor([1.2, 0.7, 1.0])
 
@@ -139,6 +139,48 @@ def test_a_small_batch_projects_in_numpy_as_the_torch_loop_does(orientation, mon
     assert not torch.equal(small[..., :2], batch.x[..., :2])  # it did part something
     assert torch.equal(small[..., 2:], batch.x[..., 2:]) and torch.equal(large[..., 2:], batch.x[..., 2:])
     assert torch.allclose(small, large, atol=2e-6, rtol=0)
+
+
+def _crowded_turned_batch(orientation):
+    rng = np.random.default_rng(5)
+    scenes = [Scene(f"s{k}", [SceneObject("plate", 0.26, 0.26, rng.uniform(-0.05, 0.05), 0.0),
+                              SceneObject("fork", 0.03, 0.18, rng.uniform(-0.1, 0.1), 0.0, yaw=rng.uniform(-3, 3)),
+                              SceneObject("cup", 0.10, 0.08, rng.uniform(-0.1, 0.1), 0.05, yaw=rng.uniform(-3, 3))])
+              for k in range(3)]
+    return pad_scenes(scenes, CATEGORIES, HALF, 4, True, orientation=orientation, orders=ORDER)
+
+
+def test_a_scene_settles_once_its_steps_fall_below_the_tolerance(monkeypatch):
+    """At a weight below 1 an overlap shrinks by a factor each step and never reaches 0, so with
+    tolerance 0 every scene steps all `iterations` times. With a tolerance a scene stops once its
+    largest step is no more than that: in fewer steps, at a layout within a few tolerances of the
+    one at tolerance 0, and alike down both paths (numpy for a small batch, the torch loop)."""
+    from lvdiffusor.diffusion import separating_axes
+
+    batch = _crowded_turned_batch("embedded")
+    pushes = {"n": 0}
+    push = separating_axes.DensePairs.push
+
+    def counted(self, p):
+        pushes["n"] += 1
+        return push(self, p)
+
+    monkeypatch.setattr(separating_axes.DensePairs, "push", counted)
+
+    def projected(tolerance, dense_pairs=10**6):
+        monkeypatch.setattr(separating_axes, "DENSE_PAIRS", dense_pairs)
+        pushes["n"] = 0
+        cfg = GuidanceConfig(weight=0.5, sigma_start=1.0, sigma_full=0.1, iterations=60, tolerance=tolerance,
+                             clearance=0.002, inset=0.01, support=False)
+        guide = CollisionGuidance(cfg, batch, HALF, torch.zeros(3, 3, dtype=torch.bool))
+        return guide.project(batch.x.clone(), torch.full((3,), 0.5)), pushes["n"]
+
+    exact, steps = projected(0.0)
+    settled, fewer = projected(1e-4)
+    assert steps == 60 and fewer < 40
+    gap = ((settled - exact)[..., :2] * torch.tensor(HALF)).abs().max()  # metres
+    assert 0 < gap < 5e-4
+    assert torch.allclose(projected(1e-4, 0)[0], settled, atol=2e-6, rtol=0)
 
 
 def _turned_toy(n, seed, prefix):

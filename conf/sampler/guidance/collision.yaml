@@ -7,6 +7,7 @@ weight: 1.5
 sigma_start: 2.0
 sigma_full: 0.2
 iterations: 16
+tolerance: 1.0e-5 # metres: a scene whose largest step is no more has settled (it leaves the iterations)
 clearance: 0.002   # metres
 inset: 0.001       # metres
 support: true      # a cup touching its saucer must stand on it (a stacking pair overlaps only as a support)

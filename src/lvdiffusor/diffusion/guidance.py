@@ -59,7 +59,6 @@ from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
-from lvdiffusor.geometry import aabb_half_extents
 
 
 class CollisionGuidance:
@@ -73,6 +72,7 @@ class CollisionGuidance:
         dev = batch.x.device
         self.orders = batch.orders
         self._numpy = None  # _project_dense's numpy copies of the constants, made on first use
+        self._pairs = None  # the torch loop's pairs that may not overlap (separating_axes.PairList), on first use
         # The yaw coordinates' reading, the orientation of the state's width (lvdiffusor.diffusion.pose):
         # None for a position-only state.
         self.orientation = next((o for o in ORIENTATIONS if o != "none" and state_dims(o) == batch.x.shape[-1]), None)
@@ -103,23 +103,44 @@ class CollisionGuidance:
             if bool(on.any()):
                 self.supports = _SupportPairs.of(on, self.touch, s, cfg.clearance)
 
-    def weight(self, sigma: torch.Tensor) -> torch.Tensor:
-        """Returns the guidance weight at each sample's noise level: 0 above sigma_start."""
+    def weight(self, sigma: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
+        """Returns the guidance weight at each sample's noise level (a tensor, or a numpy array for
+        dense_score): 0 above sigma_start."""
         c = self.cfg
         lo, hi = math.log(c.sigma_full), math.log(c.sigma_start)
         if hi == lo:
-            ramp = (sigma <= c.sigma_start).to(sigma.dtype)
+            ramp = (sigma <= c.sigma_start) * 1.0
         else:
-            ramp = ((hi - torch.log(sigma)) / (hi - lo)).clamp(0.0, 1.0)
+            log = np.log if isinstance(sigma, np.ndarray) else torch.log
+            ramp = ((hi - log(sigma)) / (hi - lo)).clip(0.0, 1.0)
         return c.weight * ramp
+
+    def dense(self, x: torch.Tensor) -> bool:
+        """Returns whether a batch of states x (B, N, D) of turned boxes is small enough for the
+        projection in numpy (at most separating_axes.DENSE_PAIRS pairs)."""
+        return self.orientation is not None and x.shape[0] * x.shape[1] ** 2 <= separating_axes.DENSE_PAIRS
+
+    def dense_score(self, x: torch.Tensor, s: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+        """Returns guided_score's score for a dense batch (x, its score s, its noise levels sigma
+        (B,)), with the arithmetic around the projection in numpy too: what guided_score does in
+        torch, at a numpy operation's microsecond where a torch one costs several."""
+        sig = sigma.detach().cpu().numpy()
+        w = self.weight(sig)
+        if not (w > 0).any():
+            return s
+        xn, sn = x.detach().cpu().numpy(), s.detach().cpu().numpy()
+        var = (sig * sig)[:, None, None]
+        x0 = self._project_dense(xn + var * sn, w).astype(xn.dtype)
+        return torch.from_numpy((x0 - xn) / var).to(x.device)
 
     def project(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
         """Returns the layouts x0 (normalised, (B, N, D)) after `iterations` steps down the penalty.
 
-        A scene whose push is zero (no overlap, every box inside) keeps that layout, and so a zero
-        push, for the iterations left: it leaves the computation, which then runs on the scenes
-        still in conflict only. The result is the same, to the bit, as stepping every scene. The
-        yaw coordinates of the state are left as they are.
+        A scene whose step is at most `tolerance` (metres) in every coordinate has settled: it keeps
+        its layout, and so that step, for the iterations left, and leaves the computation, which
+        then runs on the scenes still moving only. With tolerance 0 (settled: apart and inside) the
+        result is the same, to the bit, as stepping every scene. The yaw coordinates of the state
+        are left as they are.
         """
         p = x0[..., :2] * self.half
         rows = None  # the scenes still in the computation (None: all of them)
@@ -127,32 +148,36 @@ class CollisionGuidance:
         sup = self.supports
         turned = None
         if self.orientation is not None:
-            # The boxes as the estimate turns them, fixed through the projection: their yaw, sizes
-            # (metres) and how far each centre may go before its footprint leaves the workspace;
-            # a small batch's pairs measured once from the yaws (separating_axes.DensePairs).
-            if p.shape[0] * p.shape[1] ** 2 <= separating_axes.DENSE_PAIRS:
-                return self._project_dense(x0, weight)
+            # The boxes as the estimate turns them, fixed through the projection: each pair measured
+            # once at their yaws (separating_axes.PairList) and how far each centre may go before its
+            # footprint leaves the workspace; a small batch runs in numpy (_project_dense).
+            if self.dense(x0):
+                out = self._project_dense(separating_axes._numpy(x0), separating_axes._numpy(weight))
+                return torch.from_numpy(out).to(device=x0.device, dtype=x0.dtype)
             yaw = yaw_of_state(x0[..., 2:], self.orders, self.orientation)
+            if self._pairs is None:
+                self._pairs = separating_axes.PairList.of(self.pair_ok)
             inside = self.half - separating_axes.footprint_half(self.sizes, yaw) - self.cfg.inset
-            turned = (yaw, self.sizes, inside)
+            turned = (self._pairs.turned(yaw, self.sizes, self.cfg.clearance), inside)
         for _ in range(self.cfg.iterations):
             if turned is None:
                 push = self._push(q, touch, ok, reach, mask, sup)
             else:
-                push = self._turned_push(q, *turned, ok, mask, sup)
-            moving = push.ne(0).flatten(1).any(dim=1)
+                push = self._turned_push(q, *turned, mask, sup)
+            step = w * push
+            moving = step.abs().flatten(1).amax(dim=1) > self.cfg.tolerance
             if not bool(moving.all()):
                 rows = torch.arange(p.shape[0], device=p.device) if rows is None else rows
                 p[rows[~moving]] = q[~moving]
-                rows, q, push, w, ok, reach, mask = (t[moving] for t in (rows, q, push, w, ok, reach, mask))
+                rows, q, step, w, ok, reach, mask = (t[moving] for t in (rows, q, step, w, ok, reach, mask))
                 touch = touch[:, moving]
                 if turned is not None:
-                    turned = tuple(t[moving] for t in turned)
+                    turned = (turned[0].of_scenes(moving), turned[1][moving])
                 if sup is not None:
                     sup = sup.of_scenes(moving)
                 if rows.numel() == 0:
                     break
-            q = q + w * push
+            q = q + step
         if rows is None:
             p = q
         elif rows.numel():
@@ -161,51 +186,52 @@ class CollisionGuidance:
             return p / self.half
         return torch.cat([p / self.half, x0[..., 2:]], dim=-1)
 
-    def _project_dense(self, x0: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    def _project_dense(self, x0: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """Returns project's result for a small batch of turned boxes (one goal, a few), in numpy
-        (float64): the yaws read from the estimate as yaw_of_state reads them, the pairs measured
-        once (separating_axes.DensePairs), then the same steps as the torch loop, to rounding
-        (tests/test_guidance.py), at a numpy operation's microsecond each where a torch one costs
-        several. All scenes step together until none moves: a scene whose push is zero keeps its
-        layout, and so its zero push, as in the torch loop. A padded slot may reach anywhere (its
+        (float64), of x0 and weight as numpy arrays: the yaws read from the estimate as yaw_of_state
+        reads them, the pairs measured once (separating_axes.DensePairs), then the same steps as the
+        torch loop, to rounding (tests/test_guidance.py), at a numpy operation's microsecond each
+        where a torch one costs several. All scenes step together until every one has settled: a
+        settled scene keeps its layout, as in the torch loop. A padded slot may reach anywhere (its
         reach is infinite), so its push is 0 without a mask."""
         if self._numpy is None:  # the batch's constants, once
-            ok = separating_axes._numpy(self.pair_ok)
             sup = self.supports.as_numpy() if self.supports is not None and self.supports.b.numel() else None
-            self._numpy = (separating_axes._numpy(self.half), separating_axes._numpy(self.sizes), ok,
-                           separating_axes.PairConstants.of(ok), separating_axes._numpy(self.mask) > 0,
-                           separating_axes._numpy(self.orders), sup)
-        half, sizes, ok, pairs, real, k, sup = self._numpy
-        x = separating_axes._numpy(x0)
+            self._numpy = (separating_axes._numpy(self.half), separating_axes._numpy(self.sizes),
+                           separating_axes.PairConstants.of(separating_axes._numpy(self.pair_ok)),
+                           separating_axes._numpy(self.mask) > 0, separating_axes._numpy(self.orders), sup)
+        half, sizes, pairs, real, k, sup = self._numpy
+        x = np.array(x0, dtype=np.float64)
         if self.orientation == "embedded":
             k_yaw = np.arctan2(x[..., 3], x[..., 2])
         else:
             k_yaw = x[..., 2] * math.pi
         wrapped = (k_yaw + math.pi) % (2.0 * math.pi) - math.pi  # pose.wrap
         yaw = np.where(k > 0, wrapped / np.maximum(k, 1), 0.0)
-        dense = separating_axes.DensePairs(yaw, sizes, ok, self.cfg.clearance, pairs)
-        footprint = aabb_half_extents(sizes.reshape(-1, 2), yaw.ravel()).reshape(sizes.shape)  # numpy's, as turned
-        reach = np.where(real, half - footprint - self.cfg.inset, np.inf)
+        dense = separating_axes.DensePairs(yaw, sizes, self.cfg.clearance, pairs)
+        reach = np.where(real, half - dense.footprint - self.cfg.inset, np.inf)
         low = -reach
         q = x[..., :2] * half
-        w = separating_axes._numpy(weight)[:, None, None]
+        w = np.asarray(weight, dtype=np.float64)[:, None, None]
         for _ in range(self.cfg.iterations):
             push = dense.push(q) + (np.maximum(low - q, 0.0) - np.maximum(q - reach, 0.0))
             if sup is not None:
                 push = sup.pull(q, push) * real
-            if not push.any():
-                break
-            q = q + w * push
+            step = w * push
+            moving = np.abs(step).max(axis=(1, 2)) > self.cfg.tolerance
+            if not moving.all():
+                if not moving.any():
+                    break
+                step = step * moving[:, None, None]  # a settled scene stays as it is, as in the torch loop
+            q = q + step
         x[..., :2] = q / half
-        return torch.from_numpy(x).to(device=x0.device, dtype=x0.dtype)
+        return x
 
-    def _turned_push(self, p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, inside: torch.Tensor,
-                     pair_ok: torch.Tensor, mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
-        """Returns _push's step on turned boxes (yaw (B, N), sizes (B, N, 2) metres, `inside` the
-        reach of each centre, separating_axes.inside_push's): pairs parted along their axis of
-        least penetration, footprints brought inside the workspace."""
-        out = separating_axes.pair_push(p, yaw, sizes, pair_ok, self.cfg.clearance)
-        out = out + (torch.relu(-inside - p) - torch.relu(p - inside))
+    def _turned_push(self, p: torch.Tensor, pairs: separating_axes.TurnedPairs, inside: torch.Tensor,
+                     mask: torch.Tensor, supports: _SupportPairs | None = None) -> torch.Tensor:
+        """Returns _push's step on turned boxes (`pairs` measured at their yaws, `inside` the reach
+        of each centre, separating_axes.inside_push's): pairs parted along their axis of least
+        penetration, footprints brought inside the workspace."""
+        out = pairs.push(p) + (torch.relu(-inside - p) - torch.relu(p - inside))
         if supports is not None and supports.b.numel():
             out = supports.pull(p, out)
         return out * mask
@@ -335,6 +361,8 @@ def guided_score(score_fn: ScoreFn, sde: VESDE, guidance: CollisionGuidance | No
     def score(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         s = score_fn(x, t)
         sigma = sde.sigma(t).to(x.dtype)
+        if repulsion is None and guidance is not None and guidance.dense(x):
+            return guidance.dense_score(x, s, sigma)
         w = guidance.weight(sigma) if guidance is not None else None
         r = repulsion.weight(sigma) if repulsion is not None else None
         guide = w is not None and bool((w > 0).any())

@@ -44,6 +44,7 @@ class GuidanceConfig(_WeightedBlock):
     sigma_start: float = Field(gt=0.0)
     sigma_full: float = Field(gt=0.0)
     iterations: int = Field(ge=1, le=100)
+    tolerance: float = Field(ge=0.0, le=0.01)  # metres: a scene whose step is no larger has settled
     clearance: float = Field(ge=0.0, le=0.05)
     inset: float = Field(ge=0.0, le=0.05)
     support: bool  # a stacked object touching its support must stand on it (guidance.py)

@@ -97,37 +97,90 @@ def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearan
 
 
 PREFILTER_SLACK = 1e-6  # metres: a pair whose footprints are further apart than this cannot overlap
-DENSE_PAIRS = 2048  # pair_push measures a batch of at most this many (i, j) pairs whole
+DENSE_PAIRS = 2048  # a guidance projection of at most this many (i, j) pairs runs in numpy (DensePairs)
 
 
 def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: torch.Tensor,
               clearance: float) -> torch.Tensor:
     """Returns the (B, N, 2) push that parts the overlapping pairs that may not overlap (`pair_ok`
-    (B, N, N)): each box of a pair moves half the pair's depth along its axis of least
+    (B, N, N), symmetric): each box of a pair moves half the pair's depth along its axis of least
     penetration, away from the other, summed over its pairs (metres).
 
-    In a batch of more than DENSE_PAIRS pairs, only the pairs whose footprints (footprint_half)
-    overlap are measured, as a list: a pair apart by its footprints is apart, and late in sampling
-    most pairs are. A small batch (one goal) is measured whole, in fewer and larger operations,
-    which is what its time is made of. Either way the push is penetration's, summed
-    (tests/test_separating_axes.py)."""
-    if p.shape[0] * p.shape[1] ** 2 <= DENSE_PAIRS:
-        depth, axis = penetration(p, yaw, sizes, clearance)
-        return ((depth * pair_ok)[..., None] * axis / 2.0).sum(dim=2)
-    fh = footprint_half(sizes, yaw)
-    gap = (fh[:, :, None, :] + fh[:, None, :, :] + clearance + PREFILTER_SLACK
-           - (p[:, :, None, :] - p[:, None, :, :]).abs())
-    eye = torch.eye(p.shape[1], dtype=torch.bool, device=p.device)
-    b, i, j = torch.nonzero((gap > 0).all(dim=-1) & pair_ok & ~eye, as_tuple=True)
-    out = torch.zeros_like(p)
-    if b.numel() == 0:
-        return out
-    x, y, c, s, hw, hh = _parts(p, yaw, sizes)
-    tie = torch.where(i > j, 1.0, -1.0).to(p.dtype)
-    least, ax, ay = _least(x[b, i] - x[b, j], y[b, i] - y[b, j], c[b, i], s[b, i], c[b, j], s[b, j],
-                           hw[b, i], hh[b, i], hw[b, j], hh[b, j], clearance, tie)
-    half_depth = least.clamp(min=0.0) / 2.0
-    return out.index_put_((b, i), torch.stack([half_depth * ax, half_depth * ay], dim=-1), accumulate=True)
+    It is PairList's push: each pair (i < j) measured once, only where the two footprints
+    (footprint_half) overlap, and its push given to both boxes, opposite ways. That is the sum of
+    penetration's half depths along their axes over the ordered pairs (tests/test_separating_axes.py)."""
+    return PairList.of(pair_ok).turned(yaw, sizes, clearance).push(p)
+
+
+@dataclass(frozen=True)
+class PairList:
+    """The pairs of a batch that may not overlap, each once (i < j): scene b, boxes i and j."""
+
+    b: torch.Tensor
+    i: torch.Tensor
+    j: torch.Tensor
+
+    @classmethod
+    def of(cls, pair_ok: torch.Tensor) -> PairList:
+        """`pair_ok` (B, N, N), symmetric: the pairs that may not overlap."""
+        return cls(*torch.nonzero(torch.triu(pair_ok, diagonal=1), as_tuple=True))
+
+    def turned(self, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float) -> TurnedPairs:
+        """Returns the pairs measured at yaws (B, N) and sizes (B, N, 2) metres, which a guidance
+        projection holds while the centres move: each pair's four axes and reaches (_frame), and the
+        centre distance per axis below which the two footprints overlap (the prefilter)."""
+        b, i, j = self.b, self.i, self.j
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
+        reach, ax, ay = _frame(c[b, i], s[b, i], c[b, j], s[b, j], hw[b, i], hh[b, i], hw[b, j], hh[b, j], clearance)
+        fh = footprint_half(sizes, yaw)
+        near = fh[b, i] + fh[b, j] + (clearance + PREFILTER_SLACK)
+        return TurnedPairs(torch.stack([b, i, j], dim=1), torch.cat([reach, ax, ay, near], dim=1), yaw.shape[1])
+
+
+@dataclass(frozen=True)
+class TurnedPairs:
+    """PairList's pairs at fixed yaws: `bij` (P, 3) each pair's scene and boxes; `data` (P, 14) its
+    reaches, axes' x and axes' y on its four axes (_frame's reach, ax, ay) and the prefilter's centre
+    distances (x, y; metres); `n` boxes a scene. Each row goes together, so that a subset of the
+    pairs is two gathers."""
+
+    bij: torch.Tensor
+    data: torch.Tensor
+    n: int
+
+    @property
+    def _flat(self) -> tuple[torch.Tensor, torch.Tensor]:
+        base = self.bij[:, 0] * self.n
+        return base + self.bij[:, 1], base + self.bij[:, 2]
+
+    def push(self, p: torch.Tensor) -> torch.Tensor:
+        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres: the pairs whose
+        footprints overlap are measured, each box moving half the depth along the axis of least
+        penetration, i away from j and j away from i (coincident centres: i down the axis)."""
+        flat = p.reshape(-1, 2)
+        fi, fj = self._flat
+        d = flat.index_select(0, fi) - flat.index_select(0, fj)  # (P, 2): from j to i
+        k = torch.nonzero(((self.data[:, 12:] - d.abs()) > 0).all(dim=1), as_tuple=True)[0]
+        out = torch.zeros_like(flat)
+        if k.numel() == 0:
+            return out.view_as(p)
+        d, data = d[k], self.data[k]
+        least, ux, uy = _least_along(d[:, 0], d[:, 1], data[:, :4], data[:, 4:8], data[:, 8:12], _DOWN.to(p))
+        half_depth = least.clamp(min=0.0) / 2.0
+        v = torch.stack([half_depth * ux, half_depth * uy], dim=-1)
+        out.index_add_(0, fi[k], v)
+        return out.index_add_(0, fj[k], -v).view_as(p)
+
+    def of_scenes(self, keep: torch.Tensor) -> TurnedPairs:
+        """Returns the pairs of the scenes where `keep` (B,) is true, renumbered as keep's rows."""
+        k = torch.nonzero(keep[self.bij[:, 0]], as_tuple=True)[0]
+        bij = self.bij[k]
+        bij[:, 0] = (torch.cumsum(keep, 0) - 1)[bij[:, 0]]
+        return TurnedPairs(bij, self.data[k], self.n)
+
+
+_DOWN = torch.tensor(-1.0)  # the tie of a pair i < j: coincident centres part with i down the axis
 
 
 def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -148,78 +201,86 @@ def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_ex
 
 
 class DensePairs:
-    """Every pair of a small batch of turned boxes whose yaws and sizes stay fixed while their
-    centres move, as they do through one guidance projection, in numpy (float64): what the pairs'
-    depths take from the yaws alone (each pair's four axes and four reaches) is computed once, and
-    push(p) costs the offsets' projections onto those axes and a least per pair. A batch this small
-    (one goal: 8 boxes, 64 pairs) is made of a few dozen tiny arrays per step, where a numpy
-    operation costs about a microsecond and a torch one several, so every step is a few matrix
-    products rather than a formula per axis. It is pair_push's dense push, to rounding
-    (tests/test_separating_axes.py).
+    """Every pair (i < j) of a small batch of turned boxes whose yaws and sizes stay fixed while their
+    centres move, as they do through one guidance projection, in numpy (float64). A batch this
+    small (one goal: 8 boxes, 28 pairs) is a few dozen tiny arrays per step, where a numpy operation
+    costs about a microsecond and a torch one several, so the work is laid out for few operations:
+    each pair's four axes, as rows of a matrix over the scene's centres (+ the axis at i's, - at
+    j's), give the offsets' projections in one product, and the same rows, picked at each pair's
+    axis of least penetration and weighted by its half depth, give the push in another. It is
+    pair_push's push, to rounding (tests/test_separating_axes.py).
 
-    yaw (B, N), sizes (B, N, 2) metres and pair_ok (B, N, N) are numpy arrays (or tensors);
-    `pairs` (PairConstants.of(pair_ok)) may be given when the same batch is measured again."""
+    yaw (B, N) and sizes (B, N, 2) metres are numpy arrays; `pairs` is PairConstants.of(pair_ok)."""
 
-    def __init__(self, yaw, sizes, pair_ok, clearance: float, pairs: PairConstants | None = None):
-        yaw, sizes = _numpy(yaw), _numpy(sizes)
-        self.pairs = pairs or PairConstants.of(_numpy(pair_ok))
+    def __init__(self, yaw: np.ndarray, sizes: np.ndarray, clearance: float, pairs: PairConstants):
+        self.pairs = pairs
         b, n = yaw.shape
-        c, s = np.cos(yaw), np.sin(yaw)
-        frame = np.stack([c, s, -s, c], axis=-1).reshape(b, n, 2, 2)  # each box's width and height axes, as rows
-        fi = np.broadcast_to(frame[:, :, None], (b, n, n, 2, 2))
-        fj = np.broadcast_to(frame[:, None, :], (b, n, n, 2, 2))
-        self.axes = axes = np.concatenate([fi, fj], axis=-2)  # (B, N, N, 4, 2): i's two axes, then j's
-        half = sizes / 2.0
-        turn = axes.swapaxes(-1, -2)
-        # A box reaches w/2 |u . a| + h/2 |v . a| along axis a: both boxes' reaches on each axis.
-        self.reach = (np.einsum("bnk,bnmka->bnma", half, np.abs(fi @ turn))
-                      + np.einsum("bmk,bnmka->bnma", half, np.abs(fj @ turn)) + clearance)
-        self._flat_axes = axes.reshape(-1, 2)
-
-    def of_scenes(self, keep) -> DensePairs:
-        """Returns the pairs of the scenes where `keep` (B,) is true."""
-        keep = np.asarray(keep)
-        out = DensePairs.__new__(DensePairs)
-        out.axes, out.reach = self.axes[keep], self.reach[keep]
-        out._flat_axes = out.axes.reshape(-1, 2)
-        out.pairs = self.pairs.of_scenes(keep)
-        return out
+        p = pairs.sign.shape[0]
+        box = np.empty((5, b, n))  # each box's cos, sin, -sin, half width, half height
+        np.cos(yaw, out=box[0])
+        np.sin(yaw, out=box[1])
+        np.negative(box[1], out=box[2])
+        np.multiply(sizes[..., 0], 0.5, out=box[3])
+        np.multiply(sizes[..., 1], 0.5, out=box[4])
+        ends = box[:, :, pairs.ends]  # (5, B, 2, P): the pairs' i, then j
+        (ci, cj), (si, sj) = ends[0].swapaxes(0, 1), ends[1].swapaxes(0, 1)
+        turn = np.stack([np.abs(ci * cj + si * sj), np.abs(si * cj - ci * sj)], axis=1)  # |cos|, |sin| of yaw_j - yaw_i
+        own = ends[3:].transpose(1, 2, 0, 3).reshape(b, 4, p)  # w_i, h_i, w_j, h_j: each axis's own box
+        # On i's width axis i reaches w_i and j reaches w_j |cos| + h_j |sin|, and so on (_frame).
+        self.reach = own + (own[:, _OTHER_W] * turn[:, _COS_W] + own[:, _OTHER_H] * turn[:, _SIN_W]) + clearance
+        ax = ends[_AX_PART, :, _AX_END].swapaxes(0, 1)  # (B, 4, P): cos_i, -sin_i, cos_j, -sin_j
+        ay = ends[_AY_PART, :, _AX_END].swapaxes(0, 1)  # sin_i, cos_i, sin_j, cos_j
+        rows = np.empty((b, 4, p, n, 2))
+        np.multiply(ax[..., None], pairs.sign, out=rows[..., 0])
+        np.multiply(ay[..., None], pairs.sign, out=rows[..., 1])
+        self.rows = rows.reshape(b, 4 * p, 2 * n)
+        c, s = np.abs(box[0]), np.abs(box[1])
+        self.footprint = np.stack([c * box[3] + s * box[4], s * box[3] + c * box[4]], axis=-1)  # footprint_half's
 
     def push(self, p: np.ndarray) -> np.ndarray:
-        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres, as numpy arrays."""
-        d = p[:, :, None, :] - p[:, None, :, :]  # (B, N, N, 2): from j to i
-        along = (self.axes @ d[..., None])[..., 0]  # the offset on each of the four axes
+        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres."""
+        b = p.shape[0]
+        along = (self.rows @ p.reshape(b, -1, 1)).reshape(self.reach.shape)  # the offset from j to i on each axis
         pen = self.reach - np.abs(along)
-        # The first least on a tie (x before y at yaw 0, as torch's min), read from the flat arrays.
-        k = self.pairs.flat + pen.argmin(axis=-1).ravel()
-        side = along.take(k)
-        sign = np.where(side == 0.0, self.pairs.tie, np.sign(side))
-        half = np.maximum(pen.take(k), 0.0) * self.pairs.live * sign
-        return (half[:, None] * self._flat_axes.take(k, axis=0)).reshape(d.shape).sum(axis=2)
+        # The first least (x before y at yaw 0, as torch's min), as an index into the flat arrays.
+        k = pen.argmin(axis=1) * pen.shape[2] + self.pairs.first
+        half = np.maximum(pen.take(k), 0.0) * np.where(along.take(k) > 0.0, self.pairs.live, -self.pairs.live)
+        picked = self.rows.reshape(-1, self.rows.shape[-1]).take(k, axis=0)  # (B, P, 2N)
+        return (half[:, None, :] @ picked).reshape(p.shape)
+
+
+# DensePairs' four axes of a pair (i's width, i's height, j's width, j's height): which box's size
+# is the other's on each (w_j, w_j, w_i, w_i and h_j, h_j, h_i, h_i of own's w_i, h_i, w_j, h_j), which
+# of |cos| and |sin| of the turn multiplies the other's width, and where each axis's x and y come from
+# (ends' cos, sin, -sin rows at the pair's i or j).
+_OTHER_W, _OTHER_H = [2, 2, 0, 0], [3, 3, 1, 1]
+_COS_W, _SIN_W = [0, 1, 0, 1], [1, 0, 1, 0]
+_AX_PART, _AY_PART, _AX_END = np.array([0, 2, 0, 2]), np.array([1, 0, 1, 0]), np.array([0, 0, 1, 1])
 
 
 @dataclass(frozen=True)
 class PairConstants:
-    """What DensePairs needs of a batch's pairs that no yaw changes, flat over (B, N, N): `live`
-    half of whether the pair may not overlap (each box moves half the depth), `tie` the sign that
-    parts coincident centres (i > j up the axis), `flat` where each pair's four axes start."""
+    """What DensePairs needs of a batch's pairs that no yaw changes: the pairs i < j of a scene of N
+    (`ends` (2, P), the upper triangle's i and j, and `sign` (P, N), +1 at i and -1 at j), `live`
+    (B, P) half of whether the pair may not overlap (each box moves half the depth; 0: it may), and
+    `first` (B, P) where each pair's first axis lies in the flat (B, 4, P) arrays."""
 
+    ends: np.ndarray
+    sign: np.ndarray
     live: np.ndarray
-    tie: np.ndarray
-    flat: np.ndarray
+    first: np.ndarray
 
     @classmethod
     def of(cls, pair_ok: np.ndarray) -> PairConstants:
+        """`pair_ok` (B, N, N), symmetric: the pairs that may not overlap."""
         b, n = pair_ok.shape[:2]
-        idx = np.arange(n)
-        tie = np.broadcast_to(np.where(idx[:, None] > idx[None, :], 1.0, -1.0), (b, n, n)).ravel()
-        live = ((pair_ok & ~np.eye(n, dtype=bool)) * 0.5).ravel()
-        return cls(live, tie, np.arange(b * n * n) * 4)
-
-    def of_scenes(self, keep: np.ndarray) -> PairConstants:
-        b = keep.shape[0]
-        live, tie = (t.reshape(b, -1)[keep].ravel() for t in (self.live, self.tie))
-        return PairConstants(live, tie, np.arange(live.size) * 4)
+        i, j = np.triu_indices(n, 1)
+        p = i.size
+        sign = np.zeros((p, n))
+        sign[np.arange(p), i] = 1.0
+        sign[np.arange(p), j] = -1.0
+        first = np.arange(b)[:, None] * 4 * p + np.arange(p)
+        return cls(np.stack([i, j]), sign, pair_ok[:, i, j] * 0.5, first)
 
 
 def _numpy(t) -> np.ndarray:
