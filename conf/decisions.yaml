@@ -43,6 +43,17 @@ decisions:
     status: kept
     justification: chosen on the val split and training configurations of office_vanilla.
 
+  - id: guidance_tolerance
+    keys: [sampler.guidance.tolerance]
+    value: 1.0e-5 m
+    chosen_on: val
+    commit: 2b8059b
+    command: lvd bench diffusion --domain D --guidance-study --model models/D/full/seed0.pt --dataset data/D/dataset/full.parquet (each of the four domains)
+    figure: collision, coverage and functional accuracy the same to the printed digit at tolerance 0 and 1e-5 m on all four val splits (K = 10); a scene stops stepping once its largest step is 0.01 mm
+    doc: docs/diffusion.md, "Collision guidance"
+    status: kept
+    justification: a numerical tolerance, set from its bound (a settled scene lies within a few tolerances of where it would go, tests/test_yaw_model.py) and checked on the val splits, never on a test set.
+
   - id: guidance_support
     keys: [sampler.guidance.support]
     value: true

@@ -4,10 +4,11 @@ Prints, on this machine and in one run (medians; ratios are what compare across 
 - the fp32 matmul peak (a large torch matmul) and the score network's forward throughput as a
   fraction of it (FLOPs per forward from the layer shapes, GraphScoreNet.matmul_flops);
 - training throughput in scenes/s at the default batch size (the real training loop);
-- per solver, unguided and with params.yaml's collision guidance: layouts/s for 1,000 scenes of
-  6 to 8 objects (the median of `--repeats` runs, unguided and guided in turn, and guidance's cost
-  as a ratio to unguided), NFE, and on a val split the coverage score (with its ratio to RK45's),
-  the collision rate and functional accuracy.
+- per solver, unguided and with params.yaml's collision guidance: layouts/s for a batch of 1,000
+  scenes of 6 to 8 objects, or of each batch size of `--scenes 1,300` (the median of `--repeats`
+  runs, unguided and guided in turn, and guidance's cost as a ratio to unguided), NFE, and on a
+  val split the coverage score (with its ratio to RK45's), the collision rate and functional
+  accuracy.
 
 Data: rule-keeping synthetic layouts of the domain (lvdiffusor.diffusion.synthetic), or with
 `--model PATH --dataset PATH` a trained model and its dataset's val split.
@@ -134,7 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--train-steps", type=int, default=3000,
                         help="train the bench and study models for exactly this many steps")
     parser.add_argument("--skip-bench", action="store_true", help="only the sigma_max study")
-    parser.add_argument("--scenes", type=int, default=1000, help="scenes of 6-8 objects for solver throughput")
+    parser.add_argument("--scenes", default="1000",
+                        help="scenes of 6-8 objects for solver throughput; comma-separated (e.g. 1,300) for several batch "
+                             "sizes in one run")
     parser.add_argument("--val", type=int, default=60, help="val scenes for the coverage score")
     parser.add_argument("--k", type=int, default=10, help="samples per val scene for the coverage score")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per solver setting (the median is printed)")
@@ -205,7 +208,8 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
           f"({params_n} parameters, {CHUNK_SCENES} scenes x 8 objects per call, "
           f"{model.score_net.matmul_flops(8, 1) / 1e6:.2f} MFLOP per scene)")
 
-    bench_scenes = scenes_with_counts(domain, args.scenes, 6, 8, seed + 2)
+    counts = _counts(args.scenes)
+    bench_sets = {n: scenes_with_counts(domain, n, 6, 8, seed + 2) for n in counts}
     guidance = to_dict(params.sampler).get("guidance")
     rows = []
     for spec in args.solvers.split(","):
@@ -220,27 +224,42 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
         base = {k: v for k, v in base.items() if k not in ("name", "guidance")}
         if steps:
             base["steps"] = int(steps)
-        runs = {False: [], True: []}
-        for _ in range(args.repeats):  # unguided and guided in turn, so that both see the same load
+        runs = {(n, guided): [] for n in counts for guided in (False, True)}
+        for _ in range(args.repeats):  # unguided and guided in turn, each batch size, so that all see the same load
+            for n in counts:
+                for guided in (False, True):
+                    options = {**base, **({"guidance": guidance} if guided else {})}
+                    t0 = time.perf_counter()
+                    goals = draw_goals(model, bench_sets[n], 1, name, options, seed)
+                    runs[n, guided].append((time.perf_counter() - t0, goals.nfe))
+        scores = {guided: val_scores(model, val, domain, args.k, name, {**base, **({"guidance": guidance} if guided else {})},
+                                     seed) for guided in (False, True)}
+        for n in counts:
             for guided in (False, True):
-                options = {**base, **({"guidance": guidance} if guided else {})}
-                t0 = time.perf_counter()
-                goals = draw_goals(model, bench_scenes, 1, name, options, seed)
-                runs[guided].append((time.perf_counter() - t0, goals.nfe))
-        for guided in (False, True):
-            options = {**base, **({"guidance": guidance} if guided else {})}
-            sec = statistics.median(t for t, _ in runs[guided])
-            rows.append((spec, guided, runs[guided][0][1], len(bench_scenes) / sec,
-                         *val_scores(model, val, domain, args.k, name, options, seed)))
-    ref = next((r for r in rows if r[0] == "rk45" and not r[1]), rows[0])
-    print(f"solvers ({len(bench_scenes)} scenes of 6-8 objects, 1 sample each, median of {args.repeats} runs; "
-          "coverage, collision and functional "
-          f"accuracy: {len(val)} val scenes, K={args.k}; guidance: params.yaml's sampler.guidance):")
-    for (spec, guided, nfe, lps, cs, coll, func), prev in zip(rows, [None] + rows[:-1]):
-        cost = f", {prev[3] / lps:.2f}x the unguided time" if guided and prev is not None and prev[0] == spec else ""
-        print(f"  {spec:8s} {'guided  ' if guided else 'unguided'} NFE {nfe:4d} ({ref[2] / nfe:5.1f}x fewer than {ref[0]})  "
-              f"{lps:8.0f} layouts/s{cost}  coverage {cs:.4f} m^2 ({100 * (cs / ref[4] - 1):+.1f}% vs {ref[0]})  "
-              f"collision {coll:.3f}  functional {func:.3f}")
+                sec = statistics.median(t for t, _ in runs[n, guided])
+                rows.append((n, spec, guided, runs[n, guided][0][1], n / sec, *scores[guided]))
+    for n in counts:
+        block = [r[1:] for r in rows if r[0] == n]
+        ref = next((r for r in block if r[0] == "rk45" and not r[1]), block[0])
+        print(f"solvers ({n} scenes of 6-8 objects, 1 sample each, median of {args.repeats} runs; "
+              "coverage, collision and functional "
+              f"accuracy: {len(val)} val scenes, K={args.k}; guidance: params.yaml's sampler.guidance):")
+        for (spec, guided, nfe, lps, cs, coll, func), prev in zip(block, [None] + block[:-1]):
+            cost = f", {prev[3] / lps:.2f}x the unguided time" if guided and prev is not None and prev[0] == spec else ""
+            print(f"  {spec:8s} {'guided  ' if guided else 'unguided'} NFE {nfe:4d} ({ref[2] / nfe:5.1f}x fewer than {ref[0]})  "
+                  f"{lps:8.0f} layouts/s{cost}  coverage {cs:.4f} m^2 ({100 * (cs / ref[4] - 1):+.1f}% vs {ref[0]})  "
+                  f"collision {coll:.3f}  functional {func:.3f}")
+
+
+def _counts(text: str) -> list[int]:
+    """Returns --scenes' batch sizes: positive integers, comma-separated."""
+    try:
+        counts = [int(c) for c in str(text).split(",")]
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1:
+        raise LvdError(f"--scenes: expected positive counts, comma-separated (e.g. 1,300), got {text!r}")
+    return counts
 
 
 def val_scores(model: GoalModel, val: Sequence[Scene], domain: Domain, k: int, solver: str, options: dict,
@@ -265,8 +284,9 @@ GUIDANCE_STUDY = (  # (weight, sigma_start, sigma_full, iterations): the docs/di
 
 def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence[Scene]) -> None:
     """Prints coverage, collision and functional accuracy of the configured solver unguided and
-    with each guidance setting of GUIDANCE_STUDY and, where the domain stacks objects, the configured
-    guidance with its support term off and on, on the same val scenes and seed."""
+    with each guidance setting of GUIDANCE_STUDY, where the domain stacks objects the configured
+    guidance with its support term off and on, and the configured guidance at tolerance 0 (a scene
+    settles only when its step is 0) and at its own, on the same val scenes and seed."""
     seed = int(params.seed)
     sampler = to_dict(params.sampler)
     name, base = sampler.pop("name"), sampler.pop("guidance")
@@ -284,6 +304,11 @@ def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence
                                         {**sampler, "guidance": {**base, "support": support}}, seed)
             label = f"configured, support {'on' if support else 'off'}"
             print(f"  {label:43s} collision {coll:.3f}  coverage {cs:.4f}  functional {func:.3f}", flush=True)
+    for tolerance in sorted({0.0, float(base["tolerance"])}):  # a settled scene's step: the bit-exact 0, and the configured one
+        cs, coll, func = val_scores(model, val, domain, args.k, name,
+                                    {**sampler, "guidance": {**base, "tolerance": tolerance}}, seed)
+        label = f"configured, tolerance {tolerance:g} m"
+        print(f"  {label:43s} collision {coll:.3f}  coverage {cs:.4f}  functional {func:.3f}", flush=True)
 
 
 def plateau(params, domain: Domain, train_scenes, val) -> None:

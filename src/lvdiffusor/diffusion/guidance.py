@@ -213,7 +213,7 @@ class CollisionGuidance:
         q = x[..., :2] * half
         w = np.asarray(weight, dtype=np.float64)[:, None, None]
         for _ in range(self.cfg.iterations):
-            push = dense.push(q) + (np.maximum(low - q, 0.0) - np.maximum(q - reach, 0.0))
+            push = dense.push(q) + (np.clip(q, low, reach) - q)  # separating_axes.reach_push's
             if sup is not None:
                 push = sup.pull(q, push) * real
             step = w * push
@@ -231,7 +231,7 @@ class CollisionGuidance:
         """Returns _push's step on turned boxes (`pairs` measured at their yaws, `inside` the reach
         of each centre, separating_axes.inside_push's): pairs parted along their axis of least
         penetration, footprints brought inside the workspace."""
-        out = pairs.push(p) + (torch.relu(-inside - p) - torch.relu(p - inside))
+        out = pairs.push(p) + separating_axes.reach_push(p, inside)
         if supports is not None and supports.b.numel():
             out = supports.pull(p, out)
         return out * mask

@@ -196,8 +196,13 @@ def inside_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, half_ex
                 inset: float) -> torch.Tensor:
     """Returns the (B, N, 2) push that brings each box's footprint inside the workspace of
     `half_extent` (2,) less `inset`, per axis (0 for a box inside), in metres."""
-    reach = half_extent - footprint_half(sizes, yaw) - inset
-    return torch.relu(-reach - p) - torch.relu(p - reach)
+    return reach_push(p, half_extent - footprint_half(sizes, yaw) - inset)
+
+
+def reach_push(p: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+    """Returns the push that brings each centre p (B, N, 2) within `reach` (B, N, 2) of the origin,
+    per axis: inside_push's, of the reaches a guidance projection holds."""
+    return p.clamp(-reach, reach) - p
 
 
 class DensePairs:
@@ -244,7 +249,7 @@ class DensePairs:
         pen = self.reach - np.abs(along)
         # The first least (x before y at yaw 0, as torch's min), as an index into the flat arrays.
         k = pen.argmin(axis=1) * pen.shape[2] + self.pairs.first
-        half = np.maximum(pen.take(k), 0.0) * np.where(along.take(k) > 0.0, self.pairs.live, -self.pairs.live)
+        half = np.maximum(pen.take(k), 0.0) * np.where(along.take(k) > 0.0, self.pairs.live, self.pairs.down)
         picked = self.rows.reshape(-1, self.rows.shape[-1]).take(k, axis=0)  # (B, P, 2N)
         return (half[:, None, :] @ picked).reshape(p.shape)
 
@@ -269,6 +274,7 @@ class PairConstants:
     sign: np.ndarray
     live: np.ndarray
     first: np.ndarray
+    down: np.ndarray  # -live: the half depth's sign where the offset points down the axis (or is 0)
 
     @classmethod
     def of(cls, pair_ok: np.ndarray) -> PairConstants:
@@ -280,7 +286,8 @@ class PairConstants:
         sign[np.arange(p), i] = 1.0
         sign[np.arange(p), j] = -1.0
         first = np.arange(b)[:, None] * 4 * p + np.arange(p)
-        return cls(np.stack([i, j]), sign, pair_ok[:, i, j] * 0.5, first)
+        live = pair_ok[:, i, j] * 0.5
+        return cls(np.stack([i, j]), sign, live, first, -live)
 
 
 def _numpy(t) -> np.ndarray:
