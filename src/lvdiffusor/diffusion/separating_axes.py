@@ -1,4 +1,4 @@
-"""Penetration of oriented boxes by separating axes, in torch: the push that guidance will make on
+"""Penetration of oriented boxes by separating axes: the push with which collision guidance parts
 turned boxes (orientation part 2).
 
 Two boxes overlap exactly when their projections overlap on each of the four axes of their edges
@@ -17,6 +17,13 @@ are x, y, x, y, and the depth and the push are CollisionGuidance's axis-aligned 
 The workspace term is the same on turned boxes: a box must keep its footprint (the axis-aligned
 box around it as turned, lvdiffusor.geometry.aabb_half_extents) inside the workspace, and
 inside_push brings back the centre of one that reaches past an edge.
+
+Within one guidance projection the yaws stay as the denoised estimate holds them and only the
+centres move, so what a pair owes to the yaws (its four axes and reaches) is measured once per
+projection, each pair i < j once, its push given to both boxes opposite ways: in torch as lists
+(PairList, TurnedPairs: the pairs whose footprints overlap, for a large batch), and in numpy as
+matrix products (DensePairs, for a small batch such as one goal, where the count of operations, not
+their size, is the time). `penetration` is the dense reference both are tested against.
 
 Positions and sizes are in metres, as inside the guidance's penalty.
 """
