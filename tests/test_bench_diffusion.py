@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from lvdiffusor.bench import diffusion as bench
@@ -38,3 +40,15 @@ def test_every_solver_samples_at_the_shared_temperature_and_threads(small_model_
     with pytest.raises(LvdError, match="--scenes"):
         bench.main(["--model", str(small_model_path), "--scenes", "1,x"])
     assert all(o.get("steps") == 3 for s, o in calls if s == "dpm2")
+
+
+def test_the_guidance_profile_times_the_network_the_guidance_and_both(small_model_path, capsys):
+    rc = bench.main(["--model", str(small_model_path), "--guidance-profile", "--scenes", "1,3", "--repeats", "1"])
+    assert rc == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "calls: network alone" in line]
+    assert [line.split()[0] for line in lines] == ["1", "3"]
+    for line in lines:  # the guided calls of one solve: every network evaluation of heun's 12 steps
+        assert re.search(r"scenes, \d+ calls: network alone [\d.]+ ms, guidance alone [\d.]+ ms \([\d.]+x the network\), "
+                         r"interleaved [\d.]+ ms: [\d.]+x the two alone$", line), line
+    with pytest.raises(LvdError, match="--guidance-profile needs --model"):
+        bench.main(["--guidance-profile"])

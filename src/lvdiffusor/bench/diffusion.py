@@ -149,6 +149,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="also train one model per sigma_max and compare coverage and rule keeping")
     parser.add_argument("--guidance-study", action="store_true",
                         help="with --model and --dataset: compare guidance settings on the val split")
+    parser.add_argument("--guidance-profile", action="store_true",
+                        help="with --model: where guided sampling's extra time goes, per --scenes batch size: the "
+                             "network's calls alone, the guidance alone, and the two interleaved as the solver runs them")
     parser.add_argument("--plateau", action="store_true",
                         help="also train with params.yaml's train config as is (as stage train does) and print the curve")
     parser.add_argument("--seed", type=int, default=None, help="override params.yaml seed (data, training, sampling)")
@@ -171,6 +174,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from lvdiffusor.jobs.train import read_splits
 
         guidance_study(args, params, domain, load_model(args.model), read_splits(args.dataset, domain)[1])
+        return 0
+    if args.guidance_profile:
+        if not args.model:
+            raise LvdError("--guidance-profile needs --model (a trained model)")
+        guidance_profile(args, params, domain, load_model(args.model))
         return 0
     if not args.skip_bench:
         throughput(args, params, domain, train_scenes, val)
@@ -260,6 +268,74 @@ def _counts(text: str) -> list[int]:
     if not counts or min(counts) < 1:
         raise LvdError(f"--scenes: expected positive counts, comma-separated (e.g. 1,300), got {text!r}")
     return counts
+
+
+def guidance_profile(args, params, domain: Domain, model: GoalModel) -> None:
+    """Prints, per --scenes batch size, where guided sampling's extra time goes. One guided solve
+    (params.yaml's sampler, 1 goal a scene) records each call's state, time and network score; then,
+    medians of --repeats rounds in one run: the network's calls alone, the guidance's work alone (the
+    same calls, each on its recorded score), and the two interleaved as the solver interleaves them.
+    Interleaved, each evicts what the other had in the caches, so the third exceeds the sum of the
+    first two: that excess is part of guidance's cost that no cheaper push removes."""
+    from lvdiffusor.diffusion.goals import score_function, torch_threads
+    from lvdiffusor.diffusion.guidance import CollisionGuidance, guided_score, stacking_matrix, support_matrix
+    from lvdiffusor.diffusion.sampler_config import load_draw_config
+    from lvdiffusor.diffusion.samplers import get_solver
+
+    sampler = to_dict(params.sampler)
+    name = sampler.pop("name")
+    cfg = load_draw_config(name, sampler)
+    if cfg.guidance is None:
+        raise LvdError("params.yaml's sampler.guidance is off (weight 0): nothing to profile")
+    seed = int(params.seed)
+    print(f"guidance profile: {name}, 1 goal a scene, median of {args.repeats} rounds")
+    for n in _counts(args.scenes):
+        batch = model.encode(scenes_with_counts(domain, n, 6, 8, seed + 2))
+        net = score_function(model, batch)
+        guide = CollisionGuidance(cfg.guidance, batch, model.half_extent, stacking_matrix(model.categories, model.stacking),
+                                  support_matrix(model.categories, model.stacking))
+        calls = []
+
+        def recording(x, t):
+            out = net(x, t)
+            calls.append((x.clone(), t.clone(), out.clone()))
+            return out
+
+        gen = torch.Generator(device=model.device).manual_seed(seed)
+        x = model.sde.prior_sampling(tuple(batch.x.shape), generator=gen, device=model.device)
+        x = x * (batch.state_mask() * cfg.temperature)
+        recorded = {}
+        guided = guided_score(lambda x, t: recorded["score"], model.sde, guide, None)
+
+        def nets():
+            for x, t, _ in calls:
+                net(x, t)
+
+        def guidance():
+            for x, t, out in calls:
+                recorded["score"] = out
+                guided(x, t)
+
+        def both():
+            for x, t, out in calls:
+                net(x, t)
+                recorded["score"] = out
+                guided(x, t)
+
+        with torch_threads(cfg.num_threads):
+            get_solver(name)(guided_score(recording, model.sde, guide, None), x, model.sde, model.eps, disable=True,
+                             **cfg.solver_options())
+            times = {}
+            for _ in range(args.repeats):  # in turn, so that all three see the same load
+                for label, fn in (("network", nets), ("guidance", guidance), ("interleaved", both)):
+                    t0 = time.perf_counter()
+                    fn()
+                    times.setdefault(label, []).append(time.perf_counter() - t0)
+        med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
+        alone = med["network"] + med["guidance"]
+        print(f"  {n:5d} scenes, {len(calls)} calls: network alone {med['network']:.2f} ms, guidance alone "
+              f"{med['guidance']:.2f} ms ({med['guidance'] / med['network']:.2f}x the network), interleaved "
+              f"{med['interleaved']:.2f} ms: {med['interleaved'] / alone:.2f}x the two alone")
 
 
 def val_scores(model: GoalModel, val: Sequence[Scene], domain: Domain, k: int, solver: str, options: dict,
