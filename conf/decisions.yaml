@@ -47,12 +47,12 @@ decisions:
     keys: [sampler.guidance.tolerance]
     value: 1.0e-5 m
     chosen_on: val
-    commit: 2b8059b
+    commit: 0e173b1
     command: lvd bench diffusion --domain D --guidance-study --model models/D/full/seed0.pt --dataset data/D/dataset/full.parquet (each of the four domains)
     figure: collision, coverage and functional accuracy the same to the printed digit at tolerance 0 and 1e-5 m on all four val splits (K = 10); a scene stops stepping once its largest step is 0.01 mm
     doc: docs/diffusion.md, "Collision guidance"
     status: kept
-    justification: a numerical tolerance, set from its bound (a settled scene lies within a few tolerances of where it would go, tests/test_yaw_model.py) and checked on the val splits, never on a test set.
+    justification: a numerical tolerance, set from its bound (a settled scene stops at most `iterations` steps of at most the tolerance short of where it would go, 0.16 mm at the default, and nearer in practice, tests/test_yaw_model.py) and checked on the val splits, never on a test set.
 
   - id: guidance_support
     keys: [sampler.guidance.support]

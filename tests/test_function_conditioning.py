@@ -38,7 +38,7 @@ def test_film_starts_as_the_unconditioned_network(domains):
     layers = film(FunctionEmbedding(table.size, DIM)(rows, ws))
     assert [tuple(g.shape) for g, _ in layers] == [(2, HIDDEN), (2, 4)]
     h = torch.randn(2, 5, HIDDEN)
-    assert torch.equal(FiLM.apply(h, layers[0]), h)
+    assert torch.equal(FiLM.modulate(h, layers[0]), h)
 
 
 def test_function_nodes_join_the_objects_and_leave_them_as_they_were(domains):
@@ -70,7 +70,7 @@ class _Toy(nn.Module):
         parts = self.emb(rows, ws)
         n = x.shape[1]
         if self.way == "film":
-            h = FiLM.apply(h, self.film(parts)[0])
+            h = FiLM.modulate(h, self.film(parts)[0])
         elif self.way == "tokens":
             h, mask = self.nodes.join(h, mask, parts)
         maskf = mask.to(h.dtype)[..., None]

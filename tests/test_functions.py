@@ -37,6 +37,9 @@ def test_each_function_is_one_row_per_part_and_a_further_part_is_more_rows(domai
     assert wider.size == tokens.size + 2
     with pytest.raises(FunctionError, match="are not the table's"):
         wider.of(Function.of_domain(domains["office_vanilla"]))
+    narrow = FunctionTokens({"scenario": ("dinner",), "hand": ("right", "left")})
+    with pytest.raises(FunctionError, match="the table has no row for scenario office"):
+        narrow.of(Function.of_domain(domains["office_vanilla"]))
 
 
 def test_the_joint_vocabulary_holds_every_category_and_refuses_a_plate_on_a_desk(domains):

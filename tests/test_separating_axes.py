@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from lvdiffusor.diffusion.batching import PaddedScenes
@@ -133,10 +134,11 @@ def test_bench_push_prints_both_pushes_and_their_ratio(capsys):
 
 
 def test_the_push_over_listed_pairs_is_the_dense_sum():
-    """pair_push measures only the pairs whose footprints overlap in a large batch, and a small one
-    whole; its push is the sum over every pair of the dense penetration's half depth along its
-    axis, crowded or sparse."""
-    for seed, spread, b in ((7, 0.1, 300), (8, 0.5, 300), (9, 0.1, 2)):  # listed pairs, and a batch taken whole
+    """pair_push measures each pair once, only where its offset is within the prefilter's bound;
+    its push is the sum over every ordered pair of the dense penetration's half depth along its
+    axis, crowded or sparse, large batch or small, and in the band where turned boxes are apart but
+    within the clearance, which their footprints plus the clearance would miss."""
+    for seed, spread, b in ((7, 0.1, 300), (8, 0.5, 300), (9, 0.1, 2)):
         rng = np.random.default_rng(seed)
         p = torch.from_numpy(rng.uniform(-spread, spread, (b, 8, 2)))
         sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, 8, 2)))
@@ -146,6 +148,18 @@ def test_the_push_over_listed_pairs_is_the_dense_sum():
         depth, axis = penetration(p, yaw, sizes, 0.005)
         want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
         assert torch.allclose(pair_push(p, yaw, sizes, ok, 0.005), want, atol=1e-15, rtol=0)
+    # two 0.1 m squares at 45 degrees, 0.1472 m apart along x: their footprints (0.0707 m half
+    # wide) plus the 5 mm clearance end at 0.1464 m, yet on their own axes they are within it
+    p = torch.tensor([[[0.0, 0.0], [0.1472, 0.0]]], dtype=torch.float64)
+    yaw = torch.full((1, 2), math.pi / 4, dtype=torch.float64)
+    sizes = torch.full((1, 2, 2), 0.1, dtype=torch.float64)
+    ok = torch.tensor([[[False, True], [True, False]]])
+    depth, axis = penetration(p, yaw, sizes, 0.005)
+    want = ((depth * ok)[..., None] * axis / 2.0).sum(dim=2)
+    assert want.abs().max() > 1e-4
+    assert torch.allclose(pair_push(p, yaw, sizes, ok, 0.005), want, atol=1e-15, rtol=0)
+    with pytest.raises(ValueError, match="symmetric"):
+        pair_push(p, yaw, sizes, torch.tensor([[[False, True], [False, False]]]), 0.005)
 
 
 def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_go():

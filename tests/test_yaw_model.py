@@ -150,6 +150,35 @@ def _crowded_turned_batch(orientation):
     return pad_scenes(scenes, CATEGORIES, HALF, 4, True, orientation=orientation, orders=ORDER)
 
 
+def test_a_small_batchs_guided_score_in_numpy_is_the_torch_one(monkeypatch):
+    """guided_score takes a small batch of turned boxes through CollisionGuidance.dense_score (the
+    arithmetic around the projection in numpy); forced down the torch loop, the same states and
+    network scores give the same guided score, on the ramp and at full weight, and above
+    sigma_start the network's own score, untouched."""
+    from lvdiffusor.diffusion import separating_axes
+    from lvdiffusor.diffusion.guidance import guided_score
+    from lvdiffusor.diffusion.sde import VESDE
+
+    batch = _crowded_turned_batch("embedded")
+    sde = VESDE(sigma_min=0.01, sigma_max=5.0)
+    cfg = GuidanceConfig(weight=1.5, sigma_start=2.0, sigma_full=0.2, iterations=16, tolerance=1e-5,
+                         clearance=0.002, inset=0.01, support=False)
+    net = torch.randn(batch.x.shape, generator=torch.Generator().manual_seed(0)) * 0.1
+    x = batch.x.clone()
+
+    def scored(dense_pairs, sigma):
+        monkeypatch.setattr(separating_axes, "DENSE_PAIRS", dense_pairs)
+        guide = CollisionGuidance(cfg, batch, HALF, torch.zeros(3, 3, dtype=torch.bool))
+        t = sde.t_of_sigma(torch.full((3,), sigma))
+        return guided_score(lambda x, t: net, sde, guide, None)(x, t)
+
+    for sigma in (0.6, 0.1):  # on the ramp, and at full weight
+        small, large = scored(10**6, sigma), scored(0, sigma)
+        assert not torch.allclose(small, net)  # the projection moved the estimate
+        assert torch.allclose(small, large, atol=1e-5 / sigma**2, rtol=0)
+    assert torch.equal(scored(10**6, 3.0), net)
+
+
 def test_a_scene_settles_once_its_steps_fall_below_the_tolerance(monkeypatch):
     """At a weight below 1 an overlap shrinks by a factor each step and never reaches 0, so with
     tolerance 0 every scene steps all `iterations` times. With a tolerance a scene stops once its

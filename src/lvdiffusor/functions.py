@@ -88,6 +88,9 @@ class FunctionTokens:
         names = [p for p, _ in function.parts]
         if names != list(self.parts):
             raise FunctionError(f"function {function.label()}: its parts {names} are not the table's {list(self.parts)}")
+        missing = [f"{p} {v}" for p, v in function.parts if v not in self.parts[p]]
+        if missing:
+            raise FunctionError(f"function {function.label()}: the table has no row for {', '.join(missing)}")
         return [self.offset[p] + self.parts[p].index(v) for p, v in function.parts]
 
 

@@ -157,6 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=None, help="override params.yaml seed (data, training, sampling)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args(argv)
+    args.scenes = _counts(args.scenes)  # a bad list fails here, before anything is measured
     if args.threads:
         torch.set_num_threads(args.threads)
     params = load_params()
@@ -216,7 +217,7 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
           f"({params_n} parameters, {CHUNK_SCENES} scenes x 8 objects per call, "
           f"{model.score_net.matmul_flops(8, 1) / 1e6:.2f} MFLOP per scene)")
 
-    counts = _counts(args.scenes)
+    counts = args.scenes
     bench_sets = {n: scenes_with_counts(domain, n, 6, 8, seed + 2) for n in counts}
     guidance = to_dict(params.sampler).get("guidance")
     rows = []
@@ -259,6 +260,12 @@ def throughput(args, params, domain: Domain, train_scenes, val) -> None:
                   f"collision {coll:.3f}  functional {func:.3f}")
 
 
+def _synchronize(device) -> None:
+    """Waits for the device's queued work, so that a GPU's time is the work's, not its launch's."""
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
 def _counts(text: str) -> list[int]:
     """Returns --scenes' batch sizes: positive integers, comma-separated."""
     try:
@@ -272,11 +279,13 @@ def _counts(text: str) -> list[int]:
 
 def guidance_profile(args, params, domain: Domain, model: GoalModel) -> None:
     """Prints, per --scenes batch size, where guided sampling's extra time goes. One guided solve
-    (params.yaml's sampler, 1 goal a scene) records each call's state, time and network score; then,
-    medians of --repeats rounds in one run: the network's calls alone, the guidance's work alone (the
-    same calls, each on its recorded score), and the two interleaved as the solver interleaves them.
-    Interleaved, each evicts what the other had in the caches, so the third exceeds the sum of the
-    first two: that excess is part of guidance's cost that no cheaper push removes."""
+    (params.yaml's sampler, 1 goal a scene, the prior drawn iid) records each call's state, time and
+    network score; then, medians of --repeats rounds in one run: the network's calls alone, the
+    guidance's work alone (the same calls, each on its recorded score; the batch's constants, made
+    once per solve, are not in it), and the two interleaved as the solver interleaves them. Where
+    the third exceeds the sum of the first two, that excess is guidance's cost too, and no cheaper
+    push removes it; the run measures it, not its cause (caches that each workload evicts for the
+    other, threads that wake up, are the likely ones)."""
     from lvdiffusor.diffusion.goals import score_function, torch_threads
     from lvdiffusor.diffusion.guidance import CollisionGuidance, guided_score, stacking_matrix, support_matrix
     from lvdiffusor.diffusion.sampler_config import load_draw_config
@@ -289,7 +298,7 @@ def guidance_profile(args, params, domain: Domain, model: GoalModel) -> None:
         raise LvdError("params.yaml's sampler.guidance is off (weight 0): nothing to profile")
     seed = int(params.seed)
     print(f"guidance profile: {name}, 1 goal a scene, median of {args.repeats} rounds")
-    for n in _counts(args.scenes):
+    for n in args.scenes:
         batch = model.encode(scenes_with_counts(domain, n, 6, 8, seed + 2))
         net = score_function(model, batch)
         guide = CollisionGuidance(cfg.guidance, batch, model.half_extent, stacking_matrix(model.categories, model.stacking),
@@ -328,8 +337,10 @@ def guidance_profile(args, params, domain: Domain, model: GoalModel) -> None:
             times = {}
             for _ in range(args.repeats):  # in turn, so that all three see the same load
                 for label, fn in (("network", nets), ("guidance", guidance), ("interleaved", both)):
+                    _synchronize(model.device)
                     t0 = time.perf_counter()
                     fn()
+                    _synchronize(model.device)
                     times.setdefault(label, []).append(time.perf_counter() - t0)
         med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
         alone = med["network"] + med["guidance"]

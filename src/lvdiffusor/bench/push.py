@@ -1,7 +1,10 @@
-"""`lvd bench push`: the collision guidance's push per call, on axis-aligned boxes (today's
-CollisionGuidance) against the separating-axis push on turned boxes that orientation part 2 will
-use (lvdiffusor.diffusion.separating_axes), both with the workspace term, for one scene and for
-a batch, on one thread unless told; medians of repeated rounds in one run, and their ratio.
+"""`lvd bench push`: the collision guidance's push per call, on axis-aligned boxes (a position-only
+model's CollisionGuidance) against the separating-axis push on turned boxes of the torch loop
+(lvdiffusor.diffusion.separating_axes.TurnedPairs, its pairs measured once per projection and
+outside the timing, as the guidance measures them), both with the workspace term, for one scene
+and for a batch, on one thread unless told; medians of repeated rounds in one run, and their ratio.
+A batch as small as one goal projects in numpy instead (DensePairs), which `lvd bench diffusion`
+times within the solve.
 
 The boxes are a domain's sizes drawn at random places and yaws in its workspace, 8 to a scene:
 about the crowding of a goal early in the guided part of sampling, where most pairs are apart.
@@ -20,7 +23,7 @@ from lvdiffusor.config import load_params, to_dict
 from lvdiffusor.diffusion.batching import PaddedScenes
 from lvdiffusor.diffusion.guidance import CollisionGuidance
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
-from lvdiffusor.diffusion.separating_axes import inside_push, pair_push
+from lvdiffusor.diffusion.separating_axes import PairList, footprint_half, reach_push
 from lvdiffusor.domains import load_domain
 
 
@@ -64,9 +67,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         def aligned():
             return guide._push(p, guide.touch, guide.pair_ok, guide.reach, guide.mask)
 
+        # What the guidance's torch loop does each iteration: the pairs measured once per projection
+        # at the estimate's yaws (outside the timing, as there), then the push at the centres.
+        pairs = PairList.of(guide.pair_ok).turned(yaw, sizes, cfg.clearance)
+        inside = half - footprint_half(sizes, yaw) - cfg.inset
+
         def turned():
-            return (pair_push(p, yaw, sizes, guide.pair_ok, cfg.clearance)
-                    + inside_push(p, yaw, sizes, half, cfg.inset)) * guide.mask
+            return (pairs.push(p) + reach_push(p, inside)) * guide.mask
 
         def per_call(fn) -> float:
             return median_seconds(lambda: [fn() for _ in range(args.calls)], args.rounds) / args.calls

@@ -67,7 +67,7 @@ class FiLM(nn.Module):
         return out
 
     @staticmethod
-    def apply(h: torch.Tensor, gamma_beta: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    def modulate(h: torch.Tensor, gamma_beta: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
         """Returns node features h (B, N, width) scaled and shifted per scene."""
         gamma, beta = gamma_beta
         return h * (1.0 + gamma[:, None, :]) + beta[:, None, :]

@@ -21,7 +21,7 @@ inside_push brings back the centre of one that reaches past an edge.
 Within one guidance projection the yaws stay as the denoised estimate holds them and only the
 centres move, so what a pair owes to the yaws (its four axes and reaches) is measured once per
 projection, each pair i < j once, its push given to both boxes opposite ways: in torch as lists
-(PairList, TurnedPairs: the pairs whose footprints overlap, for a large batch), and in numpy as
+(PairList, TurnedPairs: the pairs near enough to overlap, for a large batch), and in numpy as
 matrix products (DensePairs, for a small batch such as one goal, where the count of operations, not
 their size, is the time). `penetration` is the dense reference both are tested against.
 
@@ -103,7 +103,7 @@ def penetration(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, clearan
     return depth, torch.stack([ax, ay], dim=-1)
 
 
-PREFILTER_SLACK = 1e-6  # metres: a pair whose footprints are further apart than this cannot overlap
+PREFILTER_SLACK = 1e-6  # metres: a pair further apart than its bound (PairList.turned) by this cannot overlap
 DENSE_PAIRS = 2048  # a guidance projection of at most this many (i, j) pairs runs in numpy (DensePairs)
 
 
@@ -113,9 +113,13 @@ def pair_push(p: torch.Tensor, yaw: torch.Tensor, sizes: torch.Tensor, pair_ok: 
     (B, N, N), symmetric): each box of a pair moves half the pair's depth along its axis of least
     penetration, away from the other, summed over its pairs (metres).
 
-    It is PairList's push: each pair (i < j) measured once, only where the two footprints
-    (footprint_half) overlap, and its push given to both boxes, opposite ways. That is the sum of
-    penetration's half depths along their axes over the ordered pairs (tests/test_separating_axes.py)."""
+    It is PairList's push: each pair (i < j) measured once, only where its offset lies within the
+    bound of PairList.turned, and its push given to both boxes, opposite ways. That is the sum of
+    penetration's half depths along their axes over the ordered pairs (tests/test_separating_axes.py).
+    `pair_ok` is read above its diagonal: CollisionGuidance's is symmetric by construction, and an
+    asymmetric one is refused."""
+    if not torch.equal(pair_ok, pair_ok.transpose(1, 2)):
+        raise ValueError("pair_push: pair_ok must be symmetric (a pair may overlap both ways or neither)")
     return PairList.of(pair_ok).turned(yaw, sizes, clearance).push(p)
 
 
@@ -135,22 +139,30 @@ class PairList:
     def turned(self, yaw: torch.Tensor, sizes: torch.Tensor, clearance: float) -> TurnedPairs:
         """Returns the pairs measured at yaws (B, N) and sizes (B, N, 2) metres, which a guidance
         projection holds while the centres move: each pair's four axes and reaches (_frame), and the
-        centre distance per axis below which the two footprints overlap (the prefilter)."""
+        bound per axis on the offset of a pair that overlaps, the clearance included (the prefilter)."""
         b, i, j = self.b, self.i, self.j
         c, s = torch.cos(yaw), torch.sin(yaw)
         hw, hh = sizes[..., 0] / 2.0, sizes[..., 1] / 2.0
-        reach, ax, ay = _frame(c[b, i], s[b, i], c[b, j], s[b, j], hw[b, i], hh[b, i], hw[b, j], hh[b, j], clearance)
-        fh = footprint_half(sizes, yaw)
-        near = fh[b, i] + fh[b, j] + (clearance + PREFILTER_SLACK)
+        ci, si, cj, sj = c[b, i], s[b, i], c[b, j], s[b, j]
+        reach, ax, ay = _frame(ci, si, cj, sj, hw[b, i], hh[b, i], hw[b, j], hh[b, j], clearance)
+        # The offsets at which the pair's penetration is positive on i's two axes fill a rectangle
+        # turned as i, of half extents reach[0] and reach[1] (the clearance in them), and likewise on
+        # j's: the offset lies inside both, so its x is under the smaller of their half widths along
+        # x, and its y likewise. (The footprints plus the clearance are not a bound: a turned pair
+        # penetrates within the clearance up to sqrt(2) clearance past them.)
+        aci, asi, acj, asj = ci.abs(), si.abs(), cj.abs(), sj.abs()
+        near_x = torch.minimum(reach[:, 0] * aci + reach[:, 1] * asi, reach[:, 2] * acj + reach[:, 3] * asj)
+        near_y = torch.minimum(reach[:, 0] * asi + reach[:, 1] * aci, reach[:, 2] * asj + reach[:, 3] * acj)
+        near = torch.stack([near_x, near_y], dim=1) + PREFILTER_SLACK
         return TurnedPairs(torch.stack([b, i, j], dim=1), torch.cat([reach, ax, ay, near], dim=1), yaw.shape[1])
 
 
 @dataclass(frozen=True)
 class TurnedPairs:
     """PairList's pairs at fixed yaws: `bij` (P, 3) each pair's scene and boxes; `data` (P, 14) its
-    reaches, axes' x and axes' y on its four axes (_frame's reach, ax, ay) and the prefilter's centre
-    distances (x, y; metres); `n` boxes a scene. Each row goes together, so that a subset of the
-    pairs is two gathers."""
+    reaches, axes' x and axes' y on its four axes (_frame's reach, ax, ay) and the prefilter's bound on
+    the offset (x, y; metres: further apart on either, the pair cannot overlap); `n` boxes a scene.
+    Each row goes together, so that a subset of the pairs is two gathers."""
 
     bij: torch.Tensor
     data: torch.Tensor
@@ -162,8 +174,8 @@ class TurnedPairs:
         return base + self.bij[:, 1], base + self.bij[:, 2]
 
     def push(self, p: torch.Tensor) -> torch.Tensor:
-        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres: the pairs whose
-        footprints overlap are measured, each box moving half the depth along the axis of least
+        """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres: the pairs within the
+        prefilter's bound are measured, each box moving half the depth along the axis of least
         penetration, i away from j and j away from i (coincident centres: i down the axis)."""
         flat = p.reshape(-1, 2)
         fi, fj = self._flat
@@ -173,7 +185,7 @@ class TurnedPairs:
         if k.numel() == 0:
             return out.view_as(p)
         d, data = d[k], self.data[k]
-        least, ux, uy = _least_along(d[:, 0], d[:, 1], data[:, :4], data[:, 4:8], data[:, 8:12], _DOWN.to(p))
+        least, ux, uy = _least_along(d[:, 0], d[:, 1], data[:, :4], data[:, 4:8], data[:, 8:12], d.new_tensor(_DOWN))
         half_depth = least.clamp(min=0.0) / 2.0
         v = torch.stack([half_depth * ux, half_depth * uy], dim=-1)
         out.index_add_(0, fi[k], v)
@@ -187,7 +199,7 @@ class TurnedPairs:
         return TurnedPairs(bij, self.data[k], self.n)
 
 
-_DOWN = torch.tensor(-1.0)  # the tie of a pair i < j: coincident centres part with i down the axis
+_DOWN = -1.0  # the tie of a pair i < j: coincident centres part with i down the axis
 
 
 def footprint_half(sizes: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -247,7 +259,7 @@ class DensePairs:
         np.multiply(ay[..., None], pairs.sign, out=rows[..., 1])
         self.rows = rows.reshape(b, 4 * p, 2 * n)
         c, s = np.abs(box[0]), np.abs(box[1])
-        self.footprint = np.stack([c * box[3] + s * box[4], s * box[3] + c * box[4]], axis=-1)  # footprint_half's
+        self.footprint = np.stack([c * box[3] + s * box[4], s * box[3] + c * box[4]], axis=-1)  # footprint_half's, to rounding
 
     def push(self, p: np.ndarray) -> np.ndarray:
         """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres."""
