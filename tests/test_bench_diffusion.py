@@ -52,3 +52,26 @@ def test_the_guidance_profile_times_the_network_the_guidance_and_both(small_mode
                          r"interleaved [\d.]+ ms: [\d.]+x the two alone$", line), line
     with pytest.raises(LvdError, match="--guidance-profile needs --model"):
         bench.main(["--guidance-profile"])
+
+
+def test_the_guidance_studys_one_goal_cost_is_guided_time_over_unguided(small_model_path, params, dinner, monkeypatch):
+    """one_goal_cost solves each scene alone, guided and unguided in turn, and divides the medians:
+    a setting that does nothing costs about 1x, one that projects costs more."""
+    from lvdiffusor.config import to_dict
+    from lvdiffusor.diffusion.model import load_model
+
+    monkeypatch.setattr(bench, "ONE_GOAL_SCENES", 2)
+    monkeypatch.setattr(bench, "ONE_GOAL_ROUNDS", 3)
+    calls = []
+    real = bench.draw_goals
+
+    def spy(model, scenes, k, solver, options, seed):
+        calls.append((len(scenes), "guidance" in options))
+        return real(model, scenes, k, solver, options, seed)
+
+    monkeypatch.setattr(bench, "draw_goals", spy)
+    sampler = to_dict(params.sampler)
+    name, guidance = sampler.pop("name"), sampler.pop("guidance")
+    cost = bench.one_goal_cost(load_model(small_model_path), dinner, name, sampler, guidance, 0)
+    assert cost > 0
+    assert calls == [(1, False), (1, False), (1, True), (1, True)] * 3  # one goal at a time, in turn

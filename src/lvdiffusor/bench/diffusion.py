@@ -365,15 +365,35 @@ def val_scores(model: GoalModel, val: Sequence[Scene], domain: Domain, k: int, s
 
 
 GUIDANCE_STUDY = (  # (weight, sigma_start, sigma_full, iterations): the docs/diffusion.md table
-    (1.0, 0.3, 0.05, 4), (1.0, 1.0, 0.1, 8), (1.5, 1.0, 0.1, 16), (1.5, 2.0, 0.2, 16), (1.5, 2.0, 0.2, 32),
+    (1.0, 0.3, 0.05, 4), (1.0, 1.0, 0.1, 8), (1.5, 0.5, 0.1, 16), (1.5, 1.0, 0.1, 16), (1.5, 2.0, 0.2, 8),
+    (1.5, 2.0, 0.2, 16), (1.5, 2.0, 0.2, 32),
 )
+ONE_GOAL_SCENES, ONE_GOAL_ROUNDS = 5, 5  # the guidance study's one-goal timing: scenes, and solves of each
+
+
+def one_goal_cost(model: GoalModel, domain: Domain, name: str, sampler: dict, guidance: dict, seed: int) -> float:
+    """Returns guided sampling's time over unguided for one goal (the median over ONE_GOAL_ROUNDS
+    rounds of solving ONE_GOAL_SCENES synthetic scenes of 6-8 objects one at a time, guided and
+    unguided in turn): the cost a robot waiting for one goal pays, which the study sets beside what
+    each setting buys."""
+    scenes = scenes_with_counts(domain, ONE_GOAL_SCENES, 6, 8, seed + 2)
+    times = {False: [], True: []}
+    for _ in range(ONE_GOAL_ROUNDS):
+        for guided in (False, True):
+            options = {**sampler, **({"guidance": guidance} if guided else {})}
+            t0 = time.perf_counter()
+            for scene in scenes:
+                draw_goals(model, [scene], 1, name, options, seed)
+            times[guided].append(time.perf_counter() - t0)
+    return statistics.median(times[True]) / statistics.median(times[False])
 
 
 def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence[Scene]) -> None:
-    """Prints coverage, collision and functional accuracy of the configured solver unguided and
-    with each guidance setting of GUIDANCE_STUDY, where the domain stacks objects the configured
-    guidance with its support term off and on, and the configured guidance at tolerance 0 (a scene
-    settles only when its step is 0) and at its own, on the same val scenes and seed."""
+    """Prints coverage, collision and functional accuracy of the configured solver unguided and with
+    each guidance setting of GUIDANCE_STUDY (and its one-goal time over unguided), where the domain
+    stacks objects the configured guidance with its support term off and on, and the configured
+    guidance at tolerance 0 (a scene settles only when its step is 0) and at its own, on the same
+    val scenes and seed."""
     seed = int(params.seed)
     sampler = to_dict(params.sampler)
     name, base = sampler.pop("name"), sampler.pop("guidance")
@@ -383,8 +403,9 @@ def guidance_study(args, params, domain: Domain, model: GoalModel, val: Sequence
     for w, start, full, it in GUIDANCE_STUDY:
         g = {**base, "weight": w, "sigma_start": start, "sigma_full": full, "iterations": it}
         cs, coll, func = val_scores(model, val, domain, args.k, name, {**sampler, "guidance": g}, seed)
+        cost = one_goal_cost(model, domain, name, sampler, g, seed)
         print(f"  weight {w}, sigma {start} -> {full}, {it:2d} iterations   collision {coll:.3f}  coverage {cs:.4f}  "
-              f"functional {func:.3f}", flush=True)
+              f"functional {func:.3f}  one goal {cost:.2f}x the unguided time", flush=True)
     if model.stacking:  # the support term matters only where something stands on something
         for support in (False, True):
             cs, coll, func = val_scores(model, val, domain, args.k, name,
