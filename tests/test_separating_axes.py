@@ -165,7 +165,7 @@ def test_the_push_over_listed_pairs_is_the_dense_sum():
 def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_go():
     """DensePairs takes what the depths owe to the yaws alone once, each pair i < j once; its push at
     any centres is the dense penetration's summed over the ordered pairs, with coincident centres
-    parted by index as the dense penetration parts them, and its footprints are footprint_half's."""
+    parted by index as the dense penetration parts them."""
     rng = np.random.default_rng(11)
     b, n = 3, 8
     sizes = torch.from_numpy(rng.uniform(0.02, 0.25, (b, n, 2)))
@@ -173,7 +173,6 @@ def test_pairs_measured_once_push_as_the_dense_penetration_wherever_the_centres_
     ok = torch.from_numpy(rng.random((b, n, n)) < 0.8)
     ok = ok & ok.transpose(1, 2)
     pairs = DensePairs(yaw.numpy(), sizes.numpy(), 0.005, PairConstants.of(ok.numpy()))
-    assert np.allclose(pairs.footprint, footprint_half(sizes, yaw).numpy(), atol=1e-15, rtol=0)
     for spread in (0.05, 0.2, 0.6):  # the same boxes moved about, crowded and apart
         p = torch.from_numpy(rng.uniform(-spread, spread, (b, n, 2)))
         depth, axis = penetration(p, yaw, sizes, 0.005)

@@ -59,6 +59,7 @@ from lvdiffusor.diffusion.repulsion import Repulsion
 from lvdiffusor.diffusion.sampler_config import GuidanceConfig
 from lvdiffusor.diffusion.samplers import ScoreFn
 from lvdiffusor.diffusion.sde import VESDE
+from lvdiffusor.geometry import aabb_half_extents
 
 
 class CollisionGuidance:
@@ -142,6 +143,9 @@ class CollisionGuidance:
         result is the same, to the bit, as stepping every scene. The yaw coordinates of the state
         are left as they are.
         """
+        if self.dense(x0):  # a small batch of turned boxes: in numpy (_project_dense)
+            out = self._project_dense(separating_axes._numpy(x0), separating_axes._numpy(weight))
+            return torch.from_numpy(out).to(device=x0.device, dtype=x0.dtype)
         p = x0[..., :2] * self.half
         rows = None  # the scenes still in the computation (None: all of them)
         q, w, touch, ok, reach, mask = p, weight[:, None, None], self.touch, self.pair_ok, self.reach, self.mask
@@ -150,10 +154,7 @@ class CollisionGuidance:
         if self.orientation is not None:
             # The boxes as the estimate turns them, fixed through the projection: each pair measured
             # once at their yaws (separating_axes.PairList) and how far each centre may go before its
-            # footprint leaves the workspace; a small batch runs in numpy (_project_dense).
-            if self.dense(x0):
-                out = self._project_dense(separating_axes._numpy(x0), separating_axes._numpy(weight))
-                return torch.from_numpy(out).to(device=x0.device, dtype=x0.dtype)
+            # footprint leaves the workspace.
             yaw = yaw_of_state(x0[..., 2:], self.orders, self.orientation)
             if self._pairs is None:
                 self._pairs = separating_axes.PairList.of(self.pair_ok)
@@ -208,7 +209,8 @@ class CollisionGuidance:
         wrapped = (k_yaw + math.pi) % (2.0 * math.pi) - math.pi  # pose.wrap
         yaw = np.where(k > 0, wrapped / np.maximum(k, 1), 0.0)
         dense = separating_axes.DensePairs(yaw, sizes, self.cfg.clearance, pairs)
-        reach = np.where(real, half - dense.footprint - self.cfg.inset, np.inf)
+        footprint = aabb_half_extents(sizes.reshape(-1, 2), yaw.ravel()).reshape(sizes.shape)  # numpy's, as turned
+        reach = np.where(real, half - footprint - self.cfg.inset, np.inf)
         low = -reach
         q = x[..., :2] * half
         w = np.asarray(weight, dtype=np.float64)[:, None, None]

@@ -154,31 +154,29 @@ class PairList:
         near_x = torch.minimum(reach[:, 0] * aci + reach[:, 1] * asi, reach[:, 2] * acj + reach[:, 3] * asj)
         near_y = torch.minimum(reach[:, 0] * asi + reach[:, 1] * aci, reach[:, 2] * asj + reach[:, 3] * acj)
         near = torch.stack([near_x, near_y], dim=1) + PREFILTER_SLACK
-        return TurnedPairs(torch.stack([b, i, j], dim=1), torch.cat([reach, ax, ay, near], dim=1), yaw.shape[1])
+        n = yaw.shape[1]
+        return TurnedPairs(b * n + i, b * n + j, torch.cat([reach, ax, ay, near], dim=1), n)
 
 
 @dataclass(frozen=True)
 class TurnedPairs:
-    """PairList's pairs at fixed yaws: `bij` (P, 3) each pair's scene and boxes; `data` (P, 14) its
-    reaches, axes' x and axes' y on its four axes (_frame's reach, ax, ay) and the prefilter's bound on
-    the offset (x, y; metres: further apart on either, the pair cannot overlap); `n` boxes a scene.
-    Each row goes together, so that a subset of the pairs is two gathers."""
+    """PairList's pairs at fixed yaws: `fi`, `fj` (P,) each pair's boxes as rows of the batch's
+    (B * N) boxes (scene b's box i is b * n + i); `data` (P, 14) its reaches, axes' x and axes' y on
+    its four axes (_frame's reach, ax, ay) and the prefilter's bound on the offset (x, y; metres:
+    further apart on either, the pair cannot overlap); `n` boxes a scene. Each row goes together,
+    so that a subset of the pairs is three gathers."""
 
-    bij: torch.Tensor
+    fi: torch.Tensor
+    fj: torch.Tensor
     data: torch.Tensor
     n: int
-
-    @property
-    def _flat(self) -> tuple[torch.Tensor, torch.Tensor]:
-        base = self.bij[:, 0] * self.n
-        return base + self.bij[:, 1], base + self.bij[:, 2]
 
     def push(self, p: torch.Tensor) -> torch.Tensor:
         """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres: the pairs within the
         prefilter's bound are measured, each box moving half the depth along the axis of least
         penetration, i away from j and j away from i (coincident centres: i down the axis)."""
         flat = p.reshape(-1, 2)
-        fi, fj = self._flat
+        fi, fj = self.fi, self.fj
         d = flat.index_select(0, fi) - flat.index_select(0, fj)  # (P, 2): from j to i
         k = torch.nonzero(((self.data[:, 12:] - d.abs()) > 0).all(dim=1), as_tuple=True)[0]
         out = torch.zeros_like(flat)
@@ -193,10 +191,10 @@ class TurnedPairs:
 
     def of_scenes(self, keep: torch.Tensor) -> TurnedPairs:
         """Returns the pairs of the scenes where `keep` (B,) is true, renumbered as keep's rows."""
-        k = torch.nonzero(keep[self.bij[:, 0]], as_tuple=True)[0]
-        bij = self.bij[k]
-        bij[:, 0] = (torch.cumsum(keep, 0) - 1)[bij[:, 0]]
-        return TurnedPairs(bij, self.data[k], self.n)
+        b = self.fi // self.n
+        k = torch.nonzero(keep[b], as_tuple=True)[0]
+        shift = (b[k] - (torch.cumsum(keep, 0) - 1)[b[k]]) * self.n  # each kept scene moves up to its new row
+        return TurnedPairs(self.fi[k] - shift, self.fj[k] - shift, self.data[k], self.n)
 
 
 _DOWN = -1.0  # the tie of a pair i < j: coincident centres part with i down the axis
@@ -258,8 +256,6 @@ class DensePairs:
         np.multiply(ax[..., None], pairs.sign, out=rows[..., 0])
         np.multiply(ay[..., None], pairs.sign, out=rows[..., 1])
         self.rows = rows.reshape(b, 4 * p, 2 * n)
-        c, s = np.abs(box[0]), np.abs(box[1])
-        self.footprint = np.stack([c * box[3] + s * box[4], s * box[3] + c * box[4]], axis=-1)  # footprint_half's, to rounding
 
     def push(self, p: np.ndarray) -> np.ndarray:
         """Returns pair_push's (B, N, 2) push at centres p (B, N, 2), metres."""
