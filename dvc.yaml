@@ -156,6 +156,7 @@ stages:
       params:
       - variants
       - domains.${item}.name
+      - domains.${item}.scenario
       - domains.${item}.vocabulary
       - domains.${item}.max_objects
       - domains.${item}.rules
@@ -166,6 +167,8 @@ stages:
       - domains.${item}.workspace
       outs:
       - data/${item}/dataset
+      - data/joint/${item}.parquet
+      - data/joint/${item}.json
       - reports/domains/${item}/dataset.json:
           cache: false
 
@@ -196,6 +199,30 @@ stages:
           cache: false
           x: step
           y: val_loss
+
+
+  # One model for many functions (issue 32): trained once on every domain's share of data/joint/
+  # (stage dataset writes it), and, for each held-out domain, once without it.
+  joint:
+    cmd: python stages/joint.py
+    deps:
+    - data/code/joint.json
+    - data/joint
+    params:
+    - model
+    - train
+    - joint
+    - domain_names
+    - seeds
+    outs:
+    - models/joint
+    - reports/joint/train:
+        cache: false
+    plots:
+    - reports/joint/loss:
+        cache: false
+        x: step
+        y: val_loss
 
 
   baselines:
@@ -237,9 +264,13 @@ stages:
       - data/code/evaluate.json
       - benchmarks
       - data/${item}/dataset
-      - models/${item}
+      # models/ whole: the domain's own, the joint models, and, for a held-out domain, the model of
+      # its mirror domain (the same scenario, the other hand), whose goals mirrored are a reference
+      - models
       - data/${item}/baselines
       params:
+      - joint
+      - domain_names
       - eval.num_samples
       - eval.rand_no_coll
       - eval.workers
@@ -341,6 +372,7 @@ stages:
     deps:
     - data/code/report.json
     - reports/domains
+    - reports/joint
     - reports/studies
     outs:
     - reports/README.md:

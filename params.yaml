@@ -1133,6 +1133,16 @@ sim:
       - 0.3
       - 0.6
       - 1
+joint:
+  conditioning: film
+  function_dim: 64
+  hand: reflection
+  steps: 2000
+  held_out:
+  - office_lefthanded
+  held_out_seeds: 1
+  mirror:
+    office_lefthanded: office_vanilla
 domain_names:
 - dinner_vanilla
 - dinner_lefthanded

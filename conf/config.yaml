@@ -14,6 +14,7 @@ defaults:
   - sampler/guidance@sampler.guidance: collision
   - eval: default
   - sim: default
+  - joint: default
   - _self_                  # this file's own keys, before the profile and experiment that may override them
   - profile: default
   - optional experiment: null

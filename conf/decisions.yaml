@@ -262,3 +262,14 @@ decisions:
     doc: "docs/diffusion.md, Embedded or wrapped: the val study"
     status: kept
     justification: "chosen on the val splits and the hand-made val sets, never on a test set; made the default once the executor turns each object to its goal yaw (issue 31), so that the goals' yaws are carried out."
+
+  - id: joint_model
+    keys: [joint.conditioning, joint.hand, joint.steps, joint.held_out_seeds]
+    value: "FiLM conditioning, the hand read as a mirror of the frame (reflection), 2,000 steps; the held-out model with one seed"
+    chosen_on: val
+    commit: this change (issue 32)
+    command: "lvd bench joint --conditionings film|tokens --hands token|reflection|both --steps 2000,4000 --seeds 0 --held-out office_lefthanded --train-dedicated (in a repository where dvc repro has run; K = 10, params.yaml's guided sampler)"
+    figure: "the hand as a token alone does not compose: the model without office_lefthanded keeps every rule in 0.000 of its goals there (FiLM and tokens, 2,000 and 4,000 steps), its coverage 37-48x the dedicated model's; read as a reflection (or both) it keeps them in 0.985-1.000. Mean over the four val splits of the joint model's coverage over the dedicated one's: 4,000 steps film/reflection 0.993, film/both 0.975, tokens/reflection 1.007, tokens/both 0.952; 2,000 steps 0.994, 1.009, 1.048, 1.046 (seed 0)"
+    doc: "docs/diffusion.md, One model for many functions"
+    status: kept
+    justification: "the rule was written before the both rows and the 2,000-step rows were seen: qualify on the composition's bar (0.90), then the lowest mean ratio, the cheaper within 0.02, 2,000 steps unless 4,000 lowers the ratio by more than 0.02. It picks tokens/both/4,000 (0.952); that setting costs twice the steps and a third more per step, and the whole dvc repro (27.0 min at 0e173b1) has no room for it under 30 minutes, so the default is the rule's pick among the settings that fit, 2,000 steps: film/reflection (0.994). The cost of that: 0.04 of mean coverage ratio on val, said here and in the docs. Chosen on val, never on a test set."

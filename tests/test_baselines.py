@@ -276,7 +276,8 @@ def test_the_comparison_takes_the_stored_baselines_in_the_methods_order(tmp_path
     monkeypatch.setattr("lvdiffusor.diffusion.load_model", lambda path: path)
     stored = {k: RandNoCollMethod(RandNoColl(dinner)) for k in MODEL_FREE}
     methods = comparison.make_methods(params, dinner, lambda v: f"model-{v}", [place_setting()], baselines=stored)
-    assert [m.key for m in methods[:-2]] + list(MODEL_FREE) == list(LABELS)
+    joint_keys = ("ours_joint", "ours_composed", "mirrored")  # rows only where joint models are given
+    assert [m.key for m in methods[:-2]] + list(MODEL_FREE) == [k for k in LABELS if k not in joint_keys]
     assert methods[-2:] == [stored[k] for k in MODEL_FREE]
     assert methods[0].model == "model-full"
     loaded = []

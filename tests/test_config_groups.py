@@ -15,7 +15,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 # files are composed through the domains of every run).
 GROUPS = {"vlm": "vlm", "detector": "detector", "llm": "llm", "model": "model", "train": "train",
           "sampler": "sampler", "sampler/guidance": "sampler/guidance", "eval": "eval",
-          "sim": "sim", "profile": "profile", "experiment": "experiment"}
+          "sim": "sim", "joint": "joint", "profile": "profile", "experiment": "experiment"}
 
 
 def _options() -> list[tuple[str, str]]:

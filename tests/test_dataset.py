@@ -283,7 +283,8 @@ def test_stage_script_writes_exactly_its_outputs(tmp_path, root, small, capsys, 
     after = {p.relative_to(tmp_path) for p in tmp_path.rglob("*")}
     new = {str(p) for p in after - before}
     assert new == {f"data/{DOMAIN}/dataset", "reports", "reports/domains", f"reports/domains/{DOMAIN}",
-                   f"reports/domains/{DOMAIN}/dataset.json",
+                   f"reports/domains/{DOMAIN}/dataset.json", "data/joint", f"data/joint/{DOMAIN}.parquet",
+                   f"data/joint/{DOMAIN}.json",
                    *(f"data/{DOMAIN}/dataset/{v}.parquet" for v in ("full", "no_llm", "no_vlm"))}
     metrics = json.loads((tmp_path / "reports" / "domains" / DOMAIN / "dataset.json").read_text())
     assert metrics["variants"]["no_llm"]["source_scenes"] == 9

@@ -48,6 +48,7 @@ def test_a_new_domain_is_one_yaml_and_one_list_entry(tmp_path):
     assert "ours" in metrics["test_sets"]["pipeline"]["methods"]
     assert "DinnerTable (Narrow)" in (repo / "reports" / "README.md").read_text()
     models = sorted(p.relative_to(repo / "models").as_posix() for p in (repo / "models").rglob("*.pt"))
-    assert models == [f"dinner_narrow/{v}/seed0.pt" for v in ("full", "no_llm", "no_vlm")]
+    assert models == [f"dinner_narrow/{v}/seed0.pt" for v in ("full", "no_llm", "no_vlm")] + ["joint/all/seed0.pt"]
+    assert "ours_joint" in metrics["test_sets"]["pipeline"]["methods"]  # the joint model of the one domain
     status = run(["dvc", "status"], repo).stdout
     assert "changed" not in status, status

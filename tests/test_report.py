@@ -530,3 +530,27 @@ def test_the_execution_paragraph_states_the_tolerances_params_give(params):
     assert "within 2 cm and 10° of its goal pose" in text
     bare = execution_intro(results, {"sim": {"arm": {"scale": 1.2}}})
     assert "within ? cm and ?° of its goal pose" in bare and "nan" not in bare
+
+
+def test_the_joint_section_says_where_one_model_is_within_the_interval_and_how_the_composition_does(
+        tmp_path, dinner, params):
+    scale = {d: {**GOOD, "ours_joint": 0.004} for d in DOMAINS}
+    scale["dinner_vanilla"] = {**GOOD, "ours_joint": 0.05}  # far behind the per-domain model there
+    scale["office_lefthanded"] = {**GOOD, "ours_joint": 0.004, "ours_composed": 0.006, "mirrored": 0.004}
+    folders = write_domain_metrics(tmp_path, dinner, scale)
+    write_report(folders, tmp_path, params)
+    report = (tmp_path / "README.md").read_text()
+    section = report.split("## One model for many functions", 1)[1].split("\n## ", 1)[0]
+    assert "On the pipeline's test split: within the interval in 3 of 4 domains." in section
+    row = next(line for line in section.splitlines() if line.startswith("| dinner_vanilla |"))
+    assert "| **no** |" in row and "**per-domain better**" in row
+    kept = next(line for line in section.splitlines() if line.startswith("| office_vanilla |"))
+    assert "| yes |" in kept
+    held = section.split("### A function it never saw: office_lefthanded", 1)[1]
+    verdict = next(line for line in held.splitlines() if line.startswith("On the pipeline's test split: "))
+    assert "of its goals" in verdict and "the bar of 90%" in verdict
+    assert "Rand-No-Coll (p " in verdict and "x the dedicated model's" in verdict
+    for name in ("| Ours |", "| Ours, one model |", "| Ours, one model, function held out |",
+                 "| Mirror domain's model, mirrored (hand-made) |", "| Rand-No-Coll |"):
+        assert any(line.startswith(name) for line in held.splitlines()), name
+    assert "and the section on one model for many functions" in report  # counted with the report's tests

@@ -81,8 +81,12 @@ def test_a_yaw_model_needs_every_symmetry_and_an_old_model_file_is_refused(tmp_p
     rec = torch.load(path, weights_only=True)
     old = dict(rec, version=2)
     torch.save(old, tmp_path / "old.pt")
-    with pytest.raises(ModelFileError, match=r"version 2, this code reads 3 \(a model of positions only.*retrain it"):
+    with pytest.raises(ModelFileError, match=r"version 2, this code reads 4 \(a model of positions only.*retrain it"):
         load_model(tmp_path / "old.pt", "cpu")
+    torch.save({k: v for k, v in dict(rec, version=3).items() if k != "function"}, tmp_path / "v3.pt")
+    with pytest.raises(ModelFileError, match=r"version 3, this code reads 4 \(from before model files said which "
+                                             r"functions.*retrain it"):
+        load_model(tmp_path / "v3.pt", "cpu")
     torch.save(dict(rec, symmetries={"plate": "full"}), tmp_path / "nosym.pt")
     with pytest.raises(ModelFileError, match="nosym.pt: model file field 'symmetries': no symmetry for 'fork'"):
         load_model(tmp_path / "nosym.pt", "cpu")

@@ -12,5 +12,6 @@ domains:
   office_vanilla: {sizes: {train: 12, val: 4, test: 4}}
   office_lefthanded: {sizes: {train: 12, val: 4, test: 4}}
 train: {steps: 6, val_every_steps: 3, warmup_steps: 2, workers: 1}  # a few steps: starting workers would cost more
+joint: {steps: 6}  # the joint model of the one domain that runs: as few steps as the others
 eval: {num_samples: 2, gallery_scenes: 2, benchmark_scenes: 4, workers: 1}
 sim: {num_scenes: 1}

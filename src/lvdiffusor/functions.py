@@ -16,12 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import get_args
+from pathlib import Path
+from typing import Literal, get_args
 
-from lvdiffusor.domains import CategorySpec, Domain, Handedness
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from lvdiffusor.domains import CategorySpec, Domain, Handedness, WorkspaceSpec
 from lvdiffusor.errors import LvdError, quote_id
 from lvdiffusor.names import DINNER, OFFICE
-from lvdiffusor.scene import Scene
+from lvdiffusor.scene import Scene, Workspace
 
 # The parts of a function and the values each takes, in token order. A part's values come from the
 # domain schema that defines them (Domain.scenario, Domain.handedness).
@@ -135,3 +138,55 @@ class JointVocabulary:
             raise FunctionError(f"scene {quote_id(scene.id)}: {', '.join(map(quote_id, foreign))} "
                                 f"{'is' if len(foreign) == 1 else 'are'} not of the {scenario} scenario, "
                                 f"so the scene cannot be drawn under the function {function.label()}")
+
+
+class FunctionDomain(BaseModel):
+    """What one model for many functions needs of a domain, apart from its params: its name, its
+    function's parts (scenario, hand), its categories with their specs, its workspace, object limit
+    and stacking pairs. Stage dataset writes it beside the domain's share of the joint model's data
+    (data/joint/D.json), so that stage `joint` reads its domains from data/joint/ alone, and reruns
+    for what changes them and nothing else (a kl_pairs edit does not). It answers the Domain
+    attributes the joint code reads (scenario, handedness, vocabulary, categories, symmetry, ws,
+    max_objects, stacking)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str
+    scenario: Literal[DINNER, OFFICE]
+    handedness: Handedness
+    vocabulary: dict[str, CategorySpec]
+    workspace: WorkspaceSpec
+    max_objects: int = Field(ge=1)
+    stacking: dict[str, str]
+
+    @classmethod
+    def of(cls, domain: Domain) -> FunctionDomain:
+        return cls(name=domain.name, scenario=domain.scenario, handedness=domain.handedness,
+                   vocabulary=dict(domain.vocabulary), workspace=domain.workspace, max_objects=domain.max_objects,
+                   stacking=dict(domain.stacking))
+
+    @classmethod
+    def read(cls, path: str | Path) -> FunctionDomain:
+        """Returns the record of a data/joint/D.json; FunctionError names the file and the field."""
+        import json
+
+        try:
+            return cls.model_validate(json.loads(Path(path).read_text(encoding="utf-8")))
+        except FileNotFoundError:
+            raise FunctionError(f"{path}: not found (stage dataset writes it: `dvc repro dataset`)") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise FunctionError(f"{path}: not valid JSON: {err}") from None
+        except ValidationError as err:
+            first = err.errors()[0]
+            where = ".".join(str(p) for p in first["loc"])
+            raise FunctionError(f"{path}: field {where!r}: {first['msg']}") from None
+
+    @property
+    def categories(self) -> list[str]:
+        return list(self.vocabulary)
+
+    @property
+    def ws(self) -> Workspace:
+        return Workspace(self.workspace.width, self.workspace.height)
+
+    def symmetry(self, category: str) -> str:
+        return self.vocabulary[category].symmetry

@@ -161,6 +161,17 @@ class Paths:
     def dataset(self, variant: str) -> Path:
         return self.dataset_dir / f"{variant}.parquet"
 
+    @property
+    def joint_share(self) -> Path:
+        """Returns the domain's share of the joint model's training set (stage dataset): the train and
+        val scenes of its `full` dataset, in data/joint/, the folder stage `joint` depends on."""
+        return self.root / "data" / "joint" / f"{self.domain}.parquet"
+
+    @property
+    def joint_domain(self) -> Path:
+        """Returns what the joint model needs of the domain beside its data (lvdiffusor.functions.FunctionDomain)."""
+        return self.root / "data" / "joint" / f"{self.domain}.json"
+
     def model(self, variant: str = FULL, seed: int = 0) -> Path:
         """Returns the model file of a dataset variant trained with training seed `seed`."""
         return self.root / "models" / self.domain / variant / f"seed{seed}.pt"
@@ -230,3 +241,28 @@ def code_records(root: Path) -> Path:
 def code_record(root: Path, script: str | Path) -> Path:
     """Returns the code record of stage script `script` (stages/NAME.py -> data/code/NAME.json)."""
     return code_records(root) / f"{Path(script).stem}.json"
+
+
+@dataclass(frozen=True)
+class JointPaths:
+    """The files of the joint models (stage `joint`): models/joint/NAME/seedS.pt, where NAME is
+    `all` (every domain) or `without_D` (every domain but D, the composition study)."""
+
+    root: Path
+
+    def model(self, name: str, seed: int) -> Path:
+        return self.root / "models" / "joint" / name / f"seed{seed}.pt"
+
+    @property
+    def models(self) -> Path:
+        return self.root / "models" / "joint"
+
+    @property
+    def reports(self) -> Path:
+        return self.root / "reports" / "joint"
+
+    def train_metrics(self, name: str, seed: int) -> Path:
+        return self.reports / "train" / f"{name}_seed{seed}.json"
+
+    def loss_curve(self, name: str, seed: int) -> Path:
+        return self.reports / "loss" / f"{name}_seed{seed}.csv"

@@ -3,7 +3,7 @@
 Targets: images (imagine + detect images/s), vlm (the VLM alone), diffusion (training scenes/s, solver layouts/s,
 NFE, fraction of matmul peak), sim (episodes per minute), kde (seconds per density), push (the
 guidance's push on axis-aligned and on turned boxes), orientation (the yaw in the model's state,
-scored on a val split), repro (the
+scored on a val split), joint (one model for many functions, scored on the val splits), repro (the
 quick start's `dvc repro` on a fresh clone, per stage and whole). Each target is a module of
 lvdiffusor.bench with main(argv) -> exit code, imported only when chosen; `lvd bench TARGET --help` lists its options.
 """
@@ -14,7 +14,7 @@ import argparse
 import importlib
 
 NAME = "bench"
-HELP = "benchmarks: images, vlm, diffusion, capacity, sim, llm, kde, push, orientation, repro"
+HELP = "benchmarks: images, vlm, diffusion, capacity, sim, llm, kde, push, orientation, joint, repro"
 
 TARGETS = {
     "images": ("lvdiffusor.bench.images", "imagine + detect throughput (images/s)"),
@@ -26,6 +26,7 @@ TARGETS = {
     "kde": ("lvdiffusor.bench.kde", "KDE densities on the grid: windowed against every pair (scipy)"),
     "push": ("lvdiffusor.bench.push", "the guidance's push per call: axis-aligned boxes against turned ones"),
     "orientation": ("lvdiffusor.bench.orientation", "the yaw in the model's state (none, embedded, wrapped) on a val split"),
+    "joint": ("lvdiffusor.bench.joint", "one model for many functions against a model per domain, on the val splits"),
     "repro": ("lvdiffusor.bench.repro", "the quick start on a fresh clone: set-up, each stage and the whole dvc repro"),
 }
 

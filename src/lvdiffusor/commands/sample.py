@@ -8,8 +8,10 @@ output `{"scenes": [{"id": "s1", "samples": [[{"category", "x", "y", "yaw"}, ...
 input order, K samples per scene, written atomically. A model with an orientation (model.orientation
 embedded or wrapped) gives each goal its own `yaw` (radians, modulo the object's symmetry: 0 for a
 round one); a position-only model keeps each object's input yaw (0 where the input gives none).
-The default model is where `dvc repro` puts it (models/D/full/seed0.pt). Bad input exits non-zero
-with one line naming the scene and field.
+The default model is where `dvc repro` puts it (models/D/full/seed0.pt). `--model` may name a
+joint model (models/joint/all/seedS.pt, stage `joint`: one model for many functions), which draws
+under D's function; a scene with an object of another scenario (a plate on an office desk) is refused
+in one line. Bad input exits non-zero with one line naming the scene and field.
 The checkpoint of a training that has not ended (a killed `lvd train`) is refused in one line
 naming the `lvd train --resume` that finishes it; --allow-unfinished samples from it all the same,
 with a warning line on stderr.
@@ -57,7 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output", required=True, type=Path, help="samples JSON file to write ('-': standard output)")
     p.add_argument("--seed", type=int, default=0, help="0 to 2**63 - 1")
     p.add_argument("--solver", default=None, help="rk45, euler, heun, dpm2 (default: params.yaml sampler)")
-    p.add_argument("--model", type=Path, default=None, help="model file (default: models/D/full/seed0.pt)")
+    p.add_argument("--model", type=Path, default=None, help="model file (default: models/D/full/seed0.pt; a joint model, "
+                        "models/joint/all/seedS.pt, draws under D's function)")
     p.add_argument("--allow-unfinished", action="store_true",
                    help="sample from the checkpoint of a training that has not ended (a killed lvd train)")
     p.add_argument("--params", type=Path, default=None, help="params file (default: params.yaml)")
@@ -189,6 +192,16 @@ def _check_fit(scenes: Sequence, params, domain, seed: int, path: Path) -> None:
                 "alone); their goals could only overlap") from None
 
 
+def _bound(model, model_path: Path, domain, name: str):
+    """Returns a joint model (models/joint/...) bound to domain `name`'s function: the domain of
+    params.yaml where it has one (a function the model never trained on composes, if it knows its
+    parts), else the model file's own record of a domain it trained on."""
+    try:
+        return model.for_domain(domain) if domain is not None else model.for_trained(name)
+    except LvdError as err:
+        raise InputError(f"{model_path}: {err}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from lvdiffusor.config import repo_root
     from lvdiffusor.diffusion import get_solver
@@ -206,7 +219,9 @@ def run(args: argparse.Namespace) -> int:
         model = load_model(model_path, allow_unfinished=args.allow_unfinished)
     except UnfinishedModelError as err:
         raise allow_hint(err) from None
-    if model.domain != args.domain:
+    if model.joint:
+        model = _bound(model, model_path, domain, args.domain)
+    elif model.domain != args.domain:
         raise InputError(f"{model_path}: is a model of domain {model.domain!r}, not {args.domain!r}")
     if model.unfinished is not None:
         warn_unfinished(NAME, model_path, model.unfinished)

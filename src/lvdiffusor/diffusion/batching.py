@@ -40,6 +40,30 @@ class PaddedScenes:
     mask: torch.Tensor
     counts: np.ndarray  # (S,) objects per scene, on the host so that batching never syncs
     orders: torch.Tensor  # (S, N) int64: lvdiffusor.diffusion.pose.ORDERS of each object (0: round)
+    # A joint model's condition of each scene (lvdiffusor.functions): its function's token rows
+    # (S, P) long and its workspace's width and height in metres (S, 2); None for a per-domain model.
+    tokens: torch.Tensor | None = None
+    workspace: torch.Tensor | None = None
+    # (S,) bool: the scenes whose function mirrors the frame (a left hand, under joint.hand
+    # reflection or both: lvdiffusor.diffusion.joint); None where no function does
+    mirror: torch.Tensor | None = None
+
+    @property
+    def function(self) -> tuple[torch.Tensor, ...] | None:
+        """Returns what the score network reads of the scenes' functions: (tokens, workspace), and the
+        mirror flags where there are any (None: a per-domain model's)."""
+        if self.tokens is None:
+            return None
+        return (self.tokens, self.workspace) if self.mirror is None else (self.tokens, self.workspace, self.mirror)
+
+    def with_function(self, tokens: Sequence[Sequence[int]], workspace: Sequence[Sequence[float]],
+                      mirror: Sequence[bool] | None = None) -> PaddedScenes:
+        """Returns the scenes with each one's function rows, workspace and mirror flag (one per scene)."""
+        tok = torch.as_tensor(np.asarray(tokens, dtype=np.int64).reshape(len(self), -1), device=self.x.device)
+        ws = torch.as_tensor(np.asarray(workspace, dtype=np.float32).reshape(len(self), 2), device=self.x.device)
+        flip = None if mirror is None else torch.as_tensor(np.asarray(mirror, dtype=bool).reshape(len(self)),
+                                                           device=self.x.device)
+        return replace(self, tokens=tok, workspace=ws, mirror=flip)
 
     def state_mask(self) -> torch.Tensor:
         """Returns the (S, N, D) float mask of the state's live coordinates: the positions of the
@@ -61,6 +85,9 @@ class PaddedScenes:
             categories=self.categories.to(device),
             mask=self.mask.to(device),
             orders=self.orders.to(device),
+            tokens=None if self.tokens is None else self.tokens.to(device),
+            workspace=None if self.workspace is None else self.workspace.to(device),
+            mirror=None if self.mirror is None else self.mirror.to(device),
         )
 
     def take(self, index: np.ndarray) -> PaddedScenes:
@@ -74,6 +101,9 @@ class PaddedScenes:
             self.mask.index_select(0, idx)[:, :n],
             self.counts[index],
             self.orders.index_select(0, idx)[:, :n],
+            None if self.tokens is None else self.tokens.index_select(0, idx),
+            None if self.workspace is None else self.workspace.index_select(0, idx),
+            None if self.mirror is None else self.mirror.index_select(0, idx),
         )
 
     def repeat(self, k: int) -> PaddedScenes:
@@ -85,7 +115,51 @@ class PaddedScenes:
             self.mask.repeat_interleave(k, 0),
             np.repeat(self.counts, k),
             self.orders.repeat_interleave(k, 0),
+            None if self.tokens is None else self.tokens.repeat_interleave(k, 0),
+            None if self.workspace is None else self.workspace.repeat_interleave(k, 0),
+            None if self.mirror is None else self.mirror.repeat_interleave(k, 0),
         )
+
+    def slice(self, start: int, stop: int) -> PaddedScenes:
+        """Returns scenes start..stop-1, padded as they are (a chunk of a batch)."""
+        return PaddedScenes(
+            self.x[start:stop], self.sizes[start:stop], self.categories[start:stop], self.mask[start:stop],
+            self.counts[start:stop], self.orders[start:stop],
+            None if self.tokens is None else self.tokens[start:stop],
+            None if self.workspace is None else self.workspace[start:stop],
+            None if self.mirror is None else self.mirror[start:stop],
+        )
+
+
+def concat_padded(parts: Sequence[PaddedScenes]) -> PaddedScenes:
+    """Returns the scenes of several padded sets, in order, padded to the largest object count:
+    a joint model's batch of scenes of several domains, each normalised by its own workspace."""
+    if not parts:
+        raise SceneInputError("no scenes given")
+    if len(parts) == 1:
+        return parts[0]
+    n = max(int(p.x.shape[1]) for p in parts)
+
+    def cat(name: str) -> torch.Tensor:
+        out = []
+        for p in parts:
+            v = getattr(p, name)
+            out.append(torch.nn.functional.pad(v, (0, 0, 0, n - v.shape[1]) if v.dim() == 3 else (0, n - v.shape[1])))
+        return torch.cat(out)
+
+    conditioned = {p.tokens is None for p in parts}
+    if len(conditioned) != 1:
+        raise ValueError("scenes with a function and scenes without one cannot share a batch")
+    flips = {p.mirror is None for p in parts}
+    if len(flips) != 1:
+        raise ValueError("scenes with mirror flags and scenes without cannot share a batch")
+    return PaddedScenes(
+        cat("x"), cat("sizes"), cat("categories"), cat("mask"),
+        np.concatenate([p.counts for p in parts]), cat("orders"),
+        None if parts[0].tokens is None else torch.cat([p.tokens for p in parts]),
+        None if parts[0].workspace is None else torch.cat([p.workspace for p in parts]),
+        None if parts[0].mirror is None else torch.cat([p.mirror for p in parts]),
+    )
 
 
 def check_scene(scene: Scene, vocabulary: Sequence[str], max_objects: int, require_positions: bool,

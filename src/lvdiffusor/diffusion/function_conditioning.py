@@ -21,9 +21,30 @@ share, tested on its own (tests/test_function_conditioning.py) before the networ
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import nn
+
+# The ways a score network reads the function (FunctionCondition.kind).
+CONDITIONINGS = ("film", "tokens")
+
+
+@dataclass(frozen=True)
+class FunctionCondition:
+    """How a joint model's network reads the function: `kind` (film or tokens), `rows` (the size of
+    the token table, lvdiffusor.functions.FunctionTokens.size) and `dim` (the embedding's width).
+    A per-domain model has none (GraphScoreNet's `function` None)."""
+
+    kind: str
+    rows: int
+    dim: int
+
+    def __post_init__(self) -> None:
+        if self.kind not in CONDITIONINGS:
+            raise ValueError(f"function conditioning {self.kind!r} is not one of {', '.join(CONDITIONINGS)}")
+        if self.rows < 1 or self.dim < 1:
+            raise ValueError(f"a function condition needs rows and a width, got {self.rows} rows of {self.dim}")
 
 
 class FunctionEmbedding(nn.Module):

@@ -43,14 +43,19 @@ def score_function(model: GoalModel, batch: PaddedScenes, chunk: int = CHUNK_SCE
     def score_fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         with torch.inference_mode():
             if x.shape[0] <= chunk:
-                return net(x, t, batch.sizes, batch.categories, batch.mask)
-            return torch.cat([
-                net(x[k:k + chunk], t[k:k + chunk], batch.sizes[k:k + chunk],
-                    batch.categories[k:k + chunk], batch.mask[k:k + chunk])
-                for k in range(0, x.shape[0], chunk)
-            ])
+                return net(x, t, batch.sizes, batch.categories, batch.mask, *_condition(batch))
+            parts = []
+            for k in range(0, x.shape[0], chunk):
+                b = batch.slice(k, k + chunk)
+                parts.append(net(x[k:k + chunk], t[k:k + chunk], b.sizes, b.categories, b.mask, *_condition(b)))
+            return torch.cat(parts)
 
     return score_fn
+
+
+def _condition(batch: PaddedScenes) -> tuple:
+    """Returns the function argument of a joint model's network call, () for a per-domain model."""
+    return () if batch.function is None else (batch.function,)
 
 
 @contextlib.contextmanager

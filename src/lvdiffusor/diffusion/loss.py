@@ -64,7 +64,9 @@ class DSMLoss:
         mean, std = self.sde.marginal_prob(batch.x, t)
         std = std[:, None, None]
         xt = mean + std * z
-        score = score_net(xt, t, batch.sizes, batch.categories, batch.mask)
+        # a joint model's network also reads each scene's function (a per-domain one is called as before)
+        cond = () if batch.function is None else (batch.function,)
+        score = score_net(xt, t, batch.sizes, batch.categories, batch.mask, *cond)
         # lambda(t) = sigma^2: sigma^2 || s + z / sigma ||^2 = || sigma s + z ||^2
         residual = score * std + z
         return residual.square().sum(dim=(1, 2)).mean()

@@ -8,6 +8,7 @@ reads it without unpickling code:
     overlap, which collision guidance exempts), symmetries {category: full | pi | none} (the
     symmetry order of each category's yaw), normalisation {half_extent},
     model (the model config: network sizes, orientation, sigma_min, sigma_max, eps),
+    function (None for a model of one domain; a joint model's functions, lvdiffusor.diffusion.joint),
     weights (the EMA weights, used for sampling), metrics, and, while training or for
     `--resume`, train_state (raw weights, optimizer, EMA, generator, epoch, step, history).
 
@@ -37,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from lvdiffusor.diffusion.batching import PaddedScenes, pad_scenes
 from lvdiffusor.diffusion.config import DiffusionConfigError
+from lvdiffusor.diffusion.joint import Binding, JointModelError, bind, bind_trained, check_block, condition_of
 from lvdiffusor.diffusion.pose import ORDERS, ORIENTATIONS, symmetry_orders
 from lvdiffusor.diffusion.score_net import GraphScoreNet
 from lvdiffusor.diffusion.sde import VESDE
@@ -47,8 +49,8 @@ from lvdiffusor.scene import Scene, Workspace
 
 FORMAT = "lvdiffusor.goal_model"
 # 2: the domain's stacking pairs, for collision guidance; 3: the orientation (the yaw in the state)
-# and each category's symmetry
-VERSION = 3
+# and each category's symmetry; 4: the function block (a joint model's functions, None otherwise)
+VERSION = 4
 NET_KEYS = ("hidden", "category_embedding", "time_embedding", "fourier_scale", "sigma_data", "layers",
             "attention_heads", "orientation")
 # The keys of the `model` block that building and sampling a model read: every one required (the
@@ -87,10 +89,12 @@ def build_sde(model_cfg: Mapping[str, Any]) -> VESDE:
 
 
 def build_score_net(model_cfg: Mapping[str, Any], num_categories: int, sde: VESDE,
-                    orders: torch.Tensor | None = None) -> GraphScoreNet:
+                    orders: torch.Tensor | None = None, function: Mapping[str, Any] | None = None) -> GraphScoreNet:
     """Returns a freshly initialised score network of a model config (`orders`: each category's
-    symmetry order, which a model with an orientation needs)."""
-    return GraphScoreNet(num_categories, sde.sigma, orders=orders, **{k: model_value(model_cfg, k) for k in NET_KEYS})
+    symmetry order, which a model with an orientation needs; `function`: a joint model's block)."""
+    return GraphScoreNet(num_categories, sde.sigma, orders=orders,
+                         function=condition_of(function) if function is not None else None,
+                         **{k: model_value(model_cfg, k) for k in NET_KEYS})
 
 
 @dataclass
@@ -110,6 +114,48 @@ class GoalModel:
     # {step, steps} while this is a checkpoint written before its training ended; None: finished
     unfinished: dict | None = None
     symmetries: dict[str, str] = field(default_factory=dict)  # category -> full | pi | none
+    # A joint model's function block (lvdiffusor.diffusion.joint), None for a model of one domain,
+    # and, once bound to a domain (for_domain), that domain's Binding.
+    function: dict | None = None
+    binding: Binding | None = None
+
+    @property
+    def joint(self) -> bool:
+        """Whether this is a model of many functions (it samples once bound to one)."""
+        return self.function is not None
+
+    def for_domain(self, domain: Any) -> GoalModel:
+        """Returns this joint model as a model of `domain` (lvdiffusor.domains.Domain): conditioned
+        on its function, with its workspace, object limit and stacking pairs. Its categories must be
+        the model's, with the same symmetries; JointModelError names what does not fit."""
+        from lvdiffusor.diffusion.pose import symmetries_of
+        from lvdiffusor.functions import Function
+
+        if self.function is None:
+            raise JointModelError(f"model of domain {self.domain!r}: not a joint model, so it cannot be bound to "
+                                  f"{domain.name!r}")
+        for category, symmetry in symmetries_of(domain).items():
+            if category not in self.categories:
+                raise JointModelError(f"domain {domain.name!r}: the joint model has no category {category!r}")
+            if self.symmetries.get(category) != symmetry and self.orientation != "none":
+                raise JointModelError(f"domain {domain.name!r}: category {category!r} has symmetry {symmetry}, "
+                                      f"the joint model's {self.symmetries.get(category)}")
+        binding = bind(self.function, domain.name, Function.of_domain(domain), domain.ws, domain.max_objects,
+                       domain.stacking)
+        return self.bound(binding)
+
+    def for_trained(self, name: str) -> GoalModel:
+        """Returns this joint model as a model of one of the domains it trained on (from its file alone)."""
+        if self.function is None:
+            raise JointModelError(f"model of domain {self.domain!r}: not a joint model")
+        return self.bound(bind_trained(self.function, name))
+
+    def bound(self, binding: Binding) -> GoalModel:
+        """Returns a view of this joint model that samples under `binding` (the network is shared)."""
+        from dataclasses import replace
+
+        return replace(self, domain=binding.name, workspace=binding.workspace, max_objects=binding.max_objects,
+                       stacking=dict(binding.stacking), binding=binding)
 
     @property
     def eps(self) -> float:
@@ -132,9 +178,20 @@ class GoalModel:
         return [ORDERS[self.symmetries.get(c, "none")] for c in self.categories]
 
     def encode(self, scenes: Sequence[Scene], require_positions: bool = False) -> PaddedScenes:
-        """Returns the scenes checked, normalised and padded, on the model's device."""
-        return pad_scenes(scenes, self.categories, self.half_extent, self.max_objects,
-                          require_positions, orientation=self.orientation, orders=self.orders).to(self.device)
+        """Returns the scenes checked, normalised and padded, on the model's device; a joint model's
+        with its binding's function (an unbound one refuses: it does not know which function)."""
+        if self.function is not None:
+            if self.binding is None:
+                raise JointModelError(f"{self.domain} model: a joint model draws goals under a function; "
+                                      f"bind it to a domain first (GoalModel.for_domain)")
+            self.binding.check(scenes)
+        padded = pad_scenes(scenes, self.categories, self.half_extent, self.max_objects,
+                            require_positions, orientation=self.orientation, orders=self.orders)
+        if self.binding is not None:
+            ws = [float(self.workspace.width), float(self.workspace.height)]
+            flips = None if self.binding.mirror is None else [self.binding.mirror] * len(padded)
+            padded = padded.with_function([self.binding.tokens] * len(padded), [ws] * len(padded), flips)
+        return padded.to(self.device)
 
     def record(self, weights: Mapping[str, torch.Tensor] | None = None,
                train_state: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -155,6 +212,7 @@ class GoalModel:
             "symmetries": interned(dict(self.symmetries)),
             "normalisation": {"half_extent": self.half_extent},
             "model": interned(dict(self.model_cfg)),
+            "function": interned(self.function) if self.function is not None else None,
             "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
             "metrics": dict(self.metrics),
         }
@@ -183,10 +241,12 @@ def interned(value: Any) -> Any:
 def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_objects: int,
               model_cfg: Mapping[str, Any], device: torch.device | str | None = None,
               stacking: Mapping[str, str] | None = None,
-              symmetries: Mapping[str, str] | None = None) -> GoalModel:
+              symmetries: Mapping[str, str] | None = None,
+              function: Mapping[str, Any] | None = None) -> GoalModel:
     """Returns an untrained GoalModel (initialised by the current torch seed); a `model_cfg` that
     lacks one of MODEL_KEYS raises DiffusionConfigError naming it. `symmetries` (category -> full,
-    pi or none, the domain's) is required of a model with an orientation, for every category."""
+    pi or none, the domain's) is required of a model with an orientation, for every category.
+    `function` is a joint model's block (lvdiffusor.diffusion.joint.function_block)."""
     cfg = {k: v for k, v in dict(model_cfg).items()}
     for key in MODEL_KEYS:
         model_value(cfg, key)
@@ -203,9 +263,19 @@ def new_model(domain: str, categories: Sequence[str], workspace: Workspace, max_
         orders = symmetry_orders(categories, sym.__getitem__)
     sde = build_sde(cfg)
     dev = torch.device(device) if device is not None else default_device()
-    net = build_score_net(cfg, len(categories), sde, orders).to(dev)
+    if function is not None:
+        check_block(function)
+    net = build_score_net(cfg, len(categories), sde, orders, function).to(dev)
     return GoalModel(net, sde, domain, list(categories), workspace, int(max_objects), cfg,
-                     dict(stacking or {}), dev, symmetries=sym)
+                     dict(stacking or {}), dev, symmetries=sym,
+                     function=copy_block(function) if function is not None else None)
+
+
+def copy_block(block: Mapping[str, Any]) -> dict[str, Any]:
+    """Returns a deep copy of a function block of plain dicts, lists and values."""
+    import copy
+
+    return copy.deepcopy(dict(block))
 
 
 def save_model(path: str | Path, model: GoalModel, weights: Mapping[str, torch.Tensor] | None = None,
@@ -246,9 +316,12 @@ def read_model_file(path: str | Path, device: torch.device | str = "cpu") -> dic
         raise ModelFileError(f"{path}: not an LVDiffusor goal model file")
     if rec.get("version") != VERSION:
         old = (" (a model of positions only, from before the yaw was in the state: retrain it with "
-               "`dvc repro` or `lvd train`)" if rec.get("version") in (1, 2) else "")
+               "`dvc repro` or `lvd train`)" if rec.get("version") in (1, 2) else
+               " (from before model files said which functions they condition on: retrain it with `dvc repro` "
+               "or `lvd train`)" if rec.get("version") == 3 else "")
         raise ModelFileError(f"{path}: model file version {rec.get('version')!r}, this code reads {VERSION}{old}")
-    for key in ("domain", "categories", "workspace", "max_objects", "stacking", "symmetries", "model", "weights"):
+    for key in ("domain", "categories", "workspace", "max_objects", "stacking", "symmetries", "model", "function",
+                "weights"):
         if key not in rec:
             raise ModelFileError(f"{path}: model file lacks {key!r}")
     check_record(rec, path)
@@ -318,6 +391,15 @@ def check_record(rec: Mapping[str, Any], source: str | Path = "model") -> None:
         if missing:
             raise ModelFileError(f"{source}: model file field 'symmetries': no symmetry for {missing[0]!r}, "
                                  f"which a model of orientation {header.model.orientation} needs")
+    if rec.get("function") is not None:
+        try:
+            check_block(rec["function"], source)
+        except JointModelError as err:
+            raise ModelFileError(str(err)) from None
+        unknown = sorted({c for cats in rec["function"]["scenarios"].values() for c in cats} - set(header.categories))
+        if unknown:
+            raise ModelFileError(f"{source}: model file field 'function.scenarios': {unknown[0]!r} is not in "
+                                 f"its categories")
     weights = rec["weights"]
     if not isinstance(weights, Mapping) or not weights:
         raise ModelFileError(f"{source}: model file field 'weights': expected the network's tensors by name")
@@ -363,6 +445,10 @@ def resume_hint(rec: Mapping[str, Any], path: str | Path) -> str:
     the file it resumes."""
     path = Path(path)
     domain = rec.get("domain")
+    if rec.get("function") is not None:  # a joint model's training starts again from its data
+        seed = rec.get("train_state", {}).get("seed") if isinstance(rec.get("train_state"), Mapping) else None
+        flag = f" --seed {int(seed)}" if isinstance(seed, int) else ""
+        return f"train it again with `dvc repro joint` (or `python stages/joint.py{flag}`)"
     state = rec.get("train_state")
     seed = state.get("seed") if isinstance(state, Mapping) else None
     named = re.fullmatch(r"seed(\d+)\.pt", path.name)
@@ -388,7 +474,8 @@ def model_from_record(rec: Mapping[str, Any], device: torch.device | str | None 
     dev = torch.device(device) if device is not None else default_device()
     w, h = rec["workspace"]
     model = new_model(rec["domain"], rec["categories"], Workspace(float(w), float(h)),
-                      int(rec["max_objects"]), rec["model"], dev, rec["stacking"], rec["symmetries"])
+                      int(rec["max_objects"]), rec["model"], dev, rec["stacking"], rec["symmetries"],
+                      rec.get("function"))
     try:
         model.score_net.load_state_dict(rec["weights"])
     except RuntimeError as err:

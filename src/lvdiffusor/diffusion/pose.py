@@ -127,3 +127,35 @@ def yaw_inputs(features: torch.Tensor, orientation: str, c_in: torch.Tensor) -> 
         angle = features[..., 0] * math.pi
         return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
     raise ValueError(f"orientation {orientation!r} has no yaw to read")
+
+
+def reflection_signs(k: torch.Tensor, orientation: str, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Returns the (..., D) signs of the mirror in x (x -> -x, a yaw -> pi - yaw) on each coordinate
+    of the state of objects of order `k`: (-1, 1) on the position, then on embedded yaw coordinates
+    ((-1)^k, -(-1)^k), since (cos, sin) of k (pi - yaw) is ((-1)^k cos k yaw, -(-1)^k sin k yaw),
+    and on a wrapped one -1 (reflect_state adds its offset)."""
+    pos = torch.tensor([-1.0, 1.0], dtype=dtype, device=k.device).expand(*k.shape, 2)
+    if orientation == "none":
+        return pos
+    parity = 1.0 - 2.0 * torch.remainder(k, 2).to(dtype)
+    if orientation == "embedded":
+        return torch.cat([pos, torch.stack([parity, -parity], dim=-1)], dim=-1)
+    if orientation == "wrapped":
+        return torch.cat([pos, -torch.ones(*k.shape, 1, dtype=dtype, device=k.device)], dim=-1)
+    raise ValueError(f"orientation {orientation!r}: expected one of {', '.join(ORIENTATIONS)}")
+
+
+def reflect_state(x: torch.Tensor, k: torch.Tensor, orientation: str) -> torch.Tensor:
+    """Returns the (..., D) state mirrored in x: the positions' x negated and each yaw taken to
+    pi - yaw, in the orientation's coordinates (a wrapped k yaw / pi to k - k yaw / pi, read
+    modulo 2 as the network reads it). A mirror is its own inverse."""
+    out = x * reflection_signs(k, orientation, x.dtype)
+    if orientation == "wrapped":
+        out = torch.cat([out[..., :2], out[..., 2:] + k.to(x.dtype)[..., None]], dim=-1)
+    return out
+
+
+def reflect_score(score: torch.Tensor, k: torch.Tensor, orientation: str) -> torch.Tensor:
+    """Returns the score of the mirrored state taken back to the scene's frame: the mirror's
+    linear part (reflection_signs) applied to it, as for any isometry."""
+    return score * reflection_signs(k, orientation, score.dtype)

@@ -10,6 +10,13 @@ so the network predicts sigma(t) times the score (Song et al. 2021, the `margina
 The network knows sigma(t) only through the callable it is given (VESDE.sigma) and nothing of
 any solver.
 
+One model for many functions (issue 32) reads the function as well (`function`, a
+FunctionCondition of lvdiffusor.diffusion.function_conditioning): by FiLM, a scale and a shift of
+the node features after the encoding and after every EdgeConv, or by tokens, one more node per
+part of the function and one for the workspace's size, that the objects exchange messages with and
+whose outputs are dropped. A network without one (a per-domain model) has none of those modules and
+computes what it computed before they existed, to the bit.
+
 Speed. Theta [h_i, h_j - h_i] = (Theta_a - Theta_b) h_i + Theta_b h_j, so each EdgeConv costs
 per-node matmuls (O(N)) and an O(N^2) broadcast add + relu + sum, not an O(N^2) matmul.
 `lin_ij` holds Theta_a - Theta_b and Theta_b stacked, so one matmul makes both: the same
@@ -28,7 +35,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from lvdiffusor.diffusion.pose import state_dims, yaw_inputs
+from lvdiffusor.diffusion.function_conditioning import FiLM, FunctionCondition, FunctionEmbedding, FunctionNodes
+from lvdiffusor.diffusion.pose import reflect_score, reflect_state, state_dims, yaw_inputs
 
 _EDGE_BLOCK = 1 << 19  # message elements per block: 2 MiB of fp32, inside L2
 _MASKED = -1.0e9  # finite: -inf would give 0 * inf = nan in the backward of the masked messages
@@ -120,12 +128,14 @@ class GraphScoreNet(nn.Module):
     required: the model file records them and lvdiffusor.diffusion.model.build_score_net passes
     every one. With an orientation, `orders` (C,) is each category's symmetry order (a buffer of
     the weights): the yaw coordinates of a round category (order 0) get a score of 0.
+    With `function` (a joint model's), forward takes each scene's function tokens and workspace.
     """
 
     def __init__(self, num_categories: int, sigma: Callable[[torch.Tensor], torch.Tensor], *,
                  hidden: int, category_embedding: int, time_embedding: int,
                  fourier_scale: float, sigma_data: float, layers: int, attention_heads: int,
-                 orientation: str, orders: torch.Tensor | None = None):
+                 orientation: str, orders: torch.Tensor | None = None,
+                 function: FunctionCondition | None = None):
         super().__init__()
         if layers < 2:
             raise ValueError(f"the score network needs at least 2 EdgeConv layers, got {layers}")
@@ -151,14 +161,34 @@ class GraphScoreNet(nn.Module):
         self.head_h = nn.Linear(hidden, hidden)
         self.head_t = nn.Linear(time_embedding, hidden, bias=False)
         self.out = nn.Linear(hidden, self.dims)
+        # Built last, so that a network without a function draws its initial weights as before.
+        self.function = function
+        if function is not None:
+            self.function_embed = FunctionEmbedding(function.rows, function.dim)
+            if function.kind == "film":
+                self.film = FiLM(function.dim, [hidden] * (1 + layers))
+            else:
+                self.function_nodes = FunctionNodes(function.dim, hidden)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, sizes: torch.Tensor,
-                categories: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+                categories: torch.Tensor, mask: torch.Tensor,
+                function: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
         """Returns the scores (B, N, D), zero at padded objects (and at a round object's yaw).
 
         x: (B, N, D) the state, normalised; sizes: (B, N, 2) normalised; t: (B,);
-        categories: (B, N) long; mask: (B, N) bool.
+        categories: (B, N) long; mask: (B, N) bool; function: a joint model's (tokens (B, P) long,
+        workspace (B, 2) in metres[, mirror (B,) bool]) of each scene, which a network with a
+        FunctionCondition needs and one without refuses. A mirrored scene's state is read mirrored in
+        x (lvdiffusor.diffusion.pose.reflect_state) and its score taken back: s(x) = M s_net(M x).
         """
+        if (function is None) != (self.function is None):
+            raise ValueError("this score network reads a function, and none was given" if function is None
+                             else "this score network reads no function, and one was given")
+        flip = None
+        if function is not None and len(function) > 2 and function[2] is not None:
+            order = self.orders[categories] if self.dims > 2 else torch.zeros_like(categories)
+            flip = function[2][:, None, None]
+            x = torch.where(flip, reflect_state(x, order, self.orientation), x)
         sigma = self.sigma(t)
         # Inputs of unit scale at every noise level (Karras et al. 2022, c_in); the data have
         # a spread of about sigma_data in normalised units.
@@ -169,22 +199,35 @@ class GraphScoreNet(nn.Module):
             turn = yaw_inputs(x[..., 2:], self.orientation, c_in)
             feats = torch.cat([x[..., :2] * c_in, turn, sizes, self.embed(categories)], dim=-1)
         h = self.encode(feats).relu_()
+        objects, nodes, film = mask, h.shape[1], None
+        if function is not None:
+            parts = self.function_embed(function[0], function[1])
+            if self.function.kind == "film":
+                film = self.film(parts)
+                h = FiLM.modulate(h, film[0])
+            else:
+                h, mask = self.function_nodes.join(h, mask, parts)
         maskf = mask.to(h.dtype)[..., None]
         masked = (1.0 - maskf) * _MASKED
         inv_count = 1.0 / maskf.sum(dim=1, keepdim=True).clamp(min=1.0)
         temb = torch.relu(self.time(self.fourier(t)))
-        h = self.conv1(h, masked, inv_count)
-        h = self.conv2(h, masked, inv_count, ctx=temb)
-        for conv in self.more:
-            h = conv(h, masked, inv_count, ctx=temb)
+        for layer, conv in enumerate((self.conv1, self.conv2, *self.more)):
+            h = conv(h, masked, inv_count, ctx=temb if layer else None)
+            if film is not None:
+                h = FiLM.modulate(h, film[layer + 1])
         if self.attention is not None:
             h = self.attention(h, mask)
+        if h.shape[1] != nodes:  # the function's nodes are dropped
+            h, mask = FunctionNodes.split(h, nodes), objects
+        maskf = objects.to(h.dtype)[..., None]
         h = (self.head_h(h) + self.head_t(temb)[:, None, :]).relu_()
         out = self.out(h) * maskf / sigma[:, None, None]
-        if self.dims == 2:
-            return out
-        turns = (self.orders[categories] > 0).to(out.dtype)[..., None]
-        return torch.cat([out[..., :2], out[..., 2:] * turns], dim=-1)
+        if self.dims > 2:
+            turns = (self.orders[categories] > 0).to(out.dtype)[..., None]
+            out = torch.cat([out[..., :2], out[..., 2:] * turns], dim=-1)
+        if flip is not None:
+            out = torch.where(flip, reflect_score(out, order, self.orientation), out)
+        return out
 
     def matmul_flops(self, rows: int, scenes: int) -> int:
         """Returns the FLOPs of one forward's matmuls for `rows` real nodes in `scenes` scenes."""

@@ -128,17 +128,25 @@ class EMA:
 RoundCallback = Callable[[dict[str, float | None]], None]
 
 
+def _encoded(model: GoalModel, scenes: Sequence[Scene] | PaddedScenes) -> PaddedScenes:
+    """Returns scenes as the model's padded tensors (on its device), encoding them unless they are."""
+    if isinstance(scenes, PaddedScenes):
+        return scenes.to(model.device)
+    return model.encode(scenes, require_positions=True)
+
+
 class TrainingRun:
     """The state of one model's training: weights, Adam, EMA, generators, position in the data,
     the loss curve and the best validation so far; `run_round` advances it, `stop_reason` says
     when it is done, `state` / `load_state` make a checkpoint and resume from one."""
 
-    def __init__(self, model: GoalModel, train_scenes: Sequence[Scene], val_scenes: Sequence[Scene],
-                 cfg: TrainConfig, seed: int, max_steps: int | None = None):
+    def __init__(self, model: GoalModel, train_scenes: Sequence[Scene] | PaddedScenes,
+                 val_scenes: Sequence[Scene] | PaddedScenes, cfg: TrainConfig, seed: int, max_steps: int | None = None):
+        """The scenes may come encoded already (a joint model's, each domain by its own binding)."""
         self.model, self.cfg, self.seed = model, cfg, int(seed)
         net, dev = model.score_net, model.device
-        self.train = model.encode(train_scenes, require_positions=True)
-        self.val = model.encode(val_scenes, require_positions=True) if val_scenes else None
+        self.train = _encoded(model, train_scenes)
+        self.val = _encoded(model, val_scenes) if len(val_scenes) else None
         self.loss = DSMLoss(model.sde, eps=model.eps)
         self.train_sigma = ((cfg.log_sigma_mean, cfg.log_sigma_std) if cfg.sigma_sampling == "log_normal"
                             else None)
@@ -354,6 +362,64 @@ def train_model(
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(seed)
     model = new_model(domain, categories, workspace, max_objects, model_cfg, device, stacking, symmetries)
+    return fit(model, train_scenes, val_scenes, cfg, seed, out_path, resume, on_round, max_steps)
+
+
+def train_joint(
+    splits: Mapping[str, tuple[Sequence[Scene], Sequence[Scene]]],
+    domains: Sequence[Any],
+    *,
+    conditioning: str,
+    function_dim: int,
+    hand: str,
+    model_cfg: Mapping[str, Any],
+    train_cfg: TrainConfig | Mapping[str, Any],
+    seed: int,
+    out_path: str | Path | None = None,
+    resume: bool = False,
+    device: torch.device | str | None = None,
+    on_round: RoundCallback | None = None,
+    max_steps: int | None = None,
+) -> TrainResult:
+    """Returns one model of many functions (issue 32), trained like train_model on the (train, val)
+    scenes of every domain of `domains` (lvdiffusor.domains.Domain) in `splits`.
+
+    The vocabulary is the union of the domains' (lvdiffusor.functions.JointVocabulary); each
+    scene is normalised by its own domain's workspace and carries its domain's function (the
+    scenario and the user's hand) and workspace size, which the network reads by `conditioning`
+    (film or tokens, embedded in `function_dim` values), the hand as `hand` says
+    (lvdiffusor.diffusion.joint.HANDS: a token, a mirror of the frame, or both). The model file's workspace and object
+    limit are the largest of the domains'; a sample draws under a domain's own (GoalModel.for_domain).
+    """
+    from lvdiffusor.diffusion.batching import concat_padded
+    from lvdiffusor.diffusion.joint import JOINT, function_block
+    from lvdiffusor.diffusion.pose import symmetries_of
+    from lvdiffusor.functions import JointVocabulary
+
+    cfg = TrainConfig.from_mapping(train_cfg)
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    missing = [d.name for d in domains if d.name not in splits]
+    if missing:
+        raise ValueError(f"the joint model's domains {missing} have no scenes")
+    vocab = JointVocabulary.of(domains)
+    symmetries = {c: s for d in domains for c, s in symmetries_of(d).items()}
+    envelope = Workspace(max(float(d.ws.width) for d in domains), max(float(d.ws.height) for d in domains))
+    torch.manual_seed(seed)
+    model = new_model(JOINT, vocab.categories, envelope, max(int(d.max_objects) for d in domains), model_cfg, device,
+                      {}, symmetries, function_block(domains, conditioning, function_dim, hand))
+    train = concat_padded([model.for_trained(d.name).encode(splits[d.name][0], require_positions=True)
+                           for d in domains])
+    val = [model.for_trained(d.name).encode(splits[d.name][1], require_positions=True)
+           for d in domains if splits[d.name][1]]
+    return fit(model, train, concat_padded(val) if val else [], cfg, seed, out_path, resume, on_round, max_steps)
+
+
+def fit(model: GoalModel, train_scenes: Sequence[Scene] | PaddedScenes, val_scenes: Sequence[Scene] | PaddedScenes,
+        cfg: TrainConfig, seed: int, out_path: str | Path | None = None, resume: bool = False,
+        on_round: RoundCallback | None = None, max_steps: int | None = None) -> TrainResult:
+    """Returns the result of training a new model (train_model, train_joint) to its end."""
+    domain = model.domain
     run = TrainingRun(model, train_scenes, val_scenes, cfg, seed, max_steps)
     if resume:
         if out_path is None or not Path(out_path).exists():
@@ -363,6 +429,9 @@ def train_model(
             raise ModelFileError(f"{out_path}: holds no training state to resume from")
         if dict(rec["model"]) != dict(model.model_cfg):
             raise ModelFileError(f"{out_path}: was trained with model config {rec['model']}, not {dict(model.model_cfg)}")
+        if rec.get("function") != model.function:
+            raise ModelFileError(f"{out_path}: was trained for other functions (its `function` block differs); "
+                                 f"resume needs the same")
         run.load_state(rec["train_state"], str(out_path))
     start_step = run.step
     started = last_checkpoint = time.perf_counter()

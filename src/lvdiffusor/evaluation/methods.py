@@ -59,6 +59,37 @@ class DiffusionMethod:
                             time.perf_counter() - start)
 
 
+# The rows of one model for many functions (issue 32): the joint model of every domain, sampled under
+# the domain's function; the one trained without the domain (a function it never saw); and a hand-made
+# reference for it, the model of the domain's mirror (the same scenario, the other hand) mirrored in x.
+JOINT_METHOD, COMPOSED_METHOD, MIRRORED_METHOD = "ours_joint", "ours_composed", "mirrored"
+
+
+class MirroredMethod:
+    """A hand-made prior: another domain's model's goals mirrored in x (x -> -x, a heading theta ->
+    pi - theta, folded to each object's symmetry). A right-handed layout mirrored is a left-handed one
+    wherever handedness is the only difference; that is the assumption, said as such in the report."""
+
+    key = MIRRORED_METHOD
+
+    def __init__(self, inner: DiffusionMethod, symmetries: Sequence[str] | Callable[[Scene], Sequence[str]]):
+        self.inner = inner
+        self.symmetries = symmetries
+
+    def generate(self, scenes: Sequence[Scene], num_samples: int, seed: int) -> MethodResult:
+        from lvdiffusor.geometry import fold_yaw
+
+        result = self.inner.generate(scenes, num_samples, seed)
+        goals = []
+        for scene, g in zip(scenes, result.goals):
+            sym = self.symmetries(scene)
+            out = np.array(g, dtype=np.float64, copy=True)
+            out[..., 0] = -out[..., 0]
+            out[..., 2] = np.stack([fold_yaw(np.pi - out[..., i, 2], sym[i]) for i in range(out.shape[-2])], axis=-1)
+            goals.append(out)
+        return MethodResult(goals, result.seconds, dict(result.extras))
+
+
 class LookupMethod:
     """Lookup: the K nearest distinct training layouts of the `full` dataset per scene.
 

@@ -2,7 +2,11 @@
 and writes their statistics as DVC metrics (reports/domains/D/dataset.json) and to MLflow.
 
 Reads data/D/{prompts,detections,refined,text_only}.parquet; writes data/D/dataset/ (swapped in
-whole, so a failed run leaves the previous dataset in place).
+whole, so a failed run leaves the previous dataset in place), and data/joint/D.parquet, the train
+and val scenes of the `full` variant, the domain's share of the joint model's training set, with
+data/joint/D.json, what the joint model needs of the domain (lvdiffusor.functions.FunctionDomain).
+Stage `joint` depends on the folder data/joint/, which only this stage writes, so that it reruns
+when a domain's data change and for nothing else.
 """
 
 from __future__ import annotations
@@ -10,11 +14,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from lvdiffusor.data import LAYOUT_SCHEMA, read_table, write_table
 from lvdiffusor.dataset_variants import assemble, check_variants, dataset_statistics, read_sources, summary_line, write_dataset
 from lvdiffusor.domains import Domain
+from lvdiffusor.functions import FunctionDomain
 from lvdiffusor.io import atomic_dir, write_json
 from lvdiffusor.jobs.pipeline import StageContext, stage_main
 from lvdiffusor.jobs.tracking import stage_run
+from lvdiffusor.names import FULL
 from lvdiffusor.paths import Paths
 
 
@@ -28,6 +35,9 @@ def dataset(domain: Domain, paths: Paths) -> tuple[dict, list[str]]:
     assembly = assemble(sources, domain)
     with atomic_dir(paths.dataset_dir) as tmp:
         write_dataset(assembly, Path(tmp))
+    full = read_table(paths.dataset(FULL), LAYOUT_SCHEMA)
+    write_table(full[full["split"].isin(["train", "val"])], paths.joint_share, LAYOUT_SCHEMA)
+    write_json(paths.joint_domain, FunctionDomain.of(domain).model_dump(mode="json"))
     stats = dataset_statistics(assembly, domain)
     write_json(paths.domain_reports.dataset, stats)
     return stats, assembly.warnings

@@ -21,6 +21,7 @@ from lvdiffusor.data import GOALS_SCHEMA, frame_to_scenes, write_table
 from lvdiffusor.dataset_variants import VARIANTS, read_variant
 from lvdiffusor.domains import Domain
 from lvdiffusor.evaluation import make_methods, run_methods
+from lvdiffusor.evaluation.lineup import joint_rows
 from lvdiffusor.evaluation.config import load_eval_config
 from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
 from lvdiffusor.io import write_json
@@ -45,7 +46,7 @@ def evaluate_test_set(params, domain: Domain, paths: Paths, seed: int, name: str
     stored = read_stored(paths.data, seed, name, scenes)
     variants = [v for v in VARIANTS if seed in variant_seeds(params, v)]
     methods = make_methods(params, domain, lambda variant: paths.model(variant, seed), train, baselines=stored,
-                           variants=variants)
+                           variants=variants, joint=joint_rows(params, domain, paths.root, seed))
     return run_methods(scenes, methods, domain, ev.num_samples, seed, desc=f"evaluate {domain.name} {name}")
 
 

@@ -31,6 +31,7 @@ from lvdiffusor.names import (
 from lvdiffusor.paths import DomainReports, ReportFiles
 from lvdiffusor.reporting.claims import Claim, check_claims, larger, outcome
 from lvdiffusor.reporting.decisions import tuning_sentence
+from lvdiffusor.reporting.joint import joint_section, joint_test_count, joint_train_seconds
 from lvdiffusor.reporting.figures import BEHIND_RIVAL, coverage_chart
 from lvdiffusor.reporting.refinement import refinement_section
 from lvdiffusor.reporting.tables import divergence_rows, interval_text, markdown_table
@@ -564,7 +565,9 @@ def tests_paragraph(results: Sequence[DomainResults], studies: Mapping[str, dict
     family = claims[0].family if claims else 0
     cells = sum(table_tests(results, name) for name in TEST_SETS)
     in_studies = study_test_count(studies)
-    return (f"This report runs {family + 2 * cells + in_studies} hypothesis tests. The {family} behind the table above "
+    in_joint = joint_test_count(_evaluated(results))
+    total = family + 2 * cells + in_studies + in_joint
+    return (f"This report runs {total} hypothesis tests. The {family} behind the table above "
             "(every claim, domain and test set: paired Wilcoxon tests of per-scene coverage, and for the left-handed "
             "gap the Mann-Whitney U test of the per-scene gaps of a left-handed domain against its vanilla one, which "
             "are other scenes) are one family: each p is Holm-adjusted over all "
@@ -572,7 +575,8 @@ def tests_paragraph(results: Sequence[DomainResults], studies: Mapping[str, dict
             f"compared with {ALPHA}, so the chance of any false verdict in the table stays below {ALPHA}. The "
             f"coverage and single-goal distance tables below show {cells} paired tests each (ours against each "
             "method, per domain and test set) with their uncorrected p, and the study lines "
-            f"{in_studies} (one seed per point, uncorrected): read a lone marked cell among many with that in mind. "
+            f"{in_studies} (one seed per point, uncorrected), and the section on one model for many functions "
+            f"{in_joint} (uncorrected): read a lone marked cell among many with that in mind. "
             "The thresholds of our own targets (97% functional, 5% collisions) are bars on measured rates, not tests.")
 
 
@@ -887,7 +891,8 @@ SIMULATION_GAP = (
 
 
 def render_report(results: Sequence[DomainResults], params: Mapping, studies: Mapping[str, dict],
-                  claims: Sequence[Claim], code: Mapping[str, str] | None) -> str:
+                  claims: Sequence[Claim], code: Mapping[str, str] | None,
+                  joint_seconds: Mapping[str, float] | None = None) -> str:
     """Returns the Markdown of reports/README.md. `code` is the stages' code now (studies.stage_code; None
     where dvc.yaml cannot be read), against which each study's recorded code is checked."""
     from lvdiffusor.reporting.studies import staleness
@@ -932,6 +937,7 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
     for name, what in TEST_SETS.items():
         out += [f"On {what}:", "", layout_table(results, name)]
     out += orientation_section(results)
+    out += joint_section(evaluated, joint_seconds)
     dl = next((r for r in evaluated if r.name == TABLE_ONE_DOMAIN), None)
     if dl is not None:
         out += table_one_section(dl)
@@ -990,7 +996,8 @@ def write_report(folders: Mapping[str, Path], reports: Path, params: Mapping, re
                            for r in evaluated if name in r.metrics["test_sets"]} for name in TEST_SETS},
                    files.coverage_chart, titles)
     draw_studies(studies, files, titles)
-    write_text(files.readme, render_report(results, params, studies, claims, current_code()))
+    write_text(files.readme, render_report(results, params, studies, claims, current_code(),
+                                           joint_train_seconds(files.folder / "joint" / "train")))
     write_json(files.headline, headline(results))
     if readme is not None:
         write_text(readme, sync_readme(readme, readme_blocks(results, claims)))
