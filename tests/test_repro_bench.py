@@ -56,25 +56,25 @@ def test_a_run_prints_the_set_up_each_stage_and_the_whole_and_removes_the_clone(
     src = _source(tmp_path, 'echo "$@" > args.txt\necho "setup done: fake"\necho "Running stage \'prompts@a\':"\n'
                             'echo "Running stage \'report\':"\n')
     work, log = tmp_path / "clone", tmp_path / "log.txt"
-    assert main(["--source", str(src), "--workdir", str(work), "--log", str(log), "--keep"]) == 0
+    assert main(["--source", str(src), "--workdir", str(work), "--log", str(log), "--keep", "--no-probe"]) == 0
     out = capsys.readouterr().out
     assert "bash scripts/quickstart.sh --force" in out and (work / "args.txt").read_text().strip() == "--force"
     assert "  prompts " in out and "  report " in out
     assert "set-up " in out and "dvc repro " in out and "whole quick start " in out
     assert "Running stage 'report':" in log.read_text()
     gone = tmp_path / "gone"
-    assert main(["--source", str(src), "--workdir", str(gone), "--no-force"]) == 0
+    assert main(["--source", str(src), "--workdir", str(gone), "--no-force", "--no-probe"]) == 0
     assert not gone.exists() and "quickstart.sh --force" not in capsys.readouterr().out
 
 
 def test_a_failed_quick_start_or_one_without_its_set_up_line_keeps_the_clone_and_says_where(tmp_path):
     src = _source(tmp_path, 'echo "setup done: fake"\necho "ERROR: a stage broke"\nexit 3\n')
     with pytest.raises(LvdError, match=r"exit 3\).*kept in .*clone1(.|\n)*a stage broke"):
-        main(["--source", str(src), "--workdir", str(tmp_path / "clone1")])
+        main(["--source", str(src), "--workdir", str(tmp_path / "clone1"), "--no-probe"])
     assert (tmp_path / "clone1" / "scripts" / "quickstart.sh").is_file()
     quiet = _source(tmp_path / "q", 'echo "Running stage \'report\':"\n')
     with pytest.raises(LvdError, match="no 'setup done:' line"):
-        main(["--source", str(quiet), "--workdir", str(tmp_path / "clone2")])
+        main(["--source", str(quiet), "--workdir", str(tmp_path / "clone2"), "--no-probe"])
     assert (tmp_path / "clone2").is_dir()
 
 
@@ -97,7 +97,8 @@ def test_a_bench_stopped_by_sigterm_stops_the_quick_start_and_what_it_started(tm
                             '(sleep 300 & echo $! > "$PIDFILE"; wait) &\nsleep 300\n')
     pidfile = tmp_path / "stage.pid"
     bench = subprocess.Popen([sys.executable, "-c", "import sys; from lvdiffusor.bench.repro import main; "
-                              "sys.exit(main(sys.argv[1:]))", "--source", str(src), "--workdir", str(tmp_path / "c")],
+                              "sys.exit(main(sys.argv[1:]))", "--source", str(src), "--workdir", str(tmp_path / "c"),
+                              "--no-probe"],
                              env={**os.environ, "PIDFILE": str(pidfile)}, stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (pidfile.is_file() and pidfile.read_text().strip()) and time.monotonic() < deadline:
@@ -117,3 +118,35 @@ def test_a_bench_stopped_by_sigterm_stops_the_quick_start_and_what_it_started(tm
     else:
         pytest.fail(f"the stage's process {stage} outlived the bench")
     assert not (tmp_path / "c").exists()  # stopped, not failed: the clone is removed
+
+
+def test_the_probe_runs_before_and_after_the_quick_start_and_its_figures_are_printed(tmp_path, capsys, monkeypatch):
+    import lvdiffusor.bench.probe as probe_module
+
+    calls = []
+
+    def fake_probe(repeats: int = 3):
+        calls.append((tmp_path / "clone" / "started.txt").exists())
+        return probe_module.Probe("Test CPU", 1.25 + len(calls), 0.5, repeats)
+
+    monkeypatch.setattr(probe_module, "probe", fake_probe)
+    src = _source(tmp_path, 'touch started.txt\necho "setup done: fake"\necho "Running stage \'report\':"\n')
+    assert main(["--source", str(src), "--workdir", str(tmp_path / "clone"), "--keep"]) == 0
+    out = capsys.readouterr().out
+    assert calls == [False, True]  # once before the quick start began, once after it ended
+    assert "probe (Test CPU, one thread, median of 3): 2.75 s = training 2.25 s + images 0.50 s" in out
+    assert "after it 3.75 s" in out and "load average" in out
+
+
+def test_the_probe_is_the_same_work_each_time_and_times_both_parts(monkeypatch):
+    import lvdiffusor.bench.probe as probe_module
+
+    monkeypatch.setattr(probe_module, "TRAIN_STEPS", 3)
+    monkeypatch.setattr(probe_module, "IMAGES", 2)
+    train, images = probe_module._training(), probe_module._images()
+    assert train() == train()  # seeded: the same network, data and steps each call
+    assert images() == images() > 0  # the same images, and blobs found in them
+    result = probe_module.probe(repeats=1)
+    assert result.train_s > 0 and result.images_s > 0 and result.total_s == result.train_s + result.images_s
+    with pytest.raises(ValueError, match="repeats"):
+        probe_module.probe(repeats=0)

@@ -10,8 +10,12 @@ it, a stage whose outputs are committed to git and whose inputs come out byte-id
 execute: its inputs are the models) is skipped as up to date, which a change to the models would
 not allow; `--no-force` times the quick start as it is. The issue's target is the whole `dvc repro` in
 30 minutes on a 2-core machine; run it on a quiet one, since the figure is a wall-clock time.
+The machines differ from day to day, so the bench runs `lvd bench probe` (a fixed piece of the
+pipeline's kind of work, written against the libraries alone) before and after the quick start
+and prints both: two runs' minutes compare through their probes (`--no-probe` leaves it out).
 
     lvd bench repro                  # 24-36 minutes on 2 cores, by the day (the target is 30)
+    lvd bench repro --no-probe       # without the machine's probe (20 s before and after)
     lvd bench repro --keep --workdir /tmp/lvd-fresh
 """
 
@@ -79,6 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--log", type=Path, default=None, help="also write the timestamped output here")
     parser.add_argument("--force", action=argparse.BooleanOptionalAction, default=True,
                         help="dvc repro --force: every stage runs (default); --no-force skips the up-to-date ones")
+    parser.add_argument("--probe", action=argparse.BooleanOptionalAction, default=True,
+                        help="run `lvd bench probe` before and after, and print the machine's speed (default)")
     args = parser.parse_args(argv)
     if args.workdir is not None and args.workdir.exists():
         raise LvdError(f"--workdir {args.workdir} exists; name a new directory")
@@ -93,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     lines: list[tuple[float, str]] = []
     log = None
     proc = None
+    before = None
     failed = False
     handlers: dict = {}
     parent = Path(tempfile.mkdtemp(prefix="lvd-repro-")) if args.workdir is None else None
@@ -107,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                               capture_output=True, text=True).stdout.strip()
         print(f"lvd bench repro: a fresh clone of {args.source.resolve()} at {head} in {work}, "
               f"{os.cpu_count()} CPUs; bash scripts/quickstart.sh{' --force' if args.force else ''}", flush=True)
+        before = _probe() if args.probe else None
         start = time.monotonic()
         # its own session, so that `finally` can stop dvc and its stages with it, whatever stops the
         # bench (Ctrl-C, an error, or SIGTERM/SIGHUP, which _stop_on turns into SystemExit)
@@ -153,7 +161,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     repro = end - setup
     print(f"set-up {setup:.0f} s; dvc repro {repro:.0f} s ({repro / 60:.1f} min); whole quick start {end:.0f} s",
           flush=True)
+    if before is not None:
+        after = _probe()
+        print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end; before the quick "
+              f"start {before.line()}; after it {after.total_s:.2f} s", flush=True)
     return 0
+
+
+def _probe():
+    """Returns lvd bench probe's figures (lvdiffusor.bench.probe), printed as they come."""
+    from lvdiffusor.bench.probe import probe
+
+    result = probe()
+    print(f"  {result.line()}", flush=True)
+    return result
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ Targets: images (imagine + detect images/s), vlm (the VLM alone), diffusion (tra
 NFE, fraction of matmul peak), sim (episodes per minute), kde (seconds per density), push (the
 guidance's push on axis-aligned and on turned boxes), orientation (the yaw in the model's state,
 scored on a val split), joint (one model for many functions, scored on the val splits), repro (the
-quick start's `dvc repro` on a fresh clone, per stage and whole). Each target is a module of
+quick start's `dvc repro` on a fresh clone, per stage and whole), probe (the machine's speed at a fixed
+piece of the pipeline's kind of work, to compare wall-clock figures across machines). Each target is a module of
 lvdiffusor.bench with main(argv) -> exit code, imported only when chosen; `lvd bench TARGET --help` lists its options.
 """
 
@@ -14,7 +15,7 @@ import argparse
 import importlib
 
 NAME = "bench"
-HELP = "benchmarks: images, vlm, diffusion, capacity, sim, llm, kde, push, orientation, joint, repro"
+HELP = "benchmarks: images, vlm, diffusion, capacity, sim, llm, kde, push, orientation, joint, repro, probe"
 
 TARGETS = {
     "images": ("lvdiffusor.bench.images", "imagine + detect throughput (images/s)"),
@@ -28,6 +29,7 @@ TARGETS = {
     "orientation": ("lvdiffusor.bench.orientation", "the yaw in the model's state (none, embedded, wrapped) on a val split"),
     "joint": ("lvdiffusor.bench.joint", "one model for many functions against a model per domain, on the val splits"),
     "repro": ("lvdiffusor.bench.repro", "the quick start on a fresh clone: set-up, each stage and the whole dvc repro"),
+    "probe": ("lvdiffusor.bench.probe", "the machine's speed at a fixed piece of training and image work (one thread)"),
 }
 
 
