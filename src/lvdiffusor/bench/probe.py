@@ -24,11 +24,11 @@ before and after its `dvc repro`, so that its minutes come with the machine's sp
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from lvdiffusor.bench.timer import median_seconds
 
 TRAIN_STEPS = 100
 HIDDEN = 128
@@ -69,13 +69,9 @@ def cpu_model() -> str:
 
 
 def _median_seconds(work: Callable[[], object], repeats: int) -> float:
-    work()  # warm-up: the allocator, the libraries' first calls
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    """Returns timer.median_seconds of `work` after one warm-up call (the allocator, the libraries' first calls)."""
+    work()
+    return median_seconds(work, repeats)
 
 
 def _training() -> Callable[[], float]:
