@@ -314,3 +314,31 @@ def test_provenance_records_the_commit_whether_the_tree_is_dirty_and_the_code(re
     (repo / "stages" / "compare.py").write_text("# edited\n")
     dirty = studies.provenance(repo)
     assert dirty["dirty"] is True and dirty["commit"] == head and dirty["code"] != clean["code"]
+
+
+def _size_point(m: float, ours: list[float], ids: list[str]) -> dict:
+    per_scene = {"scene_ids": ids, "coverage": {"ours": ours, "dallebot": [0.1] * len(ours)}}
+    mean = sum(ours) / len(ours)
+    return {"multiplier": m, "train_scenes": int(100 * m), "coverage": mean, "dallebot_coverage": 0.1,
+            "per_scene": per_scene, "benchmark": {"coverage": mean, "dallebot_coverage": 0.1, "per_scene": per_scene}}
+
+
+def test_the_scaling_lines_test_each_size_against_the_one_below_it_on_the_same_scenes():
+    from lvdiffusor.reporting.report import _scaling_verdicts, study_test_count
+
+    ids = [f"s{i}" for i in range(12)]
+    wobble = [0.001 * ((i * 7) % 5 - 2) for i in range(12)]
+    one = [0.05 + e for e in wobble]
+    three = [0.03 + e for e in wobble]  # better than 1x in every scene
+    ten = [c + (0.0002 if i % 2 else -0.0002) for i, c in enumerate(three)]  # a small gap either way: a tie
+    study = {"domains": {"d": [_size_point(1.0, one, ids), _size_point(3.0, three, ids), _size_point(10.0, ten, ids)]}}
+    text = "\n".join(_scaling_verdicts(study))
+    assert ("d, ours against ours with less data: on the pipeline split 3x against 1x: more data helps "
+            "(3x closer in 12/12, p 0.00049), 10x against 3x: no significant difference (a tie) (10x closer in 6/12, p 1)"
+            ) in text
+    # 3 points x 2 test sets against DALL-E-Bot-style, and 2 steps x 2 test sets between the sizes
+    assert study_test_count({"scaling": study}) == 6 + 4
+    worse = {"domains": {"d": [_size_point(1.0, three, ids), _size_point(3.0, one, ids)]}}
+    assert "3x against 1x: more data hurts (3x closer in 0/12" in "\n".join(_scaling_verdicts(worse))
+    redrawn = {"domains": {"d": [_size_point(1.0, one, ids), _size_point(3.0, three, [f"t{i}" for i in range(12)])]}}
+    assert "not tested (no per-scene scores on the same scenes)" in "\n".join(_scaling_verdicts(redrawn))

@@ -511,6 +511,28 @@ def scaling_tests(s: Mapping) -> dict[tuple[str, str], list[tuple[float, Mapping
     return out
 
 
+SIZE_WORDS = {"win": "more data helps", "loss": "more data hurts", "tie": "no significant difference (a tie)"}
+
+
+def size_tests(s: Mapping) -> dict[tuple[str, str], list[tuple[float, float, dict]]]:
+    """Returns (domain, test set) -> [(smaller multiplier, larger one, the paired Wilcoxon test of ours at the
+    larger size against ours at the smaller)] for each pair of successive sizes of the scaling study whose
+    points hold per-scene coverage on the same scenes: whether more data helps ours, tested."""
+    out = {}
+    for d, per in s.get("domains", {}).items():
+        for test_set in (PIPELINE, BENCHMARK):
+            points = sorted(((r["multiplier"], (r if test_set == PIPELINE else r.get(BENCHMARK) or {}).get("per_scene"))
+                             for r in per), key=lambda mp: mp[0])
+            pairs = []
+            for (m0, a), (m1, b) in zip(points, points[1:]):
+                ours_a, ours_b = ((x or {}).get("coverage", {}).get("ours") for x in (a, b))
+                if ours_a is None or ours_b is None or a.get("scene_ids") != b.get("scene_ids"):
+                    continue
+                pairs.append((m0, m1, paired_test(ours_b, ours_a)))
+            out[(d, test_set)] = pairs
+    return out
+
+
 def gap_change(first: Mapping, last: Mapping) -> tuple[str, dict] | None:
     """Returns how the per-scene gap DALL-E-Bot-style minus ours changes from one sweep point's scores
     (`per_scene()` of a domain and test set) to another's: the paired Wilcoxon test where both hold the
@@ -554,6 +576,7 @@ def study_test_count(studies: Mapping[str, dict]) -> int:
     n = 0
     if studies.get(SCALING):
         n += sum(t is not None for pts in scaling_tests(studies[SCALING]).values() for _, _, t in pts)
+        n += sum(len(pairs) for pairs in size_tests(studies[SCALING]).values())
     if studies.get(ERROR_RATES):
         n += sum(sum(t is not None for _, t in e["points"]) + (e["change"] is not None)
                  for e in sweep_tests(studies[ERROR_RATES]))
@@ -847,9 +870,21 @@ def _scaling_verdicts(s: Mapping) -> list[str]:
                                                     for m, b, _ in points) + ")")
         return ", ".join(f"{m:g}x {_tested(t)}" for m, _, t in points)
 
-    return [f"- {d}: on the pipeline split {sizes(tests[(d, PIPELINE)])}; on the benchmark's layouts "
-            f"{sizes(tests[(d, BENCHMARK)])}." for d in s["domains"]] + [
-        "", "(Per size, the paired Wilcoxon test of ours against DALL-E-Bot-style over the scenes, one seed, uncorrected.)"]
+    more = size_tests(s)
+
+    def grows(pairs: Sequence[tuple[float, float, dict]]) -> str:
+        if not pairs:
+            return "not tested (no per-scene scores on the same scenes)"
+        return ", ".join(f"{m1:g}x against {m0:g}x: {SIZE_WORDS[outcome(t)]} ({m1:g}x closer in "
+                         f"{t['wins']}/{t['wins'] + t['losses'] + t['ties']}, p {t['p']:.2g})" for m0, m1, t in pairs)
+
+    lines = [f"- {d}: on the pipeline split {sizes(tests[(d, PIPELINE)])}; on the benchmark's layouts "
+             f"{sizes(tests[(d, BENCHMARK)])}." for d in s["domains"]]
+    lines += [f"- {d}, ours against ours with less data: on the pipeline split {grows(more[(d, PIPELINE)])}; on the "
+              f"benchmark's layouts {grows(more[(d, BENCHMARK)])}." for d in s["domains"]]
+    return lines + ["", "(Per size, the paired Wilcoxon test of ours against DALL-E-Bot-style over the scenes; between "
+                    "successive sizes, of ours at the larger against ours at the smaller on the same scenes; one seed, "
+                    "uncorrected.)"]
 
 
 def _training_table(results: Sequence[DomainResults]) -> str:
