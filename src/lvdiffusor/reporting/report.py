@@ -495,9 +495,16 @@ def study_test(scenes: Mapping | None) -> dict | None:
     return paired_test(cov["ours"], cov["dallebot"])
 
 
-def _tested(t: Mapping) -> str:
+def _tested(t: Mapping, words: Mapping[str, str] = VERDICT_WORDS, closer: str = "ours") -> str:
+    """Returns a paired test in words: its verdict (`words` of outcome()), who is closer in how many scenes, p."""
     n = t["wins"] + t["losses"] + t["ties"]
-    return f"{VERDICT_WORDS[outcome(t)]} (ours closer in {t['wins']}/{n}, p {t['p']:.2g})"
+    return f"{words[outcome(t)]} ({closer} closer in {t['wins']}/{n}, p {t['p']:.2g})"
+
+
+def _scaling_point(r: Mapping, test_set: str) -> Mapping | None:
+    """Returns a scaling study point's scores on `test_set`: the point itself on the pipeline split, its
+    BENCHMARK block on the benchmark (None where it has none)."""
+    return r if test_set == PIPELINE else r.get(BENCHMARK)
 
 
 def scaling_tests(s: Mapping) -> dict[tuple[str, str], list[tuple[float, Mapping, dict | None]]]:
@@ -505,7 +512,7 @@ def scaling_tests(s: Mapping) -> dict[tuple[str, str], list[tuple[float, Mapping
     out = {}
     for d, per in s.get("domains", {}).items():
         for test_set in (PIPELINE, BENCHMARK):
-            points = [(r["multiplier"], r if test_set == PIPELINE else r.get(BENCHMARK)) for r in per]
+            points = [(r["multiplier"], _scaling_point(r, test_set)) for r in per]
             out[(d, test_set)] = [(m, b, study_test(b.get("per_scene"))) for m, b in points
                                   if b and b.get("dallebot_coverage") is not None]
     return out
@@ -521,8 +528,8 @@ def size_tests(s: Mapping) -> dict[tuple[str, str], list[tuple[float, float, dic
     out = {}
     for d, per in s.get("domains", {}).items():
         for test_set in (PIPELINE, BENCHMARK):
-            points = sorted(((r["multiplier"], (r if test_set == PIPELINE else r.get(BENCHMARK) or {}).get("per_scene"))
-                             for r in per), key=lambda mp: mp[0])
+            points = sorted(((r["multiplier"], (_scaling_point(r, test_set) or {}).get("per_scene")) for r in per),
+                            key=lambda mp: mp[0])
             pairs = []
             for (m0, a), (m1, b) in zip(points, points[1:]):
                 ours_a, ours_b = ((x or {}).get("coverage", {}).get("ours") for x in (a, b))
@@ -875,8 +882,7 @@ def _scaling_verdicts(s: Mapping) -> list[str]:
     def grows(pairs: Sequence[tuple[float, float, dict]]) -> str:
         if not pairs:
             return "not tested (no per-scene scores on the same scenes)"
-        return ", ".join(f"{m1:g}x against {m0:g}x: {SIZE_WORDS[outcome(t)]} ({m1:g}x closer in "
-                         f"{t['wins']}/{t['wins'] + t['losses'] + t['ties']}, p {t['p']:.2g})" for m0, m1, t in pairs)
+        return ", ".join(f"{m1:g}x against {m0:g}x: {_tested(t, SIZE_WORDS, f'{m1:g}x')}" for m0, m1, t in pairs)
 
     lines = [f"- {d}: on the pipeline split {sizes(tests[(d, PIPELINE)])}; on the benchmark's layouts "
              f"{sizes(tests[(d, BENCHMARK)])}." for d in s["domains"]]
