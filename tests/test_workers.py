@@ -14,7 +14,8 @@ from lvdiffusor.jobs.detect import detect_files
 from lvdiffusor.jobs.imagine import imagine_prompts
 from lvdiffusor.prompting import make_prompts
 from lvdiffusor.vlm import make_vlm
-from lvdiffusor.workers import map_tasks, resolve_workers
+import lvdiffusor.workers as workers_module
+from lvdiffusor.workers import balanced_workers, makespan, map_tasks, resolve_workers
 
 
 def _square(x: int) -> int:
@@ -45,6 +46,37 @@ def test_the_environment_bounds_the_workers(monkeypatch):
     assert resolve_workers(0, 10) == 1 and resolve_workers(8, 10) == 1
     monkeypatch.delenv("LVD_WORKERS")
     assert resolve_workers(4, 3) == 3 and resolve_workers(0, 1) == 1 and resolve_workers(0, 50) >= 1
+
+
+def test_makespan_shares_the_cores_among_the_running_tasks():
+    assert makespan([1.0] * 9, 2, 2) == pytest.approx(5.0)  # five rounds, the last on one core
+    assert makespan([1.0] * 9, 3, 2) == pytest.approx(4.5)  # three rounds of three at 2/3 speed
+    assert makespan([1.0] * 4, 3, 2) == pytest.approx(2.5)  # the fourth task runs alone
+    # three seeds of two sets of unequal size: two processes leave a core idle at the end
+    assert makespan([55, 55, 55, 35, 35, 35], 2, 2) == pytest.approx(145.0)
+    assert makespan([55, 55, 55, 35, 35, 35], 3, 2) == pytest.approx(135.0)
+    assert makespan([], 2, 2) == 0.0
+
+
+def test_balanced_workers_oversubscribes_only_where_the_work_ends_sooner(monkeypatch):
+    monkeypatch.delenv("LVD_WORKERS", raising=False)
+    monkeypatch.setattr(workers_module, "_cores", lambda: 2)
+    assert balanced_workers(0, [1.0] * 9) == 3
+    assert balanced_workers(0, [1.0] * 4) == 2 and balanced_workers(0, [1.0] * 36) == 2
+    assert balanced_workers(0, [1350.0] * 3 + [879.0] * 3) == 3  # dinner_vanilla's benchmark and test split
+    assert balanced_workers(0, [1108.0] * 3 + [1029.0] * 3) == 2  # nearly equal: not worth a process
+    assert balanced_workers(0, [1.0]) == 1
+    # a number given (params, LVD_WORKERS) is kept as it is
+    assert balanced_workers(2, [1.0] * 9) == 2
+    monkeypatch.setenv("LVD_WORKERS", "2")
+    assert balanced_workers(0, [1.0] * 9) == 2
+
+
+def test_map_tasks_with_costs_keeps_the_order(monkeypatch):
+    monkeypatch.delenv("LVD_WORKERS", raising=False)
+    assert map_tasks(_square, list(range(5)), 0, costs=[1.0] * 5) == [k * k for k in range(5)]
+    with pytest.raises(ValueError, match="4 costs for 5 tasks"):
+        map_tasks(_square, list(range(5)), 0, costs=[1.0] * 4)
 
 
 def _digest(folder) -> dict[str, str]:

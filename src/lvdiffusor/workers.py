@@ -43,8 +43,52 @@ def resolve_workers(configured: int, tasks: int) -> int:
     env = os.environ.get(ENV, "").strip()
     n = int(env) if env.isdigit() else int(configured)
     if n <= 0:
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        n = _cores()
     return max(1, min(n, tasks))
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def makespan(costs: Sequence[float], workers: int, cores: int) -> float:
+    """Returns when the last of `costs` ends (in their units) with `workers` processes taking the tasks in
+    order, each as one ends (as map_tasks hands them out), on `cores` cores shared evenly: k running
+    tasks advance at min(1, cores / k) each."""
+    queue, running, now = list(map(float, costs)), [], 0.0
+    while queue or running:
+        while queue and len(running) < workers:
+            running.append(queue.pop(0))
+        rate = min(1.0, cores / len(running))
+        step = min(running) / rate
+        now += step
+        running = [r - step * rate for r in running]
+        running = [r for r in running if r > 1e-9 * max(1.0, now)]
+    return now
+
+
+# Another process over the cores must end the work this much sooner to be used: each costs its start
+# (an interpreter, torch) and a share of the caches.
+OVERSUBSCRIBE_GAIN = 0.05
+
+
+def balanced_workers(configured: int, costs: Sequence[float]) -> int:
+    """Returns how many processes to run tasks of these relative `costs` in: resolve_workers(configured,
+    tasks) unless that is the automatic one per core (configured 0, no LVD_WORKERS), which becomes up to
+    twice the cores where `makespan` ends sooner by more than OVERSUBSCRIBE_GAIN. Nine equal models on two
+    cores take five rounds with two processes and the time of 4.5 with three; a stage's tasks of unequal
+    size (a benchmark of 32 scenes and a test split of 30) leave a core idle at the end the same way."""
+    n = resolve_workers(configured, len(costs))
+    if n <= 1 or configured > 0 or os.environ.get(ENV, "").strip().isdigit():
+        return n
+    cores = _cores()
+    one_per_core = makespan(costs, n, cores)
+    best, best_time = n, one_per_core
+    for w in range(n + 1, min(2 * cores, len(costs)) + 1):
+        t = makespan(costs, w, cores)
+        if t < best_time:  # the fewest processes of the soonest end
+            best, best_time = w, t
+    return best if best_time < one_per_core * (1.0 - OVERSUBSCRIBE_GAIN) else n
 
 
 def freeze_at_exit() -> None:
@@ -107,13 +151,16 @@ def _end_workers(pool: Any) -> None:
 
 
 def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], workers: int, desc: str | None = None,
-              on_result: Callable[[int, R], Any] | None = None) -> list[R]:
-    """Returns [fn(t) for t in tasks], computed in `resolve_workers(workers, len(tasks))` processes.
+              on_result: Callable[[int, R], Any] | None = None, costs: Sequence[float] | None = None) -> list[R]:
+    """Returns [fn(t) for t in tasks], computed in `resolve_workers(workers, len(tasks))` processes, or
+    with the tasks' relative `costs` in `balanced_workers(workers, costs)`.
 
     `fn` must be a module-level function (it is pickled by reference). `on_result(i, r)` is called
     in the parent as each task finishes (in completion order), e.g. to log it.
     """
-    n = resolve_workers(workers, len(tasks))
+    if costs is not None and len(costs) != len(tasks):
+        raise ValueError(f"{len(costs)} costs for {len(tasks)} tasks")
+    n = resolve_workers(workers, len(tasks)) if costs is None else balanced_workers(workers, costs)
     results: list[Any] = [None] * len(tasks)
     bar = tqdm(total=len(tasks), desc=desc, disable=None, leave=False)
     try:

@@ -143,6 +143,7 @@ class PixelDetector:
         self._log_ranges = log_size_ranges(domain)  # size_misfit's, computed once
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._smallest: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, float]] = {}
+        self._fits: dict[tuple[tuple[int, ...], float], np.ndarray] = {}
 
     # --- segmentation -----------------------------------------------------------------------
 
@@ -237,6 +238,7 @@ class PixelDetector:
         ppm = seg.labels.shape[1] / self.domain.ws.width
         min_area = self.min_area_m2 * ppm * ppm
         self._smallest = {}  # this image's pieces' smallest boxes (_box_of), by piece
+        self._fits = {}  # and their size misfits (_piece_fit), by piece and scale
         gray = seg.gray
         # Every blob's area from one pass over the labels, instead of a mask per label.
         areas = np.bincount(seg.labels.ravel(), minlength=seg.count + 1)
@@ -387,10 +389,16 @@ class PixelDetector:
         """Returns the (C,) size misfit of a piece by its upright box, or by its smallest box where
         that fits better (a cup turned on its saucer; read as the turned reading reads it,
         _turned_misfit), either way round."""
+        key = (piece.sources, ppm)
+        fit = self._fits.get(key)
+        if fit is not None:
+            return fit
         u0, v0, u1, v1 = piece.box
         fit = self._either_misfit((np.array([u1 - u0, v1 - v0], float) - 2 * self.edge_px) / ppm)[0]
         if fit.min() > self.good_fit and np.count_nonzero(piece.mask) < 0.97 * piece.mask.size:
             fit = np.minimum(fit, self._turned_misfit(self._box_of(piece)[1], ppm))
+        fit.setflags(write=False)  # shared by every later call on this piece
+        self._fits[key] = fit
         return fit
 
     def _pieces_misfit(self, pieces: list[Piece], width_px: int) -> float:

@@ -32,6 +32,8 @@ def size_misfit(
     """
     sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 1, 2)
     lo, hi = log_ranges if log_ranges is not None else log_size_ranges(domain)
-    log_size = np.log(np.clip(sizes, 1e-6, None))
-    outside = np.clip(lo - log_size, 0, None) + np.clip(log_size - hi, 0, None)
+    # np.maximum, not np.clip: the same values, at a fraction of the cost on the small arrays
+    # the detector scores (hundreds of thousands of calls per data set).
+    log_size = np.log(np.maximum(sizes, 1e-6))
+    outside = np.maximum(lo - log_size, 0.0) + np.maximum(log_size - hi, 0.0)
     return outside.sum(axis=-1)

@@ -20,7 +20,7 @@ from lvdiffusor.evaluation.model_free import GoalMethod, MethodResult, make_base
 from lvdiffusor.evaluation.scoring import check_goals
 from lvdiffusor.jobs.pipeline import StageContext, stage_main
 from lvdiffusor.jobs.stored import write_seed
-from lvdiffusor.jobs.testsets import map_seeds_and_test_sets, stage_test_sets
+from lvdiffusor.jobs.testsets import map_seeds_and_test_sets, stage_test_sets, test_set_cost
 from lvdiffusor.jobs.tracking import stage_run
 from lvdiffusor.paths import Paths
 from lvdiffusor.vlm import make_vlm
@@ -82,7 +82,8 @@ def main() -> None:
             print(summary_line(ctx.domain, seed, per_set), flush=True)
 
         map_seeds_and_test_sets(_draw_task, (ctx.params, ctx.domain, ctx.paths), seeds, list(sets), ev.workers,
-                                f"baselines {ctx.domain.name}", finish)
+                                f"baselines {ctx.domain.name}", finish,
+                                costs={n: test_set_cost(s) for n, s in sets.items()})
 
     stage_main("baselines", body, add_arguments=add_arguments)
 

@@ -27,7 +27,7 @@ from lvdiffusor.evaluation.scoring import TestSetRun, goals_frame
 from lvdiffusor.io import write_json
 from lvdiffusor.jobs.pipeline import StageContext, stage_main
 from lvdiffusor.jobs.stored import read_stored
-from lvdiffusor.jobs.testsets import map_seeds_and_test_sets, stage_test_sets
+from lvdiffusor.jobs.testsets import map_seeds_and_test_sets, stage_test_sets, test_set_cost
 from lvdiffusor.jobs.tracking import stage_run
 from lvdiffusor.names import FULL
 from lvdiffusor.paths import Paths
@@ -97,7 +97,7 @@ def main() -> None:
         seeds = ctx.args.seed or [int(s) for s in ctx.params["seeds"]]
         workers = load_eval_config(ctx.params["eval"]).workers
 
-        names = list(stage_test_sets(ctx.params, ctx.domain, ctx.paths))
+        sets = stage_test_sets(ctx.params, ctx.domain, ctx.paths)
         # One task per (seed, test set): 3 seeds x 2 sets on 2 cores keep both busy, where 3 seeds
         # on 2 cores left one idle for a third of the stage. Each seed is written and logged as soon
         # as its sets are done.
@@ -109,8 +109,9 @@ def main() -> None:
                 mlrun.log_artifact(ctx.paths.eval_scores(seed))
             print(summary_line(scores), flush=True)
 
-        map_seeds_and_test_sets(_evaluate_task, (ctx.params, ctx.domain, ctx.paths), seeds, names, workers,
-                                f"evaluate {ctx.domain.name}", finish)
+        map_seeds_and_test_sets(_evaluate_task, (ctx.params, ctx.domain, ctx.paths), seeds, list(sets), workers,
+                                f"evaluate {ctx.domain.name}", finish,
+                                costs={n: test_set_cost(s) for n, s in sets.items()})
 
     stage_main("evaluate", body, add_arguments=add_arguments)
 

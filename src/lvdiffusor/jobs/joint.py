@@ -109,7 +109,7 @@ def train_all(params: Mapping[str, Any], root: Path, seeds: Sequence[int] | None
                 run.log_dataset(p, name=f"{d.name}/{FULL}", context="training")
         print(summary_line(JOINT, t.name, result) + f" (seed {t.seed})", flush=True)
 
-    results = map_tasks(train_task, tasks, workers, desc="train joint", on_result=log)
+    results = map_tasks(train_task, tasks, workers, desc="train joint", on_result=log, costs=[1.0] * len(tasks))
     return [summary_line(JOINT, t.name, r) + f" (seed {t.seed})" for t, r in zip(tasks, results)]
 
 

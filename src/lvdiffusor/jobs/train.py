@@ -213,7 +213,9 @@ def train(params: Mapping[str, Any], domain: Domain, paths: Paths, variants: lis
             log_result(run, t, result)
         print(summary_line(domain.name, t.variant, result) + f" (seed {t.seed})", flush=True)
 
-    results = map_tasks(train_seed, tasks, workers, desc=f"train {domain.name}", on_result=log)
+    # Every model takes the same steps: equal costs (nine models on two cores run in three processes).
+    results = map_tasks(train_seed, tasks, workers, desc=f"train {domain.name}", on_result=log,
+                        costs=[1.0] * len(tasks))
     return [summary_line(domain.name, t.variant, r) + f" (seed {t.seed})" for t, r in zip(tasks, results)]
 
 
