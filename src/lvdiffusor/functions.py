@@ -21,6 +21,7 @@ from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from lvdiffusor.config import first_error
 from lvdiffusor.domains import CategorySpec, Domain, Handedness, WorkspaceSpec
 from lvdiffusor.errors import LvdError, quote_id
 from lvdiffusor.names import DINNER, OFFICE
@@ -176,9 +177,8 @@ class FunctionDomain(BaseModel):
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
             raise FunctionError(f"{path}: not valid JSON: {err}") from None
         except ValidationError as err:
-            first = err.errors()[0]
-            where = ".".join(str(p) for p in first["loc"])
-            raise FunctionError(f"{path}: field {where!r}: {first['msg']}") from None
+            where, message = first_error(err)
+            raise FunctionError(f"{path}: field {where!r}: {message}") from None
 
     @property
     def categories(self) -> list[str]:

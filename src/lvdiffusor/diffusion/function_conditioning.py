@@ -22,12 +22,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import torch
 from torch import nn
 
 # The ways a score network reads the function (FunctionCondition.kind).
-CONDITIONINGS = ("film", "tokens")
+Conditioning = Literal["film", "tokens"]
+CONDITIONINGS: tuple[str, ...] = get_args(Conditioning)
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from lvdiffusor.diffusion.function_conditioning import FunctionCondition
+from lvdiffusor.config import first_error
+from lvdiffusor.diffusion.function_conditioning import Conditioning, FunctionCondition
 from lvdiffusor.errors import quote_id
 from lvdiffusor.functions import FUNCTION_PARTS, Function, FunctionError, FunctionTokens, JointVocabulary
 from lvdiffusor.scene import Scene, Workspace
@@ -40,7 +41,8 @@ from lvdiffusor.scene import Scene, Workspace
 #   construction, in every scenario, seen or not;
 # - both: mirrored, and the hand's own token read as well, so that it can learn where a scenario's
 #   left-handed layouts are not the mirror of its right-handed ones.
-HANDS = ("token", "reflection", "both")
+Hand = Literal["token", "reflection", "both"]
+HANDS: tuple[str, ...] = get_args(Hand)
 CANONICAL_HAND, MIRRORED_HAND = "right", "left"
 assert set(FUNCTION_PARTS["hand"]) == {CANONICAL_HAND, MIRRORED_HAND}
 
@@ -71,9 +73,9 @@ class _DomainEntry(BaseModel):
 
 class _Block(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    conditioning: Literal["film", "tokens"]
+    conditioning: Conditioning
     dim: Annotated[int, Field(strict=True, ge=1, le=4096)]
-    hand: Literal["token", "reflection", "both"]
+    hand: Hand
     parts: dict[_Name, Annotated[list[_Name], Field(min_length=1)]]
     scenarios: dict[_Name, Annotated[list[_Name], Field(min_length=1)]]
     domains: Annotated[dict[_Name, _DomainEntry], Field(min_length=1)]
@@ -103,9 +105,8 @@ def check_block(block: Mapping[str, Any], source: str = "model") -> None:
     try:
         checked = _Block.model_validate(dict(block))
     except ValidationError as err:
-        first = err.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise JointModelError(f"{source}: model file field 'function.{where}': {first['msg']}") from None
+        where, message = first_error(err)
+        raise JointModelError(f"{source}: model file field 'function.{where}': {message}") from None
     for name, entry in checked.domains.items():
         if list(entry.function) != list(checked.parts):
             raise JointModelError(f"{source}: model file field 'function.domains.{name}.function': its parts "
@@ -177,9 +178,9 @@ class JointConfig(BaseModel):
     """The `joint` block of params.yaml (conf/joint/default.yaml is the one home of its values)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    conditioning: Literal["film", "tokens"]
+    conditioning: Conditioning
     function_dim: Annotated[int, Field(ge=1, le=4096)]
-    hand: Literal["token", "reflection", "both"]
+    hand: Hand
     steps: Annotated[int, Field(ge=1)]
     held_out: list[_Name]
     held_out_seeds: Annotated[int, Field(ge=1, le=100)] | None

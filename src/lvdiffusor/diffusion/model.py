@@ -36,6 +36,7 @@ from typing import Annotated, Any, Literal
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from lvdiffusor.config import first_error
 from lvdiffusor.diffusion.batching import PaddedScenes, pad_scenes
 from lvdiffusor.diffusion.config import DiffusionConfigError
 from lvdiffusor.diffusion.joint import Binding, JointModelError, bind, bind_trained, check_block, condition_of
@@ -378,9 +379,8 @@ def check_record(rec: Mapping[str, Any], source: str | Path = "model") -> None:
     try:
         header = _Header.model_validate(dict(rec))
     except ValidationError as err:
-        first = err.errors()[0]
-        field_name = ".".join(str(p) for p in first["loc"])
-        raise ModelFileError(f"{source}: model file field {field_name!r}: {first['msg']}") from None
+        field_name, message = first_error(err)
+        raise ModelFileError(f"{source}: model file field {field_name!r}: {message}") from None
     if not header.model.sigma_min < header.model.sigma_max:
         raise ModelFileError(f"{source}: model file field 'model.sigma_min': {header.model.sigma_min} "
                              f"must be below sigma_max {header.model.sigma_max}")

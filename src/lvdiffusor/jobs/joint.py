@@ -63,11 +63,12 @@ class JointResult:
 def tasks_of(params: Mapping[str, Any], root: Path, seeds: Sequence[int] | None = None) -> list[JointTask]:
     """Returns one task per (joint model, seed), in joint_models()' order."""
     paths = JointPaths(root)
+    models = joint_models(params)
+    read = {d: FunctionDomain.read(Paths(root, d).joint_domain) for d in dict.fromkeys(d for ds in models.values() for d in ds)}
     tasks = []
-    for name, domains in joint_models(params).items():
+    for name, domains in models.items():
         for seed in seeds if seeds is not None else joint_seeds(params, name):
-            tasks.append(JointTask(params, name, tuple(FunctionDomain.read(Paths(root, d).joint_domain) for d in domains),
-                                   int(seed),
+            tasks.append(JointTask(params, name, tuple(read[d] for d in domains), int(seed),
                                    paths.model(name, seed), paths.train_metrics(name, seed),
                                    paths.loss_curve(name, seed),
                                    tuple(Paths(root, d).joint_share for d in domains)))
