@@ -16,7 +16,7 @@ kl:
   yaw_std_deg: 5.0       # the kernel's std: a relative yaw a rule holds constant still has a proper density (as min_std)
 dallebot:
   max_attempts: 10       # images per goal before the attempt counts as failed (then a Rand-No-Coll goal is scored)
-workers: 0               # processes (0: one per core): baselines and evaluate run one (seed, test set) each (baselines, with a single task, DALL-E-Bot-style's images and detections); compare one test set each; the same files with any number
+workers: 0               # processes (0: one per core, or up to twice that where the test sets' sizes would leave a core idle at the end; lvdiffusor.workers.balanced_workers): baselines and evaluate run one (seed, test set) each (baselines, with a single task, DALL-E-Bot-style's images and detections); compare one test set each; the same files with any number
 rand_no_coll:
   max_tries: 200         # draws per object before the layout restarts
   max_restarts: 100      # layouts restarted before the scene is reported as unplaceable

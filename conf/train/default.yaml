@@ -21,4 +21,4 @@ val_repeats: 4          # fixed noise draws per validation scene
 keep_best: true         # save the EMA weights of the best validation loss (small sets overfit)
 checkpoint_every_s: 30  # seconds between atomic checkpoints (resume with `lvd train --resume`)
 num_threads: 1          # torch threads for training: on a shared machine a second OpenMP thread waiting for a busy core makes steps 10-100x slower
-workers: 0              # stage train trains the models of a domain (variants x seeds) in this many processes (0: one per core); the same files with any number
+workers: 0              # stage train trains the models of a domain (variants x seeds) in this many processes (0: one per core, or up to twice that where equal rounds would leave a core idle: 9 models on 2 cores in 3; lvdiffusor.workers.balanced_workers); the same files with any number
