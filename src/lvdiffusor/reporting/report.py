@@ -986,8 +986,11 @@ def render_report(results: Sequence[DomainResults], params: Mapping, studies: Ma
     out += _scaling(studies, stale)
     out += refinement_section([(r.title, r.refine) for r in results], params.get("vlm", {}).get("errors"))
     out += ["## Datasets", "", _dataset_table(results)]
-    out += ["## Training", "", f"The paper trains for {PAPER_TRAINING}. Ours, per model (seconds on the machine that "
-            "ran the stage):", "", _training_table(results)]
+    out += ["## Training", "", f"The paper trains for {PAPER_TRAINING}. Ours, per model (seconds: the model's wall clock in "
+            "its worker process on the machine that ran the stage; stage train runs a domain's models in up to "
+            "twice as many processes as cores, 9 models on 2 cores in 3 (lvdiffusor.workers.balanced_workers), so "
+            "a model's seconds include the time it shared a core, and their sum is more than the stage took):",
+            "", _training_table(results)]
     out += ["## Execution (pybullet pick-and-place)", "", execution_intro(results, params), "", execution_table(results)]
     return "\n".join(out)
 
